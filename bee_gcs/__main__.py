@@ -1,0 +1,5 @@
+import sys
+
+from bee_gcs.cli import main
+
+sys.exit(main())

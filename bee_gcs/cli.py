@@ -1,0 +1,303 @@
+"""The `bee-gcs` command: subcommands, logging, exit codes. The only print() and asyncio.run()."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import replace
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+from bee_gcs import __version__
+from bee_gcs.coverage import CoverageState
+from bee_gcs.errors import (
+    AbortedError,
+    BeeGcsError,
+    InputError,
+    MissionError,
+    MissionFailedError,
+    ParamsError,
+)
+from bee_gcs.metrics import document, dumps
+from bee_gcs.mission import Mission, load_mission
+from bee_gcs.optimiser import ALGORITHMS
+from bee_gcs.report import write_heatmap
+from bee_gcs.simulate import SimulatedRun, run_once
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_ABORTED = 130
+
+log = logging.getLogger("bee_gcs")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number (got {text!r})") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be at least 1 (got {value})")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number (got {text!r})") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more (got {value})")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number (got {text!r})") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be greater than 0 (got {value:g})")
+    return value
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="bee-gcs",
+        description="Ground-control station for UAV swarms placing sensors at ecological hotspots.",
+    )
+    parser.add_argument("--version", action="version", version=f"bee-gcs {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    sim = sub.add_parser(
+        "simulate",
+        help="run the optimiser headless with ideal kinematics",
+        description="Run a planner on a mission with ideal kinematics and report coverage metrics.",
+    )
+    sim.add_argument("mission", type=Path, metavar="MISSION.yaml")
+    sim.add_argument("--algorithm", choices=ALGORITHMS, help="planner (default: the mission's)")
+    sim.add_argument("--seed", type=_non_negative_int, help="first seed (default: the mission's)")
+    sim.add_argument("--runs", type=_positive_int, default=1, help="seeds seed..seed+K-1")
+    sim.add_argument("--levy-weight", type=_positive_float, help="the paper's LevyWeight")
+    sim.add_argument("--max-steps", type=_positive_int, help="step cap (default: the mission's)")
+    sim.add_argument("--json", type=Path, metavar="OUT.json", help="write the metrics JSON")
+    sim.add_argument("--heatmap", type=Path, metavar="OUT.png", help="write the coverage heat map")
+
+    fly = sub.add_parser(
+        "fly",
+        help="fly the mission over MAVLink",
+        description="Fly the swarm over MAVLink, from connection to everyone landed.",
+    )
+    fly.add_argument("mission", type=Path, metavar="MISSION.yaml")
+    fly.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="URL",
+        help="udpin:/udpout:/tcp:/serial: URL, repeatable (default: the mission's)",
+    )
+    fly.add_argument("--sitl", action="store_true", help="start the SITL stub and fly it")
+    fly.add_argument(
+        "--autopilot",
+        choices=("ardupilot", "px4"),
+        default="ardupilot",
+        help="with --sitl: the stub's dialect",
+    )
+    fly.add_argument(
+        "--speedup", type=_positive_float, default=1.0, help="with --sitl: sim time factor"
+    )
+    fly.add_argument("--out", type=Path, metavar="DIR", help="output folder")
+    fly.add_argument("--quiet", action="store_true", help="no live display")
+    fly.add_argument("--mqtt", metavar="URL", help="mqtt://[user:pass@]host:port/prefix")
+
+    rep = sub.add_parser(
+        "replay",
+        help="replay a .tlog into the same metrics and reports",
+        description="Replay a telemetry log into coverage metrics, plots and live streams.",
+    )
+    rep.add_argument("tlog", type=Path, metavar="FLIGHT.tlog")
+    rep.add_argument("--mission", type=Path, required=True, metavar="MISSION.yaml")
+    rep.add_argument("--json", type=Path, metavar="OUT.json")
+    rep.add_argument("--report", type=Path, metavar="DIR")
+    rep.add_argument("--speed", type=_positive_float, help="re-stream in scaled real time")
+    rep.add_argument("--forward", metavar="URL", help="with --speed: e.g. udpout:127.0.0.1:14550")
+    rep.add_argument("--mqtt", metavar="URL", help="with --speed: publish through MQTT")
+    return parser
+
+
+def _configure_logging(verbosity: int) -> None:
+    level = logging.WARNING - 10 * verbosity if verbosity else logging.INFO
+    logging.basicConfig(
+        level=max(level, logging.DEBUG),
+        format="%(asctime)s %(levelname)-7s %(name)s: %(message)s",
+        datefmt="%H:%M:%S",
+        stream=sys.stderr,
+    )
+
+
+def _planner_problem(mission: Mission, exc: ParamsError) -> str:
+    return str(mission.problem(exc.field, exc.message))
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    mission = load_mission(args.mission)
+    algorithm = args.algorithm or mission.algorithm.name
+    first = mission.seed if args.seed is None else args.seed
+    seeds = list(range(first, first + args.runs))
+    runs: list[SimulatedRun] = []
+    try:
+        with _progress(len(seeds)) as advance:
+            for seed in seeds:
+                runs.append(
+                    run_once(
+                        mission,
+                        seed=seed,
+                        algorithm=algorithm,
+                        levy_weight=args.levy_weight,
+                        max_steps=args.max_steps,
+                    )
+                )
+                advance()
+    except ParamsError as exc:
+        raise InputError(_planner_problem(mission, exc)) from exc
+    doc = document(mission.name, algorithm, [r.metrics for r in runs])
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(dumps(doc), encoding="utf-8")
+    if args.heatmap:
+        write_heatmap(args.heatmap, _merged(runs), title=f"{mission.name}: {algorithm}")
+    _print_summary(mission, algorithm, doc)
+    return EXIT_OK
+
+
+def _merged(runs: Sequence[SimulatedRun]) -> CoverageState:
+    """Visits summed over runs; a hotspot counts as covered when every run covered it."""
+    return replace(
+        runs[0].coverage,
+        visits=np.sum([r.coverage.visits for r in runs], axis=0),
+        covered=np.all([r.coverage.covered for r in runs], axis=0),
+    )
+
+
+@contextmanager
+def _progress(total: int) -> Iterator[Callable[[], None]]:
+    """A progress bar on a terminal when there are several runs; nothing otherwise."""
+    if total > 1 and sys.stderr.isatty():
+        from rich.console import Console
+        from rich.progress import Progress
+
+        with Progress(console=Console(stderr=True), transient=True) as progress:
+            task = progress.add_task("runs", total=total)
+            yield lambda: progress.advance(task)
+    else:
+        yield lambda: None
+
+
+def _print_summary(mission: Mission, algorithm: str, doc: dict[str, object]) -> None:
+    runs = doc["runs"]
+    assert isinstance(runs, list)
+    summary = doc["summary"]
+    assert isinstance(summary, dict)
+    print(f"mission {mission.name}  algorithm {algorithm}  runs {len(runs)}")
+    print(f"{'seed':>6} {'covered':>9} {'steps':>7} {'time_s':>9} {'path_m':>9} {'min_sep_m':>10}")
+    for run in runs:
+        steps = run["steps_to_cover_all"]
+        time_s = run["time_to_cover_all_s"]
+        sep = run["min_separation_m"]
+        print(
+            f"{run['seed']:>6} {run['covered']:>4}/{run['n_hotspots']:<4} "
+            f"{'-' if steps is None else steps:>7} "
+            f"{'-' if time_s is None else f'{time_s:.1f}':>9} "
+            f"{sum(run['path_length_m']):>9.0f} "
+            f"{'-' if sep is None else f'{sep:.1f}':>10}"
+        )
+    median_steps = summary["median_steps"]
+    median_time = summary["median_time_s"]
+    print(
+        f"completed {summary['completed']}/{len(runs)}"
+        f"  median steps {'-' if median_steps is None else f'{median_steps:g}'}"
+        f"  median time {'-' if median_time is None else f'{median_time:.1f} s'}"
+    )
+
+
+def _default_out_dir(mission: Mission) -> Path:
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    return Path("flights") / f"{mission.name}-{stamp}"
+
+
+def _fly(args: argparse.Namespace) -> int:
+    from bee_gcs.flight import FlyOptions, fly
+
+    mission = load_mission(args.mission)
+    if args.mqtt is not None:
+        mission = replace(mission, mqtt=replace(mission.mqtt, url=args.mqtt))
+    options = FlyOptions(
+        connect=tuple(args.connect),
+        sitl=args.sitl,
+        speedup=args.speedup,
+        sitl_autopilot=args.autopilot,
+        out_dir=args.out or _default_out_dir(mission),
+        quiet=args.quiet,
+    )
+    try:
+        outcome = asyncio.run(fly(mission, options))
+    except ParamsError as exc:
+        raise InputError(_planner_problem(mission, exc)) from exc
+    print(f"flight complete: {outcome}")
+    print(f"outputs in {options.out_dir}")
+    return EXIT_OK
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from bee_gcs.replay import ReplayOptions, replay
+
+    mission = load_mission(args.mission)
+    options = ReplayOptions(
+        json_path=args.json,
+        report_dir=args.report,
+        speed=args.speed,
+        forward=args.forward,
+        mqtt=args.mqtt,
+    )
+    summary = asyncio.run(replay(args.tlog, mission, options))
+    print(summary)
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    _configure_logging(args.verbose)
+    handlers = {"simulate": _simulate, "fly": _fly, "replay": _replay}
+    try:
+        return handlers[args.command](args)
+    except MissionError as exc:
+        for problem in exc.problems:
+            print(problem, file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except InputError as exc:
+        print(f"bee-gcs: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except AbortedError as exc:
+        print(f"bee-gcs: aborted: {exc}", file=sys.stderr)
+        return EXIT_ABORTED
+    except MissionFailedError as exc:
+        print(f"bee-gcs: mission failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("bee-gcs: interrupted", file=sys.stderr)
+        return EXIT_ABORTED
+    except BeeGcsError as exc:
+        print(f"bee-gcs: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""The one exception tree of bee-gcs. Imports nothing of the project."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+class BeeGcsError(Exception):
+    """Base of every error bee-gcs raises on purpose."""
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One thing wrong with an input file, located to its line and column."""
+
+    path: str
+    line: int
+    column: int
+    field: str
+    message: str
+
+    def __str__(self) -> str:
+        where = f"{self.path}:{self.line}:{self.column}" if self.line else self.path
+        return (
+            f"{where}: {self.field}: {self.message}" if self.field else f"{where}: {self.message}"
+        )
+
+
+class InputError(BeeGcsError):
+    """Bad input from the user: a file, a flag or an argument. Exit code 2."""
+
+
+class MissionError(InputError):
+    """A mission file with one or more problems, all reported at once."""
+
+    def __init__(self, problems: list[Problem]) -> None:
+        self.problems = tuple(problems)
+        super().__init__("\n".join(str(p) for p in self.problems))
+
+
+class ParamsError(InputError):
+    """An algorithm knob that does not exist or has a bad value."""
+
+    def __init__(self, field: str, message: str) -> None:
+        self.field = field
+        self.message = message
+        super().__init__(f"{field}: {message}")
+
+
+class LogError(InputError):
+    """A telemetry log with nothing usable in it."""
+
+    def __init__(self, path: str, message: str) -> None:
+        self.path = path
+        super().__init__(f"{path}: {message}")
+
+
+class LinkError(BeeGcsError):
+    """A MAVLink connection problem."""
+
+
+class ConnectionUrlError(InputError, LinkError):
+    """A connection URL that is not udpin:/udpout:/tcp:/serial:."""
+
+    def __init__(self, url: str, message: str) -> None:
+        self.url = url
+        super().__init__(f"{url}: {message}")
+
+
+class CommandError(LinkError):
+    """A command a vehicle did not carry out."""
+
+    def __init__(self, vehicle_id: int, command: str, message: str) -> None:
+        self.vehicle_id = vehicle_id
+        self.command = command
+        super().__init__(f"vehicle {vehicle_id}: {command}: {message}")
+
+
+class CommandRejectedError(CommandError):
+    """A COMMAND_ACK with a result other than ACCEPTED."""
+
+    def __init__(self, vehicle_id: int, command: str, result: str) -> None:
+        self.result = result
+        super().__init__(vehicle_id, command, f"rejected ({result})")
+
+
+class CommandTimeoutError(CommandError):
+    """No COMMAND_ACK (or no confirming HEARTBEAT) within the retries."""
+
+    def __init__(self, vehicle_id: int, command: str, timeout_s: float) -> None:
+        self.timeout_s = timeout_s
+        super().__init__(vehicle_id, command, f"no answer within {timeout_s:g} s")
+
+
+class MissionFailedError(BeeGcsError):
+    """A flight that could not complete: exit code 1, metrics still written."""
+
+    def __init__(self, phase: str, reason: str) -> None:
+        self.phase = phase
+        self.reason = reason
+        super().__init__(f"{phase}: {reason}")
+
+
+class AbortedError(BeeGcsError):
+    """The operator aborted the flight: exit code 130."""

@@ -1,0 +1,1 @@
+"""MAVLink links to vehicles. Knows vehicles by sysid; nothing of missions or plans."""

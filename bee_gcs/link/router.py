@@ -1,0 +1,177 @@
+"""Routes MAVLink between ports and vehicle links by (sysid, compid).
+
+Each (port, address) a frame came from is a peer with its own codec; a vehicle
+is answered unicast at the peer its packets last came from. Frames from sysids
+that are not ours are counted and ignored. The router also owns the two
+fixed-rate loops of the link: GCS HEARTBEAT and the setpoint stream.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections import Counter, deque
+from collections.abc import AsyncIterator, Iterable
+from dataclasses import dataclass, field
+
+from bee_gcs.link import codec as mav
+from bee_gcs.link.codec import Codec, Frame, FrameKind
+from bee_gcs.link.tlog import TlogWriter
+from bee_gcs.link.transport import Address, Port, open_port
+from bee_gcs.link.vehicle import CommandParams, Peer, VehicleLink
+from bee_gcs.model import MissionClock
+
+log = logging.getLogger(__name__)
+
+_LATENESS_KEPT = 100_000
+
+
+@dataclass(frozen=True)
+class RouterParams:
+    gcs_sysid: int = 255
+    gcs_compid: int = 190  # MAV_COMP_ID_MISSIONPLANNER
+    sysids: tuple[int, ...] | None = None  # None: the first `max_vehicles` autopilots heard
+    max_vehicles: int | None = None
+    heartbeat_hz: float = 1.0
+    setpoint_hz: float = 10.0
+    signing_key: bytes | None = None
+    command: CommandParams = field(default_factory=CommandParams)
+
+
+class Router:
+    """Every port of the GCS, every peer behind them and one VehicleLink per sysid."""
+
+    def __init__(
+        self, params: RouterParams, *, clock: MissionClock, tlog: TlogWriter | None = None
+    ) -> None:
+        self.params = params
+        self._clock = clock
+        self._tlog = tlog
+        self.ports: list[Port] = []
+        self.vehicles: dict[int, VehicleLink] = {}
+        self._peers: dict[tuple[int, Address], Peer] = {}
+        self.ignored_sysids: Counter[int] = Counter()
+        self.ignored_components = 0
+        self.new_vehicle = asyncio.Event()  # set whenever a vehicle joins
+        self.tick_lateness_s: deque[float] = deque(maxlen=_LATENESS_KEPT)  # wall seconds
+
+    @contextlib.asynccontextmanager
+    async def open(self, urls: Iterable[str]) -> AsyncIterator[Router]:
+        """Open every port (all or none); close them on exit."""
+        async with contextlib.AsyncExitStack() as stack:
+            for url in urls:
+                self.ports.append(await stack.enter_async_context(open_port(url, self._receive)))
+            yield self
+
+    async def run(self) -> None:
+        """Keep ports alive and stream HEARTBEAT and setpoints until cancelled."""
+        async with asyncio.TaskGroup() as tg:
+            for port in self.ports:
+                tg.create_task(port.run(), name=f"link.port[{port.url}]")
+            tg.create_task(self._heartbeats(), name="link.heartbeat")
+            tg.create_task(self._setpoints(), name="link.setpoints")
+
+    # -- receive ---------------------------------------------------------------------------
+
+    def _peer(self, port: Port, address: Address) -> Peer:
+        key = (id(port), address)
+        peer = self._peers.get(key)
+        if peer is None:
+            codec = Codec(
+                sysid=self.params.gcs_sysid,
+                compid=self.params.gcs_compid,
+                signing_key=self.params.signing_key,
+            )
+
+            def send(frame: bytes, port: Port = port, address: Address = address) -> None:
+                if self._tlog is not None:
+                    self._tlog.write(frame)
+                port.send(frame, address)
+
+            peer = Peer(send=send, codec=codec, label=f"{port.url} {address}")
+            self._peers[key] = peer
+        return peer
+
+    def _receive(self, port: Port, address: Address, data: bytes) -> None:
+        peer = self._peer(port, address)
+        for frame in peer.codec.decode(data):
+            if frame.kind is FrameKind.MESSAGE and self._tlog is not None:
+                self._tlog.write(frame.raw)
+            self._route(frame, peer)
+
+    def _route(self, frame: Frame, peer: Peer) -> None:
+        link = self.vehicles.get(frame.sysid)
+        if link is None:
+            if frame.kind is not FrameKind.MESSAGE or not self._admit(frame):
+                if frame.sysid != self.params.gcs_sysid:
+                    self._ignore(frame)
+                return
+            link = VehicleLink(
+                frame.sysid,
+                clock=self._clock,
+                gcs_sysid=self.params.gcs_sysid,
+                command_params=self.params.command,
+            )
+            self.vehicles[frame.sysid] = link
+            log.info("vehicle %d heard on %s", frame.sysid, peer.label)
+            self.new_vehicle.set()
+        if frame.kind is FrameKind.MESSAGE and frame.compid != link.compid:
+            self.ignored_components += 1
+            return
+        if frame.kind is FrameKind.MESSAGE:
+            link.peer = peer  # answer where the vehicle's packets come from
+        link.handle(frame)
+
+    def _admit(self, frame: Frame) -> bool:
+        """A new vehicle: an autopilot's HEARTBEAT from a sysid we expect."""
+        p = self.params
+        if frame.type != "HEARTBEAT" or frame.compid != mav.MAV_COMP_ID_AUTOPILOT1:
+            return False
+        if frame.msg.type == mav.MAV_TYPE_GCS or frame.msg.autopilot == mav.MAV_AUTOPILOT_INVALID:
+            return False
+        if p.sysids is not None:
+            return frame.sysid in p.sysids
+        return p.max_vehicles is None or len(self.vehicles) < p.max_vehicles
+
+    def _ignore(self, frame: Frame) -> None:
+        if self.ignored_sysids[frame.sysid] == 0 and frame.kind is FrameKind.MESSAGE:
+            log.warning("ignoring sysid %d (not one of the mission's vehicles)", frame.sysid)
+        self.ignored_sysids[frame.sysid] += 1
+
+    # -- fixed-rate loops ------------------------------------------------------------------
+
+    def heartbeat_peers(self) -> list[Peer]:
+        """One peer per address a vehicle talks from, plus every port's initial address."""
+        peers = {id(link.peer): link.peer for link in self.vehicles.values() if link.peer}
+        for port in self.ports:
+            for address in port.initial_addresses:
+                peer = self._peer(port, address)
+                peers[id(peer)] = peer
+        return list(peers.values())
+
+    def send_heartbeats(self) -> None:
+        for peer in self.heartbeat_peers():
+            peer.send(peer.codec.heartbeat())
+
+    async def _heartbeats(self) -> None:
+        period_s = self._clock.wall_s(1.0 / self.params.heartbeat_hz)
+        while True:
+            self.send_heartbeats()
+            await asyncio.sleep(period_s)
+
+    async def _setpoints(self) -> None:
+        """Every vehicle's latest setpoint, at a fixed rate on an absolute schedule."""
+        period_s = self._clock.wall_s(1.0 / self.params.setpoint_hz)
+        next_s = time.monotonic()
+        while True:
+            now = time.monotonic()
+            if now > next_s:
+                self.tick_lateness_s.append(now - next_s)
+            for link in self.vehicles.values():
+                link.send_setpoint()
+            next_s += period_s
+            if next_s < time.monotonic():  # fell behind by a whole tick: skip, do not burst
+                next_s = time.monotonic() + period_s
+            await asyncio.sleep(max(0.0, next_s - time.monotonic()))

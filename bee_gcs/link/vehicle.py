@@ -1,0 +1,497 @@
+"""One link per vehicle: telemetry state, commands matched to COMMAND_ACK, a setpoint slot.
+
+The receive loop (the router) calls `handle(frame)`; everything that waits for
+the vehicle (a COMMAND_ACK, a mode or arming seen in HEARTBEAT) is a future
+resolved from there, never a polling loop. ArduPilot and PX4 differ in mode
+numbers and in what they stream unasked; the dialect comes from HEARTBEAT.autopilot.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+from bee_gcs.errors import CommandRejectedError, CommandTimeoutError
+from bee_gcs.link import codec as mav
+from bee_gcs.link.codec import Codec, Frame, FrameKind
+from bee_gcs.model import (
+    Autopilot,
+    GlobalSetpoint,
+    LandedState,
+    LinkQuality,
+    MissionClock,
+    VehicleState,
+)
+
+log = logging.getLogger(__name__)
+
+# ArduCopter custom_mode numbers (ArduCopter/mode.h).
+ARDUCOPTER_MODES = {
+    "STABILIZE": 0,
+    "ACRO": 1,
+    "ALT_HOLD": 2,
+    "AUTO": 3,
+    "GUIDED": 4,
+    "LOITER": 5,
+    "RTL": 6,
+    "CIRCLE": 7,
+    "LAND": 9,
+    "DRIFT": 11,
+    "SPORT": 13,
+    "POSHOLD": 16,
+    "BRAKE": 17,
+    "SMART_RTL": 21,
+}
+# PX4 (main_mode, sub_mode) (px4_custom_mode.h); custom_mode = main << 16 | sub << 24.
+PX4_MODES = {
+    "MANUAL": (1, 0),
+    "ALTCTL": (2, 0),
+    "POSCTL": (3, 0),
+    "AUTO.READY": (4, 1),
+    "AUTO.TAKEOFF": (4, 2),
+    "AUTO.LOITER": (4, 3),
+    "AUTO.MISSION": (4, 4),
+    "AUTO.RTL": (4, 5),
+    "AUTO.LAND": (4, 6),
+    "AUTO.PRECLAND": (4, 9),
+    "ACRO": (5, 0),
+    "OFFBOARD": (6, 0),
+    "STABILIZED": (7, 0),
+}
+# The modes the flight asks for, by purpose, per dialect.
+PLAN_MODE = {Autopilot.ARDUPILOT: "GUIDED", Autopilot.PX4: "OFFBOARD"}
+RTL_MODE = {Autopilot.ARDUPILOT: "RTL", Autopilot.PX4: "AUTO.RTL"}
+LAND_MODE = {Autopilot.ARDUPILOT: "LAND", Autopilot.PX4: "AUTO.LAND"}
+
+# What the flight needs streamed (ArduPilot sends nothing but HEARTBEAT unasked).
+TELEMETRY_MESSAGES = (
+    "GLOBAL_POSITION_INT",
+    "SYS_STATUS",
+    "GPS_RAW_INT",
+    "EXTENDED_SYS_STATE",
+    "HOME_POSITION",
+)
+ESTIMATOR_MESSAGE = {Autopilot.ARDUPILOT: "EKF_STATUS_REPORT", Autopilot.PX4: "ESTIMATOR_STATUS"}
+
+_ARDUPILOT_NAMES = {v: k for k, v in ARDUCOPTER_MODES.items()}
+_PX4_NAMES = {(main << 16) | (sub << 24): k for k, (main, sub) in PX4_MODES.items()}
+_STATUSTEXT_KEPT = 8
+
+
+def mode_name(autopilot: Autopilot, custom_mode: int) -> str:
+    """A HEARTBEAT custom_mode as the autopilot's own mode name."""
+    if autopilot is Autopilot.ARDUPILOT:
+        return _ARDUPILOT_NAMES.get(custom_mode, f"MODE({custom_mode})")
+    if autopilot is Autopilot.PX4:
+        # PX4 modes without a sub mode may still carry one: match the main mode first.
+        return _PX4_NAMES.get(custom_mode) or _PX4_NAMES.get(
+            custom_mode & 0x00FF0000, f"MODE({custom_mode})"
+        )
+    return "?"
+
+
+def custom_mode_of(autopilot: Autopilot, name: str) -> int:
+    """The HEARTBEAT custom_mode a vehicle shows in mode `name`."""
+    if autopilot is Autopilot.ARDUPILOT:
+        return ARDUCOPTER_MODES[name]
+    main, sub = PX4_MODES[name]
+    return (main << 16) | (sub << 24)
+
+
+@dataclass(frozen=True)
+class CommandParams:
+    """How long to wait for a COMMAND_ACK (mission seconds) and how often to retry."""
+
+    timeout_s: float = 1.5
+    retries: int = 3
+
+
+@dataclass
+class _Waiter:
+    predicate: Callable[[VehicleState], bool]
+    future: asyncio.Future[VehicleState]
+
+
+@dataclass(eq=False)
+class Peer:
+    """Where a vehicle's packets came from, with that peer's codec; replies go back there."""
+
+    send: Callable[[bytes], None]
+    codec: Codec
+    label: str
+
+
+class VehicleLink:
+    """Our MAVLink session with one vehicle (sysid, autopilot component)."""
+
+    def __init__(
+        self,
+        sysid: int,
+        *,
+        clock: MissionClock,
+        gcs_sysid: int = 255,
+        compid: int = mav.MAV_COMP_ID_AUTOPILOT1,
+        command_params: CommandParams | None = None,
+    ) -> None:
+        self.sysid = sysid
+        self.compid = compid
+        self._clock = clock
+        self._gcs_sysid = gcs_sysid
+        self._params = command_params or CommandParams()
+        self._state = VehicleState(sysid=sysid)
+        self._dirty: dict[str, Any] = {}
+        self._quality = LinkQuality()
+        self._last_seq: int | None = None
+        self._acks: dict[int, asyncio.Queue[int]] = {}
+        self._locks: dict[int, asyncio.Lock] = {}
+        self._waiters: list[_Waiter] = []
+        self.peer: Peer | None = None
+        self.setpoint: GlobalSetpoint | None = None  # latest-value slot, streamed by the router
+        self.setpoints_sent = 0
+        self.statustexts: deque[str] = deque(maxlen=_STATUSTEXT_KEPT)
+        self._dispatch: dict[str, Callable[[Any], None]] = {
+            "HEARTBEAT": self._on_heartbeat,
+            "GLOBAL_POSITION_INT": self._on_global_position,
+            "SYS_STATUS": self._on_sys_status,
+            "BATTERY_STATUS": self._on_battery_status,
+            "GPS_RAW_INT": self._on_gps_raw,
+            "EKF_STATUS_REPORT": self._on_ekf_status,
+            "ESTIMATOR_STATUS": self._on_estimator_status,
+            "EXTENDED_SYS_STATE": self._on_extended_sys_state,
+            "HOME_POSITION": self._on_home_position,
+            "VFR_HUD": self._on_vfr_hud,
+            "COMMAND_ACK": self._on_command_ack,
+            "STATUSTEXT": self._on_statustext,
+        }
+        self._unhandled: set[str] = set()
+
+    # -- state -----------------------------------------------------------------------------
+
+    @property
+    def state(self) -> VehicleState:
+        """The latest telemetry as one frozen value."""
+        if self._dirty:
+            self._state = replace(self._state, **self._dirty)
+            self._dirty = {}
+        return self._state
+
+    @property
+    def autopilot(self) -> Autopilot:
+        return self._dirty.get("autopilot", self._state.autopilot)  # type: ignore[no-any-return]
+
+    def handle(self, frame: Frame) -> None:
+        """Take in one frame from this vehicle (called from the receive path)."""
+        if frame.kind is not FrameKind.MESSAGE:
+            self._count_error(frame.kind)
+            return
+        self._count_sequence(frame.seq)
+        self._dirty["last_heard_s"] = self._clock.now_s()
+        handler = self._dispatch.get(frame.type)
+        if handler is None:
+            if frame.type not in self._unhandled:
+                self._unhandled.add(frame.type)
+                log.debug("vehicle %d: %s not used", self.sysid, frame.type)
+        else:
+            try:
+                handler(frame.msg)
+            except (AttributeError, TypeError, ValueError) as exc:
+                # One malformed message must not kill the receive loop.
+                log.warning("vehicle %d: bad %s: %s", self.sysid, frame.type, exc)
+        self._wake()
+
+    def _count_error(self, kind: FrameKind) -> None:
+        q = self._quality
+        if kind is FrameKind.CRC_ERROR:
+            self._quality = replace(q, crc_errors=q.crc_errors + 1)
+        elif kind is FrameKind.BAD_SIGNATURE:
+            self._quality = replace(q, bad_signatures=q.bad_signatures + 1)
+        else:
+            return
+        self._dirty["link"] = self._quality
+
+    def _count_sequence(self, seq: int) -> None:
+        gap = 0 if self._last_seq is None else (seq - self._last_seq - 1) % 256
+        self._last_seq = seq
+        q = self._quality
+        self._quality = LinkQuality(
+            received=q.received + 1,
+            sequence_gaps=q.sequence_gaps + (gap if gap < 128 else 0),  # >= 128: reordered
+            crc_errors=q.crc_errors,
+            bad_signatures=q.bad_signatures,
+        )
+        self._dirty["link"] = self._quality
+
+    def _wake(self) -> None:
+        if not self._waiters:
+            return
+        state = self.state
+        still: list[_Waiter] = []
+        for w in self._waiters:
+            if w.future.done():
+                continue
+            if w.predicate(state):
+                w.future.set_result(state)
+            else:
+                still.append(w)
+        self._waiters = still
+
+    async def wait_for(
+        self, predicate: Callable[[VehicleState], bool], *, timeout_s: float
+    ) -> VehicleState:
+        """The first state, now or later, where `predicate` holds (TimeoutError after timeout_s)."""
+        state = self.state
+        if predicate(state):
+            return state
+        future: asyncio.Future[VehicleState] = asyncio.get_running_loop().create_future()
+        self._waiters.append(_Waiter(predicate, future))
+        async with asyncio.timeout(self._clock.wall_s(timeout_s)):
+            return await future
+
+    # -- dispatch --------------------------------------------------------------------------
+
+    def _on_heartbeat(self, m: Any) -> None:
+        if m.autopilot == mav.MAV_AUTOPILOT_ARDUPILOTMEGA:
+            autopilot = Autopilot.ARDUPILOT
+        elif m.autopilot == mav.MAV_AUTOPILOT_PX4:
+            autopilot = Autopilot.PX4
+        else:
+            return  # a component without an autopilot (camera, gimbal): not the vehicle's state
+        armed = bool(m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+        d = self._dirty
+        d["autopilot"] = autopilot
+        d["custom_mode"] = int(m.custom_mode)
+        d["mode"] = mode_name(autopilot, int(m.custom_mode))
+        d["armed"] = armed
+
+    def _on_global_position(self, m: Any) -> None:
+        d = self._dirty
+        d["lat_deg"] = m.lat * 1e-7
+        d["lon_deg"] = m.lon * 1e-7
+        d["alt_amsl_m"] = m.alt * 1e-3
+        d["rel_alt_m"] = m.relative_alt * 1e-3
+        d["velocity_ned_m_s"] = (m.vx * 0.01, m.vy * 0.01, m.vz * 0.01)
+        if m.hdg != 0xFFFF:
+            d["heading_deg"] = m.hdg * 0.01
+        d["position_t_s"] = d["last_heard_s"]
+
+    def _on_sys_status(self, m: Any) -> None:
+        if m.battery_remaining >= 0:
+            self._dirty["battery_pct"] = float(m.battery_remaining)
+
+    def _on_battery_status(self, m: Any) -> None:
+        if m.battery_remaining >= 0:
+            self._dirty["battery_pct"] = float(m.battery_remaining)
+
+    def _on_gps_raw(self, m: Any) -> None:
+        self._dirty["gps_fix"] = int(m.fix_type)
+        self._dirty["satellites"] = int(m.satellites_visible)
+
+    def _on_ekf_status(self, m: Any) -> None:
+        # ArduPilot's EKF is usable for position control with an absolute horizontal position.
+        self._dirty["estimator_ready"] = bool(m.flags & mav.EKF_POS_HORIZ_ABS)
+
+    def _on_estimator_status(self, m: Any) -> None:
+        self._dirty["estimator_ready"] = bool(m.flags & mav.ESTIMATOR_POS_HORIZ_ABS)
+
+    def _on_extended_sys_state(self, m: Any) -> None:
+        try:
+            self._dirty["landed"] = LandedState(int(m.landed_state))
+        except ValueError:
+            self._dirty["landed"] = LandedState.UNKNOWN
+
+    def _on_home_position(self, m: Any) -> None:
+        self._dirty["home_lat_deg"] = m.latitude * 1e-7
+        self._dirty["home_lon_deg"] = m.longitude * 1e-7
+
+    def _on_vfr_hud(self, m: Any) -> None:
+        self._dirty["heading_deg"] = float(m.heading)
+
+    def _on_command_ack(self, m: Any) -> None:
+        if m.target_system not in (0, self._gcs_sysid):
+            return  # another ground station's answer
+        queue = self._acks.get(int(m.command))
+        if queue is None:
+            return
+        if queue.full():
+            queue.get_nowait()  # keep the newest answers
+        queue.put_nowait(int(m.result))
+
+    def _on_statustext(self, m: Any) -> None:
+        text = m.text if isinstance(m.text, str) else bytes(m.text).decode(errors="replace")
+        text = text.rstrip("\x00")
+        self.statustexts.append(text)
+        level = logging.WARNING if m.severity <= 4 else logging.INFO
+        log.log(level, "vehicle %d says: %s", self.sysid, text, extra={"vehicle_id": self.sysid})
+
+    # -- sending ---------------------------------------------------------------------------
+
+    def transmit(self, encode: Callable[[Codec], bytes]) -> bool:
+        """Encode with the vehicle's peer codec and send; False while no peer is known."""
+        peer = self.peer
+        if peer is None:
+            return False
+        peer.send(encode(peer.codec))
+        return True
+
+    def send_setpoint(self) -> bool:
+        """Send the slot's setpoint once (the router calls this at the setpoint rate)."""
+        sp = self.setpoint
+        if sp is None:
+            return False
+        sent = self.transmit(
+            lambda c: c.position_target_global(
+                target_system=self.sysid,
+                target_component=self.compid,
+                lat_deg=sp.lat_deg,
+                lon_deg=sp.lon_deg,
+                rel_alt_m=sp.rel_alt_m,
+            )
+        )
+        self.setpoints_sent += sent
+        return sent
+
+    async def command(
+        self,
+        command: int,
+        *,
+        param1: float = 0.0,
+        param2: float = 0.0,
+        param3: float = 0.0,
+        param4: float = 0.0,
+        param5: float = 0.0,
+        param6: float = 0.0,
+        param7: float = 0.0,
+        params: CommandParams | None = None,
+    ) -> None:
+        """COMMAND_LONG until ACCEPTED; CommandRejectedError or CommandTimeoutError otherwise.
+
+        The ACK queue is registered before the first send; each retry increments
+        `confirmation`; IN_PROGRESS restarts the wait for the final answer.
+        """
+        p = params or self._params
+        name = mav.command_name(command)
+        lock = self._locks.setdefault(command, asyncio.Lock())
+        async with lock:
+            queue: asyncio.Queue[int] = asyncio.Queue(maxsize=4)
+            self._acks[command] = queue
+            try:
+                for confirmation in range(p.retries + 1):
+
+                    def encode(c: Codec, n: int = confirmation) -> bytes:
+                        return c.command_long(
+                            target_system=self.sysid,
+                            target_component=self.compid,
+                            command=command,
+                            confirmation=n,
+                            param1=param1,
+                            param2=param2,
+                            param3=param3,
+                            param4=param4,
+                            param5=param5,
+                            param6=param6,
+                            param7=param7,
+                        )
+
+                    self.transmit(encode)
+                    result = await self._await_result(queue, p.timeout_s)
+                    if result is None:
+                        log.debug(
+                            "vehicle %d: %s: no ACK (try %d)", self.sysid, name, confirmation + 1
+                        )
+                        continue
+                    if result == mav.MAV_RESULT_ACCEPTED:
+                        return
+                    raise CommandRejectedError(self.sysid, name, mav.result_name(result))
+            finally:
+                del self._acks[command]
+        raise CommandTimeoutError(self.sysid, name, p.timeout_s * (p.retries + 1))
+
+    async def _await_result(self, queue: asyncio.Queue[int], timeout_s: float) -> int | None:
+        """The final result within `timeout_s` of the last sign of life; None on silence."""
+        while True:
+            try:
+                async with asyncio.timeout(self._clock.wall_s(timeout_s)):
+                    result = await queue.get()
+            except TimeoutError:
+                return None
+            if result != mav.MAV_RESULT_IN_PROGRESS:
+                return result
+
+    # -- high-level commands (each confirmed from HEARTBEAT) --------------------------------
+
+    async def set_mode(self, name: str, *, params: CommandParams | None = None) -> None:
+        """Switch mode and wait until HEARTBEAT shows it."""
+        p = params or self._params
+        autopilot = self.autopilot
+        wanted = custom_mode_of(autopilot, name)
+        if autopilot is Autopilot.ARDUPILOT:
+            args = {"param2": float(wanted)}
+        else:
+            main, sub = PX4_MODES[name]
+            args = {"param2": float(main), "param3": float(sub)}
+        for _ in range(p.retries + 1):
+            await self.command(
+                mav.MAV_CMD_DO_SET_MODE,
+                param1=float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                params=p,
+                **args,
+            )
+            try:
+                # HEARTBEAT is 1 Hz: allow two of them on top of the ACK timeout.
+                await self.wait_for(lambda s: s.custom_mode == wanted, timeout_s=p.timeout_s + 2.0)
+                return
+            except TimeoutError:
+                # PX4 can accept a mode it will not fly (e.g. OFFBOARD without setpoints).
+                log.warning(
+                    "vehicle %d: accepted %s but still in %s", self.sysid, name, self.state.mode
+                )
+        raise CommandTimeoutError(self.sysid, f"set mode {name}", p.timeout_s * (p.retries + 1))
+
+    async def arm(self, *, params: CommandParams | None = None) -> None:
+        """Arm and wait until HEARTBEAT says armed."""
+        p = params or self._params
+        await self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, param1=1.0, params=p)
+        try:
+            await self.wait_for(lambda s: s.armed, timeout_s=p.timeout_s + 2.0)
+        except TimeoutError:
+            raise CommandTimeoutError(self.sysid, "arm (HEARTBEAT)", p.timeout_s + 2.0) from None
+
+    async def takeoff(self, rel_alt_m: float, *, params: CommandParams | None = None) -> None:
+        """MAV_CMD_NAV_TAKEOFF to `rel_alt_m` above home (ArduPilot GUIDED)."""
+        await self.command(mav.MAV_CMD_NAV_TAKEOFF, param7=rel_alt_m, params=params)
+
+    async def request_interval(
+        self, message: str, rate_hz: float, *, params: CommandParams | None = None
+    ) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for one message at `rate_hz`."""
+        await self.command(
+            mav.MAV_CMD_SET_MESSAGE_INTERVAL,
+            param1=float(mav.message_id(message)),
+            param2=1e6 / rate_hz,
+            params=params,
+        )
+
+    def send_mode_unconfirmed(self, name: str) -> None:
+        """Send a mode change once without waiting (the second Ctrl-C: no time to wait)."""
+        autopilot = self.autopilot
+        if autopilot is Autopilot.UNKNOWN:
+            return
+        if autopilot is Autopilot.ARDUPILOT:
+            p2, p3 = float(custom_mode_of(autopilot, name)), 0.0
+        else:
+            main, sub = PX4_MODES[name]
+            p2, p3 = float(main), float(sub)
+        self.transmit(
+            lambda c: c.command_long(
+                target_system=self.sysid,
+                target_component=self.compid,
+                command=mav.MAV_CMD_DO_SET_MODE,
+                param1=float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                param2=p2,
+                param3=p3,
+            )
+        )

@@ -1,0 +1,148 @@
+"""The metrics JSON of DESIGN.md, from coverage and tracks. Pure.
+
+`simulate`, `fly` and `replay` all build their runs here, so a replayed flight
+and the flight itself report the same numbers.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import statistics
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from bee_gcs.coverage import BoolArray, CoverageState, FloatArray
+
+# Rounding of floats in the JSON: far below any physical meaning, and it keeps
+# the output byte-identical across numpy builds whose last bits differ.
+_DECIMALS = 6
+
+
+@dataclass(frozen=True)
+class TrackStats:
+    """Path length per vehicle and the smallest separation seen, accumulated sample by sample."""
+
+    last_xy: FloatArray  # (n, 2) cells, nan before a vehicle's first sample
+    path_length_cells: FloatArray  # (n,)
+    min_separation_cells: float = math.inf
+
+
+def initial_tracks(n_vehicles: int, start_xy: FloatArray | None = None) -> TrackStats:
+    """No distance flown; `start_xy` seeds the last positions without counting a separation."""
+    last = np.full((n_vehicles, 2), np.nan) if start_xy is None else np.array(start_xy, float)
+    return TrackStats(last_xy=last, path_length_cells=np.zeros(n_vehicles))
+
+
+def advance_tracks(
+    stats: TrackStats, positions: FloatArray, active: BoolArray | None = None
+) -> TrackStats:
+    """Add one sample of every (active) vehicle's position in cells."""
+    xy = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    mask = np.ones(xy.shape[0], dtype=np.bool_) if active is None else np.asarray(active)
+    step = np.linalg.norm(xy - stats.last_xy, axis=1)
+    flown = np.where(mask & np.isfinite(step), step, 0.0)
+    last_xy = np.where(mask[:, None], xy, stats.last_xy)
+    separation = stats.min_separation_cells
+    live = xy[mask]
+    if live.shape[0] >= 2:
+        dist, _ = cKDTree(live).query(live, k=2)
+        separation = min(separation, float(dist[:, 1].min()))
+    return replace(
+        stats,
+        last_xy=last_xy,
+        path_length_cells=stats.path_length_cells + flown,
+        min_separation_cells=separation,
+    )
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """One run of the metrics JSON; `extra` holds what `fly` and `replay` add to the contract."""
+
+    seed: int
+    covered: int
+    n_hotspots: int
+    steps_to_cover_all: int | None
+    time_to_cover_all_s: float | None
+    path_length_m: tuple[float, ...]
+    min_separation_m: float | None
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "seed": self.seed,
+            "covered": self.covered,
+            "n_hotspots": self.n_hotspots,
+            "steps_to_cover_all": self.steps_to_cover_all,
+            "time_to_cover_all_s": _round(self.time_to_cover_all_s),
+            "path_length_m": [_round(v) for v in self.path_length_m],
+            "min_separation_m": _round(self.min_separation_m),
+        }
+        out.update(self.extra)
+        return out
+
+
+def run_metrics(
+    coverage: CoverageState,
+    tracks: TrackStats,
+    *,
+    seed: int,
+    cell_m: float,
+    extra: Mapping[str, Any] | None = None,
+) -> RunMetrics:
+    """Summarise a run; None (JSON null) where a hotspot was missed, never a made-up number."""
+    done = coverage.all_covered and coverage.n_hotspots > 0
+    return RunMetrics(
+        seed=seed,
+        covered=coverage.n_covered,
+        n_hotspots=coverage.n_hotspots,
+        steps_to_cover_all=int(coverage.covered_step.max()) if done else None,
+        time_to_cover_all_s=float(np.nanmax(coverage.covered_t_s)) if done else None,
+        path_length_m=tuple(float(v) * cell_m for v in tracks.path_length_cells),
+        min_separation_m=(
+            tracks.min_separation_cells * cell_m
+            if math.isfinite(tracks.min_separation_cells)
+            else None
+        ),
+        extra=dict(extra or {}),
+    )
+
+
+def document(mission: str, algorithm: str, runs: Sequence[RunMetrics]) -> dict[str, Any]:
+    """The whole metrics JSON document."""
+    done = [r for r in runs if r.steps_to_cover_all is not None]
+    steps = [float(r.steps_to_cover_all) for r in done if r.steps_to_cover_all is not None]
+    times = [r.time_to_cover_all_s for r in done if r.time_to_cover_all_s is not None]
+    return {
+        "mission": mission,
+        "algorithm": algorithm,
+        "runs": [r.to_json() for r in runs],
+        "summary": {
+            "completed": len(done),
+            "median_steps": _round(statistics.median(steps)) if steps else None,
+            "median_time_s": _round(statistics.median(times)) if times else None,
+        },
+    }
+
+
+def dumps(doc: Mapping[str, Any]) -> str:
+    """Deterministic JSON text: the same run gives the same bytes."""
+    return json.dumps(doc, indent=2, allow_nan=False) + "\n"
+
+
+def _round(value: float | None) -> float | None:
+    return None if value is None else round(float(value), _DECIMALS)
+
+
+def covered_hotspots(coverage: CoverageState) -> NDArray[np.int64]:
+    """Indices of covered hotspots in the order they were covered."""
+    idx = np.flatnonzero(coverage.covered)
+    order = np.lexsort((idx, coverage.covered_t_s[idx]))
+    result: NDArray[np.int64] = idx[order]
+    return result

@@ -1,0 +1,116 @@
+"""Shared frozen value types: the mission clock, setpoints, telemetry samples, vehicle states."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from enum import Enum
+
+
+@dataclass(frozen=True)
+class MissionClock:
+    """Mission time: wall time since `start_monotonic_s`, sped up by `speedup`.
+
+    The stub can run K times faster than real time; every rate and timeout of
+    the GCS is in mission time, so a sped-up flight behaves like a real-time one.
+    """
+
+    speedup: float = 1.0
+    start_monotonic_s: float = field(default_factory=time.monotonic)
+
+    def now_s(self) -> float:
+        """Mission seconds since the start."""
+        return (time.monotonic() - self.start_monotonic_s) * self.speedup
+
+    def wall_s(self, mission_s: float) -> float:
+        """Wall-clock seconds that `mission_s` mission seconds take."""
+        return mission_s / self.speedup
+
+
+class Autopilot(Enum):
+    """The autopilot dialect a vehicle speaks, from HEARTBEAT.autopilot."""
+
+    UNKNOWN = "unknown"
+    ARDUPILOT = "ardupilot"
+    PX4 = "px4"
+
+
+class LandedState(Enum):
+    """MAV_LANDED_STATE, or UNKNOWN when the vehicle never said."""
+
+    UNKNOWN = 0
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+@dataclass(frozen=True)
+class GlobalSetpoint:
+    """A position setpoint: WGS84 and metres above the vehicle's home."""
+
+    lat_deg: float
+    lon_deg: float
+    rel_alt_m: float
+
+
+@dataclass(frozen=True)
+class LinkQuality:
+    """What one vehicle's link delivered: frames, losses and rejects."""
+
+    received: int = 0
+    sequence_gaps: int = 0  # frames missing from the vehicle's sequence numbers
+    crc_errors: int = 0
+    bad_signatures: int = 0
+
+    @property
+    def quality_pct(self) -> float:
+        """Share of the frames the vehicle sent that arrived intact (100 before any)."""
+        total = self.received + self.sequence_gaps + self.crc_errors + self.bad_signatures
+        return 100.0 if total == 0 else 100.0 * self.received / total
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """Everything known about one vehicle from its telemetry, at one instant."""
+
+    sysid: int
+    autopilot: Autopilot = Autopilot.UNKNOWN
+    mode: str = "?"
+    custom_mode: int = -1
+    armed: bool = False
+    landed: LandedState = LandedState.UNKNOWN
+    lat_deg: float | None = None
+    lon_deg: float | None = None
+    alt_amsl_m: float | None = None
+    rel_alt_m: float | None = None
+    velocity_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    heading_deg: float | None = None
+    battery_pct: float | None = None
+    gps_fix: int = 0
+    satellites: int = 0
+    estimator_ready: bool = False
+    home_lat_deg: float | None = None
+    home_lon_deg: float | None = None
+    last_heard_s: float | None = None  # mission time of the last message
+    position_t_s: float | None = None  # mission time of the last GLOBAL_POSITION_INT
+    link: LinkQuality = LinkQuality()
+
+    def age_s(self, now_s: float) -> float:
+        """Mission seconds since the vehicle was last heard (inf if never)."""
+        return float("inf") if self.last_heard_s is None else now_s - self.last_heard_s
+
+    @property
+    def on_ground(self) -> bool:
+        """Disarmed, or armed but saying it is on the ground."""
+        return (not self.armed) or self.landed is LandedState.ON_GROUND
+
+
+@dataclass(frozen=True)
+class TrackSample:
+    """One measured position of a vehicle in the mission grid."""
+
+    t_s: float
+    x: float
+    y: float
+    rel_alt_m: float

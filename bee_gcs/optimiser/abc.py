@@ -1,0 +1,167 @@
+"""`abc`: Karaboga's standard Artificial Bee Colony, the paper's first baseline.
+
+Every vehicle is an employed bee with a food source: a point of the grid it
+flies toward, at most `max_step` per step. Its fitness is the paper's (the
+weight of the open hotspots within r of it). Each step is one ABC cycle:
+employed bees try v = x + phi (x - x_k) in one random dimension, onlookers
+pick sources with probability proportional to fitness and try the same move,
+both with greedy selection, and a source not improved for `abandon_limit`
+cycles is abandoned for a random one (a scout), which the vehicle then flies
+to. There is no Levy step and no no-hotspot-zone escape: this is the baseline
+the paper reports stuck in local optima.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bee_gcs.coverage import CoverageState
+from bee_gcs.mission import Mission
+from bee_gcs.optimiser.avoidance import finalise
+from bee_gcs.optimiser.params import build_params, knob
+from bee_gcs.optimiser.spatial import clip_grid, weight_within
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+NAME = "abc"
+
+
+@dataclass(frozen=True)
+class AbcParams:
+    """Knobs of `abc`."""
+
+    fitness_radius: float = knob(
+        0.0, lo=0.0, doc="fitness radius r (cells); 0: the mission's cover radius"
+    )
+    abandon_limit: float = knob(
+        20.0, lo=1.0, integer=True, doc="cycles without improvement before a source is abandoned"
+    )
+    onlookers: float = knob(1.0, lo=0.0, hi=10.0, doc="onlooker bees per employed bee")
+
+
+def karaboga_candidates(sources: FloatArray, rng: np.random.Generator) -> FloatArray:
+    """v_ij = x_ij + phi (x_ij - x_kj) for one random dimension j and partner k != i, phi ~ U(-1, 1)."""
+    m = sources.shape[0]
+    cand = sources.copy()
+    if m < 2:
+        return cand
+    rows = np.arange(m)
+    partner = (rows + rng.integers(1, m, size=m)) % m
+    dim = rng.integers(0, sources.shape[1], size=m)
+    phi = rng.uniform(-1.0, 1.0, size=m)
+    cand[rows, dim] += phi * (sources[rows, dim] - sources[partner, dim])
+    return cand
+
+
+def greedy_select(
+    sources: FloatArray,
+    fitness: FloatArray,
+    which: IntArray,
+    cand: FloatArray,
+    cand_fitness: FloatArray,
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Each source `which[c]` takes its best candidate if strictly fitter; returns the improved mask."""
+    sources, fitness = sources.copy(), fitness.copy()
+    improved = np.zeros(sources.shape[0], dtype=np.bool_)
+    if which.size == 0:
+        return sources, fitness, improved
+    order = np.lexsort((-cand_fitness, which))
+    first = order[np.unique(which[order], return_index=True)[1]]
+    win = first[cand_fitness[first] > fitness[which[first]]]
+    sources[which[win]] = cand[win]
+    fitness[which[win]] = cand_fitness[win]
+    improved[which[win]] = True
+    return sources, fitness, improved
+
+
+class AbcPlanner:
+    """Karaboga's ABC over the paper's coverage fitness; vehicles fly to their food sources."""
+
+    name = NAME
+
+    def __init__(self, mission: Mission, rng: np.random.Generator, params: AbcParams) -> None:
+        self._rng = rng
+        self._p = params
+        self._max_step = float(mission.max_step)
+        self._grid = (mission.grid.size_x, mission.grid.size_y)
+        self._separation = mission.safety.min_separation_m / mission.grid.cell_m
+        self._radius = params.fitness_radius or float(mission.cover_radius)
+        self._sources = np.zeros((0, 2))
+        self._trials = np.zeros(0, dtype=np.int64)
+
+    def _random_points(self, count: int) -> FloatArray:
+        hi = np.array([self._grid[0] - 1, self._grid[1] - 1], dtype=np.float64)
+        points: FloatArray = self._rng.uniform(0.0, hi, (count, 2))
+        return points
+
+    def step(
+        self, positions: FloatArray, coverage: CoverageState, active: BoolArray
+    ) -> FloatArray:
+        positions = np.asarray(positions, dtype=np.float64)
+        active = np.asarray(active, dtype=np.bool_)
+        n = positions.shape[0]
+        if self._sources.shape[0] != n:
+            # Karaboga's initialisation: food sources at random.
+            self._sources = self._random_points(n)
+            self._trials = np.zeros(n, dtype=np.int64)
+        idx = np.flatnonzero(active)
+        desired = positions.copy()
+        open_mask = ~coverage.covered
+        open_xy, open_w = coverage.hotspots_xy[open_mask], coverage.weights[open_mask]
+        if idx.size and open_xy.shape[0]:
+            self._cycle(idx, open_xy, open_w)
+            desired[idx] = self._sources[idx]
+        return finalise(
+            desired,
+            positions,
+            active,
+            max_step=self._max_step,
+            grid_shape=self._grid,
+            min_separation=self._separation,
+        )
+
+    def _cycle(self, idx: IntArray, open_xy: FloatArray, open_w: FloatArray) -> None:
+        rng, m = self._rng, idx.size
+        src = self._sources[idx]
+        trials = self._trials[idx]
+        f = weight_within(src, open_xy, open_w, self._radius)
+        # Employed bees.
+        cand = clip_grid(karaboga_candidates(src, rng), self._grid)
+        cand_f = weight_within(cand, open_xy, open_w, self._radius)
+        src, f, improved = greedy_select(src, f, np.arange(m), cand, cand_f)
+        trials = np.where(improved, 0, trials + 1)
+        # Onlooker bees: P_i = fit_i / sum_j fit_j (uniform while every fitness is 0).
+        count = int(round(self._p.onlookers * m))
+        if count:
+            total = f.sum()
+            prob = f / total if total > 0.0 else np.full(m, 1.0 / m)
+            chosen = rng.choice(m, size=count, p=prob)
+            cand = clip_grid(karaboga_candidates(src, rng)[chosen], self._grid)
+            cand_f = weight_within(cand, open_xy, open_w, self._radius)
+            src, f, improved = greedy_select(src, f, chosen.astype(np.int64), cand, cand_f)
+            trials = np.where(improved, 0, trials)
+        # Scouts: abandoned sources are replaced by random ones.
+        abandon = trials >= int(self._p.abandon_limit)
+        if np.any(abandon):
+            src[abandon] = self._random_points(int(abandon.sum()))
+            trials[abandon] = 0
+        self._sources[idx] = src
+        self._trials[idx] = trials
+
+
+def make(
+    mission: Mission,
+    rng: np.random.Generator,
+    *,
+    levy_weight: float,
+    params: Mapping[str, float],
+) -> AbcPlanner:
+    """The `abc` planner; it has no Levy step, so `levy_weight` is unused."""
+    del levy_weight
+    return AbcPlanner(mission, rng, build_params(AbcParams, params))

@@ -1,0 +1,283 @@
+"""The paper's hybrid Artificial Bee Colony + Levy flight planner (Algorithm 1).
+
+Every vehicle is a bee and its position is Algorithm 1's x_i. One planning
+step runs one iteration of the while loop; docs/ALGORITHM.md maps every line
+of Algorithm 1 to this module and gives the reasons for each reading of it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bee_gcs.coverage import CoverageState
+from bee_gcs.mission import Mission
+from bee_gcs.optimiser.avoidance import escape_targets, finalise, repel
+from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
+from bee_gcs.optimiser.params import build_params, knob
+from bee_gcs.optimiser.spatial import (
+    clip_grid,
+    limit_step,
+    nearest,
+    nearest_other,
+    weight_within,
+)
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class AbcLevyParams:
+    """Knobs of `abc-levy`. Radii are in cells; 0 for a radius means the documented automatic value."""
+
+    levy_weight: float = knob(3.0, lo=0.0, doc="lambda, the paper's LevyWeight")
+    levy_beta: float = knob(
+        1.5, lo=BETA_MIN, hi=BETA_MAX, doc="Levy stability index in |v|^(-1/beta)"
+    )
+    alpha: float = knob(0.3, lo=0.0, hi=1.0, doc="pull of low-fitness bees toward x_best")
+    beta: float = knob(0.1, lo=0.0, hi=1.0, doc="push of a high-fitness bee off its neighbour")
+    safe_radius: float = knob(2.0, lo=0.0, doc="step 4 safe-zone radius r (cells)")
+    fitness_radius: float = knob(
+        0.0, lo=0.0, doc="step 6 fitness radius r (cells); 0: the mission's cover radius"
+    )
+    best_known: float = knob(
+        1.0,
+        lo=0.0,
+        hi=1.0,
+        integer=True,
+        doc="x_best of step 3: 0 the swarm's best remembered position, "
+        "1 the nearest of the richest open hotspots",
+    )
+    zone_radius: float = knob(
+        0.0,
+        lo=0.0,
+        doc="no-hotspot-zone threshold (cells); 0: 1.5 x median hotspot spacing, "
+        "at least twice the cover radius",
+    )
+    onlookers: float = knob(1.0, lo=0.0, hi=10.0, doc="onlooker bees per employed bee")
+    stagnation_limit: float = knob(
+        20.0, lo=1.0, integer=True, doc="steps without a new hotspot before a bee scouts"
+    )
+
+
+def automatic_zone_radius(hotspots_xy: FloatArray, cover_radius: float) -> float:
+    """1.5 x the median nearest-neighbour spacing of the hotspots, at least 2 x cover radius."""
+    floor = 2.0 * cover_radius
+    if hotspots_xy.shape[0] < 2:
+        return floor
+    spacing, _ = nearest_other(hotspots_xy)
+    return max(floor, 1.5 * float(np.median(spacing)))
+
+
+class AbcLevyPlanner:
+    """Algorithm 1 with the Results section's extras (APF, zone escape, MaxStepSize)."""
+
+    name = "abc-levy"
+
+    def __init__(self, mission: Mission, rng: np.random.Generator, params: AbcLevyParams) -> None:
+        self._rng = rng
+        self._p = params
+        self._max_step = float(mission.max_step)
+        self._grid = (mission.grid.size_x, mission.grid.size_y)
+        self._separation = mission.safety.min_separation_m / mission.grid.cell_m
+        self._cover_radius = float(mission.cover_radius)
+        self._fitness_radius = params.fitness_radius or self._cover_radius
+        self._zone_cache: tuple[FloatArray, float] | None = None
+        self._n = -1
+        self._trials = np.zeros(0, dtype=np.int64)
+        self._scouting = np.zeros(0, dtype=np.bool_)
+        self._scout_xy = np.zeros((0, 2))
+        self._covered = np.zeros(0, dtype=np.int64)
+        self._best_xy = np.zeros((0, 2))
+
+    def _reset(self, positions: FloatArray) -> None:
+        n = positions.shape[0]
+        self._n = n
+        self._trials = np.zeros(n, dtype=np.int64)
+        self._scouting = np.zeros(n, dtype=np.bool_)
+        self._scout_xy = positions.copy()
+        self._covered = np.zeros(n, dtype=np.int64)
+        self._best_xy = positions.copy()
+
+    def _zone_radius(self, hotspots_xy: FloatArray) -> float:
+        if self._p.zone_radius:
+            return self._p.zone_radius
+        cache = self._zone_cache
+        if cache is None or not np.array_equal(cache[0], hotspots_xy):
+            cache = (hotspots_xy, automatic_zone_radius(hotspots_xy, self._cover_radius))
+            self._zone_cache = cache
+        return cache[1]
+
+    def _fitness(self, points: FloatArray, open_xy: FloatArray, open_w: FloatArray) -> FloatArray:
+        """Step 6: f(x) = sum of w_k over the open (unvisited) hotspots within r of x."""
+        return weight_within(points, open_xy, open_w, self._fitness_radius)
+
+    def step(
+        self, positions: FloatArray, coverage: CoverageState, active: BoolArray
+    ) -> FloatArray:
+        positions = np.asarray(positions, dtype=np.float64)
+        active = np.asarray(active, dtype=np.bool_)
+        if positions.shape[0] != self._n:
+            self._reset(positions)
+        idx = np.flatnonzero(active)
+        desired = positions.copy()
+        open_mask = ~coverage.covered
+        open_xy, open_w = coverage.hotspots_xy[open_mask], coverage.weights[open_mask]
+        if idx.size and open_xy.shape[0]:
+            desired[idx] = self._forage(idx, positions[idx], coverage, open_xy, open_w)
+        return finalise(
+            desired,
+            positions,
+            active,
+            max_step=self._max_step,
+            grid_shape=self._grid,
+            min_separation=self._separation,
+        )
+
+    def _forage(
+        self,
+        idx: IntArray,
+        x: FloatArray,
+        coverage: CoverageState,
+        open_xy: FloatArray,
+        open_w: FloatArray,
+    ) -> FloatArray:
+        """One iteration of Algorithm 1's while loop for the active bees at `x`."""
+        p, rng, m = self._p, self._rng, idx.size
+        scouting = self._scouts(idx, x, coverage)
+        escaping, escape_xy = escape_targets(x, open_xy, self._zone_radius(coverage.hotspots_xy))
+        escaping &= ~scouting
+        self._trials[idx[escaping]] = 0  # heading for a hotspot is progress, not stagnation
+
+        # Employed bee phase. 1-2: Levy step, then the boundary clamp.
+        y = clip_grid(x + levy_steps(rng, m, weight=p.levy_weight, beta=p.levy_beta), self._grid)
+        # 3: exploitation for high-fitness bees, exploration for the others.
+        f = self._fitness(y, open_xy, open_w)
+        high = (f > 0.0) & (f >= f.mean())
+        y = self._balance(y, f, high, idx, open_xy, open_w)
+        # The Results section's extras override the foraging move: leave an empty
+        # zone toward the nearest open hotspot; a scout flies to its random point.
+        y[escaping] = escape_xy[escaping]
+        y[scouting] = self._scout_xy[idx[scouting]]
+        y = clip_grid(limit_step(y, x, self._max_step), self._grid)
+        # 4: safe-zone repulsion between bees closer than r.
+        if p.safe_radius > 0.0:
+            y = clip_grid(repel(y, p.safe_radius, rng), self._grid)
+        # Onlooker bee phase. 5-6: Levy candidates for sources drawn by fitness, kept if better.
+        y = self._onlookers(y, x, ~scouting, open_xy, open_w)
+        # Remember each bee's best-known position (re-scored every step as hotspots close).
+        best_f = self._fitness(self._best_xy[idx], open_xy, open_w)
+        now_f = self._fitness(y, open_xy, open_w)
+        better = now_f > best_f
+        self._best_xy[idx[better]] = y[better]
+        return y
+
+    def _scouts(self, idx: IntArray, x: FloatArray, coverage: CoverageState) -> BoolArray:
+        """Scout phase: a bee whose coverage stagnates flies toward a random point."""
+        counts = np.bincount(
+            coverage.covered_by[coverage.covered_by >= 0], minlength=self._n
+        )[: self._n]
+        gained = counts[idx] > self._covered[idx]
+        self._covered[idx] = counts[idx]
+        self._trials[idx] = np.where(gained, 0, self._trials[idx] + 1)
+        scouting = self._scouting[idx] & ~gained
+        # Reached: the scout's flight ends once its random point is within one step.
+        reach = np.hypot(*(self._scout_xy[idx] - x).T) <= self._max_step
+        done = scouting & reach
+        start = ~scouting & (self._trials[idx] >= int(self._p.stagnation_limit))
+        if np.any(start):
+            hi = np.array([self._grid[0] - 1, self._grid[1] - 1], dtype=np.float64)
+            self._scout_xy[idx[start]] = self._rng.uniform(0.0, hi, (int(start.sum()), 2))
+            self._trials[idx[start]] = 0
+        scouting = (scouting & ~done) | start
+        self._scouting[idx] = scouting
+        return scouting | done
+
+    def _balance(
+        self,
+        y: FloatArray,
+        f: FloatArray,
+        high: BoolArray,
+        idx: IntArray,
+        open_xy: FloatArray,
+        open_w: FloatArray,
+    ) -> FloatArray:
+        """Step 3: x_i += beta (x_i - x_j) for high fitness, x_i += alpha (x_best - x_i) otherwise."""
+        y = y.copy()
+        hi_idx = np.flatnonzero(high)
+        if hi_idx.size >= 2:
+            dist, j = nearest_other(y[hi_idx])
+            near = dist <= 2.0 * self._fitness_radius  # their fitness discs overlap
+            src = hi_idx[near]
+            y[src] += self._p.beta * (y[src] - y[hi_idx[j[near]]])
+        low = ~high
+        if int(self._p.best_known) == 1:
+            # The hotspots are known: the best-known positions are the open hotspots
+            # with the most open weight within r; each bee takes the nearest of them.
+            richness = self._fitness(open_xy, open_xy, open_w)
+            richest = open_xy[richness >= richness.max() - 1e-9]
+            _, j = nearest(y[low], richest)
+            y[low] += self._p.alpha * (richest[j] - y[low])
+            return y
+        # The swarm's best-known position: its best remembered point by current fitness.
+        memory = self._best_xy[idx]
+        memory_f = self._fitness(memory, open_xy, open_w)
+        k = int(np.argmax(memory_f))
+        if memory_f[k] > 0.0:
+            y[low] += self._p.alpha * (memory[k] - y[low])
+        return y
+
+    def _onlookers(
+        self,
+        y: FloatArray,
+        x: FloatArray,
+        eligible: BoolArray,
+        open_xy: FloatArray,
+        open_w: FloatArray,
+    ) -> FloatArray:
+        """Steps 5-6: onlookers pick sources with probability proportional to fitness.
+
+        Each draws a Levy candidate about its source; the source's bee takes the
+        best candidate if its reachable point (one step from the vehicle) has a
+        higher fitness (greedy acceptance).
+        """
+        p, rng = self._p, self._rng
+        sources = np.flatnonzero(eligible)
+        count = int(round(p.onlookers * sources.size))
+        if count == 0 or sources.size == 0:
+            return y
+        f = self._fitness(y, open_xy, open_w)
+        weight = f[sources]
+        total = weight.sum()
+        prob = weight / total if total > 0.0 else np.full(sources.size, 1.0 / sources.size)
+        chosen = sources[rng.choice(sources.size, size=count, p=prob)]
+        step = levy_steps(rng, count, weight=p.levy_weight, beta=p.levy_beta)
+        cand = clip_grid(limit_step(y[chosen] + step, x[chosen], self._max_step), self._grid)
+        cand_f = self._fitness(cand, open_xy, open_w)
+        order = np.lexsort((-cand_f, chosen))  # per source, best candidate first
+        first = order[np.unique(chosen[order], return_index=True)[1]]
+        accept = first[cand_f[first] > f[chosen[first]]]
+        y = y.copy()
+        y[chosen[accept]] = cand[accept]
+        return y
+
+
+NAME = "abc-levy"
+
+
+def make(
+    mission: Mission,
+    rng: np.random.Generator,
+    *,
+    levy_weight: float,
+    params: Mapping[str, float],
+) -> AbcLevyPlanner:
+    """The `abc-levy` planner; `params` are `AbcLevyParams` knobs."""
+    return AbcLevyPlanner(
+        mission, rng, build_params(AbcLevyParams, {"levy_weight": levy_weight, **params})
+    )

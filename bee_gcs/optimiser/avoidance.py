@@ -1,0 +1,172 @@
+"""The final stage of every planner: collision avoidance, the step limit and the grid.
+
+Artificial potential field: every pair of setpoints closer than the safe
+separation d feels the repulsive potential U = k/2 (d - |c_i - c_j|)^2. Each
+iteration takes the gradient step that would exactly cancel each pair's
+violation (half to each side, the full amount against a fixed obstacle),
+averaged over a vehicle's violated pairs, then projects every setpoint back
+onto its reachable set (the disc of `max_step` about its position, inside the
+grid). That is projected gradient descent on U, which converges to a feasible
+set of setpoints when one exists nearby.
+
+If violations remain after the iterations, every vehicle in a violated pair
+whose own position is clear of every other vehicle by d holds its position;
+holding is always collision-free for such vehicles, so the result is at least
+d apart whenever the positions themselves are. Vehicles that start co-located
+(the whole swarm launches from `mission.start`) have no clear position: for
+them a pair at exactly the same point is pushed apart along a fixed direction
+per pair (the golden angle times the pair's index), so the swarm fans out in
+its first step without drawing on the planner's random stream.
+
+Inactive vehicles are fixed obstacles at their last position: a vehicle whose
+link is lost may still be flying there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bee_gcs.optimiser.spatial import clip_grid, limit_step, nearest, pairs_within, unit
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+_GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
+_ITERATIONS = 30
+# Resolve to a hair beyond d so rounding cannot leave a pair a hair inside it.
+_MARGIN = 1.0 + 1e-6
+
+
+def finalise(
+    desired: FloatArray,
+    positions: FloatArray,
+    active: BoolArray,
+    *,
+    max_step: float,
+    grid_shape: tuple[int, int],
+    min_separation: float,
+) -> FloatArray:
+    """Setpoints from desired points: within `max_step`, inside the grid, `min_separation` apart.
+
+    Inactive vehicles get their own position. All distances are in cells.
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    active = np.asarray(active, dtype=np.bool_)
+    out = positions.copy()
+    idx = np.flatnonzero(active)
+    if idx.size == 0:
+        return out
+    pos = positions[idx]
+    cmd = clip_grid(limit_step(np.asarray(desired, dtype=np.float64)[idx], pos, max_step), grid_shape)
+    obstacles = positions[~active]
+    if min_separation > 0.0 and idx.size + obstacles.shape[0] >= 2:
+        cmd = _separate(cmd, pos, obstacles, max_step, grid_shape, min_separation)
+    out[idx] = cmd
+    return out
+
+
+def _separate(
+    cmd: FloatArray,
+    pos: FloatArray,
+    obstacles: FloatArray,
+    max_step: float,
+    grid_shape: tuple[int, int],
+    min_separation: float,
+) -> FloatArray:
+    m = cmd.shape[0]
+    target = min_separation * _MARGIN
+    for _ in range(_ITERATIONS):
+        pairs = _movable_pairs(np.vstack([cmd, obstacles]), m, min_separation)
+        if pairs.shape[0] == 0:
+            return cmd
+        push = _pushes(np.vstack([cmd, obstacles]), pairs, m, target)
+        cmd = clip_grid(limit_step(cmd + push, pos, max_step), grid_shape)
+    return _hold_clear(cmd, pos, obstacles, min_separation)
+
+
+def _movable_pairs(points: FloatArray, m: int, radius: float) -> NDArray[np.int64]:
+    """Pairs closer than `radius` with at least one of the first `m` (movable) points."""
+    pairs = pairs_within(points, radius)
+    return pairs[pairs[:, 0] < m]  # pairs are (i < j): i >= m means two obstacles
+
+
+def _pushes(points: FloatArray, pairs: NDArray[np.int64], m: int, target: float) -> FloatArray:
+    """The averaged gradient step of the pair potential for the first `m` (movable) points."""
+    a, b = pairs[:, 0], pairs[:, 1]
+    direction, dist = unit(points[a] - points[b])
+    coincident = dist < 1e-9
+    if np.any(coincident):
+        # Fixed per-pair directions fan a co-located swarm out deterministically.
+        key = a * 131 + b
+        angle = _GOLDEN_ANGLE * key[coincident].astype(np.float64)
+        direction[coincident] = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    b_movable = b < m  # a < b, so a fixed obstacle can only be b
+    share = np.where(b_movable, 0.5, 1.0)
+    delta = direction * ((target - dist) * share)[:, None]
+    push = np.zeros((points.shape[0], 2))
+    count = np.zeros(points.shape[0])
+    np.add.at(push, a, delta)
+    np.add.at(push, b, -delta)
+    np.add.at(count, a, 1.0)
+    np.add.at(count, b, 1.0)
+    result: FloatArray = (push / np.maximum(count, 1.0)[:, None])[:m]
+    return result
+
+
+def _hold_clear(
+    cmd: FloatArray, pos: FloatArray, obstacles: FloatArray, min_separation: float
+) -> FloatArray:
+    """Vehicles left in a violated pair hold their position if it is clear of everyone."""
+    m = cmd.shape[0]
+    all_pos = np.vstack([pos, obstacles])
+    crowded = np.zeros(all_pos.shape[0], dtype=np.bool_)
+    close = pairs_within(all_pos, min_separation)
+    crowded[close.ravel()] = True
+    clear = ~crowded[:m]
+    cmd = cmd.copy()
+    for _ in range(m):
+        pairs = _movable_pairs(np.vstack([cmd, obstacles]), m, min_separation)
+        involved = np.zeros(m + obstacles.shape[0], dtype=np.bool_)
+        involved[pairs.ravel()] = True
+        hold = involved[:m] & clear & np.any(cmd != pos, axis=1)
+        if not np.any(hold):
+            break
+        cmd[hold] = pos[hold]
+    return cmd
+
+
+def repel(points: FloatArray, radius: float, rng: np.random.Generator) -> FloatArray:
+    """Algorithm 1 step 4: each point closer than `radius` to another moves `radius` away from it.
+
+    x_i <- x_i + r (x_i - x_j) / |x_i - x_j| for every j with |x_i - x_j| < r,
+    summed over j; a coincident pair separates along a random direction.
+    """
+    pairs = pairs_within(points, radius)
+    if pairs.shape[0] == 0:
+        return points
+    a, b = pairs[:, 0], pairs[:, 1]
+    direction, dist = unit(points[a] - points[b])
+    coincident = dist < 1e-9
+    if np.any(coincident):
+        angle = rng.uniform(0.0, 2.0 * np.pi, int(np.count_nonzero(coincident)))
+        direction[coincident] = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    push = np.zeros_like(points)
+    np.add.at(push, a, radius * direction)
+    np.add.at(push, b, -radius * direction)
+    result: FloatArray = points + push
+    return result
+
+
+def escape_targets(
+    points: FloatArray, hotspots_xy: FloatArray, zone_radius: float
+) -> tuple[BoolArray, FloatArray]:
+    """The Results section's no-hotspot-zone rule.
+
+    A point with no open hotspot within `zone_radius` must leave its zone
+    toward the nearest open hotspot: returns that mask and those hotspots.
+    """
+    if hotspots_xy.shape[0] == 0:
+        return np.zeros(points.shape[0], dtype=np.bool_), points
+    dist, idx = nearest(points, hotspots_xy)
+    return dist > zone_radius, hotspots_xy[idx]

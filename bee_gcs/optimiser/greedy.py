@@ -1,0 +1,213 @@
+"""`greedy`: every vehicle flies to the nearest unvisited hotspot no other vehicle has claimed.
+
+The baseline the default planner must beat. A claim is kept until its hotspot
+is covered or removed (or the vehicle leaves the plan), so a vehicle never
+dithers between two hotspots at equal distance. Vehicles left without an
+unclaimed hotspot fly to the nearest unvisited one. The helpers here (stable
+hotspot ids, nearest-claim matching, the final clamp) are shared with
+`abc-levy-assign`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from bee_gcs.coverage import CoverageState
+from bee_gcs.errors import ParamsError
+from bee_gcs.mission import Mission
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+NAME = "greedy"
+
+# Neighbours asked of the KD-tree per vehicle in the first claiming round; later
+# rounds widen it for the vehicles whose nearest hotspots were all taken.
+_CLAIM_NEIGHBOURS = 8
+
+
+@dataclass(frozen=True)
+class GreedyParams:
+    """`greedy` has no knobs; the class exists so every planner validates its params alike."""
+
+
+def parse_params(params: Mapping[str, float], cls: type[object]) -> dict[str, float]:
+    """Reject knobs `cls` (a params dataclass) does not have; return the known ones."""
+    known = {f.name for f in fields(cls)}  # type: ignore[arg-type]
+    for key in params:
+        if key not in known:
+            hint = ", ".join(sorted(known)) or "none"
+            raise ParamsError(
+                field=f"algorithm.params.{key}", message=f"unknown knob (known: {hint})"
+            )
+    return {key: float(value) for key, value in params.items()}
+
+
+class HotspotTable:
+    """Stable ids for hotspots, keyed by position, so indices survive additions and removals."""
+
+    def __init__(self) -> None:
+        self._ids: dict[tuple[float, float], int] = {}
+        self._xy: list[tuple[float, float]] = []
+        self._last: FloatArray | None = None
+        self._last_ids: IntArray = np.zeros(0, dtype=np.int64)
+        self.version = 0  # bumped whenever a hotspot is first seen
+
+    def ids(self, hotspots_xy: FloatArray) -> IntArray:
+        """The stable id of every row of `hotspots_xy`."""
+        # CoverageState arrays are never mutated in place: the same object means the same rows.
+        if hotspots_xy is self._last:
+            return self._last_ids
+        out = np.empty(hotspots_xy.shape[0], dtype=np.int64)
+        for row, (x, y) in enumerate(hotspots_xy.tolist()):
+            key = (round(x, 6), round(y, 6))
+            found = self._ids.get(key)
+            if found is None:
+                found = len(self._xy)
+                self._ids[key] = found
+                self._xy.append((x, y))
+                self.version += 1
+            out[row] = found
+        self._last, self._last_ids = hotspots_xy, out
+        return out
+
+    @property
+    def xy(self) -> FloatArray:
+        """Positions of every hotspot ever seen, indexed by id."""
+        return np.asarray(self._xy, dtype=np.float64).reshape(-1, 2)
+
+
+def claim_nearest(vehicle_xy: FloatArray, hotspot_xy: FloatArray) -> IntArray:
+    """Match vehicles to distinct hotspots, closest pairs first; -1 for a vehicle left without one.
+
+    Pairs come from a KD-tree's nearest neighbours (widened for the vehicles that
+    lose every candidate), so this is the greedy matching up to ties beyond the
+    neighbours asked for, without the full distance matrix.
+    """
+    m, k = vehicle_xy.shape[0], hotspot_xy.shape[0]
+    claim = np.full(m, -1, dtype=np.int64)
+    if m == 0 or k == 0:
+        return claim
+    tree = cKDTree(hotspot_xy)
+    taken = np.zeros(k, dtype=np.bool_)
+    pending = np.arange(m)
+    n_neigh = min(k, _CLAIM_NEIGHBOURS)
+    while pending.size and not taken.all():
+        dist, idx = tree.query(vehicle_xy[pending], k=n_neigh)
+        dist = np.asarray(dist).reshape(pending.size, n_neigh)
+        idx = np.asarray(idx).reshape(pending.size, n_neigh)
+        veh = np.repeat(pending, n_neigh)
+        order = np.lexsort((idx.ravel(), veh, dist.ravel()))
+        for v, h in zip(veh[order].tolist(), idx.ravel()[order].tolist(), strict=True):
+            if claim[v] < 0 and not taken[h]:
+                claim[v] = h
+                taken[h] = True
+        pending = pending[claim[pending] < 0]
+        if n_neigh == k:
+            break
+        n_neigh = min(k, n_neigh * 4)
+    return claim
+
+
+def clamp(
+    positions: FloatArray,
+    setpoints: FloatArray,
+    active: BoolArray,
+    *,
+    max_step: float,
+    grid_shape: tuple[int, int],
+) -> FloatArray:
+    """Every setpoint within `max_step` of its position and inside the grid; inactive ones hold."""
+    move = setpoints - positions
+    length = np.linalg.norm(move, axis=1)
+    scale = np.where(length > max_step, max_step / np.maximum(length, 1e-12), 1.0)
+    out = positions + move * scale[:, None]
+    out[:, 0] = np.clip(out[:, 0], 0.0, grid_shape[0] - 1)
+    out[:, 1] = np.clip(out[:, 1], 0.0, grid_shape[1] - 1)
+    out[~active] = positions[~active]
+    # Clipping to the grid can only shorten a move whose start is inside the grid.
+    result: FloatArray = out
+    return result
+
+
+def toward(positions: FloatArray, goals: FloatArray, max_step: float) -> FloatArray:
+    """A straight move of at most `max_step` from each position toward its goal."""
+    move = goals - positions
+    length = np.linalg.norm(move, axis=1)
+    scale = np.minimum(1.0, max_step / np.maximum(length, 1e-12))
+    result: FloatArray = positions + move * scale[:, None]
+    return result
+
+
+class GreedyPlanner:
+    """Fly to the nearest unclaimed unvisited hotspot; keep the claim until it is covered."""
+
+    name = NAME
+
+    def __init__(self, mission: Mission) -> None:
+        self._max_step = float(mission.max_step)
+        self._grid_shape = (mission.grid.size_x, mission.grid.size_y)
+        self._table = HotspotTable()
+        self._claims = np.full(mission.vehicles.count, -1, dtype=np.int64)  # stable ids
+
+    def step(
+        self, positions: FloatArray, coverage: CoverageState, active: BoolArray
+    ) -> FloatArray:
+        positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        active = np.asarray(active, dtype=np.bool_).reshape(-1)
+        n = positions.shape[0]
+        if self._claims.size != n:
+            grown = np.full(n, -1, dtype=np.int64)
+            grown[: min(n, self._claims.size)] = self._claims[:n]
+            self._claims = grown
+        ids = self._table.ids(coverage.hotspots_xy)
+        open_rows = np.flatnonzero(~coverage.covered)
+        open_ids = ids[open_rows]
+        setpoints = positions.copy()
+        if open_rows.size == 0:
+            self._claims[:] = -1
+            return setpoints
+        # A claim lapses when its hotspot is covered or removed, or its vehicle leaves the plan.
+        self._claims[~np.isin(self._claims, open_ids) | ~active] = -1
+        free_vehicles = np.flatnonzero(active & (self._claims < 0))
+        if free_vehicles.size:
+            unclaimed = ~np.isin(open_ids, self._claims)
+            if unclaimed.any():
+                rows = np.flatnonzero(unclaimed)
+                got = claim_nearest(
+                    positions[free_vehicles], coverage.hotspots_xy[open_rows[rows]]
+                )
+                ok = got >= 0
+                self._claims[free_vehicles[ok]] = open_ids[rows[got[ok]]]
+        goals = positions.copy()
+        claimed = active & (self._claims >= 0)
+        row_of = {int(h): int(r) for h, r in zip(open_ids, open_rows, strict=True)}
+        goal_rows = [row_of[int(h)] for h in self._claims[claimed]]
+        goals[claimed] = coverage.hotspots_xy[goal_rows]
+        spare = np.flatnonzero(active & (self._claims < 0))
+        if spare.size:
+            _, nearest = cKDTree(coverage.hotspots_xy[open_rows]).query(positions[spare])
+            goals[spare] = coverage.hotspots_xy[open_rows[np.asarray(nearest)]]
+        setpoints = toward(positions, goals, self._max_step)
+        return clamp(
+            positions, setpoints, active, max_step=self._max_step, grid_shape=self._grid_shape
+        )
+
+
+def make(
+    mission: Mission,
+    rng: np.random.Generator,
+    *,
+    levy_weight: float,
+    params: Mapping[str, float],
+) -> GreedyPlanner:
+    """The `greedy` planner; `rng` and `levy_weight` are unused (it is deterministic)."""
+    del rng, levy_weight
+    parse_params(params, GreedyParams)
+    return GreedyPlanner(mission)

@@ -1,0 +1,158 @@
+"""`pso` and `pso-levy`: the paper's particle swarm baselines.
+
+Every vehicle is a particle at its measured position. The paper's update,
+v <- omega v + c1 r1 (p_i - x_i) + c2 r2 (g - x_i) and x <- x + v, with the
+velocity limited to `max_step` (the classic v_max), over the paper's fitness
+(the weight of the open hotspots within r). Personal bests are re-scored every
+step, as covered hotspots stop counting. `pso-levy` adds the Levy step
+lambda u |v|^(-1/beta) to the position update, the hybrid the paper reports
+as performing poorly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bee_gcs.coverage import CoverageState
+from bee_gcs.mission import Mission
+from bee_gcs.optimiser.avoidance import finalise
+from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
+from bee_gcs.optimiser.params import build_params, knob
+from bee_gcs.optimiser.spatial import limit_step, weight_within
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+NAME = "pso"
+LEVY_NAME = "pso-levy"
+
+
+@dataclass(frozen=True)
+class PsoParams:
+    """Knobs of `pso` and `pso-levy` (`levy_weight` and `levy_beta` only matter to the latter)."""
+
+    omega: float = knob(0.7, lo=0.0, hi=1.0, doc="inertia weight")
+    c1: float = knob(1.5, lo=0.0, hi=4.0, doc="cognitive coefficient (toward the personal best)")
+    c2: float = knob(1.5, lo=0.0, hi=4.0, doc="social coefficient (toward the global best)")
+    fitness_radius: float = knob(
+        0.0, lo=0.0, doc="fitness radius r (cells); 0: the mission's cover radius"
+    )
+    levy_weight: float = knob(3.0, lo=0.0, doc="pso-levy: lambda, the paper's LevyWeight")
+    levy_beta: float = knob(1.5, lo=BETA_MIN, hi=BETA_MAX, doc="pso-levy: Levy stability index")
+
+
+def pso_update(
+    x: FloatArray,
+    v: FloatArray,
+    pbest: FloatArray,
+    gbest: FloatArray,
+    rng: np.random.Generator,
+    *,
+    omega: float,
+    c1: float,
+    c2: float,
+    v_max: float = np.inf,
+) -> tuple[FloatArray, FloatArray]:
+    """One PSO update of positions `x` and velocities `v` (rows are particles); returns (x, v)."""
+    r1 = rng.uniform(0.0, 1.0, x.shape)
+    r2 = rng.uniform(0.0, 1.0, x.shape)
+    v_new = omega * v + c1 * r1 * (pbest - x) + c2 * r2 * (gbest - x)
+    if np.isfinite(v_max):
+        v_new = limit_step(v_new, np.zeros_like(v_new), v_max)
+    x_new: FloatArray = x + v_new
+    return x_new, v_new
+
+
+class PsoPlanner:
+    """PSO (optionally with the Levy term) over the paper's coverage fitness."""
+
+    def __init__(
+        self, mission: Mission, rng: np.random.Generator, params: PsoParams, *, levy: bool
+    ) -> None:
+        self.name = LEVY_NAME if levy else NAME
+        self._levy = levy
+        self._rng = rng
+        self._p = params
+        self._max_step = float(mission.max_step)
+        self._grid = (mission.grid.size_x, mission.grid.size_y)
+        self._separation = mission.safety.min_separation_m / mission.grid.cell_m
+        self._radius = params.fitness_radius or float(mission.cover_radius)
+        self._v = np.zeros((0, 2))
+        self._pbest = np.zeros((0, 2))
+
+    def step(
+        self, positions: FloatArray, coverage: CoverageState, active: BoolArray
+    ) -> FloatArray:
+        positions = np.asarray(positions, dtype=np.float64)
+        active = np.asarray(active, dtype=np.bool_)
+        n = positions.shape[0]
+        if self._v.shape[0] != n:
+            self._v = self._rng.uniform(-self._max_step, self._max_step, (n, 2))
+            self._pbest = positions.copy()
+        idx = np.flatnonzero(active)
+        desired = positions.copy()
+        open_mask = ~coverage.covered
+        open_xy, open_w = coverage.hotspots_xy[open_mask], coverage.weights[open_mask]
+        if idx.size and open_xy.shape[0]:
+            desired[idx] = self._move(idx, positions[idx], open_xy, open_w)
+        return finalise(
+            desired,
+            positions,
+            active,
+            max_step=self._max_step,
+            grid_shape=self._grid,
+            min_separation=self._separation,
+        )
+
+    def _move(
+        self, idx: NDArray[np.int64], x: FloatArray, open_xy: FloatArray, open_w: FloatArray
+    ) -> FloatArray:
+        p = self._p
+        pbest = self._pbest[idx]
+        f_x = weight_within(x, open_xy, open_w, self._radius)
+        f_p = weight_within(pbest, open_xy, open_w, self._radius)
+        better = f_x > f_p
+        pbest[better] = x[better]
+        f_p = np.where(better, f_x, f_p)
+        gbest = pbest[int(np.argmax(f_p))]
+        x_new, v_new = pso_update(
+            x, self._v[idx], pbest, gbest, self._rng, omega=p.omega, c1=p.c1, c2=p.c2,
+            v_max=self._max_step,
+        )
+        if self._levy:
+            x_new = x_new + levy_steps(
+                self._rng, idx.size, weight=p.levy_weight, beta=p.levy_beta
+            )
+        self._pbest[idx] = pbest
+        self._v[idx] = v_new
+        return x_new
+
+
+def make(
+    mission: Mission,
+    rng: np.random.Generator,
+    *,
+    levy_weight: float,
+    params: Mapping[str, float],
+) -> PsoPlanner:
+    """The `pso` planner."""
+    return PsoPlanner(
+        mission, rng, build_params(PsoParams, {"levy_weight": levy_weight, **params}), levy=False
+    )
+
+
+def make_levy(
+    mission: Mission,
+    rng: np.random.Generator,
+    *,
+    levy_weight: float,
+    params: Mapping[str, float],
+) -> PsoPlanner:
+    """The `pso-levy` planner: PSO plus the Levy step lambda u |v|^(-1/beta)."""
+    return PsoPlanner(
+        mission, rng, build_params(PsoParams, {"levy_weight": levy_weight, **params}), levy=True
+    )

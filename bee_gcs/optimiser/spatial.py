@@ -1,0 +1,109 @@
+"""Neighbour queries and step limits shared by every planner. Pure numpy and scipy.
+
+Small problems (the paper's 5 vehicles x 20 hotspots) are answered by dense
+numpy arithmetic, which beats building a KD-tree; large ones by scipy's
+cKDTree, so nothing is quadratic in Python or in memory.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+# Above this many point pairs, use a KD-tree instead of a dense distance matrix.
+_DENSE_PAIRS = 4096
+_TINY = 1e-12
+
+
+def nearest(points: FloatArray, targets: FloatArray) -> tuple[FloatArray, IntArray]:
+    """Distance to and index of the nearest target of every point; (inf, -1) without targets."""
+    n, k = points.shape[0], targets.shape[0]
+    if k == 0:
+        return np.full(n, np.inf), np.full(n, -1, dtype=np.int64)
+    if n * k <= _DENSE_PAIRS:
+        diff = points[:, None, :] - targets[None, :, :]
+        dist_sq = np.einsum("nkj,nkj->nk", diff, diff)
+        idx = np.argmin(dist_sq, axis=1)
+        return np.sqrt(dist_sq[np.arange(n), idx]), idx.astype(np.int64)
+    dist, idx = cKDTree(targets).query(points, k=1)
+    return np.asarray(dist, dtype=np.float64), np.asarray(idx, dtype=np.int64)
+
+
+def weight_within(
+    points: FloatArray, targets: FloatArray, weights: FloatArray, radius: float
+) -> FloatArray:
+    """For every point, the sum of the weights of the targets within `radius` (inclusive)."""
+    n, k = points.shape[0], targets.shape[0]
+    if n == 0 or k == 0:
+        return np.zeros(n)
+    if n * k <= _DENSE_PAIRS:
+        diff = points[:, None, :] - targets[None, :, :]
+        inside = np.einsum("nkj,nkj->nk", diff, diff) <= radius * radius
+        result: FloatArray = inside.astype(np.float64) @ weights
+        return result
+    pairs = cKDTree(points).sparse_distance_matrix(
+        cKDTree(targets), radius, output_type="ndarray"
+    )
+    total = np.zeros(n)
+    np.add.at(total, pairs["i"], weights[pairs["j"]])
+    return total
+
+
+def pairs_within(points: FloatArray, radius: float) -> IntArray:
+    """Index pairs (i < j) of points closer than `radius` (strictly): shape (p, 2)."""
+    n = points.shape[0]
+    if n < 2 or radius <= 0.0:
+        return np.zeros((0, 2), dtype=np.int64)
+    if n * n <= _DENSE_PAIRS:
+        diff = points[:, None, :] - points[None, :, :]
+        close = np.einsum("nkj,nkj->nk", diff, diff) < radius * radius
+        i, j = np.nonzero(np.triu(close, k=1))
+        return np.stack([i, j], axis=1).astype(np.int64)
+    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
+    pairs = pairs.astype(np.int64).reshape(-1, 2)
+    # query_pairs is inclusive of `radius`; keep the strict comparison of the dense path.
+    d = points[pairs[:, 0]] - points[pairs[:, 1]]
+    keep = np.einsum("pj,pj->p", d, d) < radius * radius
+    return pairs[keep]
+
+
+def unit(vectors: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Unit vectors and norms of the rows; a zero row stays zero."""
+    norm = np.hypot(vectors[:, 0], vectors[:, 1])
+    return vectors / np.maximum(norm, _TINY)[:, None], norm
+
+
+def limit_step(targets: FloatArray, positions: FloatArray, max_step: float) -> FloatArray:
+    """Each target moved into the disc of radius `max_step` about its position, keeping direction."""
+    d = targets - positions
+    norm = np.hypot(d[:, 0], d[:, 1])
+    scale = np.minimum(1.0, max_step / np.maximum(norm, _TINY))
+    result: FloatArray = positions + d * scale[:, None]
+    return result
+
+
+def clip_grid(points: FloatArray, grid_shape: tuple[int, int]) -> FloatArray:
+    """Points projected onto the grid [0, size_x - 1] x [0, size_y - 1]."""
+    hi = np.array([grid_shape[0] - 1, grid_shape[1] - 1], dtype=np.float64)
+    result: FloatArray = np.clip(points, 0.0, hi)
+    return result
+
+
+
+def nearest_other(points: FloatArray) -> tuple[FloatArray, IntArray]:
+    """Distance to and index of every point's nearest other point; (inf, -1) when alone."""
+    n = points.shape[0]
+    if n < 2:
+        return np.full(n, np.inf), np.full(n, -1, dtype=np.int64)
+    if n * n <= _DENSE_PAIRS:
+        diff = points[:, None, :] - points[None, :, :]
+        dist_sq = np.einsum("nkj,nkj->nk", diff, diff)
+        np.fill_diagonal(dist_sq, np.inf)
+        idx = np.argmin(dist_sq, axis=1)
+        return np.sqrt(dist_sq[np.arange(n), idx]), idx.astype(np.int64)
+    dist, idx = cKDTree(points).query(points, k=2)
+    return np.asarray(dist[:, 1], dtype=np.float64), np.asarray(idx[:, 1], dtype=np.int64)

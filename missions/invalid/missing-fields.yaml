@@ -1,0 +1,4 @@
+name: bad
+grid: {size: [100, 100]}
+hotspots:
+  - {x: 12, y: 40}

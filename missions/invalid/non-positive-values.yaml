@@ -1,0 +1,9 @@
+name: bad
+grid: {size: [100, 100], cell_m: 10.0}
+start: [50, 0]
+cover_radius: 0
+max_step: -5
+cruise_speed_mps: 0
+hotspots:
+  - {x: 12, y: 40}
+vehicles: {count: 5}

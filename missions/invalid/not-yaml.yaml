@@ -1,0 +1,3 @@
+name: bad
+grid: {size: [100, 100]
+start: [50, 0]

@@ -1,0 +1,420 @@
+"""The two autopilot dialects as data: modes, parameters, streams, command results.
+
+Everything that differs between ArduCopter 4.x and PX4 lives in these tables; the
+behaviour in vehicle.py reads them and never branches on the autopilot's name.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+
+class Behaviour(enum.Enum):
+    """What a flight mode makes the vehicle do."""
+
+    HOLD = "hold"  # hold a point (stop where it is, or where DO_REPOSITION says)
+    GUIDED = "guided"  # follow SET_POSITION_TARGET_* setpoints
+    TAKEOFF = "takeoff"  # climb to the takeoff altitude, then hold
+    RTL = "rtl"  # climb, fly home, land
+    LAND = "land"  # descend where it is
+
+
+@dataclass(frozen=True)
+class ModeSpec:
+    name: str
+    custom_mode: int
+    behaviour: Behaviour
+    armable: bool
+    needs_position: bool
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: float
+    mav_type: int  # MAV_PARAM_TYPE_*
+
+
+@dataclass(frozen=True)
+class Tunables:
+    """The dialect's parameters translated into one vocabulary (SI units, actions)."""
+
+    gcs_timeout_s: float
+    gcs_action: Behaviour | None
+    battery_low_pct: float
+    battery_low_action: Behaviour | None
+    battery_critical_pct: float
+    battery_critical_action: Behaviour | None
+    battery_capacity_mah: float
+    fence_enabled: bool
+    fence_radius_m: float
+    fence_alt_max_m: float
+    fence_action: Behaviour | None
+    rtl_alt_m: float
+    rtl_descend_alt_m: float  # PX4 descends to this before landing; ArduPilot loiters
+    rtl_loiter_s: float
+    rtl_speed_m_s: float
+    cruise_speed_m_s: float
+    max_speed_m_s: float
+    climb_m_s: float
+    descent_m_s: float
+    land_speed_m_s: float
+    land_slow_below_m: float
+    takeoff_alt_m: float
+    disarm_preflight_s: float
+    disarm_after_land_s: float
+    disarm_when_land_mode_completes: bool
+    offboard_loss_s: float
+    offboard_loss_action: Behaviour | None
+    velocity_setpoint_timeout_s: float
+
+
+_INT8 = mavlink2.MAV_PARAM_TYPE_INT8
+_INT16 = mavlink2.MAV_PARAM_TYPE_INT16
+_INT32 = mavlink2.MAV_PARAM_TYPE_INT32
+_REAL32 = mavlink2.MAV_PARAM_TYPE_REAL32
+
+
+@dataclass(frozen=True)
+class Dialect:
+    name: str
+    autopilot: int  # MAV_AUTOPILOT_*
+    modes: tuple[ModeSpec, ...]
+    boot_mode: str
+    hold_mode: str
+    rtl_mode: str
+    land_mode: str
+    takeoff_mode: str | None  # None: NAV_TAKEOFF climbs in the current mode (ArduCopter)
+    takeoff_needs_armed: bool
+    takeoff_alt_is_amsl: bool  # PX4 reads NAV_TAKEOFF param7 as AMSL
+    takeoff_modes: tuple[str, ...]  # modes in which NAV_TAKEOFF is accepted
+    guided_needs_stream: bool  # PX4: OFFBOARD only while setpoints stream
+    setpoints_only_in_guided: bool  # ArduPilot ignores setpoints outside GUIDED
+    default_streams_hz: Mapping[int, float]  # per link, from boot
+    refused: int  # MAV_RESULT for "not now" (arming, mode change, takeoff)
+    unknown_mode: int  # MAV_RESULT for a mode that does not exist
+    set_mode_ack_command: int  # command field of the ACK answering a SET_MODE message
+    params: tuple[ParamSpec, ...]
+    params_bytewise: bool  # PX4 sends int params as their bytes in the float field
+    tunables: Callable[[Mapping[str, float]], Tunables]
+    sysid_param: str
+    sends_ekf_status: bool
+    flight_sw_version: int
+    capabilities: int
+    prearm_prefix: str
+    text: Mapping[str, str]  # event -> STATUSTEXT
+
+
+def _px4_mode(main: int, sub: int = 0) -> int:
+    return (main << 16) | (sub << 24)
+
+
+_H = Behaviour.HOLD
+_ARDU_MODES = (
+    ModeSpec("STABILIZE", 0, _H, armable=True, needs_position=False),
+    ModeSpec("ALT_HOLD", 2, _H, armable=True, needs_position=False),
+    ModeSpec("GUIDED", 4, Behaviour.GUIDED, armable=True, needs_position=True),
+    ModeSpec("LOITER", 5, _H, armable=True, needs_position=True),
+    ModeSpec("RTL", 6, Behaviour.RTL, armable=False, needs_position=True),
+    ModeSpec("LAND", 9, Behaviour.LAND, armable=False, needs_position=False),
+    ModeSpec("POSHOLD", 16, _H, armable=True, needs_position=True),
+    ModeSpec("BRAKE", 17, _H, armable=False, needs_position=True),
+    ModeSpec("SMART_RTL", 21, Behaviour.RTL, armable=False, needs_position=True),
+)
+
+_PX4_MODES = (
+    # Without an RC link PX4 refuses to arm in the manual modes.
+    ModeSpec("MANUAL", _px4_mode(1), _H, armable=False, needs_position=False),
+    ModeSpec("ALTCTL", _px4_mode(2), _H, armable=False, needs_position=False),
+    ModeSpec("POSCTL", _px4_mode(3), _H, armable=False, needs_position=True),
+    ModeSpec("STABILIZED", _px4_mode(7), _H, armable=False, needs_position=False),
+    ModeSpec("AUTO.TAKEOFF", _px4_mode(4, 2), Behaviour.TAKEOFF, armable=True, needs_position=True),
+    ModeSpec("AUTO.LOITER", _px4_mode(4, 3), _H, armable=True, needs_position=True),
+    ModeSpec("AUTO.RTL", _px4_mode(4, 5), Behaviour.RTL, armable=False, needs_position=True),
+    ModeSpec("AUTO.LAND", _px4_mode(4, 6), Behaviour.LAND, armable=False, needs_position=False),
+    ModeSpec("OFFBOARD", _px4_mode(6), Behaviour.GUIDED, armable=True, needs_position=True),
+)
+
+M = mavlink2
+# ArduPilot streams nothing but HEARTBEAT until a GCS sets rates (SRn_* default 0 on SITL
+# links other than the first; we take the strict reading for every link).
+_ARDU_STREAMS: dict[int, float] = {}
+# PX4's "normal" mavlink mode, rounded.
+_PX4_STREAMS = {
+    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 5.0,
+    M.MAVLINK_MSG_ID_ATTITUDE: 5.0,
+    M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    M.MAVLINK_MSG_ID_SYSTEM_TIME: 0.5,
+}
+
+# Real ArduCopter defaults, except FS_GCS_ENABLE, BATT_LOW_MAH and BATT_CRT_MAH, which
+# default to 0 (off) on a real vehicle: the stub has them on so CI exercises them.
+_ARDU_PARAMS = (
+    ParamSpec("SYSID_THISMAV", 1, _INT16),
+    ParamSpec("SYSID_MYGCS", 255, _INT16),
+    ParamSpec("FS_GCS_ENABLE", 1, _INT8),
+    ParamSpec("FS_GCS_TIMEOUT", 5, _REAL32),
+    ParamSpec("BATT_CAPACITY", 5000, _INT32),
+    ParamSpec("BATT_LOW_MAH", 1000, _REAL32),
+    ParamSpec("BATT_CRT_MAH", 500, _REAL32),
+    ParamSpec("BATT_FS_LOW_ACT", 2, _INT8),
+    ParamSpec("BATT_FS_CRT_ACT", 1, _INT8),
+    ParamSpec("RTL_ALT", 1500, _INT32),
+    ParamSpec("RTL_SPEED", 0, _INT16),
+    ParamSpec("RTL_LOIT_TIME", 5000, _INT32),
+    ParamSpec("WPNAV_SPEED", 1000, _REAL32),
+    ParamSpec("WPNAV_SPEED_UP", 250, _REAL32),
+    ParamSpec("WPNAV_SPEED_DN", 150, _REAL32),
+    ParamSpec("LAND_SPEED", 50, _INT16),
+    ParamSpec("LAND_ALT_LOW", 1000, _INT16),
+    ParamSpec("PILOT_TKOFF_ALT", 0, _REAL32),
+    ParamSpec("DISARM_DELAY", 10, _INT8),
+    ParamSpec("FENCE_ENABLE", 0, _INT8),
+    ParamSpec("FENCE_ACTION", 1, _INT8),
+    ParamSpec("FENCE_RADIUS", 300, _REAL32),
+    ParamSpec("FENCE_ALT_MAX", 100, _REAL32),
+    ParamSpec("GUID_TIMEOUT", 3, _REAL32),
+)
+
+# Real PX4 defaults, except NAV_DLL_ACT (0, off, on a real vehicle): on, Return.
+_PX4_PARAMS = (
+    ParamSpec("MAV_SYS_ID", 1, _INT32),
+    ParamSpec("MIS_TAKEOFF_ALT", 2.5, _REAL32),
+    ParamSpec("NAV_DLL_ACT", 2, _INT32),
+    ParamSpec("COM_DL_LOSS_T", 10, _INT32),
+    ParamSpec("COM_OF_LOSS_T", 1.0, _REAL32),
+    ParamSpec("COM_OBL_RC_ACT", 0, _INT32),
+    ParamSpec("COM_DISARM_LAND", 2.0, _REAL32),
+    ParamSpec("COM_DISARM_PRFLT", 10.0, _REAL32),
+    ParamSpec("COM_LOW_BAT_ACT", 3, _INT32),
+    ParamSpec("BAT_LOW_THR", 0.15, _REAL32),
+    ParamSpec("BAT_CRIT_THR", 0.07, _REAL32),
+    ParamSpec("BAT_EMERGEN_THR", 0.05, _REAL32),
+    ParamSpec("BAT1_CAPACITY", 5000, _REAL32),
+    ParamSpec("RTL_RETURN_ALT", 60, _REAL32),
+    ParamSpec("RTL_DESCEND_ALT", 30, _REAL32),
+    ParamSpec("MPC_XY_CRUISE", 5, _REAL32),
+    ParamSpec("MPC_XY_VEL_MAX", 12, _REAL32),
+    ParamSpec("MPC_Z_VEL_MAX_UP", 3, _REAL32),
+    ParamSpec("MPC_Z_VEL_MAX_DN", 1.5, _REAL32),
+    ParamSpec("MPC_LAND_SPEED", 0.7, _REAL32),
+    ParamSpec("MPC_LAND_ALT1", 10, _REAL32),
+    ParamSpec("GF_ACTION", 2, _INT32),
+    ParamSpec("GF_MAX_HOR_DIST", 0, _REAL32),
+    ParamSpec("GF_MAX_VER_DIST", 0, _REAL32),
+)
+
+_R = Behaviour.RTL
+_L = Behaviour.LAND
+_ARDU_FS_GCS = {0: None, 1: _R, 2: _R, 3: _R, 4: _R, 5: _L}
+_ARDU_FS_BATT = {0: None, 1: _L, 2: _R, 3: _R, 4: _R}
+_ARDU_FENCE = {0: None, 1: _R, 2: _H, 3: _R, 4: _H, 5: _R}
+_PX4_DLL = {0: None, 1: _H, 2: _R, 3: _L}
+_PX4_OBL = {0: _H, 1: _H, 2: _H, 3: _R, 4: _L, 5: _H}
+_PX4_GF = {0: None, 1: None, 2: _H, 3: _R, 4: None, 5: _L}
+
+
+def _ardupilot_tunables(p: Mapping[str, float]) -> Tunables:
+    capacity = max(p["BATT_CAPACITY"], 1.0)
+    wpnav = p["WPNAV_SPEED"] / 100.0
+    return Tunables(
+        gcs_timeout_s=p["FS_GCS_TIMEOUT"],
+        gcs_action=_ARDU_FS_GCS.get(int(p["FS_GCS_ENABLE"]), _R),
+        battery_low_pct=100.0 * p["BATT_LOW_MAH"] / capacity,
+        battery_low_action=_ARDU_FS_BATT.get(int(p["BATT_FS_LOW_ACT"]), _R),
+        battery_critical_pct=100.0 * p["BATT_CRT_MAH"] / capacity,
+        battery_critical_action=_ARDU_FS_BATT.get(int(p["BATT_FS_CRT_ACT"]), _L),
+        battery_capacity_mah=capacity,
+        fence_enabled=p["FENCE_ENABLE"] != 0,
+        fence_radius_m=p["FENCE_RADIUS"],
+        fence_alt_max_m=p["FENCE_ALT_MAX"],
+        fence_action=_ARDU_FENCE.get(int(p["FENCE_ACTION"]), _R),
+        rtl_alt_m=p["RTL_ALT"] / 100.0,
+        rtl_descend_alt_m=0.0,
+        rtl_loiter_s=p["RTL_LOIT_TIME"] / 1000.0,
+        rtl_speed_m_s=(p["RTL_SPEED"] / 100.0) or wpnav,
+        cruise_speed_m_s=wpnav,
+        max_speed_m_s=max(wpnav, 12.0),
+        climb_m_s=p["WPNAV_SPEED_UP"] / 100.0,
+        descent_m_s=p["WPNAV_SPEED_DN"] / 100.0,
+        land_speed_m_s=p["LAND_SPEED"] / 100.0,
+        land_slow_below_m=p["LAND_ALT_LOW"] / 100.0,
+        takeoff_alt_m=p["PILOT_TKOFF_ALT"] / 100.0 or 2.5,
+        disarm_preflight_s=p["DISARM_DELAY"] or math.inf,
+        disarm_after_land_s=p["DISARM_DELAY"] or math.inf,
+        disarm_when_land_mode_completes=True,
+        offboard_loss_s=math.inf,
+        offboard_loss_action=None,
+        velocity_setpoint_timeout_s=p["GUID_TIMEOUT"],
+    )
+
+
+def _px4_tunables(p: Mapping[str, float]) -> Tunables:
+    low_act = int(p["COM_LOW_BAT_ACT"])
+    return Tunables(
+        gcs_timeout_s=p["COM_DL_LOSS_T"],
+        gcs_action=_PX4_DLL.get(int(p["NAV_DLL_ACT"]), _R),
+        # COM_LOW_BAT_ACT 3: Return at the critical level, Land at the emergency level.
+        battery_low_pct=100.0 * p["BAT_CRIT_THR"],
+        battery_low_action={0: None, 1: _R, 2: _L, 3: _R}.get(low_act, _R),
+        battery_critical_pct=100.0 * p["BAT_EMERGEN_THR"],
+        battery_critical_action=None if low_act == 0 else _L,
+        battery_capacity_mah=max(p["BAT1_CAPACITY"], 1.0),
+        fence_enabled=p["GF_MAX_HOR_DIST"] > 0 or p["GF_MAX_VER_DIST"] > 0,
+        fence_radius_m=p["GF_MAX_HOR_DIST"] or math.inf,
+        fence_alt_max_m=p["GF_MAX_VER_DIST"] or math.inf,
+        fence_action=_PX4_GF.get(int(p["GF_ACTION"]), _R),
+        rtl_alt_m=p["RTL_RETURN_ALT"],
+        rtl_descend_alt_m=p["RTL_DESCEND_ALT"],
+        rtl_loiter_s=0.0,
+        rtl_speed_m_s=p["MPC_XY_CRUISE"],
+        cruise_speed_m_s=p["MPC_XY_CRUISE"],
+        max_speed_m_s=p["MPC_XY_VEL_MAX"],
+        climb_m_s=p["MPC_Z_VEL_MAX_UP"],
+        descent_m_s=p["MPC_Z_VEL_MAX_DN"],
+        land_speed_m_s=p["MPC_LAND_SPEED"],
+        land_slow_below_m=p["MPC_LAND_ALT1"],
+        takeoff_alt_m=p["MIS_TAKEOFF_ALT"],
+        disarm_preflight_s=p["COM_DISARM_PRFLT"] if p["COM_DISARM_PRFLT"] > 0 else math.inf,
+        disarm_after_land_s=p["COM_DISARM_LAND"] if p["COM_DISARM_LAND"] > 0 else math.inf,
+        disarm_when_land_mode_completes=False,
+        offboard_loss_s=p["COM_OF_LOSS_T"],
+        offboard_loss_action=_PX4_OBL.get(int(p["COM_OBL_RC_ACT"]), _H),
+        velocity_setpoint_timeout_s=math.inf,
+    )
+
+
+def _version(major: int, minor: int, patch: int) -> int:
+    return (major << 24) | (minor << 16) | (patch << 8) | M.FIRMWARE_VERSION_TYPE_OFFICIAL
+
+
+_COMMON_CAPS = (
+    M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+)
+
+ARDUPILOT = Dialect(
+    name="ardupilot",
+    autopilot=M.MAV_AUTOPILOT_ARDUPILOTMEGA,
+    modes=_ARDU_MODES,
+    boot_mode="STABILIZE",
+    hold_mode="LOITER",
+    rtl_mode="RTL",
+    land_mode="LAND",
+    takeoff_mode=None,
+    takeoff_needs_armed=True,
+    takeoff_alt_is_amsl=False,
+    takeoff_modes=("GUIDED", "LOITER", "POSHOLD", "ALT_HOLD"),
+    guided_needs_stream=False,
+    setpoints_only_in_guided=True,
+    default_streams_hz=_ARDU_STREAMS,
+    refused=M.MAV_RESULT_FAILED,
+    unknown_mode=M.MAV_RESULT_FAILED,
+    set_mode_ack_command=M.MAVLINK_MSG_ID_SET_MODE,
+    params=_ARDU_PARAMS,
+    params_bytewise=False,
+    tunables=_ardupilot_tunables,
+    sysid_param="SYSID_THISMAV",
+    sends_ekf_status=True,
+    flight_sw_version=_version(4, 5, 7),
+    capabilities=_COMMON_CAPS | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
+    prearm_prefix="PreArm: ",
+    text={
+        "no_fix": "Need 3D Fix",
+        "no_ekf": "EKF3 waiting for GPS config data",
+        "not_armable": "Mode not armable",
+        "no_stream": "",
+        "battery": "Battery critical",
+        "in_air": "Disarm: vehicle is flying",
+        "armed": "Arming motors",
+        "disarmed": "Disarming motors",
+        "ekf_ok": "EKF3 IMU0 is using GPS",
+        "gps_ok": "GPS 1: detected as u-blox at 230400 baud",
+        "gcs_lost": "GCS Failsafe",
+        "battery_low": "Battery 1 is low",
+        "battery_critical": "Battery 1 is critical",
+        "fence": "Fence breached",
+        "offboard_lost": "",
+        "landed": "Land complete",
+        "takeoff": "Takeoff complete",
+        "crash": "Crash: Disarming",
+    },
+)
+
+PX4 = Dialect(
+    name="px4",
+    autopilot=M.MAV_AUTOPILOT_PX4,
+    modes=_PX4_MODES,
+    boot_mode="AUTO.LOITER",
+    hold_mode="AUTO.LOITER",
+    rtl_mode="AUTO.RTL",
+    land_mode="AUTO.LAND",
+    takeoff_mode="AUTO.TAKEOFF",
+    takeoff_needs_armed=False,
+    takeoff_alt_is_amsl=True,
+    takeoff_modes=tuple(m.name for m in _PX4_MODES),
+    guided_needs_stream=True,
+    setpoints_only_in_guided=False,
+    default_streams_hz=_PX4_STREAMS,
+    refused=M.MAV_RESULT_TEMPORARILY_REJECTED,
+    unknown_mode=M.MAV_RESULT_DENIED,
+    set_mode_ack_command=M.MAV_CMD_DO_SET_MODE,
+    params=_PX4_PARAMS,
+    params_bytewise=True,
+    tunables=_px4_tunables,
+    sysid_param="MAV_SYS_ID",
+    sends_ekf_status=False,
+    flight_sw_version=_version(1, 14, 3),
+    capabilities=_COMMON_CAPS | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+    prearm_prefix="PreArm: ",
+    text={
+        "no_fix": "GPS fix too low",
+        "no_ekf": "Global position required",
+        "not_armable": "Arming not allowed in this mode",
+        "no_stream": "Offboard setpoints not streaming",
+        "battery": "Battery critical",
+        "in_air": "Disarming denied: not landed",
+        "armed": "Armed by external command",
+        "disarmed": "Disarmed by external command",
+        "ekf_ok": "Global position valid",
+        "gps_ok": "GPS fix 3D",
+        "gcs_lost": "Failsafe: no connection to ground station",
+        "battery_low": "Failsafe: battery critical, returning",
+        "battery_critical": "Failsafe: battery emergency, landing",
+        "fence": "Failsafe: geofence breached",
+        "offboard_lost": "Failsafe: no offboard signal, switching to Hold",
+        "landed": "Landing detected",
+        "takeoff": "Takeoff complete",
+        "crash": "Failure detector: crash",
+    },
+)
+
+DIALECTS = {d.name: d for d in (ARDUPILOT, PX4)}
+
+
+def mode_by_name(dialect: Dialect, name: str) -> ModeSpec:
+    for mode in dialect.modes:
+        if mode.name == name:
+            return mode
+    raise KeyError(name)
+
+
+def mode_by_custom(dialect: Dialect, custom_mode: int) -> ModeSpec | None:
+    for mode in dialect.modes:
+        if mode.custom_mode == custom_mode:
+            return mode
+    return None

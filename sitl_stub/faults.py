@@ -1,0 +1,128 @@
+"""Faults a test can inject: radio loss, latency, corruption, silence, crashes, GPS
+glitches and fast battery drain. Seeded, so a run with the same seed fails the same way.
+
+Faults are given on the command line (schedule) or at run time through the control
+channel; both end up as `Fault` values applied to one vehicle's `FaultState`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+KINDS = ("loss", "latency", "corrupt", "silence", "crash", "gps_glitch", "battery_drain")
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One fault for one vehicle (sysid 0: every vehicle), starting at sim time `at_s`."""
+
+    kind: str
+    sysid: int = 0
+    at_s: float = 0.0
+    duration_s: float = math.inf
+    in_pct: float = 0.0  # loss: share of packets dropped towards the vehicle
+    out_pct: float = 0.0  # loss: share of packets dropped from the vehicle
+    latency_ms: float = 0.0
+    jitter_ms: float = 0.0
+    pct: float = 0.0  # corrupt: share of outgoing packets with a flipped byte
+    offset_m: float = 0.0  # gps_glitch: how far the reported position jumps (north)
+    factor: float = 1.0  # battery_drain: multiplier on the drain rate
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"unknown fault {self.kind!r}; known: {', '.join(KINDS)}")
+
+
+@dataclass
+class FaultState:
+    """The faults currently acting on one vehicle."""
+
+    rng: np.random.Generator
+    loss_in_pct: float = 0.0
+    loss_out_pct: float = 0.0
+    latency_s: float = 0.0
+    jitter_s: float = 0.0
+    corrupt_pct: float = 0.0
+    silent_until_s: float = -math.inf
+    silent_from_s: float = math.inf
+    crashed: bool = False
+    gps_offset_north_m: float = 0.0
+    gps_glitch_until_s: float = -math.inf
+    battery_drain_factor: float = 1.0
+    dropped_in: int = 0
+    dropped_out: int = 0
+    corrupted: int = 0
+    _last_release_s: float = field(default=-math.inf)
+
+    def apply(self, fault: Fault, now_s: float) -> None:
+        end_s = now_s + fault.duration_s
+        if fault.kind == "loss":
+            self.loss_in_pct, self.loss_out_pct = fault.in_pct, fault.out_pct
+        elif fault.kind == "latency":
+            self.latency_s, self.jitter_s = fault.latency_ms / 1000.0, fault.jitter_ms / 1000.0
+        elif fault.kind == "corrupt":
+            self.corrupt_pct = fault.pct
+        elif fault.kind == "silence":
+            self.silent_from_s, self.silent_until_s = now_s, end_s
+        elif fault.kind == "crash":
+            self.crashed = True
+        elif fault.kind == "gps_glitch":
+            self.gps_offset_north_m, self.gps_glitch_until_s = fault.offset_m, end_s
+        elif fault.kind == "battery_drain":
+            self.battery_drain_factor = fault.factor
+
+    def silent(self, now_s: float) -> bool:
+        return self.crashed or self.silent_from_s <= now_s < self.silent_until_s
+
+    def gps_offset_m(self, now_s: float) -> float:
+        return self.gps_offset_north_m if now_s < self.gps_glitch_until_s else 0.0
+
+    def drop_in(self) -> bool:
+        if self.loss_in_pct > 0.0 and self.rng.random() * 100.0 < self.loss_in_pct:
+            self.dropped_in += 1
+            return True
+        return False
+
+    def drop_out(self) -> bool:
+        if self.loss_out_pct > 0.0 and self.rng.random() * 100.0 < self.loss_out_pct:
+            self.dropped_out += 1
+            return True
+        return False
+
+    def release_s(self, now_s: float) -> float:
+        """When a packet sent now arrives; packets are never reordered."""
+        if self.latency_s <= 0.0 and self.jitter_s <= 0.0:
+            return now_s
+        delay = self.latency_s + self.jitter_s * float(self.rng.random())
+        self._last_release_s = max(self._last_release_s, now_s + delay)
+        return self._last_release_s
+
+    def corrupt(self, frame: bytes) -> bytes:
+        if self.corrupt_pct <= 0.0 or self.rng.random() * 100.0 >= self.corrupt_pct:
+            return frame
+        self.corrupted += 1
+        data = bytearray(frame)
+        i = int(self.rng.integers(1, len(data)))
+        data[i] ^= 1 << int(self.rng.integers(0, 8))
+        return bytes(data)
+
+
+def parse_scheduled(kind: str, text: str) -> Fault:
+    """A fault from a command-line flag: `SYSID:T[:D[:X]]` (see docs/STUB.md)."""
+    parts = [float(p) for p in text.split(":")]
+    sysid = int(parts[0])
+    at_s = parts[1] if len(parts) > 1 else 0.0
+    if kind == "silence":
+        return Fault("silence", sysid=sysid, at_s=at_s, duration_s=parts[2])
+    if kind == "crash":
+        return Fault("crash", sysid=sysid, at_s=at_s)
+    if kind == "gps_glitch":
+        return Fault(
+            "gps_glitch", sysid=sysid, at_s=at_s, duration_s=parts[2], offset_m=parts[3]
+        )
+    if kind == "battery_drain":
+        return Fault("battery_drain", sysid=sysid, at_s=at_s, factor=parts[2])
+    raise ValueError(kind)

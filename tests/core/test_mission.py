@@ -1,0 +1,119 @@
+"""Mission files: the examples load, every invalid one gives its exact error."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bee_gcs.errors import MissionError
+from bee_gcs.mission import load_mission
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLES = sorted((ROOT / "missions").glob("*.yaml"))
+INVALID = sorted((ROOT / "missions" / "invalid").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
+def test_every_example_mission_loads(path: Path) -> None:
+    mission = load_mission(path)
+    assert mission.hotspots
+    assert mission.vehicles.count >= 1
+
+
+@pytest.mark.parametrize("path", INVALID, ids=lambda p: p.stem)
+def test_every_invalid_mission_gives_its_exact_error(
+    path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(ROOT)
+    relative = path.relative_to(ROOT)
+    with pytest.raises(MissionError) as caught:
+        load_mission(relative)
+    expected = path.with_suffix(".expected").read_text(encoding="utf-8").rstrip("\n")
+    assert str(caught.value) == expected
+
+
+def test_invalid_missions_each_have_an_expected_error_file() -> None:
+    assert INVALID
+    for path in INVALID:
+        assert path.with_suffix(".expected").is_file(), path
+
+
+def test_paper_mission_is_the_papers_setting() -> None:
+    mission = load_mission(ROOT / "missions" / "paper-20-hotspots.yaml")
+    assert (mission.grid.size_x, mission.grid.size_y) == (100, 100)
+    assert len(mission.hotspots) == 20
+    assert mission.vehicles.count == 5
+    assert mission.start == (50.0, 0.0)
+    assert mission.max_step == 5
+    assert mission.algorithm.levy_weight == 3.0
+    assert mission.step_period_s == pytest.approx(5 * 10.0 / 8)
+
+
+def test_a_dozen_lines_mission_gets_documented_defaults(tmp_path: Path) -> None:
+    path = tmp_path / "short.yaml"
+    path.write_text(
+        "name: short\ngrid: {size: [50, 40]}\nstart: [0, 0]\n"
+        "hotspots:\n  - {x: 10, y: 10}\nvehicles: {count: 2}\n",
+        encoding="utf-8",
+    )
+    mission = load_mission(path)
+    assert mission.grid.cell_m == 10.0
+    assert mission.cover_radius == 3.0
+    assert mission.algorithm.name == "abc-levy-assign"
+    assert mission.vehicles.connect == ("udpin:0.0.0.0:14550",)
+    assert mission.hotspots[0].weight == 1.0
+
+
+def test_wgs84_hotspots_are_placed_through_the_origin(tmp_path: Path) -> None:
+    path = tmp_path / "wgs84.yaml"
+    # 0.0009 deg of latitude north of the origin is about 99.5 m: 9.95 cells of 10 m.
+    path.write_text(
+        "name: w\ngrid: {size: [50, 50]}\norigin: {lat: 0.0, lon: 0.0, alt_m: 0}\n"
+        "start: [0, 0]\nhotspots:\n  - {lat: 0.0009, lon: 0.0, weight: 2}\n"
+        "vehicles: {count: 1}\n",
+        encoding="utf-8",
+    )
+    hotspot = load_mission(path).hotspots[0]
+    assert hotspot.x == pytest.approx(0.0, abs=1e-6)
+    assert hotspot.y == pytest.approx(9.95, abs=0.01)
+    assert hotspot.weight == 2
+
+
+def test_hotspots_file_geojson_is_read_relative_to_the_mission(tmp_path: Path) -> None:
+    (tmp_path / "h.geojson").write_text(
+        '{"type": "FeatureCollection", "features": [{"type": "Feature", '
+        '"geometry": {"type": "Point", "coordinates": [0.0, 0.0]}, "properties": {"weight": 3}}]}',
+        encoding="utf-8",
+    )
+    path = tmp_path / "m.yaml"
+    path.write_text(
+        "name: g\ngrid: {size: [10, 10]}\norigin: {lat: 0.0, lon: 0.0, alt_m: 0}\n"
+        "start: [0, 0]\nhotspots_file: h.geojson\nvehicles: {count: 1}\n",
+        encoding="utf-8",
+    )
+    (hotspot,) = load_mission(path).hotspots
+    assert (hotspot.x, hotspot.y, hotspot.weight) == (0.0, 0.0, 3.0)
+
+
+def test_a_missing_file_is_one_clear_line(tmp_path: Path) -> None:
+    with pytest.raises(MissionError) as caught:
+        load_mission(tmp_path / "nope.yaml")
+    assert len(caught.value.problems) == 1
+    assert "nope.yaml: cannot read the file" in str(caught.value)
+
+
+def test_cli_exits_2_with_one_line_per_problem() -> None:
+    bad = ROOT / "missions" / "invalid" / "non-positive-values.yaml"
+    done = subprocess.run(
+        [sys.executable, "-m", "bee_gcs", "simulate", str(bad.relative_to(ROOT))],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert done.returncode == 2
+    assert done.stderr.splitlines() == bad.with_suffix(".expected").read_text().splitlines()

@@ -1,0 +1,107 @@
+"""`bee-gcs simulate`: the metrics JSON contract, determinism, the heat map."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import matplotlib.image
+import pytest
+
+from bee_gcs.cli import main
+from bee_gcs.mission import load_mission
+from bee_gcs.simulate import run_once
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER = ROOT / "missions" / "paper-20-hotspots.yaml"
+
+RUN_KEYS = {
+    "seed": int,
+    "covered": int,
+    "n_hotspots": int,
+    "steps_to_cover_all": (int, type(None)),
+    "time_to_cover_all_s": (float, type(None)),
+    "path_length_m": list,
+    "min_separation_m": (float, type(None)),
+}
+
+
+def _simulate(tmp_path: Path, *args: str) -> dict[str, object]:
+    out = tmp_path / "m.json"
+    assert main(["simulate", str(PAPER), "--json", str(out), *args]) == 0
+    return json.loads(out.read_text())
+
+
+def test_json_follows_the_metrics_contract(tmp_path: Path) -> None:
+    doc = _simulate(tmp_path, "--runs", "3", "--seed", "7")
+    assert doc["mission"] == "paper-20-hotspots"
+    assert doc["algorithm"] == "abc-levy-assign"
+    runs = doc["runs"]
+    assert isinstance(runs, list) and [r["seed"] for r in runs] == [7, 8, 9]
+    for run in runs:
+        for key, kind in RUN_KEYS.items():
+            assert isinstance(run[key], kind), key
+        assert len(run["path_length_m"]) == 5
+        assert run["covered"] == run["n_hotspots"] == 20
+    summary = doc["summary"]
+    assert isinstance(summary, dict)
+    assert set(summary) == {"completed", "median_steps", "median_time_s"}
+    assert summary["completed"] == 3
+
+
+def test_steps_and_seconds_agree_through_the_step_period(tmp_path: Path) -> None:
+    (run,) = _simulate(tmp_path)["runs"]  # type: ignore[misc]
+    assert run["time_to_cover_all_s"] == pytest.approx(run["steps_to_cover_all"] * 6.25)
+
+
+def test_the_step_cap_gives_null_never_a_made_up_number(tmp_path: Path) -> None:
+    doc = _simulate(tmp_path, "--max-steps", "3")
+    (run,) = doc["runs"]  # type: ignore[misc]
+    assert run["covered"] < 20
+    assert run["steps_to_cover_all"] is None and run["time_to_cover_all_s"] is None
+    assert doc["summary"] == {"completed": 0, "median_steps": None, "median_time_s": None}
+
+
+@pytest.mark.parametrize("algorithm", ["abc-levy", "abc-levy-assign"])
+def test_same_mission_and_seed_give_byte_identical_json(tmp_path: Path, algorithm: str) -> None:
+    outputs = []
+    for i in range(2):
+        out = tmp_path / f"{i}.json"
+        argv = ["simulate", str(PAPER), "--seed", "3", "--algorithm", algorithm, "--json", str(out)]
+        assert main(argv) == 0
+        outputs.append(out.read_bytes())
+    assert outputs[0] == outputs[1]
+
+
+def test_heatmap_png_is_written_and_decodes(tmp_path: Path) -> None:
+    png = tmp_path / "heat.png"
+    assert main(["simulate", str(PAPER), "--runs", "2", "--heatmap", str(png)]) == 0
+    image = matplotlib.image.imread(png)
+    assert image.shape[0] > 100 and image.shape[1] > 100
+
+
+def test_simulated_vehicles_never_exceed_max_step() -> None:
+    mission = load_mission(PAPER)
+    run = run_once(mission, seed=0)
+    moves = abs(run.tracks_xy[1:] - run.tracks_xy[:-1])
+    assert (moves**2).sum(axis=2).max() ** 0.5 <= mission.max_step + 1e-9
+
+
+def test_bad_flags_exit_2_with_a_clear_line() -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "bee_gcs", "simulate", str(PAPER), "--runs", "0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert done.returncode == 2
+    assert "--runs: must be at least 1 (got 0)" in done.stderr
+
+
+def test_summary_table_is_printed(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", str(PAPER)]) == 0
+    out = capsys.readouterr().out
+    assert "paper-20-hotspots" in out and "completed 1/1" in out
