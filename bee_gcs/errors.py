@@ -103,3 +103,12 @@ class MissionFailedError(BeeGcsError):
 
 class AbortedError(BeeGcsError):
     """The operator aborted the flight: exit code 130."""
+
+
+class MqttConfigError(InputError):
+    """A bad MQTT setting (URL, CA file): rejected before take-off."""
+
+    def __init__(self, field: str, message: str) -> None:
+        self.field = field
+        self.message = message
+        super().__init__(f"{field}: {message}")

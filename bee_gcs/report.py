@@ -1,19 +1,25 @@
-"""Heat maps and plots (matplotlib, headless) and placements GeoJSON."""
+"""Heat maps and plots (matplotlib, headless), placements GeoJSON, tracks CSV and an index page."""
 
 from __future__ import annotations
 
+import csv
+import html
 import json
-from collections.abc import Sequence
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")  # headless: reports are written on CI machines and field laptops alike
 
 import matplotlib.pyplot as plt
+from matplotlib.patches import Circle
 
-from bee_gcs.coverage import CoverageState
+from bee_gcs.coverage import BoolArray, CoverageState, FloatArray
 from bee_gcs.geo import Framed, cell_to_wgs84
 from bee_gcs.metrics import covered_hotspots
 
@@ -116,3 +122,216 @@ def write_placements(
     path.parent.mkdir(parents=True, exist_ok=True)
     doc = placements_geojson(coverage, frame, vehicle_ids=vehicle_ids)
     path.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+
+
+# -- tracks ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Track:
+    """One vehicle's measured track: equal-length columns, one row per position sample."""
+
+    vehicle_id: int
+    t_s: FloatArray
+    xy: FloatArray  # (m, 2) cells
+    lat_deg: FloatArray
+    lon_deg: FloatArray
+    rel_alt_m: FloatArray
+    surveying: BoolArray  # the sample counted for coverage (at survey altitude)
+
+    def __len__(self) -> int:
+        return int(self.t_s.shape[0])
+
+
+_COLOURS = plt.get_cmap("tab10")
+
+
+def write_tracks_plot(
+    path: Path, coverage: CoverageState, tracks: Sequence[Track], *, title: str | None = None
+) -> None:
+    """Every vehicle's track over the hotspots and their cover radius, as a PNG.
+
+    The part flown at survey altitude is drawn solid, the rest (take-off, return) dotted.
+    """
+    size_x, size_y = coverage.grid_shape
+    fig, ax = plt.subplots(figsize=(6.4, 6.0), dpi=110)
+    try:
+        xy = coverage.hotspots_xy
+        for k in range(coverage.n_hotspots):
+            ax.add_patch(
+                Circle(
+                    (xy[k, 0], xy[k, 1]),
+                    coverage.cover_radius,
+                    facecolor="#3ddc84" if coverage.covered[k] else "#dddddd",
+                    edgecolor="#2a9d5c" if coverage.covered[k] else "#888888",
+                    alpha=0.35,
+                    linewidth=0.8,
+                )
+            )
+        ax.scatter(xy[:, 0], xy[:, 1], s=12, c="black", marker="x", linewidths=0.8, zorder=3)
+        for j, track in enumerate(tracks):
+            colour = _COLOURS(j % 10)
+            if len(track) == 0:
+                continue
+            ax.plot(track.xy[:, 0], track.xy[:, 1], ":", color=colour, linewidth=0.8)
+            survey = np.where(track.surveying, track.xy.T, np.nan).T
+            ax.plot(
+                survey[:, 0],
+                survey[:, 1],
+                "-",
+                color=colour,
+                linewidth=1.2,
+                label=f"vehicle {track.vehicle_id}",
+            )
+            ax.plot(track.xy[0, 0], track.xy[0, 1], "o", color=colour, markersize=4)
+        ax.set_xlim(-0.5, size_x - 0.5)
+        ax.set_ylim(-0.5, size_y - 0.5)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (cells, east)")
+        ax.set_ylabel("y (cells, north)")
+        if title:
+            ax.set_title(title)
+        if tracks:
+            ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+        fig.tight_layout()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, metadata={"Software": None})
+    finally:
+        plt.close(fig)
+
+
+def write_coverage_plot(
+    path: Path,
+    coverage: CoverageState,
+    *,
+    end_s: float,
+    vehicle_ids: Sequence[int] | None = None,
+    title: str | None = None,
+) -> None:
+    """Hotspots covered (count and weighted share) against mission time, as a PNG."""
+    order = covered_hotspots(coverage)
+    times = coverage.covered_t_s[order]
+    total_weight = float(coverage.weights.sum()) or 1.0
+    t = np.concatenate([[0.0], times, [max(end_s, float(times[-1]) if times.size else 0.0)]])
+    count = np.concatenate([[0], np.arange(1, order.size + 1), [order.size]])
+    weighted = np.concatenate(
+        [[0.0], np.cumsum(coverage.weights[order]), [coverage.weights[order].sum()]]
+    )
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
+    try:
+        ax.step(t, count, where="post", color="#1f77b4", label="hotspots covered")
+        for j, k in enumerate(order):
+            vehicle = int(coverage.covered_by[k])
+            ax.plot(times[j], j + 1, "o", color=_COLOURS(vehicle % 10), markersize=4)
+        ax.set_xlabel("mission time (s)")
+        ax.set_ylabel(f"covered (of {coverage.n_hotspots})")
+        ax.set_ylim(0, max(coverage.n_hotspots, 1) * 1.05)
+        share = ax.twinx()
+        share.step(t, 100.0 * weighted / total_weight, where="post", color="#ff7f0e", alpha=0.6)
+        share.set_ylabel("weighted coverage (%)")
+        share.set_ylim(0, 105)
+        if vehicle_ids is not None:
+            names = ", ".join(f"{v}" for v in vehicle_ids)
+            ax.set_title(f"{title or 'coverage'} (dots: covering vehicle; vehicles {names})")
+        elif title:
+            ax.set_title(title)
+        fig.tight_layout()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, metadata={"Software": None})
+    finally:
+        plt.close(fig)
+
+
+_CSV_COLUMNS = ("vehicle", "t_s", "lat_deg", "lon_deg", "rel_alt_m", "x", "y", "surveying")
+
+
+def write_tracks_csv(path: Path, tracks: Sequence[Track]) -> None:
+    """Every position sample of every vehicle, one row each, in mission time order per vehicle."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as file:
+        out = csv.writer(file)
+        out.writerow(_CSV_COLUMNS)
+        for track in tracks:
+            for i in range(len(track)):
+                out.writerow(
+                    (
+                        track.vehicle_id,
+                        f"{track.t_s[i]:.3f}",
+                        f"{track.lat_deg[i]:.7f}",
+                        f"{track.lon_deg[i]:.7f}",
+                        f"{track.rel_alt_m[i]:.2f}",
+                        f"{track.xy[i, 0]:.3f}",
+                        f"{track.xy[i, 1]:.3f}",
+                        int(track.surveying[i]),
+                    )
+                )
+
+
+def write_index(
+    path: Path,
+    *,
+    title: str,
+    summary: Mapping[str, object],
+    tables: Mapping[str, tuple[Sequence[str], Sequence[Sequence[object]]]],
+    files: Sequence[tuple[str, str]],
+) -> list[str]:
+    """A self-contained index.html next to the report files; it opens from disk.
+
+    `files` are (file name, caption) pairs in the same folder: images are shown,
+    other files linked; names that do not exist are left out (returned), so the
+    page never references a missing file.
+    """
+    folder = path.parent
+    missing = [name for name, _ in files if not (folder / name).is_file()]
+    esc = html.escape
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>{esc(title)}</title>",
+        "<style>body{font-family:sans-serif;margin:1.5em;max-width:1100px}"
+        "table{border-collapse:collapse;margin:0.5em 0 1.5em}"
+        "td,th{border:1px solid #ccc;padding:2px 8px;text-align:left;font-size:0.9em}"
+        "img{max-width:100%;border:1px solid #eee;margin:0.3em 0}"
+        "figure{margin:0 0 1.2em}</style>",
+        "</head><body>",
+        f"<h1>{esc(title)}</h1>",
+        "<table>",
+    ]
+    for key, value in summary.items():
+        parts.append(f"<tr><th>{esc(str(key))}</th><td>{esc(_cell(value))}</td></tr>")
+    parts.append("</table>")
+    for name, (header, rows) in tables.items():
+        parts.append(f"<h2>{esc(name)}</h2><table><tr>")
+        parts.extend(f"<th>{esc(h)}</th>" for h in header)
+        parts.append("</tr>")
+        for row in rows:
+            parts.append("<tr>" + "".join(f"<td>{esc(_cell(v))}</td>" for v in row) + "</tr>")
+        parts.append("</table>")
+    links = []
+    for name, caption in files:
+        if name in missing:
+            continue
+        href = esc(name, quote=True)
+        if os.path.splitext(name)[1].lower() in (".png", ".svg", ".jpg"):
+            parts.append(
+                f'<figure><img src="{href}" alt="{esc(caption, quote=True)}">'
+                f"<figcaption>{esc(caption)}</figcaption></figure>"
+            )
+        else:
+            links.append(f'<li><a href="{href}">{esc(name)}</a>: {esc(caption)}</li>')
+    if links:
+        parts.append("<h2>Files</h2><ul>" + "".join(links) + "</ul>")
+    parts.append("</body></html>")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(parts) + "\n", encoding="utf-8")
+    return missing
+
+
+def _cell(value: object) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (list, tuple)):
+        return ", ".join(_cell(v) for v in value)
+    return str(value)

@@ -296,7 +296,8 @@ def _px4_tunables(p: Mapping[str, float]) -> Tunables:
 
 
 def _version(major: int, minor: int, patch: int) -> int:
-    return (major << 24) | (minor << 16) | (patch << 8) | M.FIRMWARE_VERSION_TYPE_OFFICIAL
+    official: int = M.FIRMWARE_VERSION_TYPE_OFFICIAL
+    return (major << 24) | (minor << 16) | (patch << 8) | official
 
 
 _COMMON_CAPS = (

@@ -68,7 +68,8 @@ def _limit_norm(vec: FloatArray, limit: FloatArray) -> FloatArray:
     """Scale each row of `vec` (N, k) down to at most `limit` (N,) in length."""
     norm = np.sqrt(np.einsum("ij,ij->i", vec, vec))
     scale = np.minimum(1.0, limit / np.maximum(norm, 1e-9))
-    return vec * scale[:, None]
+    limited: FloatArray = vec * scale[:, None]
+    return limited
 
 
 def _desired_velocity(

@@ -120,9 +120,7 @@ def parse_scheduled(kind: str, text: str) -> Fault:
     if kind == "crash":
         return Fault("crash", sysid=sysid, at_s=at_s)
     if kind == "gps_glitch":
-        return Fault(
-            "gps_glitch", sysid=sysid, at_s=at_s, duration_s=parts[2], offset_m=parts[3]
-        )
+        return Fault("gps_glitch", sysid=sysid, at_s=at_s, duration_s=parts[2], offset_m=parts[3])
     if kind == "battery_drain":
         return Fault("battery_drain", sysid=sysid, at_s=at_s, factor=parts[2])
     raise ValueError(kind)

@@ -3,8 +3,10 @@
 Min-max open-path multi-vehicle routing from the common start: every vehicle
 leaves the start, visits its hotspots and stops anywhere (a free dummy end).
 Arc lengths are in cells and account for the cover radius the way the planner
-does, max(0, |a - b| - r); the makespan is minimised through OR-tools' global
-span cost, with the summed length as a tie-break, by guided local search.
+does: max(0, |h - start| - r) for the first leg, max(0, |a - b| - r/2) between
+hotspots (a path saves some of each radius at its turns). The makespan is
+minimised through OR-tools' global span cost, with the summed length as a
+tie-break, by guided local search.
 
 The oracle's figure is then *flown*: the routes are followed step by step by
 the same disk-aware flight as `abc-levy-assign` (`fly_plan`), with coverage
@@ -23,8 +25,8 @@ from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
-from bee_gcs.optimiser.assign import fly_plan
-from bee_gcs.optimiser.greedy import clamp
+from bee_gcs.optimiser.assign import LEG_DISCOUNT, fly_plan
+from bee_gcs.optimiser.avoidance import finalise
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -50,7 +52,9 @@ def solve(
     """Min-max open-path routes of `n_vehicles` from `start` through every hotspot."""
     k = hotspots_xy.shape[0]
     pts = np.vstack([np.asarray(start, dtype=np.float64)[None, :], hotspots_xy])
-    dist = np.maximum(np.linalg.norm(pts[:, None] - pts[None, :], axis=2) - cover_radius, 0.0)
+    gap = np.linalg.norm(pts[:, None] - pts[None, :], axis=2)
+    dist = np.maximum(gap - LEG_DISCOUNT * cover_radius, 0.0)
+    dist[0] = np.maximum(gap[0] - cover_radius, 0.0)  # from the start: straight into the disk
     cost = np.rint(dist * _SCALE).astype(np.int64)
     end = k + 1  # the free dummy end: 0 from anywhere
     manager = pywrapcp.RoutingIndexManager(k + 2, n_vehicles, [0] * n_vehicles, [end] * n_vehicles)
@@ -58,7 +62,7 @@ def solve(
 
     def arc(i: int, j: int) -> int:
         a, b = manager.IndexToNode(i), manager.IndexToNode(j)
-        if b == end or a == end:
+        if end in (b, a):
             return 0
         return int(cost[a, b])
 
@@ -67,8 +71,12 @@ def solve(
     routing.AddDimension(transit, 0, int(cost.max()) * (k + 1) + 1, True, "length")
     routing.GetDimensionOrDie("length").SetGlobalSpanCostCoefficient(_SPAN_WEIGHT)
     search = pywrapcp.DefaultRoutingSearchParameters()
-    search.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PARALLEL_CHEAPEST_INSERTION
-    search.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
+    search.first_solution_strategy = (
+        routing_enums_pb2.FirstSolutionStrategy.PARALLEL_CHEAPEST_INSERTION
+    )
+    search.local_search_metaheuristic = (
+        routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
+    )
     search.time_limit.FromMilliseconds(int(time_limit_s * 1000))
     found = routing.SolveWithParameters(search)
     if found is None:
@@ -101,9 +109,7 @@ class RoutePlanner:
         self._mission = mission
         self._routes = [list(r) for r in routes]
 
-    def step(
-        self, positions: FloatArray, coverage: CoverageState, active: BoolArray
-    ) -> FloatArray:
+    def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
         n = positions.shape[0]
         firsts = np.full((n, 2), np.nan)
         seconds = np.full((n, 2), np.nan)
@@ -118,8 +124,14 @@ class RoutePlanner:
         setpoints = fly_plan(
             positions, firsts, seconds, max_step=m.max_step, aim_radius=0.85 * m.cover_radius
         )
-        grid = (m.grid.size_x, m.grid.size_y)
-        return clamp(positions, setpoints, active, max_step=m.max_step, grid_shape=grid)
+        return finalise(
+            setpoints,
+            positions,
+            active,
+            max_step=m.max_step,
+            grid_shape=(m.grid.size_x, m.grid.size_y),
+            min_separation=m.safety.min_separation_m / m.grid.cell_m,
+        )
 
 
 def model_steps(solution: OracleSolution, max_step: float) -> int:

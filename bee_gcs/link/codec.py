@@ -274,3 +274,22 @@ def _frame(m: Any) -> Frame:
         _, _, _, _, seq, sysid, compid, _, _ = _V2_HEADER.unpack_from(raw)
         return Frame(kind, raw, sysid, compid, seq)
     return Frame(kind, raw, 0, 0, 0)
+
+
+# -- dialect tables for the .tlog reader (added for replay; additive) ----------------------
+# The reader in link/tlog.py checks and decodes frames itself for speed; these give it
+# the dialect's facts so that it needs no pymavlink import of its own.
+
+
+def crc_extras() -> dict[int, int]:
+    """Message id -> CRC_EXTRA for every message of the dialect (ardupilotmega and common)."""
+    return {int(msgid): int(cls.crc_extra) for msgid, cls in mavlink.mavlink_map.items()}
+
+
+def payload_format(name: str) -> str:
+    """The struct format of a message's payload on the wire, fields in wire order.
+
+    E.g. 'HEARTBEAT' -> '<IBBBBB'. MAVLink 2 may trim trailing zero bytes: pad
+    the payload to `struct.calcsize` before unpacking.
+    """
+    return str(mavlink.mavlink_map[message_id(name)].unpacker.format)

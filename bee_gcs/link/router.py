@@ -105,7 +105,7 @@ class Router:
         link = self.vehicles.get(frame.sysid)
         if link is None:
             if frame.kind is not FrameKind.MESSAGE or not self._admit(frame):
-                if frame.sysid != self.params.gcs_sysid:
+                if not self._may_join(frame.sysid):
                     self._ignore(frame)
                 return
             link = VehicleLink(
@@ -124,16 +124,22 @@ class Router:
             link.peer = peer  # answer where the vehicle's packets come from
         link.handle(frame)
 
+    def _may_join(self, sysid: int) -> bool:
+        """Could this sysid still become one of our vehicles (once its HEARTBEAT comes)?"""
+        p = self.params
+        if sysid == p.gcs_sysid:
+            return False
+        if p.sysids is not None:
+            return sysid in p.sysids
+        return p.max_vehicles is None or len(self.vehicles) < p.max_vehicles
+
     def _admit(self, frame: Frame) -> bool:
         """A new vehicle: an autopilot's HEARTBEAT from a sysid we expect."""
-        p = self.params
         if frame.type != "HEARTBEAT" or frame.compid != mav.MAV_COMP_ID_AUTOPILOT1:
             return False
         if frame.msg.type == mav.MAV_TYPE_GCS or frame.msg.autopilot == mav.MAV_AUTOPILOT_INVALID:
             return False
-        if p.sysids is not None:
-            return frame.sysid in p.sysids
-        return p.max_vehicles is None or len(self.vehicles) < p.max_vehicles
+        return self._may_join(frame.sysid)
 
     def _ignore(self, frame: Frame) -> None:
         if self.ignored_sysids[frame.sysid] == 0 and frame.kind is FrameKind.MESSAGE:

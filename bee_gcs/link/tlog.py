@@ -1,16 +1,23 @@
 """Telemetry logs in the standard .tlog format (MAVProxy, QGroundControl, pymavlink).
 
 Each record is an 8-byte big-endian count of microseconds since the Unix epoch
-followed by one raw MAVLink frame.
+followed by one raw MAVLink frame. `TlogWriter` appends records; `TlogReader`
+streams them back, checking every frame's CRC and skipping (and counting)
+whatever is not a record: truncated tails, garbage, corrupt frames.
 """
 
 from __future__ import annotations
 
+import binascii
+import re
 import struct
 import time
+from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 from types import TracebackType
-from typing import BinaryIO
+from typing import Any, BinaryIO, NamedTuple
+
+from bee_gcs.link import codec
 
 _TIMESTAMP = struct.Struct(">Q")
 
@@ -53,3 +60,204 @@ class TlogWriter:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+# -- reading -------------------------------------------------------------------------------
+
+_MAGIC_V2 = 0xFD
+_MAGIC_V1 = 0xFE
+_MAGIC = re.compile(b"[\xfd\xfe]")
+_TS = 8  # timestamp bytes before each frame
+_V2_HEADER = 10  # magic, len, incompat, compat, seq, sysid, compid, msgid (3)
+_V1_HEADER = 6  # magic, len, seq, sysid, compid, msgid
+_SIGNATURE = 13
+_MAX_RECORD = _TS + _V2_HEADER + 255 + 2 + _SIGNATURE
+_MIN_RECORD = _TS + _V1_HEADER + 2
+# Bytes with their bits reversed: the MAVLink CRC (CRC-16/MCRF4XX) is the reflected
+# form of CRC-CCITT, so binascii.crc_hqx (C speed) over bit-reversed bytes computes it
+# with the result bit-reversed too; reversing the stored CRC's bytes compares them.
+_REVERSED = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+
+
+def _reversed_crc_extras() -> dict[int, bytes]:
+    return {msgid: bytes([_REVERSED[extra]]) for msgid, extra in codec.crc_extras().items()}
+
+
+_CRC_EXTRAS = _reversed_crc_extras()
+
+
+class TlogFrame(NamedTuple):
+    """One valid frame of a log: when it was logged, who sent it, and its bytes."""
+
+    t_unix_s: float
+    sysid: int
+    compid: int
+    msgid: int
+    payload: bytes  # as on the wire (MAVLink 2 may have trimmed trailing zeros)
+    frame: bytes  # the whole frame, as received
+
+
+class TlogReader:
+    """Streams the valid frames of a .tlog; memory stays at one chunk whatever the file size.
+
+    A frame is valid when its structure holds and its CRC (with the dialect's
+    CRC_EXTRA) matches. Anything else is skipped up to the next magic byte that
+    starts a valid frame, and counted: each skipped run is one bad record.
+    Frames of message ids the dialect does not know are stepped over by their
+    length (they cannot be checked) and counted as `unknown_messages`. A record
+    whose timestamp goes backwards keeps the latest time seen so far, and is
+    counted in `timestamps_backwards`. Only frames whose msgid is in `wanted`
+    (all, if None) are yielded; the counters cover every record.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        *,
+        wanted: Collection[int] | None = None,
+        chunk_bytes: int = 1 << 20,
+    ) -> None:
+        self.path = path
+        self._wanted = None if wanted is None else frozenset(wanted)
+        self._chunk_bytes = max(chunk_bytes, _MAX_RECORD)
+        self.records = 0  # valid frames, yielded or not
+        self.bad_records = 0
+        self.bad_bytes = 0
+        self.unknown_messages = 0
+        self.timestamps_backwards = 0
+        self.bytes_read = 0
+
+    def __iter__(self) -> Iterator[TlogFrame]:
+        with self.path.open("rb") as file:
+            yield from self._scan(file)
+
+    def _scan(self, file: BinaryIO) -> Iterator[TlogFrame]:
+        wanted = self._wanted
+        extras = _CRC_EXTRAS
+        crc = binascii.crc_hqx
+        search = _MAGIC.search
+        buf = b""
+        rview = memoryview(b"")
+        base = 0  # file offset of buf[0]
+        pos = 0
+        eof = False
+        synced = True  # after garbage, only a CRC-checked frame resynchronises
+        bad_from = -1  # file offset where the current run of bad bytes began
+        last_us = 0
+        while True:
+            n = len(buf)
+            if n - pos < _MAX_RECORD and not eof:
+                chunk = file.read(self._chunk_bytes)
+                self.bytes_read += len(chunk)
+                eof = not chunk
+                base += pos
+                buf = buf[pos:] + chunk
+                rview = memoryview(buf.translate(_REVERSED))
+                pos = 0
+                continue
+            if n - pos < _MIN_RECORD:
+                break
+            start = pos + _TS
+            magic = buf[start]
+            end = -1
+            if magic == _MAGIC_V2:
+                plen = buf[start + 1]
+                incompat = buf[start + 2]
+                crc_at = start + _V2_HEADER + plen
+                end = crc_at + 2 + (_SIGNATURE if incompat & 1 else 0)
+                msgid = buf[start + 7] | buf[start + 8] << 8 | buf[start + 9] << 16
+                sysid, compid, header = buf[start + 5], buf[start + 6], _V2_HEADER
+                if incompat & 0xFE:
+                    end = -1  # no other incompatibility flag exists
+            elif magic == _MAGIC_V1:
+                plen = buf[start + 1]
+                crc_at = start + _V1_HEADER + plen
+                end = crc_at + 2
+                msgid = buf[start + 5]
+                sysid, compid, header = buf[start + 3], buf[start + 4], _V1_HEADER
+            ok = 0 < end <= n
+            if ok:
+                extra = extras.get(msgid)
+                if extra is None:
+                    ok = synced
+                else:
+                    ok = crc(extra, crc(rview[start + 1 : crc_at], 0xFFFF)) == (
+                        rview[crc_at] << 8 | rview[crc_at + 1]
+                    )
+            if not ok:
+                if bad_from < 0:
+                    bad_from = base + pos
+                synced = False
+                found = search(buf, start + 1)
+                if found is not None:
+                    pos = found.start() - _TS
+                elif eof:
+                    pos = n
+                    break
+                else:
+                    pos = max(pos + 1, n - _TS)  # a frame may start in the next chunk
+                continue
+            if bad_from >= 0:
+                self.bad_records += 1
+                self.bad_bytes += base + pos - bad_from
+                bad_from = -1
+            synced = True
+            pos = end
+            if extra is None:
+                self.unknown_messages += 1
+                continue
+            self.records += 1
+            t_us = _TIMESTAMP.unpack_from(buf, start - _TS)[0]
+            if t_us < last_us:
+                self.timestamps_backwards += 1
+                t_us = last_us
+            else:
+                last_us = t_us
+            if wanted is None or msgid in wanted:
+                yield TlogFrame(
+                    t_us * 1e-6,
+                    sysid,
+                    compid,
+                    msgid,
+                    buf[start + header : crc_at],
+                    buf[start:end],
+                )
+        tail = len(buf) - pos
+        if bad_from >= 0 or tail > 0:
+            self.bad_records += 1
+            self.bad_bytes += base + len(buf) - (bad_from if bad_from >= 0 else base + pos)
+
+
+def decoder(name: str) -> Callable[[bytes], tuple[Any, ...]]:
+    """A struct unpacker for one message type's payload (zero-padding trimmed payloads)."""
+    unpacker = struct.Struct(codec.payload_format(name))
+    size = unpacker.size
+    unpack = unpacker.unpack_from
+
+    def decode(payload: bytes) -> tuple[Any, ...]:
+        if len(payload) < size:
+            payload = payload + bytes(size - len(payload))
+        return unpack(payload)
+
+    return decode
+
+
+# A STATUSTEXT the GCS logs as the first record of a flight: the instant its mission clock
+# started and how much faster than wall time that clock runs (SITL speedup).
+CLOCK_MARKER = "bee-gcs clock speedup="
+
+
+def clock_marker(speedup: float) -> str:
+    """The text of the mission-clock STATUSTEXT (`fly` writes it; `replay` reads it)."""
+    return f"{CLOCK_MARKER}{speedup:g}"
+
+
+def parse_clock_marker(text: str) -> float | None:
+    """The speedup of a mission-clock STATUSTEXT, None if `text` is not one."""
+    if not text.startswith(CLOCK_MARKER):
+        return None
+    try:
+        speedup = float(text[len(CLOCK_MARKER) :])
+    except ValueError:
+        return None
+    return speedup if speedup > 0 else None

@@ -75,7 +75,8 @@ TELEMETRY_MESSAGES = (
     "EXTENDED_SYS_STATE",
     "HOME_POSITION",
 )
-ESTIMATOR_MESSAGE = {Autopilot.ARDUPILOT: "EKF_STATUS_REPORT", Autopilot.PX4: "ESTIMATOR_STATUS"}
+# PX4 streams its estimator state unasked (and GLOBAL_POSITION_INT only with a valid one).
+ESTIMATOR_MESSAGE = {Autopilot.ARDUPILOT: "EKF_STATUS_REPORT"}
 
 _ARDUPILOT_NAMES = {v: k for k, v in ARDUCOPTER_MODES.items()}
 _PX4_NAMES = {(main << 16) | (sub << 24): k for k, (main, sub) in PX4_MODES.items()}
@@ -168,6 +169,7 @@ class VehicleLink:
             "STATUSTEXT": self._on_statustext,
         }
         self._unhandled: set[str] = set()
+        self._estimator_heard = False
 
     # -- state -----------------------------------------------------------------------------
 
@@ -268,7 +270,12 @@ class VehicleLink:
         d["armed"] = armed
 
     def _on_global_position(self, m: Any) -> None:
+        if m.lat == 0 and m.lon == 0:
+            return  # ArduPilot's placeholder before its EKF has a position
         d = self._dirty
+        if self.autopilot is Autopilot.PX4 and not self._estimator_heard:
+            # PX4 sends GLOBAL_POSITION_INT only with a valid global estimate.
+            d["estimator_ready"] = True
         d["lat_deg"] = m.lat * 1e-7
         d["lon_deg"] = m.lon * 1e-7
         d["alt_amsl_m"] = m.alt * 1e-3
@@ -295,6 +302,7 @@ class VehicleLink:
         self._dirty["estimator_ready"] = bool(m.flags & mav.EKF_POS_HORIZ_ABS)
 
     def _on_estimator_status(self, m: Any) -> None:
+        self._estimator_heard = True
         self._dirty["estimator_ready"] = bool(m.flags & mav.ESTIMATOR_POS_HORIZ_ABS)
 
     def _on_extended_sys_state(self, m: Any) -> None:

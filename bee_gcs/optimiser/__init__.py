@@ -51,11 +51,14 @@ def make_planner(
     module_name = _MODULES.get(name)
     if module_name is None:
         raise ParamsError(
-            "algorithm.name", f"unknown algorithm, expected one of {', '.join(ALGORITHMS)} (got {name})"
+            "algorithm.name",
+            f"unknown algorithm, expected one of {', '.join(ALGORITHMS)} (got {name})",
         )
     weight = mission.algorithm.levy_weight if levy_weight is None else levy_weight
-    if isinstance(weight, bool) or not isinstance(weight, int | float) or not (
-        math.isfinite(weight) and weight >= 0.0
+    if (
+        isinstance(weight, bool)
+        or not isinstance(weight, int | float)
+        or not (math.isfinite(weight) and weight >= 0.0)
     ):
         raise ParamsError("algorithm.levy_weight", f"must be a number >= 0 (got {weight!r})")
     knobs = dict(mission.algorithm.params)

@@ -23,7 +23,7 @@ from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.avoidance import finalise
 from bee_gcs.optimiser.params import build_params, knob
-from bee_gcs.optimiser.spatial import clip_grid, weight_within
+from bee_gcs.optimiser.spatial import choose, clip_grid, weight_within
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -46,7 +46,10 @@ class AbcParams:
 
 
 def karaboga_candidates(sources: FloatArray, rng: np.random.Generator) -> FloatArray:
-    """v_ij = x_ij + phi (x_ij - x_kj) for one random dimension j and partner k != i, phi ~ U(-1, 1)."""
+    """Karaboga's v_ij = x_ij + phi (x_ij - x_kj): one random dimension j, partner k != i.
+
+    phi ~ U(-1, 1); a lone source has no partner and stays put.
+    """
     m = sources.shape[0]
     cand = sources.copy()
     if m < 2:
@@ -66,13 +69,14 @@ def greedy_select(
     cand: FloatArray,
     cand_fitness: FloatArray,
 ) -> tuple[FloatArray, FloatArray, BoolArray]:
-    """Each source `which[c]` takes its best candidate if strictly fitter; returns the improved mask."""
+    """Source `which[c]` takes its best candidate if strictly fitter; also the improved mask."""
     sources, fitness = sources.copy(), fitness.copy()
     improved = np.zeros(sources.shape[0], dtype=np.bool_)
     if which.size == 0:
         return sources, fitness, improved
-    order = np.lexsort((-cand_fitness, which))
-    first = order[np.unique(which[order], return_index=True)[1]]
+    order = np.lexsort((-cand_fitness, which))  # per source, its best candidate first
+    grouped = which[order]
+    first = order[np.concatenate(([True], grouped[1:] != grouped[:-1]))]
     win = first[cand_fitness[first] > fitness[which[first]]]
     sources[which[win]] = cand[win]
     fitness[which[win]] = cand_fitness[win]
@@ -100,9 +104,7 @@ class AbcPlanner:
         points: FloatArray = self._rng.uniform(0.0, hi, (count, 2))
         return points
 
-    def step(
-        self, positions: FloatArray, coverage: CoverageState, active: BoolArray
-    ) -> FloatArray:
+    def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
         positions = np.asarray(positions, dtype=np.float64)
         active = np.asarray(active, dtype=np.bool_)
         n = positions.shape[0]
@@ -137,14 +139,12 @@ class AbcPlanner:
         src, f, improved = greedy_select(src, f, np.arange(m), cand, cand_f)
         trials = np.where(improved, 0, trials + 1)
         # Onlooker bees: P_i = fit_i / sum_j fit_j (uniform while every fitness is 0).
-        count = int(round(self._p.onlookers * m))
+        count = round(self._p.onlookers * m)
         if count:
-            total = f.sum()
-            prob = f / total if total > 0.0 else np.full(m, 1.0 / m)
-            chosen = rng.choice(m, size=count, p=prob)
+            chosen = choose(rng, f, count)
             cand = clip_grid(karaboga_candidates(src, rng)[chosen], self._grid)
             cand_f = weight_within(cand, open_xy, open_w, self._radius)
-            src, f, improved = greedy_select(src, f, chosen.astype(np.int64), cand, cand_f)
+            src, f, improved = greedy_select(src, f, chosen, cand, cand_f)
             trials = np.where(improved, 0, trials)
         # Scouts: abandoned sources are replaced by random ones.
         abandon = trials >= int(self._p.abandon_limit)

@@ -15,10 +15,12 @@ from numpy.typing import NDArray
 
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
+from bee_gcs.optimiser.abc import greedy_select
 from bee_gcs.optimiser.avoidance import escape_targets, finalise, repel
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
 from bee_gcs.optimiser.params import build_params, knob
 from bee_gcs.optimiser.spatial import (
+    choose,
     clip_grid,
     limit_step,
     nearest,
@@ -33,7 +35,7 @@ IntArray = NDArray[np.int64]
 
 @dataclass(frozen=True)
 class AbcLevyParams:
-    """Knobs of `abc-levy`. Radii are in cells; 0 for a radius means the documented automatic value."""
+    """Knobs of `abc-levy`. Radii are in cells; a radius of 0 means its documented default."""
 
     levy_weight: float = knob(3.0, lo=0.0, doc="lambda, the paper's LevyWeight")
     levy_beta: float = knob(
@@ -46,7 +48,7 @@ class AbcLevyParams:
         0.0, lo=0.0, doc="step 6 fitness radius r (cells); 0: the mission's cover radius"
     )
     best_known: float = knob(
-        1.0,
+        0.0,
         lo=0.0,
         hi=1.0,
         integer=True,
@@ -54,24 +56,12 @@ class AbcLevyParams:
         "1 the nearest of the richest open hotspots",
     )
     zone_radius: float = knob(
-        0.0,
-        lo=0.0,
-        doc="no-hotspot-zone threshold (cells); 0: 1.5 x median hotspot spacing, "
-        "at least twice the cover radius",
+        0.0, lo=0.0, doc="no-hotspot-zone threshold radius (cells); 0: twice the cover radius"
     )
     onlookers: float = knob(1.0, lo=0.0, hi=10.0, doc="onlooker bees per employed bee")
     stagnation_limit: float = knob(
         20.0, lo=1.0, integer=True, doc="steps without a new hotspot before a bee scouts"
     )
-
-
-def automatic_zone_radius(hotspots_xy: FloatArray, cover_radius: float) -> float:
-    """1.5 x the median nearest-neighbour spacing of the hotspots, at least 2 x cover radius."""
-    floor = 2.0 * cover_radius
-    if hotspots_xy.shape[0] < 2:
-        return floor
-    spacing, _ = nearest_other(hotspots_xy)
-    return max(floor, 1.5 * float(np.median(spacing)))
 
 
 class AbcLevyPlanner:
@@ -87,12 +77,13 @@ class AbcLevyPlanner:
         self._separation = mission.safety.min_separation_m / mission.grid.cell_m
         self._cover_radius = float(mission.cover_radius)
         self._fitness_radius = params.fitness_radius or self._cover_radius
-        self._zone_cache: tuple[FloatArray, float] | None = None
+        self._zone_radius = params.zone_radius or 2.0 * self._cover_radius
         self._n = -1
         self._trials = np.zeros(0, dtype=np.int64)
         self._scouting = np.zeros(0, dtype=np.bool_)
         self._scout_xy = np.zeros((0, 2))
         self._covered = np.zeros(0, dtype=np.int64)
+        self._coverage_key = (-1, -1)
         self._best_xy = np.zeros((0, 2))
 
     def _reset(self, positions: FloatArray) -> None:
@@ -102,24 +93,14 @@ class AbcLevyPlanner:
         self._scouting = np.zeros(n, dtype=np.bool_)
         self._scout_xy = positions.copy()
         self._covered = np.zeros(n, dtype=np.int64)
+        self._coverage_key = (-1, -1)
         self._best_xy = positions.copy()
-
-    def _zone_radius(self, hotspots_xy: FloatArray) -> float:
-        if self._p.zone_radius:
-            return self._p.zone_radius
-        cache = self._zone_cache
-        if cache is None or not np.array_equal(cache[0], hotspots_xy):
-            cache = (hotspots_xy, automatic_zone_radius(hotspots_xy, self._cover_radius))
-            self._zone_cache = cache
-        return cache[1]
 
     def _fitness(self, points: FloatArray, open_xy: FloatArray, open_w: FloatArray) -> FloatArray:
         """Step 6: f(x) = sum of w_k over the open (unvisited) hotspots within r of x."""
         return weight_within(points, open_xy, open_w, self._fitness_radius)
 
-    def step(
-        self, positions: FloatArray, coverage: CoverageState, active: BoolArray
-    ) -> FloatArray:
+    def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
         positions = np.asarray(positions, dtype=np.float64)
         active = np.asarray(active, dtype=np.bool_)
         if positions.shape[0] != self._n:
@@ -150,16 +131,18 @@ class AbcLevyPlanner:
         """One iteration of Algorithm 1's while loop for the active bees at `x`."""
         p, rng, m = self._p, self._rng, idx.size
         scouting = self._scouts(idx, x, coverage)
-        escaping, escape_xy = escape_targets(x, open_xy, self._zone_radius(coverage.hotspots_xy))
+        escaping, escape_xy = escape_targets(x, open_xy, self._zone_radius)
         escaping &= ~scouting
         self._trials[idx[escaping]] = 0  # heading for a hotspot is progress, not stagnation
 
         # Employed bee phase. 1-2: Levy step, then the boundary clamp.
         y = clip_grid(x + levy_steps(rng, m, weight=p.levy_weight, beta=p.levy_beta), self._grid)
-        # 3: exploitation for high-fitness bees, exploration for the others.
-        f = self._fitness(y, open_xy, open_w)
-        high = (f > 0.0) & (f >= f.mean())
-        y = self._balance(y, f, high, idx, open_xy, open_w)
+        # 3: exploitation for high-fitness bees, exploration for the others. One
+        # fitness evaluation serves the new points and the remembered best ones.
+        memory = self._best_xy[idx]
+        both = self._fitness(np.vstack([y, memory]), open_xy, open_w)
+        f, memory_f = both[:m], both[m:]
+        y = self._balance(y, f, memory, memory_f, open_xy, open_w)
         # The Results section's extras override the foraging move: leave an empty
         # zone toward the nearest open hotspot; a scout flies to its random point.
         y[escaping] = escape_xy[escaping]
@@ -169,21 +152,24 @@ class AbcLevyPlanner:
         if p.safe_radius > 0.0:
             y = clip_grid(repel(y, p.safe_radius, rng), self._grid)
         # Onlooker bee phase. 5-6: Levy candidates for sources drawn by fitness, kept if better.
-        y = self._onlookers(y, x, ~scouting, open_xy, open_w)
-        # Remember each bee's best-known position (re-scored every step as hotspots close).
-        best_f = self._fitness(self._best_xy[idx], open_xy, open_w)
-        now_f = self._fitness(y, open_xy, open_w)
-        better = now_f > best_f
+        y, f = self._onlookers(y, x, ~scouting, open_xy, open_w)
+        # Each bee remembers its best-known position, re-scored every step as hotspots close.
+        better = f > memory_f
         self._best_xy[idx[better]] = y[better]
         return y
 
     def _scouts(self, idx: IntArray, x: FloatArray, coverage: CoverageState) -> BoolArray:
         """Scout phase: a bee whose coverage stagnates flies toward a random point."""
-        counts = np.bincount(
-            coverage.covered_by[coverage.covered_by >= 0], minlength=self._n
-        )[: self._n]
-        gained = counts[idx] > self._covered[idx]
-        self._covered[idx] = counts[idx]
+        key = (coverage.n_hotspots, coverage.n_covered)
+        if key != self._coverage_key:
+            # Recount who covered what only when coverage changed.
+            self._coverage_key = key
+            by = coverage.covered_by
+            counts = np.bincount(by[by >= 0], minlength=self._n)[: self._n]
+            gained = counts[idx] > self._covered[idx]
+            self._covered[idx] = counts[idx]
+        else:
+            gained = np.zeros(idx.size, dtype=np.bool_)
         self._trials[idx] = np.where(gained, 0, self._trials[idx] + 1)
         scouting = self._scouting[idx] & ~gained
         # Reached: the scout's flight ends once its random point is within one step.
@@ -196,19 +182,21 @@ class AbcLevyPlanner:
             self._trials[idx[start]] = 0
         scouting = (scouting & ~done) | start
         self._scouting[idx] = scouting
-        return scouting | done
+        flying: BoolArray = scouting | done
+        return flying
 
     def _balance(
         self,
         y: FloatArray,
         f: FloatArray,
-        high: BoolArray,
-        idx: IntArray,
+        memory: FloatArray,
+        memory_f: FloatArray,
         open_xy: FloatArray,
         open_w: FloatArray,
     ) -> FloatArray:
-        """Step 3: x_i += beta (x_i - x_j) for high fitness, x_i += alpha (x_best - x_i) otherwise."""
+        """Step 3: x_i += beta (x_i - x_j) if high fitness, else x_i += alpha (x_best - x_i)."""
         y = y.copy()
+        high = (f > 0.0) & (f >= f.mean())
         hi_idx = np.flatnonzero(high)
         if hi_idx.size >= 2:
             dist, j = nearest_other(y[hi_idx])
@@ -221,12 +209,10 @@ class AbcLevyPlanner:
             # with the most open weight within r; each bee takes the nearest of them.
             richness = self._fitness(open_xy, open_xy, open_w)
             richest = open_xy[richness >= richness.max() - 1e-9]
-            _, j = nearest(y[low], richest)
-            y[low] += self._p.alpha * (richest[j] - y[low])
+            _, near_idx = nearest(y[low], richest)
+            y[low] += self._p.alpha * (richest[near_idx] - y[low])
             return y
-        # The swarm's best-known position: its best remembered point by current fitness.
-        memory = self._best_xy[idx]
-        memory_f = self._fitness(memory, open_xy, open_w)
+        # The swarm's best-known position: the best remembered point by current fitness.
         k = int(np.argmax(memory_f))
         if memory_f[k] > 0.0:
             y[low] += self._p.alpha * (memory[k] - y[low])
@@ -239,32 +225,25 @@ class AbcLevyPlanner:
         eligible: BoolArray,
         open_xy: FloatArray,
         open_w: FloatArray,
-    ) -> FloatArray:
+    ) -> tuple[FloatArray, FloatArray]:
         """Steps 5-6: onlookers pick sources with probability proportional to fitness.
 
         Each draws a Levy candidate about its source; the source's bee takes the
         best candidate if its reachable point (one step from the vehicle) has a
-        higher fitness (greedy acceptance).
+        higher fitness (greedy acceptance). Returns the points and their fitness.
         """
         p, rng = self._p, self._rng
-        sources = np.flatnonzero(eligible)
-        count = int(round(p.onlookers * sources.size))
-        if count == 0 or sources.size == 0:
-            return y
         f = self._fitness(y, open_xy, open_w)
-        weight = f[sources]
-        total = weight.sum()
-        prob = weight / total if total > 0.0 else np.full(sources.size, 1.0 / sources.size)
-        chosen = sources[rng.choice(sources.size, size=count, p=prob)]
+        sources = np.flatnonzero(eligible)
+        count = round(p.onlookers * sources.size)
+        if count == 0:
+            return y, f
+        chosen = sources[choose(rng, f[sources], count)]
         step = levy_steps(rng, count, weight=p.levy_weight, beta=p.levy_beta)
         cand = clip_grid(limit_step(y[chosen] + step, x[chosen], self._max_step), self._grid)
         cand_f = self._fitness(cand, open_xy, open_w)
-        order = np.lexsort((-cand_f, chosen))  # per source, best candidate first
-        first = order[np.unique(chosen[order], return_index=True)[1]]
-        accept = first[cand_f[first] > f[chosen[first]]]
-        y = y.copy()
-        y[chosen[accept]] = cand[accept]
-        return y
+        y, f, _ = greedy_select(y, f, chosen, cand, cand_f)
+        return y, f
 
 
 NAME = "abc-levy"

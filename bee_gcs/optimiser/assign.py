@@ -34,10 +34,11 @@ through a KD-tree (as `greedy`) with the same disk-aware flight.
 
 from __future__ import annotations
 
+import itertools
 import math
 import random
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,10 +46,12 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from bee_gcs.coverage import CoverageState
-from bee_gcs.errors import ParamsError
 from bee_gcs.mission import Mission
-from bee_gcs.optimiser.greedy import HotspotTable, clamp, claim_nearest, parse_params
+from bee_gcs.optimiser.avoidance import finalise
+from bee_gcs.optimiser.greedy import HotspotTable, claim_nearest
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
+from bee_gcs.optimiser.params import build_params, knob
+from bee_gcs.optimiser.spatial import nearest
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -59,6 +62,9 @@ NAME = "abc-levy-assign"
 # Weight of the summed path length next to the longest one: breaks ties between
 # plans of equal makespan in favour of the one that wastes less flying.
 _TOTAL_WEIGHT = 0.01
+# A path between two hotspots saves some of each cover radius at the turns, none on a
+# straight run: hotspot-to-hotspot legs are counted as max(0, d - LEG_DISCOUNT * r).
+LEG_DISCOUNT = 0.5
 # The paper's best LevyWeight; the mission's levy_weight is read relative to it.
 _PAPER_LEVY_WEIGHT = 3.0
 _ADAPT_MIN, _ADAPT_MAX = 0.5, 3.0
@@ -68,57 +74,50 @@ _TURN_FRACTIONS = np.linspace(1.0, 0.0, 9)  # the last (0) is straight at the di
 # 2-opt of the initial giant tour is O(k^2) per pass in Python: above this the
 # colony's own 2-opt moves do the work.
 _TOUR_2OPT_MAX = 150
+# The colony keeps a dense table of path lengths between every hotspot seen.
+_COLONY_MAX_HOTSPOTS = 600
 
 
 @dataclass(frozen=True)
 class AssignParams:
-    """Knobs of `abc-levy-assign` (mission `algorithm.params`); defaults are not tuned per family."""
+    """Knobs of `abc-levy-assign` (mission `algorithm.params`); not tuned per family."""
 
-    food_sources: int = 6  # plans in the colony (employed bees; as many onlookers)
-    abandon_limit: int = 15  # failed trials before a scout replaces a plan
-    initial_cycles: int = 60  # ABC cycles when the first plan is built
-    event_cycles: int = 12  # cycles after a hotspot is added/removed or a vehicle leaves/rejoins
-    step_cycles: int = 1  # cycles on every other step (anytime improvement)
-    adaptive_levy: float = 1.0  # 1: scale levy_weight by the hotspot configuration; 0: as given
-    levy_beta: float = 1.5  # stability index of the Levy steps (Mantegna)
-    switch_margin_cells: float = 0.5  # a new plan must be this much shorter to be flown
-    aim_fraction: float = 0.85  # aim this far into a hotspot's cover radius (margin for APF)
-    large_size: float = 20000.0  # active vehicles x open hotspots above which the cheap mode runs
-
-
-_INT_KNOBS = {"food_sources", "abandon_limit", "initial_cycles", "event_cycles", "step_cycles"}
-
-
-def _parse(params: Mapping[str, float]) -> AssignParams:
-    values = parse_params(params, AssignParams)
-    problems: dict[str, str] = {}
-    for key, value in values.items():
-        if key in _INT_KNOBS and (value != int(value) or value < 0):
-            problems[key] = f"must be a non-negative integer (got {value:g})"
-    if values.get("food_sources", 2) < 2:
-        problems["food_sources"] = f"must be at least 2 (got {values['food_sources']:g})"
-    if values.get("adaptive_levy", 1.0) not in (0.0, 1.0):
-        problems["adaptive_levy"] = f"must be 0 or 1 (got {values['adaptive_levy']:g})"
-    if not BETA_MIN <= values.get("levy_beta", 1.5) <= BETA_MAX:
-        problems["levy_beta"] = (
-            f"must be in [{BETA_MIN}, {BETA_MAX}] (got {values['levy_beta']:g})"
-        )
-    if values.get("switch_margin_cells", 0.0) < 0:
-        problems["switch_margin_cells"] = "must be >= 0"
-    if not 0 < values.get("aim_fraction", 0.85) <= 1:
-        problems["aim_fraction"] = f"must be in (0, 1] (got {values['aim_fraction']:g})"
-    if values.get("large_size", 1.0) <= 0:
-        problems["large_size"] = "must be > 0"
-    if problems:
-        key = sorted(problems)[0]
-        raise ParamsError(field=f"algorithm.params.{key}", message=problems[key])
-    kinds = {f.name: f.type for f in fields(AssignParams)}
-    typed = {k: int(v) if kinds[k] in ("int", int) else v for k, v in values.items()}
-    return replace(AssignParams(), **typed)
+    food_sources: float = knob(
+        4, lo=2, integer=True, doc="plans in the colony (employed bees; as many onlookers)"
+    )
+    abandon_limit: float = knob(
+        15, lo=1, integer=True, doc="failed trials before a scout replaces a plan"
+    )
+    initial_cycles: float = knob(
+        20, lo=0, integer=True, doc="ABC cycles when the first plan is built"
+    )
+    event_cycles: float = knob(
+        5,
+        lo=0,
+        integer=True,
+        doc="cycles after a hotspot appears or a vehicle leaves or rejoins the plan",
+    )
+    step_cycles: float = knob(1, lo=0, integer=True, doc="cycles on every other step")
+    adaptive_levy: float = knob(
+        1, lo=0, hi=1, integer=True, doc="1: scale levy_weight by the hotspot layout; 0: as given"
+    )
+    levy_beta: float = knob(1.5, lo=BETA_MIN, hi=BETA_MAX, doc="Levy stability index (Mantegna)")
+    switch_margin_cells: float = knob(
+        0.5, lo=0, doc="a new plan must be this much shorter (cells) to replace the flown one"
+    )
+    aim_fraction: float = knob(
+        0.85, lo=0, hi=1, lo_open=True, doc="aim this far into a hotspot's cover radius"
+    )
+    large_size: float = knob(
+        20000,
+        lo=0,
+        lo_open=True,
+        doc="active vehicles x open hotspots above which the cheap nearest-claim mode runs",
+    )
 
 
 def adaptive_factor(hotspots_xy: FloatArray) -> float:
-    """How clustered the hotspots are: ~1 when uniformly scattered, larger for clusters and lines."""
+    """How clustered the hotspots are: ~1 uniformly scattered, larger for clusters and lines."""
     k = hotspots_xy.shape[0]
     if k < 3:
         return 1.0
@@ -161,12 +160,12 @@ class AssignPlanner:
         self._max_step = float(mission.max_step)
         self._r = float(mission.cover_radius)
         self._grid_shape = (mission.grid.size_x, mission.grid.size_y)
+        self._separation = mission.safety.min_separation_m / mission.grid.cell_m
         self._table = HotspotTable()
         self._table_version = -1
         self._dist: list[list[float]] = []  # effective hotspot-to-hotspot path lengths
         self._near: list[list[int]] = []  # every hotspot's ids by distance
         self._dv: list[list[float]] = []  # effective vehicle-to-hotspot lengths, this step
-        self._open: frozenset[int] = frozenset()
         self._active: tuple[bool, ...] = ()
         self._pop: list[_Source] = []
         self._plan: _Source | None = None
@@ -176,26 +175,27 @@ class AssignPlanner:
 
     # -- the step ---------------------------------------------------------------------------
 
-    def step(
-        self, positions: FloatArray, coverage: CoverageState, active: BoolArray
-    ) -> FloatArray:
+    def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
         positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
         active = np.asarray(active, dtype=np.bool_).reshape(-1)
         ids = self._table.ids(coverage.hotspots_xy)
         open_ids = ids[~coverage.covered]
         n_active = int(active.sum())
         if open_ids.size == 0 or n_active == 0:
-            self._open = frozenset()
             return positions.copy()
-        if n_active * open_ids.size > self._p.large_size:
+        if n_active * open_ids.size > self._p.large_size or self._table.size > _COLONY_MAX_HOTSPOTS:
             self._plan = None
             self._pop = []
             firsts, seconds = self._claim_step(positions, open_ids, active)
         else:
             firsts, seconds = self._colony_step(positions, open_ids, active)
-        setpoints = self._fly(positions, firsts, seconds)
-        return clamp(
-            positions, setpoints, active, max_step=self._max_step, grid_shape=self._grid_shape
+        return finalise(
+            self._fly(positions, firsts, seconds),
+            positions,
+            active,
+            max_step=self._max_step,
+            grid_shape=self._grid_shape,
+            min_separation=self._separation,
         )
 
     def _colony_step(
@@ -209,43 +209,49 @@ class AssignPlanner:
         open_set = frozenset(open_ids.tolist())
         active_t = tuple(bool(a) for a in active)
         vehicles = [i for i in range(n) if active_t[i]]
-        if open_set != self._open:
+        plan = self._plan
+        fresh = plan is None or len(plan.routes) != n
+        changed = fresh or active_t != self._active or not open_set <= self._planned()
+        if changed:
             self._lambda = self._levy_weight / _PAPER_LEVY_WEIGHT
             if self._p.adaptive_levy:
                 self._lambda *= adaptive_factor(xy[sorted(open_set)])
-        if self._plan is None or len(self._plan.routes) != n:
-            self._plan = self._construct(positions, sorted(open_set), vehicles, n)
-            self._pop = [self._plan.copy()]
+        if plan is None or fresh:
+            plan = self._construct(positions, sorted(open_set), vehicles, n)
+            self._pop = [plan.copy()]
             while len(self._pop) < self._p.food_sources:
-                self._pop.append(self._ruin(self._plan, vehicles))
+                self._pop.append(self._ruin(plan, vehicles))
             cycles = self._p.initial_cycles
         else:
-            planned = {h for r in self._plan.routes for h in r}
-            changed = active_t != self._active or not open_set <= planned
-            for src in [self._plan, *self._pop]:
+            for src in [plan, *self._pop]:
                 self._repair(src, open_set, vehicles)
             cycles = self._p.event_cycles if changed else self._p.step_cycles
-        self._open, self._active = open_set, active_t
-        for _ in range(cycles):
+        self._active = active_t
+        for _ in range(int(cycles)):
             self._cycle(vehicles)
         best = min(self._pop, key=lambda s: s.value)
-        if best.value < self._plan.value - self._p.switch_margin_cells:
-            self._plan = best.copy()
+        if best.value < plan.value - self._p.switch_margin_cells:
+            plan = best.copy()
+        self._plan = plan
         firsts = np.full(n, -1, dtype=np.int64)
         seconds = np.full(n, -1, dtype=np.int64)
         for i in vehicles:
-            route = self._plan.routes[i]
+            route = plan.routes[i]
             if route:
                 firsts[i] = route[0]
                 seconds[i] = route[1] if len(route) > 1 else -1
         return firsts, seconds
+
+    def _planned(self) -> set[int]:
+        routes = self._plan.routes if self._plan is not None else []
+        return {h for route in routes for h in route}
 
     def _refresh_table(self) -> None:
         if self._table_version == self._table.version:
             return
         xy = self._table.xy
         d = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=2)
-        self._dist = np.maximum(d - self._r, 0.0).tolist()
+        self._dist = np.maximum(d - LEG_DISCOUNT * self._r, 0.0).tolist()
         self._near = np.argsort(d, axis=1, kind="stable").tolist()
         self._table_version = self._table.version
 
@@ -297,7 +303,7 @@ class AssignPlanner:
             return 0.0
         d = self._dist
         total = self._dv[vehicle][route[0]]
-        for a, b in zip(route, route[1:], strict=False):
+        for a, b in itertools.pairwise(route):
             total += d[a][b]
         return total
 
@@ -350,7 +356,7 @@ class AssignPlanner:
         return cand
 
     def _ruin(self, src: _Source, vehicles: list[int]) -> _Source:
-        """Remove a Levy-sized neighbourhood of hotspots and re-insert them where they cost least."""
+        """Remove a Levy-sized neighbourhood of hotspots; re-insert each where it costs least."""
         planned = [h for i in vehicles for h in src.routes[i]]
         cand = src.copy()
         cand.trial = 0
@@ -379,7 +385,7 @@ class AssignPlanner:
         """Insert the run `seg` (either way round) where the plan's value grows least."""
         d, dv, costs = self._dist, self._dv, src.costs
         inner = 0.0
-        for a, b in zip(seg, seg[1:], strict=False):
+        for a, b in itertools.pairwise(seg):
             inner += d[a][b]
         ends = [(seg[0], seg[-1]), (seg[-1], seg[0])] if len(seg) > 1 else [(seg[0], seg[0])]
         top = max(vehicles, key=costs.__getitem__)
@@ -398,8 +404,7 @@ class AssignPlanner:
                     row_in, row_out = d[enter], d[leave]
                     deltas = [dv[b][enter] + row_out[route[0]] - dv[b][route[0]]]
                     deltas += [
-                        d[x][enter] + row_out[y] - d[x][y]
-                        for x, y in zip(route, route[1:], strict=False)
+                        d[x][enter] + row_out[y] - d[x][y] for x, y in itertools.pairwise(route)
                     ]
                     deltas.append(row_in[route[-1]])
                     delta = min(deltas)
@@ -447,7 +452,7 @@ class AssignPlanner:
         # Each run goes to the vehicle (and is flown from the end) that reaches it soonest overall.
         cost = np.zeros((len(vehicles), len(runs)))
         for j, run in enumerate(runs):
-            inner = sum(d[a][b] for a, b in zip(run, run[1:], strict=False))
+            inner = sum(d[a][b] for a, b in itertools.pairwise(run))
             for row, i in enumerate(vehicles):
                 cost[row, j] = min(self._dv[i][run[0]], self._dv[i][run[-1]]) + inner
         rows, cols = linear_sum_assignment(cost)
@@ -480,10 +485,9 @@ class AssignPlanner:
         spare = np.flatnonzero(active & (self._claims < 0))
         firsts = self._claims.copy()
         if spare.size:
-            _, nearest = cKDTree(xy[open_ids]).query(positions[spare])
-            firsts[spare] = open_ids[np.asarray(nearest)]
+            _, idx = nearest(positions[spare], xy[open_ids])
+            firsts[spare] = open_ids[idx]
         firsts[~active] = -1
-        self._open = frozenset()
         return firsts, np.full(n, -1, dtype=np.int64)
 
     # -- flying the plan --------------------------------------------------------------------
@@ -576,10 +580,12 @@ def _two_opt_tour(tour: list[int], d: list[list[float]], from_start: list[float]
     return tour
 
 
-def _split(tour: list[int], d: list[list[float]], from_start: list[float], m: int) -> list[list[int]]:
+def _split(
+    tour: list[int], d: list[list[float]], from_start: list[float], m: int
+) -> list[list[int]]:
     """Cut `tour` into at most `m` runs minimising the longest (start + run) path, by bisection."""
     pref = [0.0]
-    for a, b in zip(tour, tour[1:], strict=False):
+    for a, b in itertools.pairwise(tour):
         pref.append(pref[-1] + d[a][b])
 
     def cut(limit: float) -> list[list[int]] | None:
@@ -617,6 +623,6 @@ def make(
     params: Mapping[str, float],
 ) -> AssignPlanner:
     """The `abc-levy-assign` planner; `params` are `AssignParams` knobs."""
-    if not levy_weight > 0:
-        raise ParamsError(field="algorithm.levy_weight", message=f"must be > 0 (got {levy_weight})")
-    return AssignPlanner(mission, rng, levy_weight=levy_weight, p=_parse(params))
+    return AssignPlanner(
+        mission, rng, levy_weight=levy_weight, p=build_params(AssignParams, params)
+    )

@@ -4,12 +4,15 @@ Artificial potential field: every pair of setpoints closer than the safe
 separation d feels the repulsive potential U = k/2 (d - |c_i - c_j|)^2. Each
 iteration takes the gradient step that would exactly cancel each pair's
 violation (half to each side, the full amount against a fixed obstacle),
-averaged over a vehicle's violated pairs, then projects every setpoint back
+summed over a vehicle's violated pairs, then projects every setpoint back
 onto its reachable set (the disc of `max_step` about its position, inside the
 grid). That is projected gradient descent on U, which converges to a feasible
 set of setpoints when one exists nearby.
 
-If violations remain after the iterations, every vehicle in a violated pair
+Where the field stalls (vehicles pressed against a wall or into a corner of
+the grid), the crowded vehicles are seated one by one on the nearest free
+point of a sunflower lattice within their reach. If violations still remain,
+every vehicle in a violated pair
 whose own position is clear of every other vehicle by d holds its position;
 holding is always collision-free for such vehicles, so the result is at least
 d apart whenever the positions themselves are. Vehicles that start co-located
@@ -34,8 +37,9 @@ BoolArray = NDArray[np.bool_]
 
 _GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
 _ITERATIONS = 30
-# Resolve to a hair beyond d so rounding cannot leave a pair a hair inside it.
-_MARGIN = 1.0 + 1e-6
+# Resolve each pair to 1 % beyond d: against a wall the field converges
+# geometrically, and it stops as soon as no pair is inside d.
+_MARGIN = 1.01
 
 
 def finalise(
@@ -58,7 +62,9 @@ def finalise(
     if idx.size == 0:
         return out
     pos = positions[idx]
-    cmd = clip_grid(limit_step(np.asarray(desired, dtype=np.float64)[idx], pos, max_step), grid_shape)
+    cmd = clip_grid(
+        limit_step(np.asarray(desired, dtype=np.float64)[idx], pos, max_step), grid_shape
+    )
     obstacles = positions[~active]
     if min_separation > 0.0 and idx.size + obstacles.shape[0] >= 2:
         cmd = _separate(cmd, pos, obstacles, max_step, grid_shape, min_separation)
@@ -82,7 +88,54 @@ def _separate(
             return cmd
         push = _pushes(np.vstack([cmd, obstacles]), pairs, m, target)
         cmd = clip_grid(limit_step(cmd + push, pos, max_step), grid_shape)
+    cmd = _place_one_by_one(cmd, pos, obstacles, max_step, grid_shape, min_separation)
     return _hold_clear(cmd, pos, obstacles, min_separation)
+
+
+def _place_one_by_one(
+    cmd: FloatArray,
+    pos: FloatArray,
+    obstacles: FloatArray,
+    max_step: float,
+    grid_shape: tuple[int, int],
+    min_separation: float,
+) -> FloatArray:
+    """Vehicles the field left crowded (against a wall, in a corner) are seated in turn.
+
+    Each takes the reachable point nearest its command that is clear of every
+    point already seated, from a sunflower lattice about its position.
+    """
+    m = cmd.shape[0]
+    pairs = _movable_pairs(np.vstack([cmd, obstacles]), m, min_separation)
+    if pairs.shape[0] == 0:
+        return cmd
+    crowded = np.zeros(m + obstacles.shape[0], dtype=np.bool_)
+    crowded[pairs.ravel()] = True
+    crowded = crowded[:m]
+    cmd = cmd.copy()
+    seated = np.vstack([cmd[~crowded], obstacles])
+    lattice = _sunflower(min_separation, max_step)
+    limit = (min_separation * _MARGIN) ** 2
+    for i in np.flatnonzero(crowded):
+        cand = clip_grid(limit_step(pos[i] + lattice, pos[i], max_step), grid_shape)
+        cand = np.vstack([cmd[i], cand])
+        d2 = ((cand[:, None, :] - seated[None, :, :]) ** 2).sum(axis=2)
+        ok = np.flatnonzero(np.all(d2 >= limit, axis=1))
+        if ok.size:
+            cost = ((cand[ok] - cmd[i]) ** 2).sum(axis=1)
+            cmd[i] = cand[ok[int(np.argmin(cost))]]
+        seated = np.vstack([seated, cmd[i]])
+    return cmd
+
+
+def _sunflower(spacing: float, radius: float) -> FloatArray:
+    """Vogel's sunflower lattice: points about `spacing` / 4 apart filling a disc of `radius`."""
+    count = min(4000, int((4.0 * radius / spacing) ** 2) + 1)
+    k = np.arange(count, dtype=np.float64)
+    r = radius * np.sqrt((k + 0.5) / count)
+    angle = _GOLDEN_ANGLE * k
+    points: FloatArray = np.stack([r * np.cos(angle), r * np.sin(angle)], axis=1)
+    return points
 
 
 def _movable_pairs(points: FloatArray, m: int, radius: float) -> NDArray[np.int64]:
@@ -92,7 +145,12 @@ def _movable_pairs(points: FloatArray, m: int, radius: float) -> NDArray[np.int6
 
 
 def _pushes(points: FloatArray, pairs: NDArray[np.int64], m: int, target: float) -> FloatArray:
-    """The averaged gradient step of the pair potential for the first `m` (movable) points."""
+    """The gradient step of the pair potential for the first `m` (movable) points.
+
+    Summed, not averaged, over a vehicle's pairs: a point pulled from all sides
+    (a whole swarm wanting one spot) then separates in a few iterations, and
+    repulsion alone cannot oscillate back into a violation.
+    """
     a, b = pairs[:, 0], pairs[:, 1]
     direction, dist = unit(points[a] - points[b])
     coincident = dist < 1e-9
@@ -105,12 +163,9 @@ def _pushes(points: FloatArray, pairs: NDArray[np.int64], m: int, target: float)
     share = np.where(b_movable, 0.5, 1.0)
     delta = direction * ((target - dist) * share)[:, None]
     push = np.zeros((points.shape[0], 2))
-    count = np.zeros(points.shape[0])
     np.add.at(push, a, delta)
     np.add.at(push, b, -delta)
-    np.add.at(count, a, 1.0)
-    np.add.at(count, b, 1.0)
-    result: FloatArray = (push / np.maximum(count, 1.0)[:, None])[:m]
+    result: FloatArray = push[:m]
     return result
 
 

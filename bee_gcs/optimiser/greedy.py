@@ -4,22 +4,24 @@ The baseline the default planner must beat. A claim is kept until its hotspot
 is covered or removed (or the vehicle leaves the plan), so a vehicle never
 dithers between two hotspots at equal distance. Vehicles left without an
 unclaimed hotspot fly to the nearest unvisited one. The helpers here (stable
-hotspot ids, nearest-claim matching, the final clamp) are shared with
+hotspot ids, nearest-claim matching) are shared with
 `abc-levy-assign`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from bee_gcs.coverage import CoverageState
-from bee_gcs.errors import ParamsError
 from bee_gcs.mission import Mission
+from bee_gcs.optimiser.avoidance import finalise
+from bee_gcs.optimiser.params import build_params
+from bee_gcs.optimiser.spatial import limit_step, nearest
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -34,19 +36,7 @@ _CLAIM_NEIGHBOURS = 8
 
 @dataclass(frozen=True)
 class GreedyParams:
-    """`greedy` has no knobs; the class exists so every planner validates its params alike."""
-
-
-def parse_params(params: Mapping[str, float], cls: type[object]) -> dict[str, float]:
-    """Reject knobs `cls` (a params dataclass) does not have; return the known ones."""
-    known = {f.name for f in fields(cls)}  # type: ignore[arg-type]
-    for key in params:
-        if key not in known:
-            hint = ", ".join(sorted(known)) or "none"
-            raise ParamsError(
-                field=f"algorithm.params.{key}", message=f"unknown knob (known: {hint})"
-            )
-    return {key: float(value) for key, value in params.items()}
+    """`greedy` has no knobs; any given is rejected like every planner's unknown knob."""
 
 
 class HotspotTable:
@@ -55,6 +45,7 @@ class HotspotTable:
     def __init__(self) -> None:
         self._ids: dict[tuple[float, float], int] = {}
         self._xy: list[tuple[float, float]] = []
+        self._xy_array: FloatArray = np.zeros((0, 2))
         self._last: FloatArray | None = None
         self._last_ids: IntArray = np.zeros(0, dtype=np.int64)
         self.version = 0  # bumped whenever a hotspot is first seen
@@ -78,9 +69,15 @@ class HotspotTable:
         return out
 
     @property
+    def size(self) -> int:
+        return len(self._xy)
+
+    @property
     def xy(self) -> FloatArray:
         """Positions of every hotspot ever seen, indexed by id."""
-        return np.asarray(self._xy, dtype=np.float64).reshape(-1, 2)
+        if self._xy_array.shape[0] != len(self._xy):
+            self._xy_array = np.asarray(self._xy, dtype=np.float64).reshape(-1, 2)
+        return self._xy_array
 
 
 def claim_nearest(vehicle_xy: FloatArray, hotspot_xy: FloatArray) -> IntArray:
@@ -88,61 +85,38 @@ def claim_nearest(vehicle_xy: FloatArray, hotspot_xy: FloatArray) -> IntArray:
 
     Pairs come from a KD-tree's nearest neighbours (widened for the vehicles that
     lose every candidate), so this is the greedy matching up to ties beyond the
-    neighbours asked for, without the full distance matrix.
+    neighbours asked for, without the full distance matrix. Vehicles at one
+    point (the whole swarm at launch) share one preference list and are matched
+    as a group, lowest index first.
     """
     m, k = vehicle_xy.shape[0], hotspot_xy.shape[0]
     claim = np.full(m, -1, dtype=np.int64)
     if m == 0 or k == 0:
         return claim
+    points, group = np.unique(vehicle_xy, axis=0, return_inverse=True)
+    group = group.reshape(-1)
+    members = [list(np.flatnonzero(group == g)) for g in range(points.shape[0])]
     tree = cKDTree(hotspot_xy)
     taken = np.zeros(k, dtype=np.bool_)
-    pending = np.arange(m)
-    n_neigh = min(k, _CLAIM_NEIGHBOURS)
+    pending = np.arange(points.shape[0])
+    extra = _CLAIM_NEIGHBOURS
     while pending.size and not taken.all():
-        dist, idx = tree.query(vehicle_xy[pending], k=n_neigh)
+        want = max(len(members[g]) for g in pending.tolist())
+        n_neigh = min(k, want + extra)
+        dist, idx = tree.query(points[pending], k=n_neigh)
         dist = np.asarray(dist).reshape(pending.size, n_neigh)
         idx = np.asarray(idx).reshape(pending.size, n_neigh)
-        veh = np.repeat(pending, n_neigh)
-        order = np.lexsort((idx.ravel(), veh, dist.ravel()))
-        for v, h in zip(veh[order].tolist(), idx.ravel()[order].tolist(), strict=True):
-            if claim[v] < 0 and not taken[h]:
-                claim[v] = h
+        grp = np.repeat(pending, n_neigh)
+        order = np.lexsort((idx.ravel(), grp, dist.ravel()))
+        for g, h in zip(grp[order].tolist(), idx.ravel()[order].tolist(), strict=True):
+            if members[g] and not taken[h]:
+                claim[members[g].pop(0)] = h
                 taken[h] = True
-        pending = pending[claim[pending] < 0]
+        pending = np.array([g for g in pending.tolist() if members[g]], dtype=np.int64)
         if n_neigh == k:
             break
-        n_neigh = min(k, n_neigh * 4)
+        extra *= 4
     return claim
-
-
-def clamp(
-    positions: FloatArray,
-    setpoints: FloatArray,
-    active: BoolArray,
-    *,
-    max_step: float,
-    grid_shape: tuple[int, int],
-) -> FloatArray:
-    """Every setpoint within `max_step` of its position and inside the grid; inactive ones hold."""
-    move = setpoints - positions
-    length = np.linalg.norm(move, axis=1)
-    scale = np.where(length > max_step, max_step / np.maximum(length, 1e-12), 1.0)
-    out = positions + move * scale[:, None]
-    out[:, 0] = np.clip(out[:, 0], 0.0, grid_shape[0] - 1)
-    out[:, 1] = np.clip(out[:, 1], 0.0, grid_shape[1] - 1)
-    out[~active] = positions[~active]
-    # Clipping to the grid can only shorten a move whose start is inside the grid.
-    result: FloatArray = out
-    return result
-
-
-def toward(positions: FloatArray, goals: FloatArray, max_step: float) -> FloatArray:
-    """A straight move of at most `max_step` from each position toward its goal."""
-    move = goals - positions
-    length = np.linalg.norm(move, axis=1)
-    scale = np.minimum(1.0, max_step / np.maximum(length, 1e-12))
-    result: FloatArray = positions + move * scale[:, None]
-    return result
 
 
 class GreedyPlanner:
@@ -153,12 +127,11 @@ class GreedyPlanner:
     def __init__(self, mission: Mission) -> None:
         self._max_step = float(mission.max_step)
         self._grid_shape = (mission.grid.size_x, mission.grid.size_y)
+        self._separation = mission.safety.min_separation_m / mission.grid.cell_m
         self._table = HotspotTable()
         self._claims = np.full(mission.vehicles.count, -1, dtype=np.int64)  # stable ids
 
-    def step(
-        self, positions: FloatArray, coverage: CoverageState, active: BoolArray
-    ) -> FloatArray:
+    def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
         positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
         active = np.asarray(active, dtype=np.bool_).reshape(-1)
         n = positions.shape[0]
@@ -180,9 +153,7 @@ class GreedyPlanner:
             unclaimed = ~np.isin(open_ids, self._claims)
             if unclaimed.any():
                 rows = np.flatnonzero(unclaimed)
-                got = claim_nearest(
-                    positions[free_vehicles], coverage.hotspots_xy[open_rows[rows]]
-                )
+                got = claim_nearest(positions[free_vehicles], coverage.hotspots_xy[open_rows[rows]])
                 ok = got >= 0
                 self._claims[free_vehicles[ok]] = open_ids[rows[got[ok]]]
         goals = positions.copy()
@@ -192,11 +163,15 @@ class GreedyPlanner:
         goals[claimed] = coverage.hotspots_xy[goal_rows]
         spare = np.flatnonzero(active & (self._claims < 0))
         if spare.size:
-            _, nearest = cKDTree(coverage.hotspots_xy[open_rows]).query(positions[spare])
-            goals[spare] = coverage.hotspots_xy[open_rows[np.asarray(nearest)]]
-        setpoints = toward(positions, goals, self._max_step)
-        return clamp(
-            positions, setpoints, active, max_step=self._max_step, grid_shape=self._grid_shape
+            _, idx = nearest(positions[spare], coverage.hotspots_xy[open_rows])
+            goals[spare] = coverage.hotspots_xy[open_rows[idx]]
+        return finalise(
+            limit_step(goals, positions, self._max_step),
+            positions,
+            active,
+            max_step=self._max_step,
+            grid_shape=self._grid_shape,
+            min_separation=self._separation,
         )
 
 
@@ -209,5 +184,5 @@ def make(
 ) -> GreedyPlanner:
     """The `greedy` planner; `rng` and `levy_weight` are unused (it is deterministic)."""
     del rng, levy_weight
-    parse_params(params, GreedyParams)
+    build_params(GreedyParams, params)
     return GreedyPlanner(mission)

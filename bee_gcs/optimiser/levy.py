@@ -31,13 +31,15 @@ def mantegna_sigma(beta: float) -> float:
 def levy_steps(
     rng: np.random.Generator, n: int, *, weight: float, beta: float, dims: int = 2
 ) -> FloatArray:
-    """`n` Levy steps in `dims` dimensions: weight * u / |v|^(1/beta), u ~ N(0, sigma^2), v ~ N(0, 1).
+    """`n` Levy steps in `dims` dimensions: weight * u / |v|^(1/beta).
+
+    u ~ N(0, sigma^2) with Mantegna's sigma, v ~ N(0, 1).
 
     The paper's Algorithm 1 writes u, v ~ N(0, 1): that is Mantegna's form at
     beta = 1 (sigma = 1, a Cauchy step); for other beta Mantegna's sigma keeps
     the step a symmetric beta-stable variable.
     """
-    u = rng.standard_normal((n, dims)) * mantegna_sigma(beta)
-    v = np.maximum(np.abs(rng.standard_normal((n, dims))), _V_FLOOR)
-    steps: FloatArray = weight * u / v ** (1.0 / beta)
+    u, v = rng.standard_normal((2, n, dims))
+    v = np.maximum(np.abs(v), _V_FLOOR)
+    steps: FloatArray = (weight * mantegna_sigma(beta)) * u / v ** (1.0 / beta)
     return steps

@@ -12,8 +12,15 @@ from bee_gcs.errors import ParamsError
 P = TypeVar("P")
 
 
-def knob(default: float, *, lo: float, hi: float = math.inf, lo_open: bool = False,
-         integer: bool = False, doc: str) -> Any:
+def knob(
+    default: float,
+    *,
+    lo: float,
+    hi: float = math.inf,
+    lo_open: bool = False,
+    integer: bool = False,
+    doc: str,
+) -> Any:
     """A dataclass field for one knob with its valid range [lo, hi] (or (lo, hi] if `lo_open`)."""
     return dataclasses.field(
         default=default,
@@ -48,7 +55,3 @@ def build_params(cls: type[P], values: Mapping[str, float]) -> P:
         applied[key] = value
     return cls(**applied)
 
-
-def describe(cls: type[Any]) -> list[tuple[str, float, str]]:
-    """(name, default, doc) of every knob of `cls`, for docs and `--help`."""
-    return [(f.name, f.default, f.metadata["doc"]) for f in dataclasses.fields(cls)]

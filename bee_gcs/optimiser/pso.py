@@ -84,9 +84,7 @@ class PsoPlanner:
         self._v = np.zeros((0, 2))
         self._pbest = np.zeros((0, 2))
 
-    def step(
-        self, positions: FloatArray, coverage: CoverageState, active: BoolArray
-    ) -> FloatArray:
+    def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
         positions = np.asarray(positions, dtype=np.float64)
         active = np.asarray(active, dtype=np.bool_)
         n = positions.shape[0]
@@ -120,13 +118,18 @@ class PsoPlanner:
         f_p = np.where(better, f_x, f_p)
         gbest = pbest[int(np.argmax(f_p))]
         x_new, v_new = pso_update(
-            x, self._v[idx], pbest, gbest, self._rng, omega=p.omega, c1=p.c1, c2=p.c2,
+            x,
+            self._v[idx],
+            pbest,
+            gbest,
+            self._rng,
+            omega=p.omega,
+            c1=p.c1,
+            c2=p.c2,
             v_max=self._max_step,
         )
         if self._levy:
-            x_new = x_new + levy_steps(
-                self._rng, idx.size, weight=p.levy_weight, beta=p.levy_beta
-            )
+            x_new = x_new + levy_steps(self._rng, idx.size, weight=p.levy_weight, beta=p.levy_beta)
         self._pbest[idx] = pbest
         self._v[idx] = v_new
         return x_new

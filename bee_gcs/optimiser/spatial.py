@@ -19,14 +19,34 @@ _DENSE_PAIRS = 4096
 _TINY = 1e-12
 
 
+def _dense_sq(points: FloatArray, targets: FloatArray) -> FloatArray:
+    """Squared distances (n, k) between every point and every target."""
+    dx = points[:, 0, None] - targets[None, :, 0]
+    dy = points[:, 1, None] - targets[None, :, 1]
+    result: FloatArray = dx * dx + dy * dy
+    return result
+
+
+def choose(rng: np.random.Generator, weights: FloatArray, count: int) -> IntArray:
+    """`count` indices drawn with probability proportional to `weights` (uniform if all are 0).
+
+    Inverse-CDF sampling: Generator.choice costs tens of microseconds more per call.
+    """
+    cdf = np.cumsum(weights)
+    total = float(cdf[-1]) if cdf.size else 0.0
+    if total <= 0.0:
+        return rng.integers(0, weights.size, size=count).astype(np.int64)
+    idx = np.searchsorted(cdf, rng.random(count) * total, side="right")
+    return np.minimum(idx, weights.size - 1).astype(np.int64)
+
+
 def nearest(points: FloatArray, targets: FloatArray) -> tuple[FloatArray, IntArray]:
     """Distance to and index of the nearest target of every point; (inf, -1) without targets."""
     n, k = points.shape[0], targets.shape[0]
     if k == 0:
         return np.full(n, np.inf), np.full(n, -1, dtype=np.int64)
     if n * k <= _DENSE_PAIRS:
-        diff = points[:, None, :] - targets[None, :, :]
-        dist_sq = np.einsum("nkj,nkj->nk", diff, diff)
+        dist_sq = _dense_sq(points, targets)
         idx = np.argmin(dist_sq, axis=1)
         return np.sqrt(dist_sq[np.arange(n), idx]), idx.astype(np.int64)
     dist, idx = cKDTree(targets).query(points, k=1)
@@ -41,13 +61,9 @@ def weight_within(
     if n == 0 or k == 0:
         return np.zeros(n)
     if n * k <= _DENSE_PAIRS:
-        diff = points[:, None, :] - targets[None, :, :]
-        inside = np.einsum("nkj,nkj->nk", diff, diff) <= radius * radius
-        result: FloatArray = inside.astype(np.float64) @ weights
+        result: FloatArray = (_dense_sq(points, targets) <= radius * radius) @ weights
         return result
-    pairs = cKDTree(points).sparse_distance_matrix(
-        cKDTree(targets), radius, output_type="ndarray"
-    )
+    pairs = cKDTree(points).sparse_distance_matrix(cKDTree(targets), radius, output_type="ndarray")
     total = np.zeros(n)
     np.add.at(total, pairs["i"], weights[pairs["j"]])
     return total
@@ -59,16 +75,16 @@ def pairs_within(points: FloatArray, radius: float) -> IntArray:
     if n < 2 or radius <= 0.0:
         return np.zeros((0, 2), dtype=np.int64)
     if n * n <= _DENSE_PAIRS:
-        diff = points[:, None, :] - points[None, :, :]
-        close = np.einsum("nkj,nkj->nk", diff, diff) < radius * radius
-        i, j = np.nonzero(np.triu(close, k=1))
-        return np.stack([i, j], axis=1).astype(np.int64)
+        i, j = np.nonzero(_dense_sq(points, points) < radius * radius)
+        upper = i < j
+        return np.stack([i[upper], j[upper]], axis=1).astype(np.int64)
     pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
     pairs = pairs.astype(np.int64).reshape(-1, 2)
     # query_pairs is inclusive of `radius`; keep the strict comparison of the dense path.
     d = points[pairs[:, 0]] - points[pairs[:, 1]]
     keep = np.einsum("pj,pj->p", d, d) < radius * radius
-    return pairs[keep]
+    result: IntArray = pairs[keep]
+    return result
 
 
 def unit(vectors: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -78,7 +94,7 @@ def unit(vectors: FloatArray) -> tuple[FloatArray, FloatArray]:
 
 
 def limit_step(targets: FloatArray, positions: FloatArray, max_step: float) -> FloatArray:
-    """Each target moved into the disc of radius `max_step` about its position, keeping direction."""
+    """Each target pulled into the disc of radius `max_step` about its position (same direction)."""
     d = targets - positions
     norm = np.hypot(d[:, 0], d[:, 1])
     scale = np.minimum(1.0, max_step / np.maximum(norm, _TINY))
@@ -89,9 +105,9 @@ def limit_step(targets: FloatArray, positions: FloatArray, max_step: float) -> F
 def clip_grid(points: FloatArray, grid_shape: tuple[int, int]) -> FloatArray:
     """Points projected onto the grid [0, size_x - 1] x [0, size_y - 1]."""
     hi = np.array([grid_shape[0] - 1, grid_shape[1] - 1], dtype=np.float64)
-    result: FloatArray = np.clip(points, 0.0, hi)
+    # np.minimum/np.maximum: np.clip's dispatch costs more than the work at swarm sizes.
+    result: FloatArray = np.minimum(np.maximum(points, 0.0), hi)
     return result
-
 
 
 def nearest_other(points: FloatArray) -> tuple[FloatArray, IntArray]:
@@ -100,8 +116,7 @@ def nearest_other(points: FloatArray) -> tuple[FloatArray, IntArray]:
     if n < 2:
         return np.full(n, np.inf), np.full(n, -1, dtype=np.int64)
     if n * n <= _DENSE_PAIRS:
-        diff = points[:, None, :] - points[None, :, :]
-        dist_sq = np.einsum("nkj,nkj->nk", diff, diff)
+        dist_sq = _dense_sq(points, points)
         np.fill_diagonal(dist_sq, np.inf)
         idx = np.argmin(dist_sq, axis=1)
         return np.sqrt(dist_sq[np.arange(n), idx]), idx.astype(np.int64)

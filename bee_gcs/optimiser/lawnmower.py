@@ -1,0 +1,170 @@
+"""`lawnmower`: a boustrophedon sweep split among the vehicles, the naive coverage baseline.
+
+The grid is cut into horizontal lanes no more than 2 x cover radius apart
+(every point of the grid is then within the cover radius of a lane), and the
+lanes not yet swept are split into contiguous blocks, one per active vehicle,
+the lowest block to the lowest vehicle. A vehicle flies to the nearer end of
+its next lane, sweeps it, and carries on from that side with the next lane of
+its block, so consecutive lanes alternate direction. Corners are flown
+exactly (a step ends at a lane end rather than cutting across), so no strip
+is missed. When the set of active vehicles changes, the lanes not yet swept
+are split again among the active ones (a lane half swept by a lost vehicle is
+swept again in full). When every lane is swept and hotspots remain open
+(added since), the sweep starts over. The sweep ignores where the hotspots
+are: that is the point of the baseline.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bee_gcs.coverage import CoverageState
+from bee_gcs.mission import Mission
+from bee_gcs.optimiser.avoidance import finalise
+from bee_gcs.optimiser.params import build_params, knob
+from bee_gcs.optimiser.spatial import limit_step
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+NAME = "lawnmower"
+_REACHED = 1e-9
+
+
+@dataclass(frozen=True)
+class LawnmowerParams:
+    """Knobs of `lawnmower`."""
+
+    overlap: float = knob(
+        0.05, lo=0.0, hi=0.9, doc="fraction by which lanes are closer than 2 x cover radius"
+    )
+
+
+def lane_ys(size_y: int, cover_radius: float, overlap: float) -> FloatArray:
+    """Lane ordinates such that every y in [0, size_y - 1] is within the cover radius of one."""
+    extent = float(size_y - 1)
+    spacing = 2.0 * cover_radius * (1.0 - overlap)
+    count = max(1, math.ceil(extent / spacing)) if spacing > 0.0 else 1
+    ys: FloatArray = (np.arange(count, dtype=np.float64) + 0.5) * (extent / count)
+    return ys
+
+
+class LawnmowerPlanner:
+    """Boustrophedon lanes in contiguous blocks, re-split when the active set changes."""
+
+    name = NAME
+
+    def __init__(self, mission: Mission, params: LawnmowerParams) -> None:
+        self._max_step = float(mission.max_step)
+        self._grid = (mission.grid.size_x, mission.grid.size_y)
+        self._separation = mission.safety.min_separation_m / mission.grid.cell_m
+        self._lanes = lane_ys(mission.grid.size_y, float(mission.cover_radius), params.overlap)
+        self._x_end = float(mission.grid.size_x - 1)
+        self._done = np.zeros(self._lanes.size, dtype=np.bool_)
+        self._active = np.zeros(0, dtype=np.bool_)
+        # Per vehicle: its block of lanes as a slice [_next, _stop) of _order, the
+        # lane it is on (-1: none), whether it is sweeping (else flying to the lane's
+        # entry end), and the x of the lane end it is flying to.
+        self._order = np.zeros(0, dtype=np.int64)
+        self._next = np.zeros(0, dtype=np.int64)
+        self._stop = np.zeros(0, dtype=np.int64)
+        self._lane = np.zeros(0, dtype=np.int64)
+        self._sweeping = np.zeros(0, dtype=np.bool_)
+        self._goal_x = np.zeros(0)
+
+    def _split(self, positions: FloatArray, active: BoolArray) -> None:
+        """Share the lanes not yet swept among the active vehicles, in contiguous blocks."""
+        n = positions.shape[0]
+        if not np.any(~self._done):
+            self._done[:] = False  # everything swept and hotspots still open: start over
+        self._order = np.flatnonzero(~self._done).astype(np.int64)
+        self._next = np.zeros(n, dtype=np.int64)
+        self._stop = np.zeros(n, dtype=np.int64)
+        self._lane = np.full(n, -1, dtype=np.int64)
+        self._sweeping = np.zeros(n, dtype=np.bool_)
+        self._goal_x = positions[:, 0].copy()
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            return
+        by_y = idx[np.lexsort((positions[idx, 0], positions[idx, 1]))]
+        bounds = np.linspace(0, self._order.size, idx.size + 1).round().astype(np.int64)
+        self._next[by_y] = bounds[:-1]
+        self._stop[by_y] = bounds[1:]
+
+    def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
+        positions = np.asarray(positions, dtype=np.float64)
+        active = np.asarray(active, dtype=np.bool_)
+        if coverage.all_covered:
+            return positions.copy()
+        if not np.array_equal(active, self._active):
+            self._split(positions, active)
+            self._active = active.copy()
+        desired = positions.copy()
+        idx = np.flatnonzero(active)
+        if idx.size:
+            self._start_lanes(idx[self._lane[idx] < 0], positions)
+            if np.all(self._lane[idx] < 0):
+                # Every vehicle's block is swept yet hotspots remain: sweep again.
+                self._split(positions, active)
+                self._start_lanes(idx, positions)
+            desired[idx] = self._advance(idx, positions)
+        return finalise(
+            desired,
+            positions,
+            active,
+            max_step=self._max_step,
+            grid_shape=self._grid,
+            min_separation=self._separation,
+        )
+
+    def _start_lanes(self, idx: IntArray, positions: FloatArray) -> None:
+        """Vehicles without a lane take the next of their block, entering at its nearer end."""
+        has = idx[self._next[idx] < self._stop[idx]]
+        if has.size == 0:
+            return
+        lane = self._order[self._next[has]]
+        self._next[has] += 1
+        self._lane[has] = lane
+        self._sweeping[has] = False
+        near_left = positions[has, 0] <= self._x_end / 2.0
+        self._goal_x[has] = np.where(near_left, 0.0, self._x_end)
+
+    def _advance(self, idx: IntArray, positions: FloatArray) -> FloatArray:
+        """Each vehicle's point one step along its lane route; lane ends are flown exactly."""
+        on = idx[self._lane[idx] >= 0]
+        targets = positions[idx].copy()
+        if on.size == 0:
+            return targets
+        goal = np.stack([self._goal_x[on], self._lanes[self._lane[on]]], axis=1)
+        step = limit_step(goal, positions[on], self._max_step)
+        reached = np.hypot(*(goal - positions[on]).T) <= self._max_step + _REACHED
+        # Arriving at the entry end starts the sweep toward the far end; arriving at
+        # the far end finishes the lane.
+        entering = on[reached & ~self._sweeping[on]]
+        self._sweeping[entering] = True
+        self._goal_x[entering] = self._x_end - self._goal_x[entering]
+        finishing = on[reached & self._sweeping[on]]
+        finishing = np.setdiff1d(finishing, entering)
+        self._done[self._lane[finishing]] = True
+        self._lane[finishing] = -1
+        pos_in = np.searchsorted(idx, on)
+        targets[pos_in] = step
+        return targets
+
+
+def make(
+    mission: Mission,
+    rng: np.random.Generator,
+    *,
+    levy_weight: float,
+    params: Mapping[str, float],
+) -> LawnmowerPlanner:
+    """The `lawnmower` planner; it is deterministic, so `rng` and `levy_weight` are unused."""
+    del rng, levy_weight
+    return LawnmowerPlanner(mission, build_params(LawnmowerParams, params))

@@ -1,0 +1,332 @@
+"""N vehicles in one process: their sockets, the sim clock, the dynamics loop, faults.
+
+Sim time runs `speedup` times faster than wall time. The dynamics step at a fixed 50 Hz
+of sim time, vectorised over all vehicles; each vehicle's logic and streams run once per
+loop turn (at least 20 Hz of sim time), so per-vehicle Python work stays small.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import functools
+import heapq
+import itertools
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sitl_stub import dynamics
+from sitl_stub.autopilots import DIALECTS
+from sitl_stub.faults import Fault, FaultState
+from sitl_stub.vehicle import BootParams, Link, Vehicle, World
+
+log = logging.getLogger(__name__)
+
+DYNAMICS_DT_S = 0.02  # 50 Hz of sim time
+LOGIC_PERIOD_S = 0.05  # vehicle logic and streams at >= 20 Hz of sim time
+MAX_WALL_PERIOD_S = 0.02
+MAX_BACKLOG_S = 1.0  # sim seconds the loop may fall behind before it stops catching up
+MAX_UDP_PEERS = 8
+MAX_TCP_BUFFER_BYTES = 256 * 1024
+
+
+@dataclass(frozen=True)
+class FleetConfig:
+    vehicles: int = 1
+    autopilot: str = "ardupilot"
+    sysid_base: int = 1
+    home: tuple[float, float, float] = (-35.363261, 149.165230, 584.0)
+    spacing_m: float = 5.0
+    gcs: str | None = "udpout:127.0.0.1:14550"
+    listen: str | None = None
+    speedup: float = 1.0
+    seed: int = 0
+    fast_boot: bool = False
+    signing_key: bytes | None = None
+    faults: tuple[Fault, ...] = ()
+    wind_gust_m_s: float = 0.0
+
+
+@dataclass(order=True)
+class _Delayed:
+    release_s: float
+    seq: int
+    action: Callable[[], None] = field(compare=False)
+
+
+def _split_url(url: str) -> tuple[str, str, int]:
+    scheme, host, port = url.split(":")
+    return scheme, host, int(port)
+
+
+class _UdpProtocol(asyncio.DatagramProtocol):
+    def __init__(self, fleet: Fleet, i: int) -> None:
+        self.fleet = fleet
+        self.i = i
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        self.fleet.on_datagram(self.i, data, addr)
+
+    def error_received(self, exc: Exception) -> None:
+        # ICMP port unreachable while no GCS listens yet: expected, keep sending.
+        log.debug("vehicle index %d: %s", self.i, exc)
+
+
+class _TcpProtocol(asyncio.Protocol):
+    def __init__(self, fleet: Fleet, i: int) -> None:
+        self.fleet = fleet
+        self.i = i
+        self.link: Link | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        assert isinstance(transport, asyncio.Transport)
+        self.link = self.fleet.open_tcp_link(self.i, transport)
+
+    def data_received(self, data: bytes) -> None:
+        if self.link is not None:
+            self.fleet.on_data(self.i, self.link, data)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        if self.link is not None:
+            self.fleet.close_link(self.i, self.link)
+
+
+class Fleet:
+    """All vehicles of one stub process."""
+
+    def __init__(self, config: FleetConfig) -> None:
+        self.config = config
+        self.dialect = DIALECTS[config.autopilot]
+        n = config.vehicles
+        east = (np.arange(n) - (n - 1) / 2.0) * config.spacing_m
+        spawn = np.stack([np.zeros(n), east, np.zeros(n)], axis=1)
+        self.world = World(config.home, spawn)
+        self.params = dynamics.DynamicsParams(wind_gust_m_s=config.wind_gust_m_s)
+        seeds = np.random.SeedSequence(config.seed).spawn(2 * n + 1)
+        self.rng = np.random.default_rng(seeds[0])
+        boot = BootParams.fast() if config.fast_boot else BootParams()
+        self.vehicles = [
+            Vehicle(
+                i,
+                sysid=config.sysid_base + i,
+                dialect=self.dialect,
+                world=self.world,
+                boot=boot,
+                faults=FaultState(rng=np.random.default_rng(seeds[1 + n + i])),
+                rng=np.random.default_rng(seeds[1 + i]),
+            )
+            for i in range(n)
+        ]
+        self.by_sysid = {v.sysid: v for v in self.vehicles}
+        self.endpoints: list[str] = []
+        self._pending = sorted(config.faults, key=lambda f: f.at_s)
+        self._udp: list[asyncio.DatagramTransport] = []
+        self._udp_links: list[dict[tuple[str, int], Link]] = [{} for _ in range(n)]
+        self._servers: list[asyncio.Server] = []
+        self._delayed: list[_Delayed] = []
+        self._seq = itertools.count()
+        self.sim_s = 0.0
+        self.lag_events = 0
+        self._wall0 = 0.0
+        self._sim0 = 0.0
+
+    # ---- clock -----------------------------------------------------------------------
+
+    def _target_sim_s(self) -> float:
+        return self._sim0 + (time.monotonic() - self._wall0) * self.config.speedup
+
+    # ---- sockets ---------------------------------------------------------------------
+
+    async def open(self) -> list[tuple[int, str]]:
+        """Bind every vehicle's socket; returns (sysid, endpoint) per vehicle."""
+        loop = asyncio.get_running_loop()
+        cfg = self.config
+        if cfg.listen is not None:
+            scheme, host, base = _split_url(cfg.listen)
+            if scheme != "tcp":
+                raise ValueError(f"--listen supports tcp:HOST:PORT, not {cfg.listen!r}")
+            for i in range(cfg.vehicles):
+                port = base + 10 * i if base else 0
+                server = await loop.create_server(
+                    functools.partial(_TcpProtocol, self, i), host, port
+                )
+                self._servers.append(server)
+                bound = server.sockets[0].getsockname()
+                self.endpoints.append(f"tcp:{bound[0]}:{bound[1]}")
+        else:
+            assert cfg.gcs is not None
+            scheme, host, port = _split_url(cfg.gcs)
+            if scheme not in ("udpout", "udp"):
+                raise ValueError(f"--gcs supports udpout:HOST:PORT, not {cfg.gcs!r}")
+            for i in range(cfg.vehicles):
+                transport, _ = await loop.create_datagram_endpoint(
+                    functools.partial(_UdpProtocol, self, i),
+                    local_addr=(host if host in ("127.0.0.1", "localhost") else "0.0.0.0", 0),
+                )
+                self._udp.append(transport)
+                bound = transport.get_extra_info("sockname")
+                self.endpoints.append(f"{bound[0]}:{bound[1]}")
+                self._udp_link(i, (socket_host(host), port))
+        return [(v.sysid, ep) for v, ep in zip(self.vehicles, self.endpoints, strict=True)]
+
+    def close(self) -> None:
+        for transport in self._udp:
+            transport.close()
+        for server in self._servers:
+            server.close()
+
+    def _new_link(self, i: int, name: str, write: Callable[[bytes], None]) -> Link:
+        v = self.vehicles[i]
+        link = Link(
+            name,
+            write,
+            sysid=v.sysid,
+            streams_hz=dict(self.dialect.default_streams_hz),
+            signing_key=self.config.signing_key,
+            now_s=self.sim_s,
+        )
+        v.links.append(link)
+        return link
+
+    def _udp_link(self, i: int, addr: tuple[str, int]) -> Link:
+        links = self._udp_links[i]
+        link = links.get(addr)
+        if link is None:
+            if len(links) >= MAX_UDP_PEERS:
+                oldest = next(iter(links))
+                self.close_link(i, links.pop(oldest))
+            transport = self._udp[i]
+            faults = self.vehicles[i].faults
+
+            def write(frame: bytes) -> None:
+                self._send(faults, lambda data: transport.sendto(data, addr), frame)
+
+            link = self._new_link(i, f"udp:{addr[0]}:{addr[1]}", write)
+            links[addr] = link
+        return link
+
+    def open_tcp_link(self, i: int, transport: asyncio.Transport) -> Link:
+        faults = self.vehicles[i].faults
+        peer = transport.get_extra_info("peername")
+
+        def put(data: bytes) -> None:
+            # Bounded: a peer that stops reading loses telemetry, not our memory.
+            if not transport.is_closing() and (
+                transport.get_write_buffer_size() < MAX_TCP_BUFFER_BYTES
+            ):
+                transport.write(data)
+
+        return self._new_link(
+            i, f"tcp:{peer[0]}:{peer[1]}", lambda frame: self._send(faults, put, frame)
+        )
+
+    def close_link(self, i: int, link: Link) -> None:
+        links = self.vehicles[i].links
+        if link in links:
+            links.remove(link)
+
+    def _send(self, faults: FaultState, put: Callable[[bytes], None], frame: bytes) -> None:
+        if faults.drop_out():
+            return
+        frame = faults.corrupt(frame)
+        release = faults.release_s(self.sim_s)
+        if release <= self.sim_s:
+            put(frame)
+        else:
+            heapq.heappush(self._delayed, _Delayed(release, next(self._seq), lambda: put(frame)))
+
+    def on_datagram(self, i: int, data: bytes, addr: tuple[str, int]) -> None:
+        self.on_data(i, self._udp_link(i, addr), data)
+
+    def on_data(self, i: int, link: Link, data: bytes) -> None:
+        faults = self.vehicles[i].faults
+        if faults.silent(self.sim_s) or faults.drop_in():
+            return
+        release = faults.release_s(self.sim_s)
+        if release <= self.sim_s:
+            self._deliver(i, link, data)
+        else:
+            heapq.heappush(
+                self._delayed,
+                _Delayed(release, next(self._seq), lambda: self._deliver(i, link, data)),
+            )
+
+    def _deliver(self, i: int, link: Link, data: bytes) -> None:
+        vehicle = self.vehicles[i]
+        if vehicle.faults.silent(self.sim_s):
+            return
+        for msg in link.parse(data):
+            try:
+                vehicle.handle(link, msg, self.sim_s)
+            except Exception:
+                # One bad message never stops the vehicle.
+                log.exception("vehicle %d failed on %s", vehicle.sysid, msg.get_type())
+
+    # ---- run-time control ----------------------------------------------------------
+
+    def query(self, sysid: int) -> dict[str, object]:
+        return self.by_sysid[sysid].truth()
+
+    def inject(self, fault: Fault) -> None:
+        targets = self.vehicles if fault.sysid == 0 else [self.by_sysid[fault.sysid]]
+        for v in targets:
+            v.faults.apply(fault, self.sim_s)
+
+    def stats(self) -> dict[str, object]:
+        wall = time.monotonic() - self._wall0
+        return {
+            "sim_s": self.sim_s,
+            "wall_s": wall,
+            "speedup_achieved": self.sim_s / wall if wall > 0 else 0.0,
+            "lag_events": self.lag_events,
+            "vehicles": len(self.vehicles),
+        }
+
+    # ---- the loop --------------------------------------------------------------------
+
+    async def run(self) -> None:
+        """Step the world forever (cancel to stop)."""
+        cfg = self.config
+        wall_period = max(0.002, min(MAX_WALL_PERIOD_S, LOGIC_PERIOD_S / cfg.speedup))
+        self._wall0 = time.monotonic()
+        self._sim0 = self.sim_s
+        last_logic_s = self.sim_s
+        world = self.world
+        vehicles = self.vehicles
+        while True:
+            target = self._target_sim_s()
+            if target - self.sim_s > MAX_BACKLOG_S:
+                # Too slow for this speedup: stop catching up, run as fast as we can.
+                self.lag_events += 1
+                self._sim0 = self.sim_s + MAX_BACKLOG_S / 2
+                self._wall0 = time.monotonic()
+                target = self._sim0
+            steps = int((target - self.sim_s) / DYNAMICS_DT_S)
+            state = world.state
+            for _ in range(steps):
+                state = dynamics.step(state, world.setpoint, DYNAMICS_DT_S, self.params, self.rng)
+            world.state = state
+            self.sim_s += steps * DYNAMICS_DT_S
+            now = self.sim_s
+            if steps:
+                world.refresh()
+            while self._pending and self._pending[0].at_s <= now:
+                self.inject(self._pending.pop(0))
+            while self._delayed and self._delayed[0].release_s <= now:
+                heapq.heappop(self._delayed).action()
+            dt = now - last_logic_s
+            if dt > 0:
+                last_logic_s = now
+                for v in vehicles:
+                    v.tick(now, dt)
+            for v in vehicles:
+                v.stream(now)
+            next_step_wall = (DYNAMICS_DT_S - (target - self.sim_s)) / cfg.speedup
+            await asyncio.sleep(max(wall_period, min(next_step_wall, MAX_WALL_PERIOD_S)))
+
+
+def socket_host(host: str) -> str:
+    return "127.0.0.1" if host == "localhost" else host

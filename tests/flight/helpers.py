@@ -1,0 +1,68 @@
+"""Shared pieces of the end-to-end flights: small missions, a free UDP port, tlog checks."""
+
+from __future__ import annotations
+
+import json
+import socket
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from bee_gcs.mission import Hotspot, Mission, load_mission
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER = ROOT / "missions" / "paper-20-hotspots.yaml"
+
+
+def free_udp_port() -> int:
+    """A UDP port that was free a moment ago (the stub is told to send there)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def mission_for_tests(
+    path: Path = PAPER, *, vehicles: int | None = None, **changes: Any
+) -> Mission:
+    """A mission with quick timeouts; `hotspots=[(x, y), ...]` replaces the hotspots."""
+    m = load_mission(path)
+    if vehicles is not None:
+        m = replace(m, vehicles=replace(m.vehicles, count=vehicles))
+    hotspots = changes.pop("hotspots", None)
+    if hotspots is not None:
+        m = replace(m, hotspots=tuple(Hotspot(float(x), float(y)) for x, y in hotspots))
+    m = replace(
+        m,
+        timeouts=replace(m.timeouts, connect_s=60.0, preflight_s=120.0, takeoff_s=120.0),
+        **changes,
+    )
+    return m
+
+
+def small_mission(*, vehicles: int = 3, **changes: Any) -> Mission:
+    """Three vehicles and four hotspots in a 40 x 40 grid: a survey of about a minute."""
+    return mission_for_tests(
+        ROOT / "missions" / "small-sitl.yaml",
+        vehicles=vehicles,
+        hotspots=changes.pop("hotspots", [(8, 12), (30, 10), (20, 25), (10, 30)]),
+        **changes,
+    )
+
+
+def read_metrics(out_dir: Path) -> dict[str, Any]:
+    doc: dict[str, Any] = json.loads((out_dir / "metrics.json").read_text())
+    return doc
+
+
+def tlog_types(path: Path) -> set[str]:
+    """Message types in a tlog, read by pymavlink's mavutil as a third-party tool would."""
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    types = set()
+    try:
+        while (msg := log.recv_match()) is not None:
+            types.add(msg.get_type())
+    finally:
+        log.close()
+    return types

@@ -1,0 +1,202 @@
+"""End-to-end flights: `fly` against the SITL stub as a real subprocess over real sockets."""
+
+from __future__ import annotations
+
+import asyncio
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from bee_gcs.errors import MissionFailedError
+from bee_gcs.flight import FlightOutcome, FlyOptions, fly
+from bee_gcs.geo import cell_to_wgs84
+from bee_gcs.mission import Mission
+from sitl_stub.process import Stub, open_stub
+from tests.flight.helpers import (
+    free_udp_port,
+    mission_for_tests,
+    read_metrics,
+    small_mission,
+    tlog_types,
+)
+
+pytestmark = pytest.mark.slow
+
+
+def home_of(mission: Mission) -> tuple[float, float, float]:
+    lat, lon = cell_to_wgs84(mission, np.asarray(mission.start, dtype=np.float64))
+    return float(lat), float(lon), mission.origin.alt_m
+
+
+async def fly_with_stub(
+    mission: Mission,
+    out_dir: Path,
+    *,
+    autopilot: str = "ardupilot",
+    speedup: float = 10.0,
+    extra_args: tuple[str, ...] = (),
+    during: Any = None,
+    tcp: bool = False,
+) -> tuple[FlightOutcome, list[dict[str, Any]]]:
+    """Fly `mission` against a stub subprocess; `during(stub)` runs alongside the flight."""
+    port = free_udp_port()
+    where: dict[str, str] = (
+        {"listen": "tcp:127.0.0.1:0"} if tcp else {"gcs": f"udpout:127.0.0.1:{port}"}
+    )
+    async with open_stub(
+        vehicles=mission.vehicles.count,
+        autopilot=autopilot,
+        speedup=speedup,
+        fast_boot=True,
+        home=home_of(mission),
+        extra_args=extra_args,
+        **where,
+    ) as stub:
+        connect = (
+            tuple(endpoint for _, endpoint in stub.vehicles)
+            if tcp
+            else (f"udpin:127.0.0.1:{port}",)
+        )
+        options = FlyOptions(connect=connect, speedup=speedup, out_dir=out_dir, quiet=True)
+        async with asyncio.TaskGroup() as tg:
+            flight = tg.create_task(fly(mission, options), name="test.fly")
+            if during is not None:
+                tg.create_task(during(stub), name="test.during")
+        truth = [await stub.query(sysid) for sysid in stub.sysids]
+    return flight.result(), truth
+
+
+async def wait_surveying(stub: Stub, sysid: int) -> None:
+    """Until the vehicle is at survey altitude and has moved off its launch point (truth)."""
+    async with asyncio.timeout(60):
+        while True:
+            truth = await stub.query(sysid)
+            if truth["alt_m"] > 29.0 and abs(truth["north_m"]) > 20.0:
+                return
+            await asyncio.sleep(0.1)
+
+
+def assert_all_down(truth: list[dict[str, Any]]) -> None:
+    for v in truth:
+        assert not v["armed"] and v["landed"], v
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+async def test_paper_mission_completes(autopilot: str, tmp_path: Path) -> None:
+    mission = mission_for_tests(vehicles=5)
+    outcome, truth = await fly_with_stub(mission, tmp_path, autopilot=autopilot, speedup=20.0)
+    assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots == 20
+    assert_all_down(truth)
+    doc = read_metrics(tmp_path)
+    (run,) = doc["runs"]
+    assert run["covered"] == 20 and run["status"] == "completed"
+    assert run["time_to_cover_all_s"] is not None and doc["summary"]["completed"] == 1
+    assert [v["landed_state"] for v in run["vehicles"]] == ["on_ground"] * 5
+    assert all(v["flight_time_s"] > 0 and not v["failsafes"] for v in run["vehicles"])
+    assert run["min_separation_m"] >= mission.safety.min_separation_m * 0.9
+    types = tlog_types(tmp_path / "flight.tlog")
+    assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "COMMAND_LONG", "COMMAND_ACK"} <= types
+    assert "SET_POSITION_TARGET_GLOBAL_INT" in types
+    assert (tmp_path / "heatmap.png").stat().st_size > 0
+    assert (tmp_path / "placements.geojson").exists()
+
+
+async def test_silent_vehicle_leaves_the_plan_and_the_others_finish(tmp_path: Path) -> None:
+    mission = small_mission(vehicles=3)
+
+    async def silence(stub: Stub) -> None:
+        await wait_surveying(stub, 2)
+        await stub.fault(2, "silence")
+
+    outcome, _ = await fly_with_stub(mission, tmp_path, during=silence)
+    assert outcome.covered == outcome.n_hotspots
+    lost = next(v for v in outcome.vehicles if v.sysid == 2)
+    assert any("link lost" in f for f in lost.failsafes) and lost.landed == "unknown"
+    others = [v for v in outcome.vehicles if v.sysid != 2]
+    assert all(v.landed == "on_ground" and not v.armed for v in others)
+    (run,) = read_metrics(tmp_path)["runs"]
+    assert "link lost" in " ".join(run["vehicles"][1]["failsafes"])
+
+
+async def test_silent_vehicle_rejoins_when_back(tmp_path: Path) -> None:
+    mission = small_mission(vehicles=2)
+
+    async def blip(stub: Stub) -> None:
+        await wait_surveying(stub, 1)
+        await stub.fault(1, "silence", duration_s=6.0)  # sim seconds: > link_lost_s, < FS_GCS
+
+    outcome, truth = await fly_with_stub(mission, tmp_path, during=blip)
+    assert outcome.status == "completed"
+    (v1,) = [v for v in outcome.vehicles if v.sysid == 1]
+    assert any("rejoining" in f for f in v1.failsafes), v1.failsafes
+    assert_all_down(truth)
+
+
+async def test_low_battery_goes_home_and_the_others_finish(tmp_path: Path) -> None:
+    mission = small_mission(vehicles=3)
+    mission = replace(
+        mission, safety=replace(mission.safety, min_battery_pct=90.0, reserve_battery_pct=85.0)
+    )
+
+    async def drain(stub: Stub) -> None:
+        await wait_surveying(stub, 3)
+        await stub.fault(3, "battery_drain", factor=15.0)
+
+    outcome, truth = await fly_with_stub(mission, tmp_path, during=drain)
+    assert outcome.covered == outcome.n_hotspots
+    (v3,) = [v for v in outcome.vehicles if v.sysid == 3]
+    assert any("battery" in f for f in v3.failsafes), v3.failsafes
+    assert all(not v.failsafes for v in outcome.vehicles if v.sysid != 3)
+    assert_all_down(truth)
+
+
+async def test_packet_loss_and_latency(tmp_path: Path) -> None:
+    mission = small_mission(vehicles=3)
+    outcome, truth = await fly_with_stub(
+        mission, tmp_path, extra_args=("--loss-pct", "10", "--latency-ms", "100")
+    )
+    assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
+    assert_all_down(truth)
+    assert all(v.link_quality_pct < 99.0 for v in outcome.vehicles)  # the loss was seen
+
+
+async def test_one_tcp_connection_per_vehicle(tmp_path: Path) -> None:
+    mission = small_mission(vehicles=3)
+    outcome, truth = await fly_with_stub(mission, tmp_path, tcp=True)
+    assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
+    assert_all_down(truth)
+
+
+async def test_connect_timeout_names_the_missing(tmp_path: Path) -> None:
+    mission = small_mission(vehicles=3)
+    mission = replace(mission, timeouts=replace(mission.timeouts, connect_s=5.0))
+    port = free_udp_port()
+    async with open_stub(vehicles=2, gcs=f"udpout:127.0.0.1:{port}", speedup=10.0, fast_boot=True):
+        options = FlyOptions(
+            connect=(f"udpin:127.0.0.1:{port}",), speedup=10.0, out_dir=tmp_path, quiet=True
+        )
+        with pytest.raises(MissionFailedError, match=r"connect: timed out .* heard 2 of 3"):
+            await fly(mission, options)
+    (run,) = read_metrics(tmp_path)["runs"]
+    assert run["status"] == "failed" and run["phase"] == "connect"
+
+
+async def test_px4_out_of_offboard_is_brought_back(tmp_path: Path) -> None:
+    mission = small_mission(vehicles=2)
+
+    async def deafen(stub: Stub) -> None:
+        await wait_surveying(stub, 1)
+        await stub.fault(1, "loss", in_pct=100.0)  # our setpoints stop reaching it
+        async with asyncio.timeout(30):
+            while (await stub.query(1))["mode"] == "OFFBOARD":
+                await asyncio.sleep(0.05)
+        await stub.fault(1, "loss", in_pct=0.0)
+
+    outcome, truth = await fly_with_stub(mission, tmp_path, autopilot="px4", during=deafen)
+    assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
+    v1 = next(v for v in outcome.vehicles if v.sysid == 1)
+    assert any("bringing it back" in f for f in v1.failsafes), v1.failsafes
+    assert_all_down(truth)

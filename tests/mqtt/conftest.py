@@ -1,0 +1,40 @@
+"""Fixtures: a real mosquitto broker per test (killed at teardown)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from tests.mqtt.broker import Broker, free_port
+
+
+@pytest.fixture
+def make_broker(tmp_path: Path) -> Iterator[Callable[..., Broker]]:
+    """Brokers for this test (not started); all killed at teardown."""
+    made: list[Broker] = []
+
+    def make(
+        *, users: dict[str, str] | None = None, port: int | None = None, tls: bool = False
+    ) -> Broker:
+        b = Broker(
+            tmp_path / f"broker{len(made)}",
+            port or free_port(),
+            users or {},
+            tls_port=free_port() if tls else None,
+        )
+        made.append(b)
+        return b
+
+    yield make
+    for b in made:
+        b.stop()
+
+
+@pytest.fixture
+def broker(make_broker: Callable[..., Broker]) -> Broker:
+    """An anonymous broker, already running."""
+    b = make_broker()
+    b.start()
+    return b

@@ -1,0 +1,76 @@
+"""Replay of a hand-computable two-vehicle log, and its report folder."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import matplotlib.image
+import pytest
+
+from bee_gcs.mission import Mission
+from bee_gcs.replay import ReplayOptions, replay
+
+from .logs import two_vehicle_flight
+
+
+async def test_metrics_equal_the_hand_computed_ones(tmp_path: Path, hand_mission: Mission) -> None:
+    # Vehicle 1 flies y=5 from x=0 to 19, vehicle 2 y=15 from x=19 to 0, one cell a second,
+    # samples at t = k + 0.5, at 30 m. Ticks every second (telemetry_hz 1): the tick at T
+    # accounts the segment to the sample at T - 0.5. Hotspot 0 (5,5) is within 1.5 cells
+    # once vehicle 1 reaches x=4 (sample 4.5, tick 5); hotspot 1 (10,5) at x=9 (tick 10);
+    # hotspot 2 (15,15) once vehicle 2 reaches x=16 (sample 3.5, tick 4).
+    tlog = two_vehicle_flight(hand_mission).write(tmp_path / "hand.tlog")
+    out = tmp_path / "metrics.json"
+    summary = await replay(tlog, hand_mission, ReplayOptions(json_path=out))
+    doc = json.loads(out.read_text())
+    run = doc["runs"][0]
+    assert run["covered"] == 3 and run["n_hotspots"] == 3
+    assert run["time_to_cover_all_s"] == pytest.approx(10.0)
+    assert [(h["t_s"], h["vehicle"]) for h in run["hotspots"]] == [(5.0, 1), (10.0, 1), (4.0, 2)]
+    assert run["path_length_m"] == pytest.approx([190.0, 190.0], abs=0.05)
+    assert run["min_separation_m"] == pytest.approx(10 * math.sqrt(101), abs=0.05)
+    assert [v["sysid"] for v in run["vehicles"]] == [1, 2]
+    v1 = run["vehicles"][0]
+    assert v1["flight_time_s"] == pytest.approx(21.0)
+    assert [m["mode"] for m in v1["mode_changes"]] == ["GUIDED", "RTL"]
+    assert v1["failsafes"] == ["12.2s Battery Failsafe"]
+    assert v1["position_samples"] == 20
+    assert run["source"]["bad_records"] == 0
+    assert run["source"]["clock"] == "log start"
+    assert run["source"]["ignored_components"] == 1  # the gimbal's HEARTBEAT
+    assert run["ignored_sysids"] == {}  # the GCS's own sysid is not "ignored"
+    assert doc["summary"]["completed"] == 1
+    assert summary.vehicles == (1, 2)
+    assert summary.covered == 3
+    assert "covered 3/3" in str(summary) and "0 bad" in str(summary)
+
+
+async def test_every_report_file_exists_and_opens(tmp_path: Path, hand_mission: Mission) -> None:
+    tlog = two_vehicle_flight(hand_mission).write(tmp_path / "hand.tlog")
+    folder = tmp_path / "report"
+    await replay(tlog, hand_mission, ReplayOptions(report_dir=folder))
+    for name in ("heatmap.png", "tracks.png", "coverage.png"):
+        image = matplotlib.image.imread(folder / name)
+        assert image.shape[0] > 100 and image.shape[1] > 100
+    geo = json.loads((folder / "placements.geojson").read_text())
+    assert geo["type"] == "FeatureCollection" and len(geo["features"]) == 3
+    assert {f["properties"]["vehicle"] for f in geo["features"]} == {1, 2}
+    rows = (folder / "tracks.csv").read_text().splitlines()
+    assert rows[0].startswith("vehicle,t_s,lat_deg") and len(rows) == 1 + 40
+    json.loads((folder / "metrics.json").read_text())
+    page = (folder / "index.html").read_text()
+    refs = re.findall(r'(?:src|href)="([^"]+)"', page)
+    assert set(refs) == {
+        "heatmap.png",
+        "tracks.png",
+        "coverage.png",
+        "placements.geojson",
+        "tracks.csv",
+        "metrics.json",
+    }
+    for ref in refs:
+        assert (folder / ref).is_file(), ref
+    assert "replay-hand" in page and "Battery Failsafe" in page

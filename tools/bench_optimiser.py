@@ -1,0 +1,468 @@
+"""Benchmark every planner: families of hotspot layouts, the paper's LevyWeight study, throughput.
+
+Writes docs/BENCHMARKS_OPTIMISER.md (with the command and the date) and the
+LevyWeight heat maps (docs/levy_weight_heatmaps.png). Needs OR-tools for the
+oracle (tools/oracle.py). Uses at most 2 worker processes.
+
+The layouts are drawn from this file's own generators with seeds 1000 and up;
+the default planner was developed against other generators and seeds 0-9 of
+three families only (uniform, clusters, adversarial), never against these.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import math
+import multiprocessing
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bee_gcs import coverage as cov
+from bee_gcs.mission import Grid, Hotspot, Limits, Mission, Vehicles, load_mission
+from bee_gcs.optimiser import ALGORITHMS, make_planner
+from bee_gcs.optimiser.planner import Planner
+from bee_gcs.simulate import initial_coverage, run_once
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+ROOT = Path(__file__).resolve().parents[1]
+SEED_BASE = 1000  # held out: development never used these seeds or these generators
+LEVY_WEIGHTS = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 8.0)
+HEATMAP_WEIGHTS = (1.5, 2.0, 2.5, 3.0)
+SIZE = 100
+
+
+# -- hotspot layouts --------------------------------------------------------------------------
+
+
+def _uniform(rng: np.random.Generator, k: int) -> FloatArray:
+    return rng.uniform(0, SIZE - 1, (k, 2))
+
+
+def _clusters(rng: np.random.Generator, k: int) -> FloatArray:
+    n_clusters = int(rng.integers(2, 6))
+    centres = rng.uniform(12, SIZE - 13, (n_clusters, 2))
+    sigma = rng.uniform(3, 8, n_clusters)
+    which = rng.integers(0, n_clusters, k)
+    return centres[which] + rng.normal(0, 1, (k, 2)) * sigma[which, None]
+
+
+def _adversarial(rng: np.random.Generator, k: int) -> FloatArray:
+    """The paper's case: half near the start edge, half in one cluster on the far side."""
+    near = np.column_stack([rng.uniform(3, SIZE - 4, k // 2), rng.uniform(2, 22, k // 2)])
+    centre = np.array([rng.uniform(15, SIZE - 16), rng.uniform(80, 92)])
+    far = centre + rng.normal(0, rng.uniform(3, 6), (k - k // 2, 2))
+    return np.vstack([near, far])
+
+
+def _far(rng: np.random.Generator, k: int) -> FloatArray:
+    """Everything in the far 40 % of the grid."""
+    return np.column_stack([rng.uniform(0, SIZE - 1, k), rng.uniform(0.6 * SIZE, SIZE - 1, k)])
+
+
+def _line(rng: np.random.Generator, k: int) -> FloatArray:
+    """Along a random straight line across the grid, with a little scatter."""
+    a, b = rng.uniform(5, SIZE - 6, 2), rng.uniform(5, SIZE - 6, 2)
+    while np.linalg.norm(b - a) < 50:
+        b = rng.uniform(5, SIZE - 6, 2)
+    t = rng.uniform(0, 1, (k, 1))
+    return a + t * (b - a) + rng.normal(0, 1.0, (k, 2))
+
+
+FAMILIES: dict[str, Callable[[np.random.Generator, int], FloatArray]] = {
+    "uniform": _uniform,
+    "clusters": _clusters,
+    "adversarial": _adversarial,
+    "far": _far,
+    "line": _line,
+}
+
+
+def family_mission(family: str, seed: int, *, max_steps: int) -> Mission:
+    """A seeded layout of `family`: 3, 5 or 8 vehicles and 10, 20 or 40 hotspots, from (50, 0)."""
+    rng = np.random.default_rng([SEED_BASE + seed, list(FAMILIES).index(family)])
+    n_vehicles = int(rng.choice([3, 5, 5, 8]))
+    k = int(rng.choice([10, 20, 20, 40]))
+    xy = np.clip(FAMILIES[family](rng, k), 0, SIZE - 1)
+    xy = np.unique(np.round(xy, 2), axis=0)
+    return Mission(
+        name=f"{family}-{seed}",
+        path="<bench>",
+        grid=Grid(SIZE, SIZE),
+        start=(50.0, 0.0),
+        hotspots=tuple(Hotspot(float(x), float(y)) for x, y in xy),
+        vehicles=Vehicles(n_vehicles),
+        limits=Limits(max_steps=max_steps),
+    )
+
+
+def lower_bound(mission: Mission) -> int:
+    """ceil(max_k(|h_k - start| - r) / max_step): no vehicle can reach the farthest disk sooner."""
+    xy = np.array([[h.x, h.y] for h in mission.hotspots])
+    far = (
+        float(np.max(np.linalg.norm(xy - np.asarray(mission.start), axis=1))) - mission.cover_radius
+    )
+    return max(1, math.ceil(far / mission.max_step - 1e-9))
+
+
+# -- runs --------------------------------------------------------------------------------------
+
+
+def fly(mission: Mission, planner: Planner) -> int | None:
+    """simulate's loop for a planner outside the registry: steps to cover all, None at the cap."""
+    n = mission.vehicles.count
+    positions = np.tile(np.asarray(mission.start, dtype=np.float64), (n, 1))
+    active = np.ones(n, dtype=np.bool_)
+    coverage = initial_coverage(mission)
+    for step in range(1, mission.limits.max_steps + 1):
+        setpoints = planner.step(positions, coverage, active)
+        coverage = cov.advance(
+            coverage, positions, setpoints, t_s=step * mission.step_period_s, step=step
+        )
+        positions = setpoints
+        if coverage.all_covered:
+            return step
+    return None
+
+
+@dataclass(frozen=True)
+class Task:
+    family: str
+    seed: int
+    algorithm: str  # a registry name or "oracle"
+    max_steps: int
+    oracle_s: float
+
+
+def run_task(task: Task) -> tuple[Task, int | None, float]:
+    mission = family_mission(task.family, task.seed, max_steps=task.max_steps)
+    if task.algorithm == "oracle":
+        import oracle
+
+        xy = np.array([[h.x, h.y] for h in mission.hotspots])
+        sol = oracle.solve(
+            mission.start,
+            xy,
+            n_vehicles=mission.vehicles.count,
+            cover_radius=mission.cover_radius,
+            time_limit_s=task.oracle_s,
+        )
+        return (
+            task,
+            fly(mission, oracle.RoutePlanner(mission, sol.routes)),
+            float(oracle.model_steps(sol, mission.max_step)),
+        )
+    run = run_once(mission, seed=task.seed, algorithm=task.algorithm)
+    return task, run.metrics.steps_to_cover_all, math.nan
+
+
+def levy_task(args: tuple[str, float, int, int]) -> tuple[float, int, int | None, IntArray]:
+    path, weight, seed, max_steps = args
+    mission = replace(load_mission(path), limits=Limits(max_steps=max_steps))
+    run = run_once(mission, seed=seed, algorithm="abc-levy", levy_weight=weight)
+    return weight, seed, run.metrics.steps_to_cover_all, run.coverage.visits
+
+
+# -- throughput --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Timing:
+    step_s: tuple[float, ...]  # planner.step wall time of every step, in order
+    final_s: float  # of which in the shared final stage (avoidance.finalise)
+
+    def rate(self, first: int = 0, last: int | None = None) -> float:
+        window = self.step_s[first:last]
+        return len(window) / sum(window) if window else math.nan
+
+
+def throughput(algorithm: str, mission: Mission, *, steps: int, runs: int) -> Timing:
+    """Time `planner.step` alone over flights from the co-located start (until all covered)."""
+    step_s: list[float] = []
+    final_s = [0.0]
+    for seed in range(runs):
+        planner = make_planner(algorithm, mission, np.random.default_rng(seed))
+        module = sys.modules[type(planner).__module__]
+        original = getattr(module, "finalise", None)
+        if original is not None:
+
+            def timed(*a: Any, _f: Any = original, **k: Any) -> Any:
+                t0 = time.perf_counter()
+                out = _f(*a, **k)
+                final_s[0] += time.perf_counter() - t0
+                return out
+
+            module.finalise = timed  # type: ignore[attr-defined]
+        n = mission.vehicles.count
+        positions = np.tile(np.asarray(mission.start, dtype=np.float64), (n, 1))
+        active = np.ones(n, dtype=np.bool_)
+        coverage = initial_coverage(mission)
+        try:
+            for step in range(1, steps + 1):
+                t0 = time.perf_counter()
+                setpoints = planner.step(positions, coverage, active)
+                step_s.append(time.perf_counter() - t0)
+                coverage = cov.advance(coverage, positions, setpoints, t_s=0.0, step=step)
+                positions = setpoints
+                if coverage.all_covered:
+                    break
+        finally:
+            if original is not None:
+                module.finalise = original  # type: ignore[attr-defined]
+    return Timing(tuple(step_s), final_s[0])
+
+
+def large_mission(seed: int) -> Mission:
+    rng = np.random.default_rng(seed)
+    xy = np.unique(np.round(rng.uniform(0, 999, (1000, 2)), 2), axis=0)
+    return Mission(
+        name="large",
+        path="<bench>",
+        grid=Grid(1000, 1000),
+        start=(500.0, 0.0),
+        hotspots=tuple(Hotspot(float(x), float(y)) for x, y in xy),
+        vehicles=Vehicles(1000),
+    )
+
+
+# -- report ------------------------------------------------------------------------------------
+
+
+def _median(values: Sequence[float]) -> float:
+    return statistics.median(values) if values else math.nan
+
+
+def _fmt(x: float | None, digits: int = 1) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    return f"{x:.{digits}f}"
+
+
+def family_section(results: list[tuple[Task, int | None, float]], seeds: int) -> list[str]:
+    oracle = {(t.family, t.seed): (s, m) for t, s, m in results if t.algorithm == "oracle"}
+    flown = {key: s for key, (s, _) in oracle.items() if s is not None}
+    algorithms = ["oracle", *ALGORITHMS]
+    lines = [
+        "## Families",
+        "",
+        f"{seeds} seeded layouts per family (seeds {SEED_BASE}..{SEED_BASE + seeds - 1}; 3, 5 or 8"
+        " vehicles; 10, 20 or 40 hotspots; start (50, 0); cover radius 3; max step 5). One run"
+        " per layout and algorithm, the algorithm seeded with the layout's seed. *steps*: median"
+        " steps to cover every hotspot over the completed runs; *LB*: median of steps / the lower"
+        " bound ceil(max_k(|h_k - start| - r) / max_step); *oracle*: median of steps / the"
+        " oracle's flown steps on the same layout (OR-tools min-max routes flown with the same"
+        " disk-aware flight; tools/oracle.py). *oracle (model)* is the oracle's route model alone,"
+        " ceil(makespan / max_step), which does not pay for turning or for the step granularity.",
+        "",
+        "| family | algorithm | completed | steps | x LB | x oracle |",
+        "|---|---|---|---|---|---|",
+    ]
+    for family in FAMILIES:
+        for algorithm in algorithms:
+            rows = [
+                (t, s) for t, s, _ in results if t.family == family and t.algorithm == algorithm
+            ]
+            done = [s for _, s in rows if s is not None]
+            lb = [
+                s / lower_bound(family_mission(family, t.seed, max_steps=1)) for t, s in rows if s
+            ]
+            orc = [
+                s / flown[(family, t.seed)]
+                for t, s in rows
+                if s is not None and (family, t.seed) in flown
+            ]
+            name = f"**{algorithm}**" if algorithm == ALGORITHMS[0] else algorithm
+            lines.append(
+                f"| {family} | {name} | {len(done)}/{len(rows)} | {_fmt(_median(done))} |"
+                f" {_fmt(_median(lb), 2)} | {_fmt(_median(orc), 2)} |"
+            )
+        model = [m for (f, _), (_, m) in oracle.items() if f == family]
+        lines.append(f"| {family} | oracle (model) | — | {_fmt(_median(model))} | | |")
+    return lines
+
+
+def verdict_section(results: list[tuple[Task, int | None, float]]) -> list[str]:
+    oracle = {(t.family, t.seed): s for t, s, _ in results if t.algorithm == "oracle"}
+    lines = ["## The default planner against its targets", ""]
+    for family in FAMILIES:
+        mine = {
+            t.seed: s for t, s, _ in results if t.family == family and t.algorithm == ALGORITHMS[0]
+        }
+        greedy = {
+            t.seed: s for t, s, _ in results if t.family == family and t.algorithm == "greedy"
+        }
+        done = sum(s is not None for s in mine.values())
+        med = _median([s for s in mine.values() if s is not None])
+        med_oracle = _median([s for (f, _), s in oracle.items() if f == family and s is not None])
+        med_greedy = _median([s for s in greedy.values() if s is not None])
+        ratio = med / med_oracle
+        lines.append(
+            f"- {family}: {done}/{len(mine)} covered all; median {med:g} steps against the"
+            f" oracle's {med_oracle:g} (x{ratio:.2f}, target <= 1.25: "
+            f"{'met' if ratio <= 1.25 and done == len(mine) else 'MISSED'}); greedy {med_greedy:g}"
+            f" ({'ahead' if med < med_greedy else 'NOT ahead'})."
+        )
+    return lines
+
+
+def levy_section(
+    results: list[tuple[float, int, int | None, IntArray]], mission: Mission, seeds: int
+) -> list[str]:
+    lines = [
+        "## The paper's LevyWeight study (`abc-levy`, the paper's mission)",
+        "",
+        f"`{mission.path}`, {seeds} seeds per LevyWeight, step cap {mission.limits.max_steps}."
+        " Steps to cover all 20 hotspots (the step period is"
+        f" {mission.step_period_s:g} s); spread is the inter-quartile range over completed runs.",
+        "",
+        "| LevyWeight | completed | median steps | median s | IQR steps | min..max |",
+        "|---|---|---|---|---|---|",
+    ]
+    medians: dict[float, float] = {}
+    for weight in LEVY_WEIGHTS:
+        steps = sorted(s for w, _, s, _ in results if w == weight and s is not None)
+        total = sum(1 for w, *_ in results if w == weight)
+        if steps:
+            q1, q3 = np.percentile(steps, [25, 75])
+            medians[weight] = float(np.median(steps))
+            lines.append(
+                f"| {weight:g} | {len(steps)}/{total} | {medians[weight]:g} |"
+                f" {medians[weight] * mission.step_period_s:.1f} | {q1:g}..{q3:g} |"
+                f" {steps[0]}..{steps[-1]} |"
+            )
+        else:
+            lines.append(f"| {weight:g} | 0/{total} | — | — | — | — |")
+    best = min(medians, key=lambda w: medians[w]) if medians else math.nan
+    lines += ["", f"Best median: LevyWeight {best:g}.", ""]
+    lines.append("![heat maps](levy_weight_heatmaps.png)")
+    return lines
+
+
+def draw_heatmaps(
+    results: list[tuple[float, int, int | None, IntArray]], mission: Mission, out: Path
+) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(HEATMAP_WEIGHTS), figsize=(4.2 * len(HEATMAP_WEIGHTS), 4.4))
+    xy = np.array([[h.x, h.y] for h in mission.hotspots])
+    for ax, weight in zip(axes, HEATMAP_WEIGHTS, strict=True):
+        visits = sum(v for w, _, _, v in results if w == weight)
+        image = ax.imshow(np.log1p(visits), origin="lower", cmap="inferno")
+        ax.scatter(xy[:, 0], xy[:, 1], s=14, facecolors="none", edgecolors="cyan", linewidths=0.8)
+        ax.set_title(f"LevyWeight {weight:g}")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        fig.colorbar(image, ax=ax, fraction=0.046, pad=0.02, label="log(1 + visits)")
+    fig.suptitle(f"abc-levy coverage heat maps, {mission.name}, summed over all seeds")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="3 seeds, 8 for the Levy study")
+    parser.add_argument("--seeds", type=int, default=10, help="layouts per family (default 10)")
+    parser.add_argument("--levy-seeds", type=int, default=30, help="seeds per LevyWeight (30)")
+    parser.add_argument("--max-steps", type=int, default=600, help="step cap per run (600)")
+    parser.add_argument("--oracle-s", type=float, default=2.0, help="OR-tools time per layout")
+    parser.add_argument("--workers", type=int, default=2, choices=(1, 2))
+    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "BENCHMARKS_OPTIMISER.md")
+    parser.add_argument(
+        "--sections", default="families,levy,throughput", help="comma-separated subset to run"
+    )
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.seeds, args.levy_seeds, args.oracle_s = 3, 8, 0.5
+    sections = set(args.sections.split(","))
+    started = time.perf_counter()
+    lines = [
+        "# Optimiser benchmarks",
+        "",
+        f"Made by `{' '.join(['python', 'tools/bench_optimiser.py', *(argv or sys.argv[1:])])}`"
+        f" on {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC (Python {platform.python_version()},"
+        f" {platform.machine()}, {args.workers} worker processes on a shared 2-core machine).",
+        "",
+        "Held out: the layouts below come from this file's generators with seeds"
+        f" {SEED_BASE} and up. The default planner (`{ALGORITHMS[0]}`) was developed on"
+        " different generators and seeds 0-9 of three families (uniform, clusters, adversarial),"
+        " at the paper's size only; `far` and `line` were never looked at before this run.",
+        "",
+    ]
+    with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
+        if "families" in sections:
+            tasks = [
+                Task(family, seed, algorithm, args.max_steps, args.oracle_s)
+                for family in FAMILIES
+                for seed in range(args.seeds)
+                for algorithm in ("oracle", *ALGORITHMS)
+            ]
+            results = pool.map(run_task, tasks, chunksize=1)
+            lines += [*verdict_section(results), "", *family_section(results, args.seeds), ""]
+        if "levy" in sections:
+            path = str(ROOT / "missions" / "paper-20-hotspots.yaml")
+            jobs = [
+                (path, w, s, args.max_steps) for w in LEVY_WEIGHTS for s in range(args.levy_seeds)
+            ]
+            levy = pool.map(levy_task, jobs, chunksize=4)
+            mission = replace(load_mission(path), limits=Limits(max_steps=args.max_steps))
+            draw_heatmaps(levy, mission, args.out.parent / "levy_weight_heatmaps.png")
+            lines += [
+                *levy_section(
+                    levy, replace(mission, path="missions/paper-20-hotspots.yaml"), args.levy_seeds
+                ),
+                "",
+            ]
+    if "throughput" in sections:
+        paper = load_mission(ROOT / "missions" / "paper-20-hotspots.yaml")
+        large = large_mission(0)
+        small_runs, big_steps = (2, 25) if args.quick else (10, 60)
+        lines += [
+            "## Throughput (one core)",
+            "",
+            "Planning steps per second: only `planner.step` is timed (the shared final stage,"
+            " `avoidance.finalise`, included; its share is given), over flights from the"
+            " co-located start. Paper size: the paper's mission, 5 vehicles x 20 hotspots,"
+            f" {small_runs} flights each to completion (at most 300 steps), the planning-heavy"
+            " first step included. Large: 1,000 vehicles x 1,000 uniform hotspots on a"
+            f" 1,000 x 1,000 grid, one flight of {big_steps} steps: *launch* is steps 1-20 (the"
+            " swarm fanning out of one point), *cruise* the rest. Targets: >= 5,000 and >= 20"
+            " steps/s.",
+            "",
+            "| algorithm | paper size steps/s | APF share | large, launch steps/s |"
+            " large, cruise steps/s | APF share (large) |",
+            "|---|---|---|---|---|---|",
+        ]
+        for algorithm in ALGORITHMS:
+            small = throughput(algorithm, paper, steps=300, runs=small_runs)
+            big = throughput(algorithm, large, steps=big_steps, runs=1)
+            lines.append(
+                f"| {algorithm} | {small.rate():,.0f} |"
+                f" {100 * small.final_s / sum(small.step_s):.0f} % |"
+                f" {big.rate(0, 20):,.1f} | {big.rate(20):,.1f} |"
+                f" {100 * big.final_s / sum(big.step_s):.0f} % |"
+            )
+        lines.append("")
+    lines.append(f"Wall time of this run: {time.perf_counter() - started:.0f} s.")
+    args.out.write_text("\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

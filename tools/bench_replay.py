@@ -1,0 +1,250 @@
+"""Benchmark `bee-gcs replay` against pymavlink's own readers on one long generated log.
+
+    python tools/bench_replay.py [--messages 1000000] [--out docs/BENCHMARKS_REPLAY.md]
+
+Generates a .tlog of a 5-vehicle lawnmower survey of missions/paper-20-hotspots.yaml
+with pymavlink's encoders (an ArduCopter-like telemetry mix), then, in one run and on
+the same file, measures messages per second of
+  1. our replay into the metrics JSON (bee_gcs.replay.replay),
+  2. pymavlink's mavlogdump.py (a subprocess, output to /dev/null),
+  3. a plain mavutil `recv_match()` loop,
+and writes the table, the machine and the exact command into the Markdown file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import os
+import platform
+import shutil
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from bee_gcs.geo import cell_to_wgs84  # noqa: E402
+from bee_gcs.mission import load_mission  # noqa: E402
+from bee_gcs.replay import ReplayOptions, replay  # noqa: E402
+
+MISSION = ROOT / "missions" / "paper-20-hotspots.yaml"
+VEHICLES = 5
+T0_UNIX_S = 1_760_000_000.0
+# Messages per second per vehicle, roughly what ArduCopter streams to a GCS.
+RATES_HZ = {
+    "ATTITUDE": 10,
+    "GLOBAL_POSITION_INT": 5,
+    "GPS_RAW_INT": 5,
+    "VFR_HUD": 5,
+    "RAW_IMU": 5,
+    "SERVO_OUTPUT_RAW": 5,
+    "SYS_STATUS": 2,
+    "HEARTBEAT": 1,
+    "EXTENDED_SYS_STATE": 1,
+    "BATTERY_STATUS": 1,
+}
+GUIDED = 4
+ARMED = mav2.MAV_MODE_FLAG_SAFETY_ARMED | mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+
+
+class _Capture:
+    def __init__(self) -> None:
+        self.frame = b""
+
+    def write(self, data: bytes) -> None:
+        self.frame = bytes(data)
+
+
+def _lawnmower(t_s: float, lane: int, *, size: int, speed_cells_s: float) -> tuple[float, float]:
+    """Vehicle `lane` sweeps its own band of the grid back and forth (cells)."""
+    band = size / VEHICLES
+    rows = np.arange(band * lane + 2, band * (lane + 1), 4.0)
+    leg = size - 1.0
+    per_row = leg + 4.0
+    s = (t_s * speed_cells_s) % (per_row * len(rows))
+    row = int(s // per_row)
+    along = s - row * per_row
+    x = min(along, leg)
+    if row % 2:
+        x = leg - x
+    y = float(rows[row]) + max(0.0, along - leg)
+    return x, min(y, size - 1.0)
+
+
+def generate(path: Path, n_messages: int) -> int:
+    """Write a 5-vehicle log of at least `n_messages` frames; returns the count written."""
+    mission = load_mission(MISSION)
+    size = mission.grid.size_x
+    speed_cells_s = mission.cruise_speed_mps / mission.grid.cell_m
+    per_second = VEHICLES * sum(RATES_HZ.values())
+    duration_s = math.ceil(n_messages / per_second)
+    mavs = []
+    for sysid in range(1, VEHICLES + 1):
+        out = _Capture()
+        mavs.append((mav2.MAVLink(out, srcSystem=sysid, srcComponent=1), out))
+    schedule = sorted(
+        (k / hz, name) for name, hz in RATES_HZ.items() for k in range(hz)
+    )  # one second of messages
+    written = 0
+    pack = struct.Struct(">Q").pack
+    alt_mm = int(mission.survey_altitude_m * 1000)
+    with path.open("wb", buffering=1 << 20) as file:
+        for second in range(duration_s):
+            for offset_s, name in schedule:
+                t = second + offset_s
+                for i, (mav, out) in enumerate(mavs):
+                    ts = pack(int((T0_UNIX_S + t + 0.001 * i) * 1e6))
+                    mav.send(_message(name, t, i, mission, size, speed_cells_s, alt_mm))
+                    file.write(ts + out.frame)
+                    written += 1
+    return written
+
+
+def _message(
+    name: str, t: float, lane: int, mission: Any, size: int, speed: float, alt_mm: int
+) -> Any:
+    boot_ms = int(t * 1000)
+    if name == "HEARTBEAT":
+        return mav2.MAVLink_heartbeat_message(
+            mav2.MAV_TYPE_QUADROTOR, mav2.MAV_AUTOPILOT_ARDUPILOTMEGA, ARMED, GUIDED, 4, 3
+        )
+    if name == "GLOBAL_POSITION_INT":
+        x, y = _lawnmower(t, lane, size=size, speed_cells_s=speed)
+        lat, lon = cell_to_wgs84(mission, np.array([x, y]))
+        return mav2.MAVLink_global_position_int_message(
+            boot_ms, round(float(lat) * 1e7), round(float(lon) * 1e7), alt_mm + 60000, alt_mm,
+            80, 0, 0, 9000,
+        )
+    if name == "GPS_RAW_INT":
+        return mav2.MAVLink_gps_raw_int_message(
+            boot_ms * 1000, 3, -34653000, -622159000, 90000, 80, 120, 800, 9000, 12
+        )
+    if name == "ATTITUDE":
+        return mav2.MAVLink_attitude_message(boot_ms, 0.01, -0.02, 1.57, 0.0, 0.0, 0.001)
+    if name == "VFR_HUD":
+        return mav2.MAVLink_vfr_hud_message(8.0, 8.0, 90, 45, 30.0, 0.0)
+    if name == "RAW_IMU":
+        return mav2.MAVLink_raw_imu_message(boot_ms * 1000, 1, 2, -1000, 0, 0, 1, 200, 30, -400)
+    if name == "SERVO_OUTPUT_RAW":
+        return mav2.MAVLink_servo_output_raw_message(
+            boot_ms * 1000, 0, 1500, 1510, 1490, 1505, 0, 0, 0, 0
+        )
+    if name == "SYS_STATUS":
+        return mav2.MAVLink_sys_status_message(
+            1, 1, 1, 300, 12000, 800, 0, 0, 0, 0, 0, 0, max(0, 100 - int(t // 60))
+        )
+    if name == "EXTENDED_SYS_STATE":
+        return mav2.MAVLink_extended_sys_state_message(0, 2)
+    if name == "BATTERY_STATUS":
+        return mav2.MAVLink_battery_status_message(
+            0, 0, 0, 2500, [4000] * 10, 800, -1, -1, max(0, 100 - int(t // 60))
+        )
+    raise ValueError(name)
+
+
+def bench_replay(path: Path) -> tuple[float, dict[str, Any]]:
+    mission = load_mission(MISSION)
+    with tempfile.TemporaryDirectory() as folder:
+        out = Path(folder) / "metrics.json"
+        start = time.perf_counter()
+        asyncio.run(replay(path, mission, ReplayOptions(json_path=out)))
+        elapsed = time.perf_counter() - start
+        run = json.loads(out.read_text())["runs"][0]
+    return elapsed, run
+
+
+def bench_mavlogdump(path: Path) -> float:
+    tool = shutil.which("mavlogdump.py") or str(Path(sys.executable).parent / "mavlogdump.py")
+    start = time.perf_counter()
+    with open(os.devnull, "wb") as null:
+        subprocess.run([sys.executable, tool, str(path)], stdout=null, check=True)
+    return time.perf_counter() - start
+
+
+def bench_mavutil(path: Path) -> tuple[float, int]:
+    start = time.perf_counter()
+    conn = mavutil.mavlink_connection(str(path))
+    count = 0
+    while conn.recv_match() is not None:
+        count += 1
+    conn.close()
+    return time.perf_counter() - start, count
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--messages", type=int, default=1_000_000)
+    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "BENCHMARKS_REPLAY.md")
+    parser.add_argument("--log", type=Path, help="keep the generated log here")
+    args = parser.parse_args()
+    command = "python tools/bench_replay.py " + " ".join(sys.argv[1:])
+    with tempfile.TemporaryDirectory() as folder:
+        path = args.log or Path(folder) / "bench.tlog"
+        start = time.perf_counter()
+        n = generate(path, args.messages)
+        gen_s = time.perf_counter() - start
+        size_mb = path.stat().st_size / 1e6
+        print(f"generated {n} messages ({size_mb:.1f} MB) in {gen_s:.1f} s", flush=True)
+        ours_s, run = bench_replay(path)
+        print(f"replay: {ours_s:.2f} s", flush=True)
+        dump_s = bench_mavlogdump(path)
+        print(f"mavlogdump.py: {dump_s:.2f} s", flush=True)
+        loop_s, loop_n = bench_mavutil(path)
+        print(f"mavutil recv_match loop: {loop_s:.2f} s ({loop_n} messages)", flush=True)
+    rows = [
+        ("bee-gcs replay into metrics", ours_s),
+        ("mavlogdump.py > /dev/null", dump_s),
+        ("mavutil recv_match() loop", loop_s),
+    ]
+    lines = [
+        "# Replay benchmark",
+        "",
+        f"Command: `{command.strip()}` (from the repository root, project venv).",
+        "",
+        f"Log: {n} messages, {VEHICLES} vehicles, {size_mb:.1f} MB, generated by the tool "
+        "with pymavlink's encoders (a lawnmower survey of missions/paper-20-hotspots.yaml, "
+        f"per vehicle {sum(RATES_HZ.values())} messages/s: "
+        + ", ".join(f"{k} {v} Hz" for k, v in RATES_HZ.items())
+        + ").",
+        "",
+        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores "
+        f"(shared), Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}.",
+        "",
+        "| reader | seconds | messages/s | vs mavlogdump |",
+        "|---|---:|---:|---:|",
+    ]
+    for name, seconds in rows:
+        lines.append(
+            f"| {name} | {seconds:.2f} | {n / seconds:,.0f} | {dump_s / seconds:.1f}x |"
+        )
+    lines += [
+        "",
+        f"Replay result: covered {run['covered']}/{run['n_hotspots']}, "
+        f"{run['source']['records']} records, {run['source']['bad_records']} bad, "
+        f"duration {run['duration_s']:.0f} s of mission time.",
+        "",
+        f"Targets: >= 3x mavlogdump ({dump_s / ours_s:.1f}x: "
+        f"{'met' if dump_s / ours_s >= 3 else 'NOT met'}), faster than the mavutil loop "
+        f"({loop_s / ours_s:.1f}x: {'met' if loop_s > ours_s else 'NOT met'}).",
+        "",
+    ]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(lines), encoding="utf-8")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
