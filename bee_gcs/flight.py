@@ -17,6 +17,7 @@ import logging
 import os
 import signal
 import sys
+from collections import deque
 from collections.abc import AsyncIterator, Awaitable, Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,6 +63,7 @@ _ARM_RETRY_S = 1.0
 _TLOG_FLUSH_S = 0.5  # wall seconds: a crash loses at most this much of the log
 _STUB_STOP_S = 5.0
 _STUB_READY_S = 30.0
+_AGES_KEPT = 100_000
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -243,6 +245,10 @@ class _Flight:
         self.reason = ""
         self.end_phase = ""
         self.hard_abort = False
+        self.airborne_t_s: float | None = None
+        self._survey_span_s: tuple[float, float] | None = None
+        self._setpoints_at_start: dict[int, int] = {}
+        self._telemetry_age_s: deque[float] = deque(maxlen=_AGES_KEPT)
         self._abort = asyncio.Event()
         self._signals = 0
         self._command = CommandParams(
@@ -319,6 +325,7 @@ class _Flight:
         planner = make_planner(m.algorithm.name, m, np.random.default_rng(m.seed))
         try:
             await self._timed("takeoff", t.takeoff_s, self._takeoff)
+            self.airborne_t_s = self.clock.now_s()
             self.phase = "survey"
             log.info(
                 "phase survey (until covered, %g s or %d steps)",
@@ -328,9 +335,11 @@ class _Flight:
             self.reason = await self._survey(planner)
             log.info("survey over: %s", self.reason)
         finally:
-            # Whatever ended the survey (or the take-off), the vehicles come home.
-            self.phase = "return"
-            await self._come_home(mode="rtl")
+            # Whatever ended the survey (or the take-off), the vehicles come home; on the
+            # operator's abort the supervisor does that, in the mode the mission asks for.
+            if not self._abort.is_set():
+                self.phase = "return"
+                await self._come_home(mode="rtl")
         await self._wait_down(timeout_s=t.return_s, phase="return")
         self.phase = "done"
 
@@ -383,7 +392,7 @@ class _Flight:
             except CommandError as exc:
                 # PX4 streams most of these anyway; a refusal is not fatal, silence below is.
                 log.info("%s", exc)
-        await link.wait_for(lambda s: not self._not_ready(s), timeout_s=float("inf"))
+        await link.wait_for(lambda s: not self._not_ready(s), timeout_s=None)
 
     def _not_ready(self, s: VehicleState) -> list[str]:
         """Why a vehicle may not take off yet (empty: ready)."""
@@ -441,7 +450,7 @@ class _Flight:
             # ArduCopter disarms on the ground after a few seconds: take off at once.
             await link.takeoff(alt_m)
         await link.wait_for(
-            lambda st: (st.rel_alt_m or 0.0) >= _AT_ALTITUDE * alt_m, timeout_s=float("inf")
+            lambda st: (st.rel_alt_m or 0.0) >= _AT_ALTITUDE * alt_m, timeout_s=None
         )
         link.setpoint = here
         m.role = "plan"
@@ -462,34 +471,49 @@ class _Flight:
 
     async def _survey(self, planner: Planner) -> str:
         """Plan from measured positions until the hotspots are covered or a limit is reached."""
+        async with asyncio.TaskGroup() as actions:
+            try:
+                return await self._survey_loop(planner, actions)
+            finally:
+                for m in self.members:  # the return phase takes over from here
+                    if m.action is not None:
+                        m.action.cancel()
+
+    async def _survey_loop(self, planner: Planner, actions: asyncio.TaskGroup) -> str:
         mission, limits = self.mission, self.mission.limits
         tick_s = 1.0 / mission.rates.telemetry_hz
         start_s = self.clock.now_s()
         next_plan_s = start_s
         setpoints = self._positions()
         for m in self.members:
-            m.covered_xy = self._positions()[m.index]
-        async with asyncio.TaskGroup() as actions:
-            while True:
-                # Sleep first: take in what arrived while we computed before judging ages.
-                await asyncio.sleep(self.clock.wall_s(tick_s))
-                now_s = self.clock.now_s()
-                positions = self._positions()
-                self._account(positions, now_s)
-                self._failsafes(now_s, actions)
-                active = np.array([m.role == "plan" for m in self.members])
-                if self.coverage.all_covered:
-                    return "all hotspots covered"
-                if now_s - start_s >= limits.max_flight_time_s:
-                    return f"flight time limit ({limits.max_flight_time_s:g} s) reached"
-                if self.step >= limits.max_steps:
-                    return f"step limit ({limits.max_steps}) reached"
-                if not active.any() and not any(m.role == "lost" for m in self.members):
-                    return "no vehicle left in the plan"
-                reached = np.linalg.norm(positions - setpoints, axis=1) <= _REACHED_CELLS
-                if active.any() and (now_s >= next_plan_s or bool(reached[active].all())):
-                    setpoints = self._plan(planner, positions, active)
-                    next_plan_s = now_s + mission.step_period_s
+            m.covered_xy = setpoints[m.index].copy()
+        self._setpoints_at_start = {m.sysid: m.link.setpoints_sent for m in self.members}
+        while True:
+            # Sleep first: take in what arrived while we computed before judging ages.
+            await asyncio.sleep(self.clock.wall_s(tick_s))
+            now_s = self.clock.now_s()
+            self._survey_span_s = (start_s, now_s)
+            positions = self._positions()
+            self._account(positions, now_s)
+            self._telemetry_age_s.extend(
+                now_s - m.link.state.position_t_s
+                for m in self.members
+                if m.role == "plan" and m.link.state.position_t_s is not None
+            )
+            self._failsafes(now_s, actions)
+            active = np.array([m.role == "plan" for m in self.members])
+            if self.coverage.all_covered:
+                return "all hotspots covered"
+            if now_s - start_s >= limits.max_flight_time_s:
+                return f"flight time limit ({limits.max_flight_time_s:g} s) reached"
+            if self.step >= limits.max_steps:
+                return f"step limit ({limits.max_steps}) reached"
+            if not active.any() and not any(m.role == "lost" for m in self.members):
+                return "no vehicle left in the plan"
+            reached = np.linalg.norm(positions - setpoints, axis=1) <= _REACHED_CELLS
+            if active.any() and (now_s >= next_plan_s or bool(reached[active].all())):
+                setpoints = self._plan(planner, positions, active)
+                next_plan_s = now_s + mission.step_period_s
 
     def _plan(self, planner: Planner, positions: np.ndarray, active: np.ndarray) -> np.ndarray:
         rows = np.where(np.isfinite(positions), positions, np.asarray(self.mission.start))
@@ -647,7 +671,7 @@ class _Flight:
                             not s.armed
                             or s.age_s(self.clock.now_s()) > self.mission.safety.link_lost_s
                         ),
-                        timeout_s=float("inf"),
+                        timeout_s=None,
                     )
                     if not m.link.state.armed:
                         m.role = "down"
@@ -844,6 +868,7 @@ class _Flight:
             "planning_steps": self.step,
             "vehicles": [v.to_json() for v in outcome.vehicles],
             "ignored_sysids": {str(k): v for k, v in self.router.ignored_sysids.items()},
+            "gcs": self._gcs_stats(),
         }
         run = metrics.run_metrics(
             self.coverage,
@@ -864,6 +889,31 @@ class _Flight:
             log.error("could not write the reports: %s", exc)
         log.info("outputs in %s", out)
         return outcome
+
+    def _gcs_stats(self) -> dict[str, float | None]:
+        """How well the GCS kept up: setpoint rate, control-tick lateness, telemetry age."""
+
+        def pct(values: Any, q: float, scale: float = 1.0) -> float | None:
+            return round(float(np.percentile(list(values), q)) * scale, 3) if values else None
+
+        rate = None
+        if self._survey_span_s is not None and self.members:
+            span_s = self._survey_span_s[1] - self._survey_span_s[0]
+            sent = [
+                m.link.setpoints_sent - self._setpoints_at_start.get(m.sysid, 0)
+                for m in self.members
+            ]
+            rate = round(float(np.mean(sent)) / span_s, 3) if span_s > 0 else None
+        lateness = self.router.tick_lateness_s
+        return {
+            "time_to_airborne_s": None
+            if self.airborne_t_s is None
+            else round(self.airborne_t_s, 3),
+            "setpoint_rate_hz": rate,  # per vehicle, mission time, during the survey
+            "tick_lateness_ms_p50": pct(lateness, 50, 1000.0),  # wall time
+            "tick_lateness_ms_p99": pct(lateness, 99, 1000.0),
+            "telemetry_age_s_p99": pct(self._telemetry_age_s, 99),  # mission time
+        }
 
     # -- display ---------------------------------------------------------------------------------
 

@@ -48,13 +48,14 @@ AT_ALTITUDE = 0.9
 # Modes in which a vehicle is going home, not surveying (fly stops accounting when it
 # sends them home; a return flight over uncovered hotspots does not place sensors).
 _RETURN_MODES = frozenset(
-    {*RTL_MODE.values(), *LAND_MODE.values(), "SMART_RTL", "AUTO.PRECLAND", "BRAKE"}
+    {*RTL_MODE.values(), *LAND_MODE.values(), "SMART_RTL", "AUTO.PRECLAND"}
 )
 # Failsafes named by the autopilots' STATUSTEXT; CRITICAL and worse count whatever they say.
 _FAILSAFE_WORDS = ("failsafe", "fail-safe")
 _SEVERITY_CRITICAL = 2
 _EVENTS_KEPT = 200  # per vehicle and list: a log full of warnings stays bounded
 _PACE_SLACK_S = 0.002  # do not sleep for less than this (wall seconds)
+_SNAPSHOT_PERIOD_S = 0.05  # wall seconds between swarm snapshots handed to the MQTT bridge
 
 _ID = codec.message_id
 _HEARTBEAT = _ID("HEARTBEAT")
@@ -155,8 +156,12 @@ class _Vehicle:
 class _Replay:
     """The pure part: frames in, coverage, tracks and per-vehicle facts out."""
 
-    def __init__(self, mission: Mission) -> None:
+    def __init__(self, mission: Mission, *, batch_ticks: int = 256) -> None:
         self.mission = mission
+        # Ticks wait in `_pending` until this many, so that their positions are converted
+        # to cells in one vectorised call (1 when streaming: positions are live).
+        self._batch_ticks = batch_ticks
+        self._pending: list[tuple[float, list[int], list[float], list[float], list[bool]]] = []
         self.gcs_sysid = mission.link.gcs_sysid
         self.alt_min_m = AT_ALTITUDE * mission.survey_altitude_m
         self.tick_s = 1.0 / mission.rates.telemetry_hz
@@ -212,7 +217,7 @@ class _Replay:
         t_s = (fr.t_unix_s - self.t0_unix_s) * self.speedup  # type: ignore[operator]
         if t_s >= self.next_tick_s:
             if self.dirty:
-                self._account(self.next_tick_s)
+                self._tick(self.next_tick_s)
             self.next_tick_s = (math.floor(t_s / self.tick_s) + 1) * self.tick_s
         self.t_s = t_s
         vehicle = self.vehicles.get(fr.sysid)
@@ -328,21 +333,47 @@ class _Replay:
 
     # -- coverage, every telemetry period like fly ----------------------------------------------
 
-    def _account(self, t_s: float) -> None:
-        """One tick of fly's `_account`: each vehicle's segment since the last tick."""
+    def _tick(self, t_s: float) -> None:
+        """Note one tick: who has a new position, where, and who is surveying now."""
         self.dirty = False
         fresh = [v for v in self.order if v.fresh]
-        ends = self.positions.copy()
-        if fresh:
-            xy = wgs84_to_cell(
-                self.mission, [v.lat_deg for v in fresh], [v.lon_deg for v in fresh]
-            ).reshape(-1, 2)
-            for v, row in zip(fresh, xy, strict=True):
-                ends[v.index] = row
-                v.fresh = False
+        for v in fresh:
+            v.fresh = False
+        self._pending.append(
+            (
+                t_s,
+                [v.index for v in fresh],
+                [v.lat_deg for v in fresh],
+                [v.lon_deg for v in fresh],
+                [v.surveying(self.alt_min_m) for v in self.order],
+            )
+        )
+        if len(self._pending) >= self._batch_ticks:
+            self.flush()
+
+    def flush(self) -> None:
+        """Account the pending ticks, their positions converted to cells in one call."""
+        if not self._pending:
+            return
+        lat = [x for tick in self._pending for x in tick[2]]
+        lon = [x for tick in self._pending for x in tick[3]]
+        xy = wgs84_to_cell(self.mission, lat, lon).reshape(-1, 2) if lat else np.zeros((0, 2))
+        row = 0
+        n = len(self.order)
+        for t_s, index, _, _, surveying in self._pending:
+            ends = self.positions.copy()
+            ends[index] = xy[row : row + len(index)]
+            row += len(index)
+            active = np.zeros(n, dtype=np.bool_)
+            active[: len(surveying)] = surveying  # vehicles heard after the tick: not yet
+            self._account(t_s, ends, active)
+        self._pending.clear()
+
+    def _account(self, t_s: float, ends: np.ndarray, surveying: np.ndarray) -> None:
+        """One tick of fly's `_account`: each vehicle's segment since the last tick."""
         finite = np.all(np.isfinite(ends), axis=1)
         start_ok = np.all(np.isfinite(self.positions), axis=1)
-        surveying = np.array([v.surveying(self.alt_min_m) for v in self.order]) & finite
+        surveying = surveying & finite
         if surveying.any():
             if self.survey_start_s is None:
                 self.survey_start_s = t_s
@@ -372,7 +403,8 @@ class _Replay:
     def finish(self) -> None:
         """The last tick, and the flight time of vehicles still armed at the end of the log."""
         if self.dirty:
-            self._account(self.next_tick_s)
+            self._tick(self.next_tick_s)
+        self.flush()
         for v in self.order:
             if v.armed and v.armed_since_s is not None:
                 v.flight_time_s += self.t_s - v.armed_since_s
@@ -465,7 +497,7 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
     _check_file(tlog_path)
     streaming = options.speed is not None
     reader = TlogReader(tlog_path, wanted=None if options.forward else _WANTED)
-    state = _Replay(mission)
+    state = _Replay(mission, batch_ticks=1 if streaming else 256)
     try:
         if streaming:
             await _stream(reader, state, options)
@@ -572,6 +604,7 @@ async def _stream(reader: TlogReader, state: _Replay, options: ReplayOptions) ->
             wall0 = time.monotonic()
             first_unix_s: float | None = None
             published = 0
+            next_update_s = 0.0
             for fr in reader:
                 if first_unix_s is None:
                     first_unix_s = fr.t_unix_s
@@ -591,8 +624,9 @@ async def _stream(reader: TlogReader, state: _Replay, options: ReplayOptions) ->
                             data={"hotspot": k},
                         )
                     published = len(state.covered_events)
-                if bridge is not None:
-                    bridge.update(_snapshot(state))
+                if bridge is not None and time.monotonic() >= next_update_s:
+                    bridge.update(_snapshot(state))  # the bridge samples the latest anyway
+                    next_update_s = time.monotonic() + _SNAPSHOT_PERIOD_S
         finally:
             for task in background:
                 task.cancel()

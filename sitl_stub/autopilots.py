@@ -163,6 +163,7 @@ _PX4_STREAMS = {
 _ARDU_PARAMS = (
     ParamSpec("SYSID_THISMAV", 1, _INT16),
     ParamSpec("SYSID_MYGCS", 255, _INT16),
+    ParamSpec("ARMING_CHECK", 1, _INT32),
     ParamSpec("FS_GCS_ENABLE", 1, _INT8),
     ParamSpec("FS_GCS_TIMEOUT", 5, _REAL32),
     ParamSpec("BATT_CAPACITY", 5000, _INT32),

@@ -6,7 +6,7 @@ on flat ground (down = 0 is the ground). Each row of every array is one vehicle.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -32,6 +32,7 @@ class DynamicsParams:
     position_gain_per_s: float = 1.0
     wind_gust_m_s: float = 0.0  # standard deviation of the gust about the steady wind
     wind_gust_time_constant_s: float = 5.0
+    wind_rejection_time_constant_s: float = 1.0  # how fast the velocity loop learns the wind
     crash_speed_m_s: float = 3.0  # hitting the ground faster than this breaks the vehicle
 
 
@@ -39,7 +40,8 @@ class DynamicsParams:
 class DynamicsState:
     pos_ned: FloatArray  # (N, 3)
     vel_ned: FloatArray  # (N, 3)
-    gust_ned: FloatArray  # (N, 3) wind disturbance the position controller must reject
+    gust_ned: FloatArray  # (N, 3) wind disturbance
+    gust_est_ned: FloatArray  # (N, 3) the part of it the velocity loop has learnt to cancel
     broken: npt.NDArray[np.bool_]  # (N,) hit the ground too hard
 
 
@@ -60,41 +62,20 @@ def initial(pos_ned: FloatArray) -> DynamicsState:
         pos_ned=np.array(pos_ned, dtype=np.float64),
         vel_ned=np.zeros((n, 3)),
         gust_ned=np.zeros((n, 3)),
+        gust_est_ned=np.zeros((n, 3)),
         broken=np.zeros(n, dtype=np.bool_),
     )
 
 
-def _limit_norm(vec: FloatArray, limit: FloatArray) -> FloatArray:
-    """Scale each row of `vec` (N, k) down to at most `limit` (N,) in length."""
-    norm = np.sqrt(np.einsum("ij,ij->i", vec, vec))
-    scale = np.minimum(1.0, limit / np.maximum(norm, 1e-9))
-    limited: FloatArray = vec * scale[:, None]
-    return limited
+def _scale_to(vec_h: FloatArray, norm: FloatArray, limit: FloatArray | float) -> FloatArray:
+    """Rows of `vec_h` (N, 2), whose lengths are `norm`, scaled down to at most `limit`."""
+    scale: FloatArray = np.minimum(1.0, limit / np.maximum(norm, 1e-9))
+    return vec_h * scale[:, None]
 
 
-def _desired_velocity(
-    state: DynamicsState, setpoint: Setpoint, params: DynamicsParams
-) -> FloatArray:
-    """Velocity each vehicle's controller asks for: a braking-curve position controller
-    (speed limited so it can still stop at the setpoint) or the velocity setpoint."""
-    err = setpoint.pos_ned - state.pos_ned
-    # Brake at half the available deceleration so discrete steps do not overshoot.
-    brake_h = 0.5 * params.max_accel_m_s2
-    brake_z = 0.5 * params.max_accel_z_m_s2
-    dist_h = np.sqrt(err[:, 0] ** 2 + err[:, 1] ** 2)
-    speed_h = np.minimum(
-        np.minimum(setpoint.max_speed_h_m_s, params.position_gain_per_s * dist_h),
-        np.sqrt(2.0 * brake_h * dist_h),
-    )
-    pos_vel = np.empty_like(err)
-    pos_vel[:, :2] = err[:, :2] * (speed_h / np.maximum(dist_h, 1e-9))[:, None]
-    dist_z = np.abs(err[:, 2])
-    speed_z = np.minimum(params.position_gain_per_s * dist_z, np.sqrt(2.0 * brake_z * dist_z))
-    pos_vel[:, 2] = np.sign(err[:, 2]) * speed_z
-    vel = np.where((setpoint.kind == POSITION)[:, None], pos_vel, setpoint.vel_ned)
-    vel[:, :2] = _limit_norm(vel[:, :2], setpoint.max_speed_h_m_s)
-    vel[:, 2] = np.clip(vel[:, 2], -setpoint.max_climb_m_s, setpoint.max_descent_m_s)
-    return vel
+def _norm_h(vec_h: FloatArray) -> FloatArray:
+    norm: FloatArray = np.hypot(vec_h[:, 0], vec_h[:, 1])
+    return norm
 
 
 def step(
@@ -105,34 +86,60 @@ def step(
     rng: np.random.Generator,
 ) -> DynamicsState:
     """Advance every vehicle by `dt_s` towards its setpoint."""
-    flying = (setpoint.kind == POSITION) | (setpoint.kind == VELOCITY)
-    flying &= ~state.broken
-    v_des = _desired_velocity(state, setpoint, params)
-    dv = v_des - state.vel_ned
-    dv[:, :2] = _limit_norm(dv[:, :2], np.full(dv.shape[0], params.max_accel_m_s2 * dt_s))
-    dv[:, 2] = np.clip(dv[:, 2], -params.max_accel_z_m_s2 * dt_s, params.max_accel_z_m_s2 * dt_s)
-    powered_vel = state.vel_ned + dv
-    # Unpowered: fall, and let air drag bleed off horizontal speed.
-    falling_vel = state.vel_ned * np.array([1.0 - 0.5 * dt_s, 1.0 - 0.5 * dt_s, 1.0])
-    falling_vel[:, 2] += GRAVITY_M_S2 * dt_s
-    vel = np.where(flying[:, None], powered_vel, falling_vel)
+    kind = setpoint.kind
+    flying = (kind >= POSITION) & ~state.broken
+    pos_mode = (kind == POSITION)[:, None]
+    gain = params.position_gain_per_s
+    # Position controller: head for the setpoint no faster than lets us stop there,
+    # braking at half the available deceleration so discrete steps do not overshoot.
+    err = setpoint.pos_ned - state.pos_ned
+    err_h, err_z = err[:, :2], err[:, 2]
+    dist_h = _norm_h(err_h)
+    speed_h = np.minimum(
+        np.minimum(setpoint.max_speed_h_m_s, gain * dist_h),
+        np.sqrt(params.max_accel_m_s2 * dist_h),
+    )
+    dist_z = np.abs(err_z)
+    speed_z = np.minimum(gain * dist_z, np.sqrt(params.max_accel_z_m_s2 * dist_z))
+    want_h = np.where(
+        pos_mode, err_h * (speed_h / np.maximum(dist_h, 1e-9))[:, None], setpoint.vel_ned[:, :2]
+    )
+    want_h = _scale_to(want_h, _norm_h(want_h), setpoint.max_speed_h_m_s)
+    want_z = np.where(pos_mode[:, 0], np.copysign(speed_z, err_z), setpoint.vel_ned[:, 2])
+    want_z = np.minimum(np.maximum(want_z, -setpoint.max_climb_m_s), setpoint.max_descent_m_s)
 
-    gust = state.gust_ned
+    vel0 = state.vel_ned
+    dv_h = want_h - vel0[:, :2]
+    dv_h = _scale_to(dv_h, _norm_h(dv_h), params.max_accel_m_s2 * dt_s)
+    dz_max = params.max_accel_z_m_s2 * dt_s
+    dv_z = np.minimum(np.maximum(want_z - vel0[:, 2], -dz_max), dz_max)
+    # Unpowered: fall, and let air drag bleed off horizontal speed.
+    drag = 1.0 - 0.5 * dt_s
+    vel = np.empty_like(vel0)
+    vel[:, :2] = np.where(flying[:, None], vel0[:, :2] + dv_h, vel0[:, :2] * drag)
+    vel[:, 2] = vel0[:, 2] + np.where(flying, dv_z, GRAVITY_M_S2 * dt_s)
+
+    gust, gust_est = state.gust_ned, state.gust_est_ned
     if params.wind_gust_m_s > 0.0:
         tau = params.wind_gust_time_constant_s
         noise = rng.standard_normal(gust.shape)
         gust = gust - gust * (dt_s / tau) + params.wind_gust_m_s * np.sqrt(2 * dt_s / tau) * noise
         gust[:, 2] *= 0.2  # gusts are mostly horizontal
+        # The autopilot's velocity loop integrates the wind away; what it has not yet
+        # learnt pushes the vehicle off its track.
+        gust_est = gust_est + (gust - gust_est) * (dt_s / params.wind_rejection_time_constant_s)
 
-    airborne = state.pos_ned[:, 2] < 0.0
-    drift = np.where((flying & airborne)[:, None], gust, 0.0)
-    pos = state.pos_ned + (vel + drift) * dt_s
+    pos = state.pos_ned + vel * dt_s
+    if params.wind_gust_m_s > 0.0:
+        airborne = state.pos_ned[:, 2] < 0.0
+        pos += np.where((flying & airborne)[:, None], gust - gust_est, 0.0) * dt_s
 
     # Ground contact: nothing goes below down = 0, and nothing moves along it.
     on_ground = pos[:, 2] >= 0.0
-    impact_speed = np.where(on_ground, vel[:, 2], 0.0)
-    broken = state.broken | (impact_speed > params.crash_speed_m_s)
+    broken = state.broken | (on_ground & (vel[:, 2] > params.crash_speed_m_s))
     pos[:, 2] = np.minimum(pos[:, 2], 0.0)
     grounded = on_ground & ((vel[:, 2] >= 0.0) | ~flying)
-    vel = np.where(grounded[:, None], 0.0, vel)
-    return replace(state, pos_ned=pos, vel_ned=vel, gust_ned=gust, broken=broken)
+    vel[grounded] = 0.0
+    return DynamicsState(
+        pos_ned=pos, vel_ned=vel, gust_ned=gust, gust_est_ned=gust_est, broken=broken
+    )

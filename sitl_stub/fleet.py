@@ -26,9 +26,11 @@ from sitl_stub.vehicle import BootParams, Link, Vehicle, World
 log = logging.getLogger(__name__)
 
 DYNAMICS_DT_S = 0.02  # 50 Hz of sim time
-LOGIC_PERIOD_S = 0.05  # vehicle logic and streams at >= 20 Hz of sim time
+LOGIC_PERIOD_S = 0.05  # streams at >= 20 Hz of sim time
+STEPS_PER_LOGIC = 2  # vehicle logic at >= 25 Hz of sim time
 MAX_WALL_PERIOD_S = 0.02
 MAX_BACKLOG_S = 1.0  # sim seconds the loop may fall behind before it stops catching up
+MAX_STALL_S = 0.25  # ... or this much wall time, whichever is more
 MAX_UDP_PEERS = 8
 MAX_TCP_BUFFER_BYTES = 256 * 1024
 
@@ -130,7 +132,7 @@ class Fleet:
         self._seq = itertools.count()
         self.sim_s = 0.0
         self.lag_events = 0
-        self._wall0 = 0.0
+        self._wall0 = self._started_wall = time.monotonic()
         self._sim0 = 0.0
 
     # ---- clock -----------------------------------------------------------------------
@@ -276,7 +278,7 @@ class Fleet:
             v.faults.apply(fault, self.sim_s)
 
     def stats(self) -> dict[str, object]:
-        wall = time.monotonic() - self._wall0
+        wall = time.monotonic() - self._started_wall
         return {
             "sim_s": self.sim_s,
             "wall_s": wall,
@@ -291,41 +293,46 @@ class Fleet:
         """Step the world forever (cancel to stop)."""
         cfg = self.config
         wall_period = max(0.002, min(MAX_WALL_PERIOD_S, LOGIC_PERIOD_S / cfg.speedup))
-        self._wall0 = time.monotonic()
+        # Ride out a stall of the machine of up to MAX_STALL_S of wall time by catching
+        # up; beyond that, sim time falls behind instead of jumping.
+        max_backlog_s = max(MAX_BACKLOG_S, MAX_STALL_S * cfg.speedup)
+        self._started_wall = self._wall0 = time.monotonic()
         self._sim0 = self.sim_s
-        last_logic_s = self.sim_s
         world = self.world
         vehicles = self.vehicles
         while True:
             target = self._target_sim_s()
-            if target - self.sim_s > MAX_BACKLOG_S:
-                # Too slow for this speedup: stop catching up, run as fast as we can.
+            if target - self.sim_s > max_backlog_s:
                 self.lag_events += 1
-                self._sim0 = self.sim_s + MAX_BACKLOG_S / 2
-                self._wall0 = time.monotonic()
-                target = self._sim0
+                self._sim0, self._wall0 = self.sim_s, time.monotonic()
+                target = self.sim_s
             steps = int((target - self.sim_s) / DYNAMICS_DT_S)
-            state = world.state
-            for _ in range(steps):
-                state = dynamics.step(state, world.setpoint, DYNAMICS_DT_S, self.params, self.rng)
-            world.state = state
-            self.sim_s += steps * DYNAMICS_DT_S
-            now = self.sim_s
-            if steps:
+            while steps > 0:
+                # Logic between short runs of dynamics, so a catch-up stays accurate.
+                chunk = min(steps, STEPS_PER_LOGIC)
+                steps -= chunk
+                state = world.state
+                for _ in range(chunk):
+                    state = dynamics.step(
+                        state, world.setpoint, DYNAMICS_DT_S, self.params, self.rng
+                    )
+                world.state = state
+                self.sim_s += chunk * DYNAMICS_DT_S
                 world.refresh()
-            while self._pending and self._pending[0].at_s <= now:
-                self.inject(self._pending.pop(0))
-            while self._delayed and self._delayed[0].release_s <= now:
-                heapq.heappop(self._delayed).action()
-            dt = now - last_logic_s
-            if dt > 0:
-                last_logic_s = now
-                for v in vehicles:
-                    v.tick(now, dt)
+                self._logic(chunk * DYNAMICS_DT_S)
             for v in vehicles:
-                v.stream(now)
+                v.stream(self.sim_s)
             next_step_wall = (DYNAMICS_DT_S - (target - self.sim_s)) / cfg.speedup
             await asyncio.sleep(max(wall_period, min(next_step_wall, MAX_WALL_PERIOD_S)))
+
+    def _logic(self, dt_s: float) -> None:
+        now = self.sim_s
+        while self._pending and self._pending[0].at_s <= now:
+            self.inject(self._pending.pop(0))
+        while self._delayed and self._delayed[0].release_s <= now:
+            heapq.heappop(self._delayed).action()
+        for v in self.vehicles:
+            v.tick(now, dt_s)
 
 
 def socket_host(host: str) -> str:

@@ -1120,7 +1120,11 @@ class Vehicle:
         health = _SENSORS if self.gps_ok else _SENSORS & ~M.MAV_SYS_STATUS_SENSOR_GPS
         if self.position_ok and self._prearm_failure() is None:
             health |= M.MAV_SYS_STATUS_PREARM_CHECK
+        if not self.fence_breached:
+            health |= M.MAV_SYS_STATUS_GEOFENCE
         present = _SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
+        if self.tun.fence_enabled:
+            present |= M.MAV_SYS_STATUS_GEOFENCE
         return M.MAVLink_sys_status_message(
             present, present, health, 150,
             int(self._voltage_v() * 1000), int(self.current_a * 100), int(self.battery_pct),

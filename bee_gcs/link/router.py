@@ -172,9 +172,7 @@ class Router:
         period_s = self._clock.wall_s(1.0 / self.params.setpoint_hz)
         next_s = time.monotonic()
         while True:
-            now = time.monotonic()
-            if now > next_s:
-                self.tick_lateness_s.append(now - next_s)
+            self.tick_lateness_s.append(max(0.0, time.monotonic() - next_s))
             for link in self.vehicles.values():
                 link.send_setpoint()
             next_s += period_s

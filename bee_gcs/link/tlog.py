@@ -132,10 +132,13 @@ class TlogReader:
             yield from self._scan(file)
 
     def _scan(self, file: BinaryIO) -> Iterator[TlogFrame]:
+        # One hot loop with local names only: it runs once per record of the file.
         wanted = self._wanted
         extras = _CRC_EXTRAS
         crc = binascii.crc_hqx
         search = _MAGIC.search
+        timestamp = _TIMESTAMP.unpack_from
+        chunk_bytes = self._chunk_bytes
         buf = b""
         rview = memoryview(b"")
         base = 0  # file offset of buf[0]
@@ -144,88 +147,98 @@ class TlogReader:
         synced = True  # after garbage, only a CRC-checked frame resynchronises
         bad_from = -1  # file offset where the current run of bad bytes began
         last_us = 0
-        while True:
-            n = len(buf)
-            if n - pos < _MAX_RECORD and not eof:
-                chunk = file.read(self._chunk_bytes)
-                self.bytes_read += len(chunk)
-                eof = not chunk
-                base += pos
-                buf = buf[pos:] + chunk
-                rview = memoryview(buf.translate(_REVERSED))
-                pos = 0
-                continue
-            if n - pos < _MIN_RECORD:
-                break
-            start = pos + _TS
-            magic = buf[start]
-            end = -1
-            if magic == _MAGIC_V2:
-                plen = buf[start + 1]
-                incompat = buf[start + 2]
-                crc_at = start + _V2_HEADER + plen
-                end = crc_at + 2 + (_SIGNATURE if incompat & 1 else 0)
-                msgid = buf[start + 7] | buf[start + 8] << 8 | buf[start + 9] << 16
-                sysid, compid, header = buf[start + 5], buf[start + 6], _V2_HEADER
-                if incompat & 0xFE:
-                    end = -1  # no other incompatibility flag exists
-            elif magic == _MAGIC_V1:
-                plen = buf[start + 1]
-                crc_at = start + _V1_HEADER + plen
-                end = crc_at + 2
-                msgid = buf[start + 5]
-                sysid, compid, header = buf[start + 3], buf[start + 4], _V1_HEADER
-            ok = 0 < end <= n
-            if ok:
-                extra = extras.get(msgid)
-                if extra is None:
-                    ok = synced
-                else:
-                    ok = crc(extra, crc(rview[start + 1 : crc_at], 0xFFFF)) == (
-                        rview[crc_at] << 8 | rview[crc_at + 1]
-                    )
-            if not ok:
-                if bad_from < 0:
-                    bad_from = base + pos
-                synced = False
-                found = search(buf, start + 1)
-                if found is not None:
-                    pos = found.start() - _TS
-                elif eof:
-                    pos = n
+        records = unknown = backwards = 0
+        try:
+            while True:
+                n = len(buf)
+                if n - pos < _MAX_RECORD and not eof:
+                    chunk = file.read(chunk_bytes)
+                    self.bytes_read += len(chunk)
+                    eof = not chunk
+                    base += pos
+                    buf = buf[pos:] + chunk
+                    rview = memoryview(buf.translate(_REVERSED))
+                    pos = 0
+                    continue
+                if n - pos < _MIN_RECORD:
                     break
+                start = pos + _TS
+                magic = buf[start]
+                end = -1
+                if magic == _MAGIC_V2:
+                    incompat = buf[start + 2]
+                    header = _V2_HEADER
+                    crc_at = start + _V2_HEADER + buf[start + 1]
+                    msgid = buf[start + 7] | buf[start + 8] << 8 | buf[start + 9] << 16
+                    if incompat == 0:
+                        end = crc_at + 2
+                    elif incompat == 1:
+                        end = crc_at + 2 + _SIGNATURE
+                    # (no other incompatibility flag exists: leave end = -1)
+                elif magic == _MAGIC_V1:
+                    header = _V1_HEADER
+                    crc_at = start + _V1_HEADER + buf[start + 1]
+                    end = crc_at + 2
+                    msgid = buf[start + 5]
+                extra = None
+                if 0 < end <= n:
+                    extra = extras.get(msgid)
+                    if extra is None:
+                        ok = synced
+                    else:
+                        ok = crc(extra, crc(rview[start + 1 : crc_at], 0xFFFF)) == (
+                            rview[crc_at] << 8 | rview[crc_at + 1]
+                        )
                 else:
-                    pos = max(pos + 1, n - _TS)  # a frame may start in the next chunk
-                continue
-            if bad_from >= 0:
+                    ok = False
+                if not ok:
+                    if bad_from < 0:
+                        bad_from = base + pos
+                    synced = False
+                    found = search(buf, start + 1)
+                    if found is not None:
+                        pos = found.start() - _TS
+                    elif eof:
+                        pos = n
+                        break
+                    else:
+                        pos = max(pos + 1, n - _TS)  # a frame may start in the next chunk
+                    continue
+                if bad_from >= 0:
+                    self.bad_records += 1
+                    self.bad_bytes += base + pos - bad_from
+                    bad_from = -1
+                synced = True
+                if extra is None:
+                    unknown += 1
+                    pos = end
+                    continue
+                records += 1
+                t_us = timestamp(buf, pos)[0]
+                pos = end
+                if t_us < last_us:
+                    backwards += 1
+                    t_us = last_us
+                else:
+                    last_us = t_us
+                if wanted is None or msgid in wanted:
+                    sysid_at = start + (5 if header == _V2_HEADER else 3)
+                    yield TlogFrame(
+                        t_us * 1e-6,
+                        buf[sysid_at],
+                        buf[sysid_at + 1],
+                        msgid,
+                        buf[start + header : crc_at],
+                        buf[start:end],
+                    )
+            tail = len(buf) - pos
+            if bad_from >= 0 or tail > 0:
                 self.bad_records += 1
-                self.bad_bytes += base + pos - bad_from
-                bad_from = -1
-            synced = True
-            pos = end
-            if extra is None:
-                self.unknown_messages += 1
-                continue
-            self.records += 1
-            t_us = _TIMESTAMP.unpack_from(buf, start - _TS)[0]
-            if t_us < last_us:
-                self.timestamps_backwards += 1
-                t_us = last_us
-            else:
-                last_us = t_us
-            if wanted is None or msgid in wanted:
-                yield TlogFrame(
-                    t_us * 1e-6,
-                    sysid,
-                    compid,
-                    msgid,
-                    buf[start + header : crc_at],
-                    buf[start:end],
-                )
-        tail = len(buf) - pos
-        if bad_from >= 0 or tail > 0:
-            self.bad_records += 1
-            self.bad_bytes += base + len(buf) - (bad_from if bad_from >= 0 else base + pos)
+                self.bad_bytes += base + len(buf) - (bad_from if bad_from >= 0 else base + pos)
+        finally:
+            self.records += records
+            self.unknown_messages += unknown
+            self.timestamps_backwards += backwards
 
 
 def decoder(name: str) -> Callable[[bytes], tuple[Any, ...]]:

@@ -242,15 +242,15 @@ class VehicleLink:
         self._waiters = still
 
     async def wait_for(
-        self, predicate: Callable[[VehicleState], bool], *, timeout_s: float
+        self, predicate: Callable[[VehicleState], bool], *, timeout_s: float | None
     ) -> VehicleState:
-        """The first state, now or later, where `predicate` holds (TimeoutError after timeout_s)."""
+        """The first state, now or later, where `predicate` holds; None: no timeout here."""
         state = self.state
         if predicate(state):
             return state
         future: asyncio.Future[VehicleState] = asyncio.get_running_loop().create_future()
         self._waiters.append(_Waiter(predicate, future))
-        async with asyncio.timeout(self._clock.wall_s(timeout_s)):
+        async with asyncio.timeout(None if timeout_s is None else self._clock.wall_s(timeout_s)):
             return await future
 
     # -- dispatch --------------------------------------------------------------------------

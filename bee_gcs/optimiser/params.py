@@ -54,4 +54,3 @@ def build_params(cls: type[P], values: Mapping[str, float]) -> P:
             raise ParamsError(where, f"must be a whole number (got {raw!r})")
         applied[key] = value
     return cls(**applied)
-

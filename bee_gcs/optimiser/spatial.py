@@ -7,6 +7,8 @@ cKDTree, so nothing is quadratic in Python or in memory.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -104,10 +106,16 @@ def limit_step(targets: FloatArray, positions: FloatArray, max_step: float) -> F
 
 def clip_grid(points: FloatArray, grid_shape: tuple[int, int]) -> FloatArray:
     """Points projected onto the grid [0, size_x - 1] x [0, size_y - 1]."""
-    hi = np.array([grid_shape[0] - 1, grid_shape[1] - 1], dtype=np.float64)
     # np.minimum/np.maximum: np.clip's dispatch costs more than the work at swarm sizes.
-    result: FloatArray = np.minimum(np.maximum(points, 0.0), hi)
+    result: FloatArray = np.minimum(np.maximum(points, 0.0), _grid_max(grid_shape))
     return result
+
+
+@lru_cache(maxsize=64)
+def _grid_max(grid_shape: tuple[int, int]) -> FloatArray:
+    hi: FloatArray = np.array([grid_shape[0] - 1, grid_shape[1] - 1], dtype=np.float64)
+    hi.flags.writeable = False  # shared between calls
+    return hi
 
 
 def nearest_other(points: FloatArray) -> tuple[FloatArray, IntArray]:

@@ -107,9 +107,7 @@ def test_summary_table_is_printed(capsys: pytest.CaptureFixture[str]) -> None:
     assert "paper-20-hotspots" in out and "completed 1/1" in out
 
 
-@pytest.mark.parametrize(
-    "path", sorted((ROOT / "missions").glob("*.yaml")), ids=lambda p: p.stem
-)
+@pytest.mark.parametrize("path", sorted((ROOT / "missions").glob("*.yaml")), ids=lambda p: p.stem)
 def test_the_default_planner_covers_every_example_mission(path: Path) -> None:
     mission = load_mission(path)
     run = run_once(mission, seed=0)

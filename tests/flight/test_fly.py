@@ -191,7 +191,9 @@ async def test_px4_out_of_offboard_is_brought_back(tmp_path: Path) -> None:
         await wait_surveying(stub, 1)
         await stub.fault(1, "loss", in_pct=100.0)  # our setpoints stop reaching it
         async with asyncio.timeout(30):
-            while (await stub.query(1))["mode"] == "OFFBOARD":
+            while True:  # the stub is another process: ask it
+                if (await stub.query(1))["mode"] != "OFFBOARD":
+                    break
                 await asyncio.sleep(0.05)
         await stub.fault(1, "loss", in_pct=0.0)
 

@@ -31,11 +31,13 @@ class FakeVehicle(asyncio.DatagramProtocol):
         self.on_command: Callable[[Any], list[int]] = lambda m: [mavlink.MAV_RESULT_ACCEPTED]
         self.transport: asyncio.DatagramTransport | None = None
         self.gcs: tuple[str, int] | None = None
+        self._arrived = asyncio.Event()
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
 
     def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        self._arrived.set()
         for m in self.mav.parse_buffer(data) or []:
             self.received.append(m)
             if m.get_type() == "COMMAND_LONG":
@@ -63,10 +65,14 @@ class FakeVehicle(asyncio.DatagramProtocol):
             )
         )
 
+    async def until(self, predicate: Callable[[list[Any]], bool]) -> None:
+        """Wait until `predicate(received)` holds (checked on every datagram)."""
+        while not predicate(self.received):
+            self._arrived.clear()
+            await self._arrived.wait()
+
     def commands(self, command: int) -> list[Any]:
-        return [
-            m for m in self.received if m.get_type() == "COMMAND_LONG" and m.command == command
-        ]
+        return [m for m in self.received if m.get_type() == "COMMAND_LONG" and m.command == command]
 
 
 async def open_fake(sysid: int, gcs: tuple[str, int], **kw: Any) -> FakeVehicle:

@@ -61,17 +61,17 @@ async def _joined(router: Router, fake: FakeVehicle) -> None:
             await router.new_vehicle.wait()
 
 
-async def test_vehicles_routed_answered_unicast_and_strangers_ignored(router: Router, fakes: list[FakeVehicle]) -> None:
+async def test_vehicles_routed_answered_unicast_and_strangers_ignored(
+    router: Router, fakes: list[FakeVehicle]
+) -> None:
     one, two, stranger = [await _fake(fakes, router, s) for s in (1, 2, 9)]
     await _joined(router, one)
     await _joined(router, two)
     stranger.heartbeat()
     router.vehicles[1].setpoint = GlobalSetpoint(-3.0, -62.0, 30.0)
     async with asyncio.timeout(2):
-        while not [m for m in one.received if m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT"]:
-            await asyncio.sleep(0.02)
-        while not any(m.get_type() == "HEARTBEAT" for m in two.received):
-            await asyncio.sleep(0.02)
+        await one.until(lambda r: any(m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT" for m in r))
+        await two.until(lambda r: any(m.get_type() == "HEARTBEAT" for m in r))
     # GCS heartbeats reach every vehicle; setpoints only the one they are for.
     assert not [m for m in two.received if m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT"]
     assert not stranger.received
@@ -79,7 +79,9 @@ async def test_vehicles_routed_answered_unicast_and_strangers_ignored(router: Ro
     assert router.vehicles[1].state.autopilot is Autopilot.ARDUPILOT
 
 
-async def test_command_retries_with_confirmation_then_accepted(router: Router, fakes: list[FakeVehicle]) -> None:
+async def test_command_retries_with_confirmation_then_accepted(
+    router: Router, fakes: list[FakeVehicle]
+) -> None:
     fake = await _fake(fakes, router, 1)
     await _joined(router, fake)
     answers = iter([[], [mavlink.MAV_RESULT_IN_PROGRESS], [mavlink.MAV_RESULT_ACCEPTED]])
@@ -113,7 +115,9 @@ async def test_in_progress_extends_the_wait(router: Router, fakes: list[FakeVehi
     await asyncio.gather(*tasks)
 
 
-async def test_rejection_and_timeout_are_specific_errors(router: Router, fakes: list[FakeVehicle]) -> None:
+async def test_rejection_and_timeout_are_specific_errors(
+    router: Router, fakes: list[FakeVehicle]
+) -> None:
     fake = await _fake(fakes, router, 1)
     await _joined(router, fake)
     link = router.vehicles[1]
@@ -127,7 +131,9 @@ async def test_rejection_and_timeout_are_specific_errors(router: Router, fakes: 
     assert len(fake.commands(mavlink.MAV_CMD_NAV_LAND)) == FAST.retries + 1
 
 
-async def test_mode_and_arming_confirmed_from_heartbeat(router: Router, fakes: list[FakeVehicle]) -> None:
+async def test_mode_and_arming_confirmed_from_heartbeat(
+    router: Router, fakes: list[FakeVehicle]
+) -> None:
     fake = await _fake(fakes, router, 1)
     await _joined(router, fake)
     link = router.vehicles[1]
@@ -164,9 +170,12 @@ async def test_px4_mode_numbers(router: Router, fakes: list[FakeVehicle]) -> Non
 async def test_tcp_client_reconnects() -> None:
     connections: list[asyncio.StreamWriter] = []
     heard = asyncio.Event()
+    reconnected = asyncio.Event()
 
     async def serve(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         connections.append(writer)
+        if len(connections) == 2:
+            reconnected.set()
         fake = FakeVehicle(1)
         fake.mav.send(mavlink.MAVLink_heartbeat_message(2, 3, 0, 4, 4, 3))
         writer.write(fake._out.frame)
@@ -182,8 +191,7 @@ async def test_tcp_client_reconnects() -> None:
     async with r.open([f"tcp:127.0.0.1:{port}"]):
         task = asyncio.create_task(r.run(), name="test.router")
         async with asyncio.timeout(5):
-            while len(connections) < 2:
-                await asyncio.sleep(0.05)
+            await reconnected.wait()
             await heard.wait()
         task.cancel()
         with pytest.raises(asyncio.CancelledError):

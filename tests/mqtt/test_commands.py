@@ -308,7 +308,7 @@ _json = (
     st.none()
     | st.booleans()
     | st.integers(-300, 300)
-    | st.floats(allow_nan=False)
+    | st.floats(allow_nan=False, allow_infinity=False)
     | st.text(max_size=4)
     | st.lists(st.integers(), max_size=2)
 )

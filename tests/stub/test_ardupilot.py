@@ -11,7 +11,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub.process import Stub, open_stub
-from tests.stub.conftest import HOME, Gcs, open_udp_gcs
+from tests.stub.conftest import HOME, Gcs, open_udp_gcs, wait_state
 
 M = mavlink2
 GUIDED, RTL, LAND = 4, 6, 9
@@ -31,9 +31,7 @@ async def ardupilot(vehicles: int = 1, **kw: object) -> AsyncIterator[tuple[Gcs,
 
 async def take_off(gcs: Gcs, stub: Stub, sysid: int = 1, alt_m: float = 10.0) -> None:
     gcs.request_streams(sysid, hz=5)
-    async with asyncio.timeout(10):
-        while not (await stub.query(sysid))["position_ok"]:
-            await asyncio.sleep(0.05)
+    await wait_state(stub, sysid, lambda s: s["position_ok"])
     assert await gcs.command(sysid, M.MAV_CMD_DO_SET_MODE, 1, GUIDED) == M.MAV_RESULT_ACCEPTED
     assert await gcs.command(sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
     assert await gcs.command(sysid, M.MAV_CMD_NAV_TAKEOFF, *[0] * 6, alt_m) == M.MAV_RESULT_ACCEPTED
@@ -50,7 +48,7 @@ async def test_ardupilot_sends_only_heartbeat_until_asked() -> None:
 
 
 async def test_set_message_interval_sets_that_message_rate_per_link() -> None:
-    async with ardupilot() as (gcs, stub):
+    async with ardupilot() as (gcs, _):
         msg_id = M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
         result = await gcs.command(1, M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 200_000)
         assert result == M.MAV_RESULT_ACCEPTED

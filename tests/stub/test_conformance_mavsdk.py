@@ -46,7 +46,11 @@ async def test_mavsdk_flies_px4_dialect_offboard_to_a_point_and_lands() -> None:
         )  # fmt: skip
         async with asyncio.timeout(20):
             async for health in telemetry.subscribe_health():
-                if health.is_global_position_ok and health.is_home_position_ok and health.is_armable:
+                if (
+                    health.is_global_position_ok
+                    and health.is_home_position_ok
+                    and health.is_armable
+                ):
                     break
         await action.arm()
         await action.takeoff()

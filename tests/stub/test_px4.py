@@ -5,11 +5,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 from collections.abc import AsyncIterator
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub.process import Stub, open_stub
-from tests.stub.conftest import HOME, Gcs, open_udp_gcs
+from tests.stub.conftest import HOME, Gcs, open_udp_gcs, wait_state
 
 M = mavlink2
 OFFBOARD = (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
@@ -72,14 +73,11 @@ async def test_px4_offboard_flies_to_the_streamed_local_setpoint() -> None:
         assert await gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
         await gcs.wait_for(lambda: gcs.rel_alt_m(1) > 7.5, timeout_s=15)
 
-        async def arrived() -> bool:
-            s = await stub.query(1)
+        def arrived(s: dict[str, Any]) -> bool:
             n, e, d = s["local_ned_m"]
             return abs(n - 10) < 0.5 and abs(e + 5) < 0.5 and abs(d + 8) < 0.5
 
-        async with asyncio.timeout(15):
-            while not await arrived():
-                await asyncio.sleep(0.1)
+        await wait_state(stub, 1, arrived, timeout_s=15)
 
 
 async def test_px4_leaves_offboard_when_setpoints_stop() -> None:

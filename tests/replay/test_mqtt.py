@@ -1,0 +1,80 @@
+"""--mqtt: a replay streams the swarm through the MQTT bridge to a real broker (mosquitto)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import shutil
+import socket
+from pathlib import Path
+
+import aiomqtt
+import pytest
+
+from bee_gcs.mission import Mission
+from bee_gcs.replay import ReplayOptions, replay
+
+from .logs import two_vehicle_flight
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(shutil.which("mosquitto") is None, reason="needs mosquitto"),
+]
+
+
+def _free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+async def test_replay_publishes_vehicle_states_and_covered_events(
+    tmp_path: Path, hand_mission: Mission
+) -> None:
+    port = _free_tcp_port()
+    conf = tmp_path / "mosquitto.conf"
+    conf.write_text(f"listener {port} 127.0.0.1\nallow_anonymous true\n")
+    broker = await asyncio.create_subprocess_exec(
+        shutil.which("mosquitto") or "mosquitto", "-c", str(conf),
+        stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.DEVNULL,
+    )  # fmt: skip
+    tlog = two_vehicle_flight(hand_mission).write(tmp_path / "hand.tlog")
+    got: dict[str, list[dict]] = {}
+    try:
+        async with asyncio.timeout(30):
+            while True:
+                try:
+                    client = aiomqtt.Client("127.0.0.1", port)
+                    await client.__aenter__()
+                    break
+                except aiomqtt.MqttError:
+                    await asyncio.sleep(0.1)
+        try:
+            await client.subscribe("bees/#", qos=1)
+
+            async def collect() -> None:
+                async for message in client.messages:
+                    payload = message.payload
+                    assert isinstance(payload, bytes)
+                    got.setdefault(str(message.topic), []).append(json.loads(payload))
+
+            async with asyncio.TaskGroup() as tg:
+                listener = tg.create_task(collect(), name="test.collect")
+                summary = await replay(
+                    tlog,
+                    hand_mission,
+                    ReplayOptions(speed=8.0, mqtt=f"mqtt://127.0.0.1:{port}/bees"),
+                )
+                await asyncio.sleep(0.5)
+                listener.cancel()
+        finally:
+            await client.__aexit__(None, None, None)
+    finally:
+        broker.terminate()
+        await broker.wait()
+    assert summary.covered == 3
+    base = "bees/replay-hand"
+    assert got.get(f"{base}/vehicles/1/state") and got.get(f"{base}/vehicles/2/state")
+    events = [e for e in got.get(f"{base}/events", []) if e.get("kind") == "hotspot_covered"]
+    assert len(events) == 3

@@ -1,0 +1,172 @@
+"""Benchmark `fly` against N stub vehicles on loopback: can one GCS core keep up?
+
+For each N: setpoint rate achieved per vehicle, control-tick lateness p50/p99,
+telemetry age p99, GCS CPU % (this process: the stub is another one) and the
+time from start to all airborne. Prints a Markdown table (and writes it with --md).
+
+    PYTHONPATH=. python tools/bench_fly.py --vehicles 5 50 200 500 --md docs/BENCHMARKS_FLY.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import math
+import socket
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bee_gcs.errors import BeeGcsError  # noqa: E402
+from bee_gcs.flight import FlyOptions, fly  # noqa: E402
+from bee_gcs.geo import cell_to_wgs84  # noqa: E402
+from bee_gcs.mission import Grid, Mission, load_mission  # noqa: E402
+from sitl_stub.process import open_stub  # noqa: E402
+
+log = logging.getLogger("bench_fly")
+
+_SPACING_M = 6.0
+
+
+def bench_mission(n: int, survey_s: float) -> Mission:
+    """The paper mission with n vehicles, the grid widened so their launch line fits."""
+    m = load_mission(ROOT / "missions" / "paper-20-hotspots.yaml")
+    line_cells = math.ceil(_SPACING_M * n / m.grid.cell_m)
+    size_x = max(m.grid.size_x, line_cells + 20)
+    return replace(
+        m,
+        grid=Grid(size_x, m.grid.size_y, m.grid.cell_m),
+        start=(size_x / 2.0, 0.0),
+        vehicles=replace(m.vehicles, count=n),
+        limits=replace(m.limits, max_flight_time_s=survey_s),
+        timeouts=replace(m.timeouts, connect_s=120.0, preflight_s=300.0, takeoff_s=300.0),
+        safety=replace(m.safety, min_separation_m=_SPACING_M - 1.0),
+    )
+
+
+async def run_one(n: int, *, survey_s: float, autopilot: str, speedup: float) -> dict[str, Any]:
+    mission = bench_mission(n, survey_s)
+    lat, lon = cell_to_wgs84(mission, np.asarray(mission.start, dtype=np.float64))
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        port = _free_udp_port()
+        async with open_stub(
+            vehicles=n,
+            autopilot=autopilot,
+            gcs=f"udpout:127.0.0.1:{port}",
+            speedup=speedup,
+            fast_boot=True,
+            home=(float(lat), float(lon), mission.origin.alt_m),
+            spacing_m=_SPACING_M,
+            ready_timeout_s=120.0,
+        ) as stub:
+            options = FlyOptions(
+                connect=(f"udpin:127.0.0.1:{port}",), speedup=speedup, out_dir=out, quiet=True
+            )
+            cpu0, wall0 = time.process_time(), time.monotonic()
+            status = "completed"
+            try:
+                await fly(mission, options)
+            except BeeGcsError as exc:
+                status = f"{type(exc).__name__}: {exc}"
+            cpu_s, wall_s = time.process_time() - cpu0, time.monotonic() - wall0
+            stub_stats = await stub.stats()
+        run = json.loads((out / "metrics.json").read_text())["runs"][0]
+    gcs = run["gcs"]
+    return {
+        "vehicles": n,
+        "status": status,
+        "setpoint_rate_hz": gcs["setpoint_rate_hz"],
+        "tick_lateness_ms_p50": gcs["tick_lateness_ms_p50"],
+        "tick_lateness_ms_p99": gcs["tick_lateness_ms_p99"],
+        "telemetry_age_s_p99": gcs["telemetry_age_s_p99"],
+        "cpu_pct": round(100.0 * cpu_s / wall_s, 1),
+        "time_to_airborne_s": gcs["time_to_airborne_s"],
+        "covered": f"{run['covered']}/{run['n_hotspots']}",
+        "failsafes": sum(len(v["failsafes"]) for v in run["vehicles"]),
+        "stub_speedup_achieved": round(float(stub_stats.get("speedup_achieved", 0.0)), 2),
+    }
+
+
+def _free_udp_port() -> int:
+    """A UDP port free a moment ago: the stub is told to send there before we bind it."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+COLUMNS = (
+    ("vehicles", "N"),
+    ("setpoint_rate_hz", "setpoints/s per vehicle"),
+    ("tick_lateness_ms_p50", "tick lateness p50 ms"),
+    ("tick_lateness_ms_p99", "tick lateness p99 ms"),
+    ("telemetry_age_s_p99", "telemetry age p99 s"),
+    ("cpu_pct", "GCS CPU %"),
+    ("time_to_airborne_s", "start to all airborne s"),
+    ("covered", "covered"),
+    ("failsafes", "failsafes"),
+    ("stub_speedup_achieved", "stub speed"),
+    ("status", "status"),
+)
+
+
+def markdown(rows: list[dict[str, Any]], command: str) -> str:
+    head = "| " + " | ".join(title for _, title in COLUMNS) + " |"
+    rule = "|" + "---|" * len(COLUMNS)
+    body = ["| " + " | ".join(str(r[key]) for key, _ in COLUMNS) + " |" for r in rows]
+    return "\n".join(
+        [
+            "# `fly` benchmark: one GCS process against N stub vehicles on loopback",
+            "",
+            f"Command: `{command}`",
+            "",
+            head,
+            rule,
+            *body,
+            "",
+            "Setpoint rate is per vehicle in mission time during the survey (target: the",
+            "mission's `rates.setpoint_hz`, 10). Tick lateness is wall time of the setpoint loop",
+            "(one tick sends every vehicle's setpoint). Telemetry age is mission seconds since",
+            "each vehicle's last GLOBAL_POSITION_INT, sampled every survey tick. CPU % is this",
+            "process only (the stub is another process). 'stub speed' is the simulation speed",
+            "the stub achieved (1.0 = kept up with real time).",
+            "",
+        ]
+    )
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--vehicles", type=int, nargs="+", default=[5, 50, 200, 500])
+    p.add_argument("--survey-s", type=float, default=30.0, help="survey length, mission s")
+    p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
+    p.add_argument("--speedup", type=float, default=1.0)
+    p.add_argument("--md", type=Path, help="write the Markdown table here")
+    args = p.parse_args()
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    rows = []
+    for n in args.vehicles:
+        row = asyncio.run(
+            run_one(n, survey_s=args.survey_s, autopilot=args.autopilot, speedup=args.speedup)
+        )
+        print(json.dumps(row), flush=True)
+        rows.append(row)
+    text = markdown(rows, "PYTHONPATH=. python tools/bench_fly.py " + " ".join(sys.argv[1:]))
+    print(text)
+    if args.md is not None:
+        args.md.write_text(text, encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
