@@ -32,6 +32,7 @@ from bee_gcs.errors import (
     AbortedError,
     CommandError,
     CommandRejectedError,
+    CommandTimeoutError,
     InputError,
     MissionFailedError,
 )
@@ -44,6 +45,7 @@ from bee_gcs.link.vehicle import (
     PLAN_MODE,
     RTL_MODE,
     TELEMETRY_MESSAGES,
+    UNUSED_MESSAGES,
     CommandParams,
     VehicleLink,
 )
@@ -60,6 +62,8 @@ _AT_ALTITUDE = 0.9
 # PX4 wants setpoints streaming before it accepts OFFBOARD (mission seconds).
 _PX4_PRESTREAM_S = 1.0
 _ARM_RETRY_S = 1.0
+_REJOIN_TRIES = 4
+_REJOIN_PAUSE_S = 0.5
 _TLOG_FLUSH_S = 0.5  # wall seconds: a crash loses at most this much of the log
 _STUB_STOP_S = 5.0
 _STUB_READY_S = 30.0
@@ -155,8 +159,12 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
     """
     if options.speedup <= 0:
         raise InputError(f"--speedup must be > 0 (got {options.speedup})")
+    # Bad input is rejected before anything connects; building the planner can also
+    # take a while, which must not happen with vehicles in the air.
+    planner = make_planner(mission.algorithm.name, mission, np.random.default_rng(mission.seed))
+    signing_key = _signing_key(mission)
     options.out_dir.mkdir(parents=True, exist_ok=True)
-    flight = _Flight(mission, options, signing_key=_signing_key(mission))
+    flight = _Flight(mission, options, planner=planner, signing_key=signing_key)
     with TlogWriter(options.out_dir / "flight.tlog") as tlog:
         flight.router = Router(flight.router_params(), clock=flight.clock, tlog=tlog)
         try:
@@ -223,8 +231,16 @@ def _signing_key(mission: Mission) -> bytes | None:
 
 
 class _Flight:
-    def __init__(self, mission: Mission, options: FlyOptions, *, signing_key: bytes | None) -> None:
+    def __init__(
+        self,
+        mission: Mission,
+        options: FlyOptions,
+        *,
+        planner: Planner,
+        signing_key: bytes | None,
+    ) -> None:
         self.mission = mission
+        self._planner = planner
         self.options = options
         self.clock = MissionClock(speedup=options.speedup)
         self._signing_key = signing_key
@@ -317,22 +333,19 @@ class _Flight:
         raise AbortedError("aborted by the operator; every vehicle is down")
 
     async def _phases(self) -> None:
-        t = self.mission.timeouts
+        t, limits = self.mission.timeouts, self.mission.limits
         await self._timed("connect", t.connect_s, self._connect)
         await self._timed("preflight", t.preflight_s, self._preflight)
-        # Built on the ground: a slow start-up must not stall the setpoint stream in the air.
-        m = self.mission
-        planner = make_planner(m.algorithm.name, m, np.random.default_rng(m.seed))
         try:
             await self._timed("takeoff", t.takeoff_s, self._takeoff)
             self.airborne_t_s = self.clock.now_s()
             self.phase = "survey"
             log.info(
                 "phase survey (until covered, %g s or %d steps)",
-                m.limits.max_flight_time_s,
-                m.limits.max_steps,
+                limits.max_flight_time_s,
+                limits.max_steps,
             )
-            self.reason = await self._survey(planner)
+            self.reason = await self._survey(self._planner)
             log.info("survey over: %s", self.reason)
         finally:
             # Whatever ended the survey (or the take-off), the vehicles come home; on the
@@ -383,12 +396,14 @@ class _Flight:
 
     async def _prepare(self, m: _Member) -> None:
         link, rates = m.link, self.mission.rates
-        wanted = [(name, rates.telemetry_hz) for name in TELEMETRY_MESSAGES]
+        wanted = [(name, hz or rates.telemetry_hz) for name, hz in TELEMETRY_MESSAGES.items()]
         if link.autopilot in ESTIMATOR_MESSAGE:
             wanted.append((ESTIMATOR_MESSAGE[link.autopilot], 1.0))
-        for name, rate_hz in wanted:
+        requests = [link.request_interval(name, hz) for name, hz in wanted]
+        requests += [link.stop_stream(name) for name in UNUSED_MESSAGES.get(link.autopilot, ())]
+        for request in requests:
             try:
-                await link.request_interval(name, rate_hz)
+                await request
             except CommandError as exc:
                 # PX4 streams most of these anyway; a refusal is not fatal, silence below is.
                 log.info("%s", exc)
@@ -467,6 +482,9 @@ class _Flight:
                 log.warning("%s%s", exc, f" ({reasons[-1]})" if reasons else "")
                 if exc.result not in ("TEMPORARILY_REJECTED", "FAILED"):
                     raise
+            except CommandTimeoutError as exc:
+                # No ACK or no armed HEARTBEAT yet (a busy link): arming again is harmless.
+                log.warning("%s; again", exc)
             await asyncio.sleep(self.clock.wall_s(_ARM_RETRY_S))
 
     async def _survey(self, planner: Planner) -> str:
@@ -611,16 +629,28 @@ class _Flight:
                     )
 
     async def _rejoin(self, m: _Member, now_s: float) -> None:
-        s = m.link.state
-        try:
-            if s.mode != PLAN_MODE[s.autopilot]:
-                await m.link.set_mode(PLAN_MODE[s.autopilot])
-        except CommandError as exc:
-            m.note(now_s, f"cannot rejoin ({exc}): going home")
-            m.role = "home"
-            await self._send_home(m)
+        """Back into the plan's mode; home if the vehicle will not go."""
+        plan_mode = PLAN_MODE[m.link.autopilot]
+        for attempt in range(_REJOIN_TRIES):
+            if m.link.state.mode == plan_mode:
+                m.role = "plan"
+                return
+            try:
+                await m.link.set_mode(plan_mode)
+            except CommandRejectedError as exc:
+                # PX4 refuses OFFBOARD until it has seen setpoints again: they are streaming.
+                if exc.result != "TEMPORARILY_REJECTED" or attempt == _REJOIN_TRIES - 1:
+                    m.note(now_s, f"cannot rejoin ({exc}): going home")
+                    break
+                await asyncio.sleep(self.clock.wall_s(_REJOIN_PAUSE_S))
+            except CommandError as exc:
+                m.note(now_s, f"cannot rejoin ({exc}): going home")
+                break
+        else:
+            m.role = "plan"
             return
-        m.role = "plan"
+        m.role = "home"
+        await self._send_home(m)
 
     async def _send_home(self, m: _Member, *, mode: str = "rtl") -> None:
         """RTL (or LAND), confirmed; if refused, the other one; never raises."""
@@ -638,6 +668,15 @@ class _Flight:
                 log.warning("%s", exc)
         link.send_mode_unconfirmed(first[link.autopilot])
 
+    async def _disarm(self, m: _Member) -> None:
+        """Disarm on the ground; if refused (it is flying after all), land it."""
+        m.home_commanded = True
+        try:
+            await m.link.disarm()
+        except CommandError as exc:
+            log.warning("%s: landing instead", exc)
+            await self._send_home(m, mode="land")
+
     async def _come_home(self, *, mode: str) -> None:
         """Every vehicle not on the ground (or not known to be) goes home, all at once."""
         async with asyncio.TaskGroup() as tg:
@@ -648,6 +687,8 @@ class _Flight:
                 silent = s.age_s(self.clock.now_s()) > self.mission.safety.link_lost_s
                 if s.on_ground and not silent:
                     m.link.setpoint = None
+                    if s.armed:  # armed but never left the ground (a failed take-off)
+                        tg.create_task(self._disarm(m), name=f"vehicle[{m.sysid}].disarm")
                     continue
                 if silent:
                     # Nobody would confirm: say it a few times and let its own failsafe do the rest.

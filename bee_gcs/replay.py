@@ -47,9 +47,7 @@ log = logging.getLogger(__name__)
 AT_ALTITUDE = 0.9
 # Modes in which a vehicle is going home, not surveying (fly stops accounting when it
 # sends them home; a return flight over uncovered hotspots does not place sensors).
-_RETURN_MODES = frozenset(
-    {*RTL_MODE.values(), *LAND_MODE.values(), "SMART_RTL", "AUTO.PRECLAND"}
-)
+_RETURN_MODES = frozenset({*RTL_MODE.values(), *LAND_MODE.values(), "SMART_RTL", "AUTO.PRECLAND"})
 # Failsafes named by the autopilots' STATUSTEXT; CRITICAL and worse count whatever they say.
 _FAILSAFE_WORDS = ("failsafe", "fail-safe")
 _SEVERITY_CRITICAL = 2

@@ -18,6 +18,7 @@ matplotlib.use("Agg")  # headless: reports are written on CI machines and field 
 
 import matplotlib.pyplot as plt
 from matplotlib.patches import Circle
+from matplotlib.ticker import MaxNLocator
 
 from bee_gcs.coverage import BoolArray, CoverageState, FloatArray
 from bee_gcs.geo import Framed, cell_to_wgs84
@@ -217,24 +218,36 @@ def write_coverage_plot(
     weighted = np.concatenate(
         [[0.0], np.cumsum(coverage.weights[order]), [coverage.weights[order].sum()]]
     )
+    ids = list(vehicle_ids) if vehicle_ids is not None else list(range(coverage.last_cell.shape[0]))
+    colour_of = {v: _COLOURS(j % 10) for j, v in enumerate(sorted(ids))}  # as write_tracks_plot
     fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
     try:
-        ax.step(t, count, where="post", color="#1f77b4", label="hotspots covered")
+        ax.step(t, count, where="post", color="#444444", label="hotspots covered")
+        seen = set()
         for j, k in enumerate(order):
-            vehicle = int(coverage.covered_by[k])
-            ax.plot(times[j], j + 1, "o", color=_COLOURS(vehicle % 10), markersize=4)
+            vehicle = ids[int(coverage.covered_by[k])]
+            ax.plot(
+                times[j],
+                j + 1,
+                "o",
+                color=colour_of[vehicle],
+                markersize=5,
+                label=None if vehicle in seen else f"by vehicle {vehicle}",
+            )
+            seen.add(vehicle)
         ax.set_xlabel("mission time (s)")
         ax.set_ylabel(f"covered (of {coverage.n_hotspots})")
         ax.set_ylim(0, max(coverage.n_hotspots, 1) * 1.05)
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         share = ax.twinx()
-        share.step(t, 100.0 * weighted / total_weight, where="post", color="#ff7f0e", alpha=0.6)
-        share.set_ylabel("weighted coverage (%)")
+        share.step(
+            t, 100.0 * weighted / total_weight, "--", where="post", color="#ff7f0e", alpha=0.7
+        )
+        share.set_ylabel("weighted coverage (%, dashed)")
         share.set_ylim(0, 105)
-        if vehicle_ids is not None:
-            names = ", ".join(f"{v}" for v in vehicle_ids)
-            ax.set_title(f"{title or 'coverage'} (dots: covering vehicle; vehicles {names})")
-        elif title:
+        if title:
             ax.set_title(title)
+        ax.legend(loc="lower right", fontsize=7, framealpha=0.8)
         fig.tight_layout()
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, metadata={"Software": None})

@@ -103,7 +103,9 @@ class Dialect:
     params_bytewise: bool  # PX4 sends int params as their bytes in the float field
     tunables: Callable[[Mapping[str, float]], Tunables]
     sysid_param: str
+    fence_enable_param: str | None  # what MAV_CMD_DO_FENCE_ENABLE switches
     sends_ekf_status: bool
+    gcs_alive_on_any_message: bool  # ArduPilot: any packet from the GCS resets FS_GCS
     flight_sw_version: int
     capabilities: int
     prearm_prefix: str
@@ -331,7 +333,9 @@ ARDUPILOT = Dialect(
     params_bytewise=False,
     tunables=_ardupilot_tunables,
     sysid_param="SYSID_THISMAV",
+    fence_enable_param="FENCE_ENABLE",
     sends_ekf_status=True,
+    gcs_alive_on_any_message=True,
     flight_sw_version=_version(4, 5, 7),
     capabilities=_COMMON_CAPS | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
     prearm_prefix="PreArm: ",
@@ -379,7 +383,9 @@ PX4 = Dialect(
     params_bytewise=True,
     tunables=_px4_tunables,
     sysid_param="MAV_SYS_ID",
+    fence_enable_param=None,
     sends_ekf_status=False,
+    gcs_alive_on_any_message=False,
     flight_sw_version=_version(1, 14, 3),
     capabilities=_COMMON_CAPS | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
     prearm_prefix="PreArm: ",

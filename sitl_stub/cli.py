@@ -63,6 +63,13 @@ def _parser() -> argparse.ArgumentParser:
         help="MAVLink 2 signing secret: 64 hex digits, or a passphrase (SHA-256)",
     )
     p.add_argument("--wind-gust", type=float, default=0.0, help="gust strength, m/s (1 sigma)")
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="start-up parameter value for every vehicle (repeatable)",
+    )
     p.add_argument("--loss-pct", type=float, default=0.0, help="packet loss both ways")
     p.add_argument("--loss-in-pct", type=float, default=None)
     p.add_argument("--loss-out-pct", type=float, default=None)
@@ -86,6 +93,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--log-level", default="WARNING")
     return p  # fmt: skip
+
+
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise ValueError(f"--param wants NAME=VALUE, got {text!r}")
+    return name.strip(), float(value)
 
 
 def _signing_key(text: str | None) -> bytes | None:
@@ -134,6 +148,7 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
         signing_key=_signing_key(args.signing_key),
         faults=tuple(faults),
         wind_gust_m_s=args.wind_gust,
+        params=tuple(_param(text) for text in args.param),
     )
 
 
@@ -181,7 +196,14 @@ async def _serve_control(fleet: Fleet, stop: asyncio.Event, exit_on_eof: bool) -
 
 
 async def _main(args: argparse.Namespace) -> int:
-    fleet = Fleet(config_from_args(args))
+    if not 1 <= args.sysid_base <= 255 or args.vehicles < 1:
+        print("sitl-stub: --sysid-base must be 1..255 and --vehicles at least 1", file=sys.stderr)
+        return 2
+    try:
+        fleet = Fleet(config_from_args(args))
+    except (KeyError, ValueError) as exc:
+        print(f"sitl-stub: {exc}", file=sys.stderr)
+        return 2
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):

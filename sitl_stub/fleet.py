@@ -1,8 +1,9 @@
 """N vehicles in one process: their sockets, the sim clock, the dynamics loop, faults.
 
 Sim time runs `speedup` times faster than wall time. The dynamics step at a fixed 50 Hz
-of sim time, vectorised over all vehicles; each vehicle's logic and streams run once per
-loop turn (at least 20 Hz of sim time), so per-vehicle Python work stays small.
+of sim time, vectorised over all vehicles; each vehicle's logic runs after every second
+step (25 Hz of sim time) and its streams once per loop turn (at least 20 Hz of sim
+time), so per-vehicle Python work stays small.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ MAX_WALL_PERIOD_S = 0.02
 MAX_BACKLOG_S = 1.0  # sim seconds the loop may fall behind before it stops catching up
 MAX_STALL_S = 0.25  # ... or this much wall time, whichever is more
 MAX_UDP_PEERS = 8
+MAX_SYSID = 255
 MAX_TCP_BUFFER_BYTES = 256 * 1024
 
 
@@ -50,6 +52,7 @@ class FleetConfig:
     signing_key: bytes | None = None
     faults: tuple[Fault, ...] = ()
     wind_gust_m_s: float = 0.0
+    params: tuple[tuple[str, float], ...] = ()  # initial parameter values for every vehicle
 
 
 @dataclass(order=True)
@@ -113,7 +116,7 @@ class Fleet:
         self.vehicles = [
             Vehicle(
                 i,
-                sysid=config.sysid_base + i,
+                sysid=sysid_of(config.sysid_base, i),
                 dialect=self.dialect,
                 world=self.world,
                 boot=boot,
@@ -122,7 +125,14 @@ class Fleet:
             )
             for i in range(n)
         ]
-        self.by_sysid = {v.sysid: v for v in self.vehicles}
+        for v in self.vehicles:
+            v.set_params(dict(config.params))
+        # Beyond 255 vehicles sysids repeat; the first vehicle with a sysid answers queries.
+        self.by_sysid: dict[int, Vehicle] = {}
+        for v in self.vehicles:
+            self.by_sysid.setdefault(v.sysid, v)
+        if n > MAX_SYSID:
+            log.warning("%d vehicles: MAVLink has %d sysids, so they repeat", n, MAX_SYSID)
         self.endpoints: list[str] = []
         self._pending = sorted(config.faults, key=lambda f: f.at_s)
         self._udp: list[asyncio.DatagramTransport] = []
@@ -189,6 +199,7 @@ class Fleet:
             streams_hz=dict(self.dialect.default_streams_hz),
             signing_key=self.config.signing_key,
             now_s=self.sim_s,
+            phase=(i * 0.6180339887) % 1.0,
         )
         v.links.append(link)
         return link
@@ -333,6 +344,11 @@ class Fleet:
             heapq.heappop(self._delayed).action()
         for v in self.vehicles:
             v.tick(now, dt_s)
+
+
+def sysid_of(sysid_base: int, i: int) -> int:
+    """Vehicle i's sysid: consecutive from `sysid_base`, wrapping within 1..255."""
+    return (sysid_base - 1 + i) % MAX_SYSID + 1
 
 
 def socket_host(host: str) -> str:

@@ -10,13 +10,14 @@ from __future__ import annotations
 import logging
 import math
 import struct
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from sitl_stub import dynamics
+from sitl_stub import dynamics, telemetry
 from sitl_stub.autopilots import (
     Behaviour,
     Dialect,
@@ -36,28 +37,6 @@ FAILED: int = M.MAV_RESULT_FAILED
 UNSUPPORTED: int = M.MAV_RESULT_UNSUPPORTED
 EARTH_RADIUS_M = 6378137.0
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2 that skips the checks
-
-_SENSORS = (
-    M.MAV_SYS_STATUS_SENSOR_3D_GYRO
-    | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-    | M.MAV_SYS_STATUS_SENSOR_3D_MAG
-    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-    | M.MAV_SYS_STATUS_SENSOR_GPS
-    | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    | M.MAV_SYS_STATUS_AHRS
-    | M.MAV_SYS_STATUS_SENSOR_BATTERY
-)
-_EKF_GOOD = (
-    M.EKF_ATTITUDE
-    | M.EKF_VELOCITY_HORIZ
-    | M.EKF_VELOCITY_VERT
-    | M.EKF_POS_HORIZ_REL
-    | M.EKF_POS_HORIZ_ABS
-    | M.EKF_POS_VERT_ABS
-    | M.EKF_PRED_POS_HORIZ_REL
-    | M.EKF_PRED_POS_HORIZ_ABS
-)
-_EKF_BOOTING = M.EKF_ATTITUDE | M.EKF_VELOCITY_VERT | M.EKF_POS_VERT_ABS | M.EKF_CONST_POS_MODE
 
 # REQUEST_DATA_STREAM groups, as ArduCopter fills them.
 DATA_STREAMS: dict[int, tuple[int, ...]] = {
@@ -81,6 +60,7 @@ DATA_STREAMS: dict[int, tuple[int, ...]] = {
 }
 DATA_STREAMS[M.MAV_DATA_STREAM_ALL] = tuple(sorted({m for g in DATA_STREAMS.values() for m in g}))
 
+_GOLDEN = 0.6180339887  # spreads phases evenly over [0, 1)
 _POS_IGNORED = 0b111  # type_mask bits: x, y, z ignored
 _VEL_IGNORED = 0b111000
 _YAW_IGNORED = 1 << 10
@@ -143,7 +123,7 @@ class World:
 class _Sink:
     """pymavlink wants a file to write to; our links write through `Link.send`."""
 
-    def write(self, data: bytes) -> None:  # pragma: no cover - never used for output
+    def write(self, data: bytes) -> None:
         raise RuntimeError("write through Link.send")
 
 
@@ -160,6 +140,7 @@ class Link:
         streams_hz: dict[int, float],
         signing_key: bytes | None,
         now_s: float,
+        phase: float = 0.0,
     ) -> None:
         self.name = name
         self.write = write
@@ -175,9 +156,11 @@ class Link:
         self.interval_s: dict[int, float] = {}
         self.next_due_s: dict[int, float] = {}
         self.next_any_due_s = math.inf
-        for msg_id, hz in streams_hz.items():
-            self.set_interval(msg_id, 1.0 / hz, now_s)
-        self.next_heartbeat_s = now_s
+        # Spread the links' streams over their periods (`phase` in [0, 1)), as vehicles
+        # that booted at different times would, so that N vehicles do not send in bursts.
+        for k, (msg_id, hz) in enumerate(sorted(streams_hz.items())):
+            self.set_interval(msg_id, 1.0 / hz, now_s + (phase + k * _GOLDEN) % 1.0 / hz)
+        self.next_heartbeat_s = now_s + phase
         self.rejected = 0
 
     def set_interval(self, msg_id: int, interval_s: float | None, now_s: float) -> None:
@@ -207,9 +190,8 @@ def _allow_unsigned(_codec: mavlink2.MAVLink, msg_id: int) -> bool:
 
 
 def _signing_timestamp() -> int:
-    import time
-
-    # MAVLink signing time: 10 us units since 2015-01-01.
+    # MAVLink signing time: 10 us units since 2015-01-01 (wall clock, not sim time:
+    # a peer rejects timestamps that go back across restarts).
     return int((time.time() - 1420070400) * 100_000)
 
 
@@ -274,7 +256,6 @@ class Vehicle:
 
         self.mode: ModeSpec = mode_by_name(dialect, dialect.boot_mode)
         self.armed = False
-        self.armed_at_s = 0.0
         self.in_air = False
         self.landed_at_s: float | None = None
         self.on_ground_since_s: float | None = 0.0
@@ -284,6 +265,7 @@ class Vehicle:
         self.consumed_mah = 0.0
         self.current_a = 0.0
         self.yaw_rad = 0.0
+        self.yaw_from_setpoint = False
 
         # Targets, in the fleet NED frame.
         self.hold_ned: tuple[float, float, float] | None = None
@@ -298,6 +280,7 @@ class Vehicle:
         self.rtl_phase_at_s = 0.0
 
         self.gcs_seen = False
+        self._gcs_sysids: set[int] = set()
         self.gcs_heartbeat_at_s = -math.inf
         self.gcs_lost = False
         self.battery_stage = 0  # 0 ok, 1 low handled, 2 critical handled
@@ -359,6 +342,8 @@ class Vehicle:
         """Act on one decoded message from `link`."""
         self._now_s = now_s
         name = msg.get_type()
+        if self.dialect.gcs_alive_on_any_message and msg.get_srcSystem() in self._gcs_sysids:
+            self._gcs_alive()
         handler = _DISPATCH.get(name)
         if handler is None:
             if name not in self._unknown_logged:
@@ -377,11 +362,15 @@ class Vehicle:
 
     def _on_heartbeat(self, _link: Link, msg: mavlink2.MAVLink_message) -> None:
         if msg.type == M.MAV_TYPE_GCS:
-            self.gcs_seen = True
-            self.gcs_heartbeat_at_s = self._now_s
-            if self.gcs_lost:
-                self.gcs_lost = False
-                self.statustext(M.MAV_SEVERITY_INFO, "GCS link regained")
+            self._gcs_sysids.add(msg.get_srcSystem())
+            self._gcs_alive()
+
+    def _gcs_alive(self) -> None:
+        self.gcs_seen = True
+        self.gcs_heartbeat_at_s = self._now_s
+        if self.gcs_lost:
+            self.gcs_lost = False
+            self.statustext(M.MAV_SEVERITY_INFO, "GCS link regained")
 
     def _on_command_long(self, link: Link, msg: mavlink2.MAVLink_message) -> None:
         params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6)
@@ -500,7 +489,8 @@ class Vehicle:
             return  # ArduCopter: setpoints only steer a vehicle flying in GUIDED
         self.guided_pos, self.guided_vel = (pos, None) if pos is not None else (None, vel)
         self.guided_at_s = self._now_s
-        if yaw is not None and math.isfinite(yaw):
+        self.yaw_from_setpoint = yaw is not None and math.isfinite(yaw)
+        if yaw is not None and self.yaw_from_setpoint:
             self.yaw_rad = yaw
         if self.mode.behaviour is Behaviour.GUIDED:
             self._apply_behaviour()
@@ -535,6 +525,15 @@ class Vehicle:
         for link in self.links:
             link.send(self._param_value(name, self._param_names.index(name)))
 
+    def set_params(self, values: dict[str, float]) -> None:
+        """Set parameters by name (start-up values); unknown names are an error."""
+        unknown = sorted(set(values) - set(self.params))
+        if unknown:
+            raise ValueError(f"{self.dialect.name} has no parameter {', '.join(unknown)}")
+        self.params.update(values)
+        self.tun = self.dialect.tunables(self.params)
+        self._apply_limits()
+
     def _param_value(self, name: str, index: int) -> mavlink2.MAVLink_message:
         spec = self._param_specs[name]
         value = _encode_param(self.params[name], spec.mav_type, self.dialect.params_bytewise)
@@ -555,12 +554,11 @@ class Vehicle:
             return ACCEPTED
         if self.crashed:
             return DENIED
-        reason = None if force else self._prearm_failure()
+        reason = None if force else self.prearm_failure()
         if reason is not None:
             self.statustext(M.MAV_SEVERITY_CRITICAL, self.dialect.prearm_prefix + reason)
             return self.dialect.refused
         self.armed = True
-        self.armed_at_s = self._now_s
         self.on_ground_since_s = self._now_s
         self.landed_at_s = None
         n, e, _ = self.world.pos[self.i]
@@ -570,7 +568,7 @@ class Vehicle:
         self._apply_behaviour()
         return ACCEPTED
 
-    def _prearm_failure(self) -> str | None:
+    def prearm_failure(self) -> str | None:
         text = self.dialect.text
         if not self.mode.armable:
             return text["not_armable"]
@@ -734,7 +732,7 @@ class Vehicle:
         return ACCEPTED
 
     def _cmd_fence_enable(self, _link: Link, cmd: _Command) -> int:
-        name = "FENCE_ENABLE" if "FENCE_ENABLE" in self.params else None
+        name = self.dialect.fence_enable_param
         if name is None:
             return UNSUPPORTED
         self.params[name] = 1.0 if cmd.params[0] >= 0.5 else 0.0
@@ -743,7 +741,7 @@ class Vehicle:
 
     def _cmd_set_message_interval(self, link: Link, cmd: _Command) -> int:
         msg_id, interval_us = _as_int(cmd.params[0]), cmd.params[1]
-        if msg_id not in _BUILDERS:
+        if msg_id not in telemetry.BUILDERS:
             return UNSUPPORTED
         if interval_us == 0:
             hz = self.dialect.default_streams_hz.get(msg_id)
@@ -765,7 +763,7 @@ class Vehicle:
 
     def _cmd_request_message(self, _link: Link, cmd: _Command) -> int:
         msg_id = _as_int(cmd.params[0])
-        if msg_id not in _BUILDERS:
+        if msg_id not in telemetry.BUILDERS:
             return UNSUPPORTED
         if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION and self.home_ned is None:
             return FAILED
@@ -928,6 +926,9 @@ class Vehicle:
             self.home_ned = (n, e, 0.0)
             self.statustext(M.MAV_SEVERITY_INFO, self.dialect.text["ekf_ok"])
         self._battery(dt_s)
+        vn, ve, _ = self.world.vel[self.i]
+        if self.in_air and not self.yaw_from_setpoint and vn * vn + ve * ve > 1.0:
+            self.yaw_rad = math.atan2(ve, vn)  # face the way it flies, as by default
         if self.armed:
             self._detect_air_and_ground(now_s)
         if self.mode.behaviour is Behaviour.RTL and self.in_air:
@@ -1067,7 +1068,7 @@ class Vehicle:
         for link in self.links:
             if now_s >= link.next_heartbeat_s:
                 link.next_heartbeat_s = max(link.next_heartbeat_s + 1.0, now_s)
-                link.send(self._heartbeat())
+                link.send(telemetry.heartbeat(self))
             for severity, text in texts:
                 link.send(M.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0))
             if now_s < link.next_any_due_s:
@@ -1085,183 +1086,9 @@ class Vehicle:
             link.next_any_due_s = min(due.values(), default=math.inf)
         texts.clear()
 
-    def _heartbeat(self) -> mavlink2.MAVLink_message:
-        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-        if self.mode.behaviour is not Behaviour.HOLD:
-            base |= M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_AUTO_ENABLED
-        if self.armed:
-            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        if self.crashed:
-            status = M.MAV_STATE_EMERGENCY
-        elif self.failsafe is not None and self.armed:
-            status = M.MAV_STATE_CRITICAL
-        elif self.armed:
-            status = M.MAV_STATE_ACTIVE
-        elif self.position_ok:
-            status = M.MAV_STATE_STANDBY
-        else:
-            status = M.MAV_STATE_BOOT if self.dialect.sends_ekf_status else M.MAV_STATE_STANDBY
-        return M.MAVLink_heartbeat_message(
-            M.MAV_TYPE_QUADROTOR, self.dialect.autopilot, base, self.mode.custom_mode, status, 3
-        )
-
     def build(self, msg_id: int) -> mavlink2.MAVLink_message | None:
-        builder = _BUILDERS.get(msg_id)
+        builder = telemetry.BUILDERS.get(msg_id)
         return None if builder is None else builder(self)
-
-    def _boot_ms(self) -> int:
-        return int(self._now_s * 1000.0) & 0xFFFFFFFF
-
-    def _reported_ned(self) -> tuple[float, float, float]:
-        n, e, d = self.world.pos[self.i]
-        return n + self.faults.gps_offset_m(self._now_s), e, d
-
-    def _sys_status(self) -> mavlink2.MAVLink_message:
-        health = _SENSORS if self.gps_ok else _SENSORS & ~M.MAV_SYS_STATUS_SENSOR_GPS
-        if self.position_ok and self._prearm_failure() is None:
-            health |= M.MAV_SYS_STATUS_PREARM_CHECK
-        if not self.fence_breached:
-            health |= M.MAV_SYS_STATUS_GEOFENCE
-        present = _SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
-        if self.tun.fence_enabled:
-            present |= M.MAV_SYS_STATUS_GEOFENCE
-        return M.MAVLink_sys_status_message(
-            present, present, health, 150,
-            int(self._voltage_v() * 1000), int(self.current_a * 100), int(self.battery_pct),
-            0, 0, 0, 0, 0, 0, 0, 0, 0,
-        )  # fmt: skip
-
-    def _voltage_v(self) -> float:
-        return 4 * (3.3 + 0.9 * self.battery_pct / 100.0)
-
-    def _gps_raw(self) -> mavlink2.MAVLink_message:
-        n, e, d = self._reported_ned()
-        vn, ve, _ = self.world.vel[self.i]
-        if not self.gps_ok:
-            return M.MAVLink_gps_raw_int_message(
-                int(self._now_s * 1e6), M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 9999, 9999, 0, 0, 0
-            )
-        lat, lon = self.world.to_wgs84(n, e)
-        cog = int((math.degrees(math.atan2(ve, vn)) % 360.0) * 100)
-        return M.MAVLink_gps_raw_int_message(
-            int(self._now_s * 1e6), M.GPS_FIX_TYPE_3D_FIX, int(lat * 1e7), int(lon * 1e7),
-            int((self.world.home_alt_m - d) * 1000), 80, 120, int(math.hypot(vn, ve) * 100),
-            cog, 14,
-        )  # fmt: skip
-
-    def _global_position(self) -> mavlink2.MAVLink_message | None:
-        if not self.position_ok:
-            if not self.dialect.sends_ekf_status:
-                return None  # PX4 sends no global position without an estimate
-            return M.MAVLink_global_position_int_message(self._boot_ms(), 0, 0, 0, 0, 0, 0, 0, 0)
-        n, e, d = self._reported_ned()
-        vn, ve, vd = self.world.vel[self.i]
-        lat, lon = self.world.to_wgs84(n, e)
-        home = self.home_ned or self.boot_ned
-        hdg = int((math.degrees(self.yaw_rad) % 360.0) * 100)
-        return M.MAVLink_global_position_int_message(
-            self._boot_ms(), int(lat * 1e7), int(lon * 1e7),
-            int((self.world.home_alt_m - d) * 1000), int((home[2] - d) * 1000),
-            int(vn * 100), int(ve * 100), int(vd * 100), hdg,
-        )  # fmt: skip
-
-    def _local_position(self) -> mavlink2.MAVLink_message | None:
-        if not self.position_ok:
-            return None
-        n, e, d = self._reported_ned()
-        vn, ve, vd = self.world.vel[self.i]
-        b = self.boot_ned
-        return M.MAVLink_local_position_ned_message(
-            self._boot_ms(), n - b[0], e - b[1], d - b[2], vn, ve, vd
-        )
-
-    def _attitude(self) -> mavlink2.MAVLink_message:
-        vn, ve, _ = self.world.vel[self.i]
-        if vn * vn + ve * ve > 1.0 and self.in_air:
-            self.yaw_rad = math.atan2(ve, vn)
-        yaw = math.atan2(math.sin(self.yaw_rad), math.cos(self.yaw_rad))
-        return M.MAVLink_attitude_message(self._boot_ms(), 0.0, 0.0, yaw, 0.0, 0.0, 0.0)
-
-    def _vfr_hud(self) -> mavlink2.MAVLink_message:
-        vn, ve, vd = self.world.vel[self.i]
-        speed = math.hypot(vn, ve)
-        throttle = 50 if self.in_air else (10 if self.armed else 0)
-        heading = int(math.degrees(self.yaw_rad) % 360.0)
-        alt = self.world.home_alt_m - self.world.pos[self.i][2]
-        return M.MAVLink_vfr_hud_message(speed, speed, heading, throttle, alt, -vd)
-
-    def _battery_status(self) -> mavlink2.MAVLink_message:
-        cell_mv = int(self._voltage_v() * 250)
-        voltages = [cell_mv] * 4 + [65535] * 6
-        return M.MAVLink_battery_status_message(
-            0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, voltages,
-            int(self.current_a * 100), int(self.consumed_mah), -1, int(self.battery_pct),
-        )  # fmt: skip
-
-    def _extended_sys_state(self) -> mavlink2.MAVLink_message:
-        if not self.in_air:
-            landed = M.MAV_LANDED_STATE_ON_GROUND
-        elif self.mode.behaviour is Behaviour.LAND or (
-            self.mode.behaviour is Behaviour.RTL and self.rtl_phase == "land"
-        ):
-            landed = M.MAV_LANDED_STATE_LANDING
-        elif self.mode.behaviour is Behaviour.TAKEOFF:
-            landed = M.MAV_LANDED_STATE_TAKEOFF
-        else:
-            landed = M.MAV_LANDED_STATE_IN_AIR
-        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_MC, landed)
-
-    def _home_position(self) -> mavlink2.MAVLink_message | None:
-        if self.home_ned is None:
-            return None
-        n, e, d = self.home_ned
-        lat, lon = self.world.to_wgs84(n, e)
-        b = self.boot_ned
-        return M.MAVLink_home_position_message(
-            int(lat * 1e7), int(lon * 1e7), int((self.world.home_alt_m - d) * 1000),
-            n - b[0], e - b[1], d - b[2], [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-            int(self._now_s * 1e6),
-        )  # fmt: skip
-
-    def _ekf_status(self) -> mavlink2.MAVLink_message | None:
-        if not self.dialect.sends_ekf_status:
-            return None
-        flags = _EKF_GOOD if self.position_ok else _EKF_BOOTING
-        return M.MAVLink_ekf_status_report_message(flags, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0)
-
-    def _position_target_global(self) -> mavlink2.MAVLink_message:
-        sp = self.world.setpoint
-        n, e, d = sp.pos_ned[self.i].tolist()
-        lat, lon = self.world.to_wgs84(n, e)
-        home = self.home_ned or self.boot_ned
-        vn, ve, vd = sp.vel_ned[self.i].tolist()
-        return M.MAVLink_position_target_global_int_message(
-            self._boot_ms(), M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0b110111111000,
-            int(lat * 1e7), int(lon * 1e7), home[2] - d, vn, ve, vd, 0, 0, 0, self.yaw_rad, 0,
-        )  # fmt: skip
-
-    def _position_target_local(self) -> mavlink2.MAVLink_message:
-        sp = self.world.setpoint
-        n, e, d = sp.pos_ned[self.i].tolist()
-        vn, ve, vd = sp.vel_ned[self.i].tolist()
-        b = self.boot_ned
-        return M.MAVLink_position_target_local_ned_message(
-            self._boot_ms(), M.MAV_FRAME_LOCAL_NED, 0b110111111000,
-            n - b[0], e - b[1], d - b[2], vn, ve, vd, 0, 0, 0, self.yaw_rad, 0,
-        )  # fmt: skip
-
-    def _system_time(self) -> mavlink2.MAVLink_message:
-        return M.MAVLink_system_time_message(0, self._boot_ms())
-
-    def _autopilot_version(self) -> mavlink2.MAVLink_message:
-        d = self.dialect
-        return M.MAVLink_autopilot_version_message(
-            d.capabilities, d.flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
-            0x1209, 0x5740, 0x5354_5542_0000 + self.sysid,
-        )  # fmt: skip
-
-    def _heartbeat_msg(self) -> mavlink2.MAVLink_message:
-        return self._heartbeat()
 
 
 def _param_id(raw: bytes | str) -> str:
@@ -1298,22 +1125,4 @@ _COMMANDS: dict[int, Callable[[Vehicle, Link, _Command], int]] = {
     M.MAV_CMD_GET_MESSAGE_INTERVAL: Vehicle._cmd_get_message_interval,
     M.MAV_CMD_REQUEST_MESSAGE: Vehicle._cmd_request_message,
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: Vehicle._cmd_request_autopilot_version,
-}
-
-_BUILDERS: dict[int, Callable[[Vehicle], mavlink2.MAVLink_message | None]] = {
-    M.MAVLINK_MSG_ID_HEARTBEAT: Vehicle._heartbeat_msg,
-    M.MAVLINK_MSG_ID_SYS_STATUS: Vehicle._sys_status,
-    M.MAVLINK_MSG_ID_GPS_RAW_INT: Vehicle._gps_raw,
-    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: Vehicle._global_position,
-    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: Vehicle._local_position,
-    M.MAVLINK_MSG_ID_ATTITUDE: Vehicle._attitude,
-    M.MAVLINK_MSG_ID_VFR_HUD: Vehicle._vfr_hud,
-    M.MAVLINK_MSG_ID_BATTERY_STATUS: Vehicle._battery_status,
-    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: Vehicle._extended_sys_state,
-    M.MAVLINK_MSG_ID_HOME_POSITION: Vehicle._home_position,
-    M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: Vehicle._ekf_status,
-    M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: Vehicle._position_target_global,
-    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: Vehicle._position_target_local,
-    M.MAVLINK_MSG_ID_SYSTEM_TIME: Vehicle._system_time,
-    M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: Vehicle._autopilot_version,
 }

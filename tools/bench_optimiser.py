@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from queue import Empty
 from typing import Any
 
 import numpy as np
@@ -188,9 +189,18 @@ class Timing:
         window = self.step_s[first:last]
         return len(window) / sum(window) if window else math.nan
 
+    def rate_without_final(self) -> float:
+        """Steps per second of the planner's own work, the final stage left out."""
+        return len(self.step_s) / max(sum(self.step_s) - self.final_s, 1e-9)
 
-def throughput(algorithm: str, mission: Mission, *, steps: int, runs: int) -> Timing:
-    """Time `planner.step` alone over flights from the co-located start (until all covered)."""
+
+def throughput(
+    algorithm: str, mission: Mission, *, steps: int, runs: int, budget_s: float
+) -> Timing:
+    """Time `planner.step` alone over flights from the co-located start (until all covered).
+
+    Stops early once `budget_s` of planning time is spent, so a slow planner ends the bench.
+    """
     step_s: list[float] = []
     final_s = [0.0]
     for seed in range(runs):
@@ -217,12 +227,42 @@ def throughput(algorithm: str, mission: Mission, *, steps: int, runs: int) -> Ti
                 step_s.append(time.perf_counter() - t0)
                 coverage = cov.advance(coverage, positions, setpoints, t_s=0.0, step=step)
                 positions = setpoints
-                if coverage.all_covered:
+                if coverage.all_covered or sum(step_s) > budget_s:
                     break
         finally:
             if original is not None:
                 module.finalise = original  # type: ignore[attr-defined]
     return Timing(tuple(step_s), final_s[0])
+
+
+def _large_worker(algorithm: str, steps: int, budget_s: float, out: Any) -> None:
+    out.put(throughput(algorithm, large_mission(0), steps=steps, runs=1, budget_s=budget_s))
+
+
+def large_throughput(algorithm: str, *, steps: int, budget_s: float) -> Timing | None:
+    """`throughput` on the large case in a child process, killed if one step outlasts the budget."""
+    ctx = multiprocessing.get_context("spawn")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_large_worker, args=(algorithm, steps, budget_s, queue))
+    child.start()
+    result: Timing | None
+    try:
+        result = queue.get(timeout=budget_s * 2 + 60)
+    except Empty:  # the child is stuck in one huge step
+        result = None
+    child.join(timeout=5)
+    if child.is_alive():
+        child.terminate()
+        child.join()
+    return result
+
+
+def _large_cells(big: Timing | None, steps: int, budget_s: float) -> str:
+    if big is None:
+        return f" no step within {budget_s * 2 + 60:.0f} s | — | — |"
+    short = "" if len(big.step_s) == steps else f" ({len(big.step_s)} steps in {budget_s:g} s)"
+    cruise = f"{big.rate(20):,.1f}" if len(big.step_s) > 20 else "—"
+    return f" {big.rate(0, 20):,.1f}{short} | {cruise} | {big.rate_without_final():,.1f} |"
 
 
 def large_mission(seed: int) -> Mission:
@@ -431,8 +471,8 @@ def main(argv: list[str] | None = None) -> int:
             ]
     if "throughput" in sections:
         paper = load_mission(ROOT / "missions" / "paper-20-hotspots.yaml")
-        large = large_mission(0)
         small_runs, big_steps = (2, 25) if args.quick else (10, 60)
+        large_budget_s = 15.0 if args.quick else 30.0
         lines += [
             "## Throughput (one core)",
             "",
@@ -443,20 +483,21 @@ def main(argv: list[str] | None = None) -> int:
             " first step included. Large: 1,000 vehicles x 1,000 uniform hotspots on a"
             f" 1,000 x 1,000 grid, one flight of {big_steps} steps: *launch* is steps 1-20 (the"
             " swarm fanning out of one point), *cruise* the rest. Targets: >= 5,000 and >= 20"
-            " steps/s.",
+            " steps/s. On the large case a planner stops after"
+            f" {large_budget_s:g} s of planning (the steps it made are reported). *without APF*:"
+            " the same steps with the time spent in the final stage taken out (all steps of the"
+            " large flight).",
             "",
-            "| algorithm | paper size steps/s | APF share | large, launch steps/s |"
-            " large, cruise steps/s | APF share (large) |",
+            "| algorithm | paper size steps/s | without APF | large, launch steps/s |"
+            " large, cruise steps/s | without APF |",
             "|---|---|---|---|---|---|",
         ]
         for algorithm in ALGORITHMS:
-            small = throughput(algorithm, paper, steps=300, runs=small_runs)
-            big = throughput(algorithm, large, steps=big_steps, runs=1)
+            small = throughput(algorithm, paper, steps=300, runs=small_runs, budget_s=20.0)
+            big = large_throughput(algorithm, steps=big_steps, budget_s=large_budget_s)
             lines.append(
-                f"| {algorithm} | {small.rate():,.0f} |"
-                f" {100 * small.final_s / sum(small.step_s):.0f} % |"
-                f" {big.rate(0, 20):,.1f} | {big.rate(20):,.1f} |"
-                f" {100 * big.final_s / sum(big.step_s):.0f} % |"
+                f"| {algorithm} | {small.rate():,.0f} | {small.rate_without_final():,.0f} |"
+                + _large_cells(big, big_steps, large_budget_s)
             )
         lines.append("")
     lines.append(f"Wall time of this run: {time.perf_counter() - started:.0f} s.")

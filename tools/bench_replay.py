@@ -217,6 +217,7 @@ def main() -> int:
     parser.add_argument("--log", type=Path, help="keep the generated log here")
     args = parser.parse_args()
     command = "python tools/bench_replay.py " + " ".join(sys.argv[1:])
+    t_start = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder:
         path = args.log or Path(folder) / "bench.tlog"
         start = time.perf_counter()
@@ -247,7 +248,9 @@ def main() -> int:
         + ").",
         "",
         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores "
-        f"(shared), Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}.",
+        f"(shared; load average {os.getloadavg()[0]:.1f} at the end), "
+        f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}; "
+        f"the whole run took {time.perf_counter() - t_start:.0f} s.",
         "",
         "| reader | seconds | messages/s | vs mavlogdump |",
         "|---|---:|---:|---:|",

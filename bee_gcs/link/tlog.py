@@ -265,6 +265,15 @@ def clock_marker(speedup: float) -> str:
     return f"{CLOCK_MARKER}{speedup:g}"
 
 
+def clock_marker_frame(*, gcs_sysid: int, speedup: float) -> bytes:
+    """The whole mission-clock STATUSTEXT frame, sent by the GCS's sysid, ready to log.
+
+    `fly` writes it as the first record, timestamped with the wall time at which its
+    mission clock read 0: `tlog.write(clock_marker_frame(...), t_unix_s=...)`.
+    """
+    return codec.Codec(sysid=gcs_sysid).statustext(text=clock_marker(speedup))
+
+
 def parse_clock_marker(text: str) -> float | None:
     """The speedup of a mission-clock STATUSTEXT, None if `text` is not one."""
     if not text.startswith(CLOCK_MARKER):

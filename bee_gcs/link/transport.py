@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import socket
 from collections.abc import AsyncIterator, Callable, Hashable
 from dataclasses import dataclass
 
@@ -26,6 +27,7 @@ OnReceive = Callable[["Port", Address, bytes], None]
 
 _TCP_RETRY_S = 1.0
 _READ_CHUNK = 65536
+_UDP_BUFFER_BYTES = 4 << 20
 
 
 @dataclass(frozen=True)
@@ -116,6 +118,11 @@ class UdpPort(Port):
         except OSError as exc:
             raise LinkError(f"{self.url}: cannot bind {local[0]}:{local[1]}: {exc}") from exc
         self._transport = transport
+        sock = transport.get_extra_info("socket")
+        if sock is not None:
+            # A swarm's telemetry arrives in bursts: room for them while the loop is busy.
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _UDP_BUFFER_BYTES)
 
     def deliver(self, addr: Address, data: bytes) -> None:
         self._on_receive(self, addr, data)

@@ -67,16 +67,20 @@ PLAN_MODE = {Autopilot.ARDUPILOT: "GUIDED", Autopilot.PX4: "OFFBOARD"}
 RTL_MODE = {Autopilot.ARDUPILOT: "RTL", Autopilot.PX4: "AUTO.RTL"}
 LAND_MODE = {Autopilot.ARDUPILOT: "LAND", Autopilot.PX4: "AUTO.LAND"}
 
-# What the flight needs streamed (ArduPilot sends nothing but HEARTBEAT unasked).
-TELEMETRY_MESSAGES = (
-    "GLOBAL_POSITION_INT",
-    "SYS_STATUS",
-    "GPS_RAW_INT",
-    "EXTENDED_SYS_STATE",
-    "HOME_POSITION",
-)
+# What the flight needs streamed (ArduPilot sends nothing but HEARTBEAT unasked):
+# the position at the telemetry rate, the rest slowly (hundreds of vehicles share
+# one GCS core, and decoding is most of its work). Rates in Hz, None: the telemetry rate.
+TELEMETRY_MESSAGES: dict[str, float | None] = {
+    "GLOBAL_POSITION_INT": None,
+    "SYS_STATUS": 1.0,
+    "GPS_RAW_INT": 1.0,
+    "EXTENDED_SYS_STATE": 1.0,
+    "HOME_POSITION": 0.5,
+}
 # PX4 streams its estimator state unasked (and GLOBAL_POSITION_INT only with a valid one).
 ESTIMATOR_MESSAGE = {Autopilot.ARDUPILOT: "EKF_STATUS_REPORT"}
+# Streams PX4 sends by default that the flight does not use: switched off.
+UNUSED_MESSAGES = {Autopilot.PX4: ("ATTITUDE", "LOCAL_POSITION_NED", "VFR_HUD")}
 
 _ARDUPILOT_NAMES = {v: k for k, v in ARDUCOPTER_MODES.items()}
 _PX4_NAMES = {(main << 16) | (sub << 24): k for k, (main, sub) in PX4_MODES.items()}
@@ -468,6 +472,15 @@ class VehicleLink:
         except TimeoutError:
             raise CommandTimeoutError(self.sysid, "arm (HEARTBEAT)", p.timeout_s + 2.0) from None
 
+    async def disarm(self, *, params: CommandParams | None = None) -> None:
+        """Disarm (refused by both autopilots in the air) and wait until HEARTBEAT says so."""
+        p = params or self._params
+        await self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, param1=0.0, params=p)
+        try:
+            await self.wait_for(lambda s: not s.armed, timeout_s=p.timeout_s + 2.0)
+        except TimeoutError:
+            raise CommandTimeoutError(self.sysid, "disarm (HEARTBEAT)", p.timeout_s + 2.0) from None
+
     async def takeoff(self, rel_alt_m: float, *, params: CommandParams | None = None) -> None:
         """MAV_CMD_NAV_TAKEOFF to `rel_alt_m` above home (ArduPilot GUIDED)."""
         await self.command(mav.MAV_CMD_NAV_TAKEOFF, param7=rel_alt_m, params=params)
@@ -480,6 +493,15 @@ class VehicleLink:
             mav.MAV_CMD_SET_MESSAGE_INTERVAL,
             param1=float(mav.message_id(message)),
             param2=1e6 / rate_hz,
+            params=params,
+        )
+
+    async def stop_stream(self, message: str, *, params: CommandParams | None = None) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL -1: the vehicle stops sending `message`."""
+        await self.command(
+            mav.MAV_CMD_SET_MESSAGE_INTERVAL,
+            param1=float(mav.message_id(message)),
+            param2=-1.0,
             params=params,
         )
 

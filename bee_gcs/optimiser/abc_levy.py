@@ -32,6 +32,8 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
+NAME = "abc-levy"
+
 
 @dataclass(frozen=True)
 class AbcLevyParams:
@@ -67,7 +69,7 @@ class AbcLevyParams:
 class AbcLevyPlanner:
     """Algorithm 1 with the Results section's extras (APF, zone escape, MaxStepSize)."""
 
-    name = "abc-levy"
+    name = NAME
 
     def __init__(self, mission: Mission, rng: np.random.Generator, params: AbcLevyParams) -> None:
         self._rng = rng
@@ -244,9 +246,6 @@ class AbcLevyPlanner:
         cand_f = self._fitness(cand, open_xy, open_w)
         y, f, _ = greedy_select(y, f, chosen, cand, cand_f)
         return y, f
-
-
-NAME = "abc-levy"
 
 
 def make(

@@ -87,7 +87,10 @@ def assert_all_down(truth: list[dict[str, Any]]) -> None:
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 async def test_paper_mission_completes(autopilot: str, tmp_path: Path) -> None:
     mission = mission_for_tests(vehicles=5)
-    outcome, truth = await fly_with_stub(mission, tmp_path, autopilot=autopilot, speedup=20.0)
+    # PX4 leaves OFFBOARD after 1 s (mission) without setpoints: at 20x that is 50 ms of
+    # wall time, less than a busy CI machine may take to schedule us.
+    speedup = 20.0 if autopilot == "ardupilot" else 10.0
+    outcome, truth = await fly_with_stub(mission, tmp_path, autopilot=autopilot, speedup=speedup)
     assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots == 20
     assert_all_down(truth)
     doc = read_metrics(tmp_path)
@@ -202,3 +205,14 @@ async def test_px4_out_of_offboard_is_brought_back(tmp_path: Path) -> None:
     v1 = next(v for v in outcome.vehicles if v.sysid == 1)
     assert any("bringing it back" in f for f in v1.failsafes), v1.failsafes
     assert_all_down(truth)
+
+
+async def test_bad_algorithm_is_rejected_before_connecting(tmp_path: Path) -> None:
+    from bee_gcs.errors import ParamsError
+    from bee_gcs.mission import Algorithm
+
+    mission = replace(small_mission(), algorithm=Algorithm(name="no-such-planner"))
+    options = FlyOptions(connect=("udpin:127.0.0.1:0",), out_dir=tmp_path / "out", quiet=True)
+    with pytest.raises(ParamsError, match="algorithm.name"):
+        await fly(mission, options)
+    assert not (tmp_path / "out").exists()

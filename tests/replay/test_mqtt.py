@@ -76,5 +76,5 @@ async def test_replay_publishes_vehicle_states_and_covered_events(
     assert summary.covered == 3
     base = "bees/replay-hand"
     assert got.get(f"{base}/vehicles/1/state") and got.get(f"{base}/vehicles/2/state")
-    events = [e for e in got.get(f"{base}/events", []) if e.get("kind") == "hotspot_covered"]
-    assert len(events) == 3
+    events = [e for e in got.get(f"{base}/events", []) if e.get("event") == "hotspot_covered"]
+    assert sorted((e["sysid"], e["data"]["hotspot"]) for e in events) == [(1, 0), (1, 1), (2, 2)]

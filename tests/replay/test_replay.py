@@ -74,3 +74,39 @@ async def test_every_report_file_exists_and_opens(tmp_path: Path, hand_mission: 
     for ref in refs:
         assert (folder / ref).is_file(), ref
     assert "replay-hand" in page and "Battery Failsafe" in page
+
+
+async def test_the_gcs_clock_marker_sets_mission_time(
+    tmp_path: Path, hand_mission: Mission
+) -> None:
+    """A log that starts with fly's marker runs in mission time: here 2x the log's time."""
+    from bee_gcs.link.tlog import clock_marker_frame
+
+    log = two_vehicle_flight(hand_mission)
+    log.records.append((-0.001, clock_marker_frame(gcs_sysid=255, speedup=2.0)))
+    tlog = log.write(tmp_path / "marked.tlog")
+    out = tmp_path / "m.json"
+    await replay(tlog, hand_mission, ReplayOptions(json_path=out))
+    run = json.loads(out.read_text())["runs"][0]
+    assert run["source"]["clock"] == "bee-gcs mission clock"
+    assert run["source"]["speedup"] == 2.0
+    # Sample k is at mission time 2 (k + 0.501), accounted at the tick 2k + 2 after it:
+    # x=4 (hotspot 0) at 10 s, x=9 (hotspot 1) at 20 s, vehicle 2 at x=16 (k=3) at 8 s.
+    assert [(h["t_s"], h["vehicle"]) for h in run["hotspots"]] == [(10.0, 1), (20.0, 1), (8.0, 2)]
+
+
+def test_index_never_references_a_missing_file(tmp_path: Path) -> None:
+    from bee_gcs.report import write_index
+
+    (tmp_path / "there.png").write_bytes(b"")
+    missing = write_index(
+        tmp_path / "index.html",
+        title="t <&>",
+        summary={"a": 1.5, "b": None, "c": [1, 2]},
+        tables={"T": (("x",), [("<b>",)])},
+        files=[("there.png", "here"), ("gone.png", "not here"), ("gone.csv", "neither")],
+    )
+    page = (tmp_path / "index.html").read_text()
+    assert missing == ["gone.png", "gone.csv"]
+    assert re.findall(r'(?:src|href)="([^"]+)"', page) == ["there.png"]
+    assert "&lt;b&gt;" in page and "t &lt;&amp;&gt;" in page

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import socket
 import struct
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -13,16 +15,33 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 from bee_gcs.flight import FlyOptions, fly
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.link.tlog import TlogReader, clock_marker, parse_clock_marker
-from bee_gcs.mission import Mission
+from bee_gcs.mission import Hotspot, Mission, load_mission
 from bee_gcs.replay import ReplayOptions, replay
 from sitl_stub.process import open_stub
-from tests.flight.helpers import free_udp_port, small_mission
 
 from .logs import _Capture
 
 pytestmark = pytest.mark.slow
 
 SPEEDUP = 10.0
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _small_mission() -> Mission:
+    """Two vehicles, four hotspots in a 40 x 40 grid: a survey of about a minute."""
+    m = load_mission(ROOT / "missions" / "small-sitl.yaml")
+    return replace(
+        m,
+        vehicles=replace(m.vehicles, count=2),
+        hotspots=tuple(Hotspot(x, y) for x, y in [(8, 12), (30, 10), (20, 25), (10, 30)]),
+        timeouts=replace(m.timeouts, connect_s=60.0, preflight_s=120.0, takeoff_s=120.0),
+    )
 
 
 def _ensure_clock_marker(tlog: Path, speedup: float) -> bool:
@@ -45,9 +64,9 @@ def _ensure_clock_marker(tlog: Path, speedup: float) -> bool:
 
 
 async def test_replay_reproduces_the_flight_metrics(tmp_path: Path) -> None:
-    mission: Mission = small_mission(vehicles=2)
+    mission = _small_mission()
     lat, lon = cell_to_wgs84(mission, np.asarray(mission.start, dtype=np.float64))
-    port = free_udp_port()
+    port = _free_udp_port()
     out_dir = tmp_path / "flight"
     async with open_stub(
         vehicles=2, autopilot="ardupilot", gcs=f"udpout:127.0.0.1:{port}", speedup=SPEEDUP,
@@ -58,7 +77,7 @@ async def test_replay_reproduces_the_flight_metrics(tmp_path: Path) -> None:
         )
         await fly(mission, options)
     flown = json.loads((out_dir / "metrics.json").read_text())["runs"][0]
-    _ensure_clock_marker(out_dir / "flight.tlog", SPEEDUP)
+    fly_wrote_marker = _ensure_clock_marker(out_dir / "flight.tlog", SPEEDUP)
     replayed_path = tmp_path / "replayed.json"
     await replay(out_dir / "flight.tlog", mission, ReplayOptions(json_path=replayed_path))
     replayed = json.loads(replayed_path.read_text())["runs"][0]
@@ -66,9 +85,20 @@ async def test_replay_reproduces_the_flight_metrics(tmp_path: Path) -> None:
 
     assert replayed["source"]["bad_records"] == 0
     assert replayed["covered"] == flown["covered"] == flown["n_hotspots"]
+    # fly's clock starts a little before its first record (its start-up, ~0.1 s wall);
+    # only fly's own marker pins mission time 0 exactly.
+    start_slack_s = 0.0 if fly_wrote_marker else 1.5
     assert replayed["time_to_cover_all_s"] == pytest.approx(
-        flown["time_to_cover_all_s"], abs=period_s + 1e-6
+        flown["time_to_cover_all_s"], abs=period_s + start_slack_s + 1e-6
     )
+    # Every hotspot by the same vehicle, at the same time up to one common offset.
+    placements = json.loads((out_dir / "placements.geojson").read_text())["features"]
+    flown_at = {f["properties"]["hotspot"]: f["properties"] for f in placements}
+    offsets = []
+    for h in replayed["hotspots"]:
+        assert h["vehicle"] == flown_at[h["hotspot"]]["vehicle"]
+        offsets.append(flown_at[h["hotspot"]]["t_s"] - h["t_s"])
+    assert max(offsets) - min(offsets) <= period_s + 0.01
     assert [v["sysid"] for v in replayed["vehicles"]] == [v["sysid"] for v in flown["vehicles"]]
     for got, want in zip(replayed["path_length_m"], flown["path_length_m"], strict=True):
         # One telemetry period of flight at cruise speed at each end of the survey.

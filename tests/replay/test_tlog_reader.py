@@ -154,3 +154,24 @@ def test_wanted_filters_but_counts_everything(tmp_path: Path, hand_mission: Miss
     path = log.write(tmp_path / "f.tlog")
     reader = TlogReader(path, wanted={codec.message_id("GLOBAL_POSITION_INT")})
     assert len(list(reader)) == 5 and reader.records == 10
+
+
+def test_memory_stays_at_a_chunk_whatever_the_file_size(tmp_path: Path) -> None:
+    import tracemalloc
+
+    out = _Capture()
+    mav = mav2.MAVLink(out, srcSystem=1, srcComponent=1)
+    mav.attitude_send(1, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0)
+    record = struct.pack(">Q", int(T0_UNIX_S * 1e6)) + out.frame
+    path = tmp_path / "big.tlog"
+    path.write_bytes(record * 30_000)  # ~1.4 MB: 20 chunks
+    chunk = 64 * 1024
+    reader = TlogReader(path, wanted={codec.message_id("GLOBAL_POSITION_INT")}, chunk_bytes=chunk)
+    tracemalloc.start()
+    try:
+        assert list(reader) == []
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert reader.records == 30_000
+    assert peak < 8 * chunk  # a few chunks (the chunk, the buffer, its bit-reversed copy)

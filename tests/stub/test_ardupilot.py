@@ -223,3 +223,21 @@ async def test_arming_before_gps_fix_is_refused_with_prearm_text() -> None:
         await gcs.wait_text(1, "requires position")
         assert await gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_FAILED
         assert (await gcs.wait_text(1, "PreArm:")) == "PreArm: Need 3D Fix"
+
+
+async def test_any_message_from_the_gcs_keeps_the_gcs_failsafe_quiet() -> None:
+    async with ardupilot() as (gcs, stub):
+        gcs.heartbeat(1)  # one heartbeat says who the GCS is; setpoints keep it alive
+        await take_off(gcs, stub, alt_m=5.0)
+        s = await stub.query(1)
+        for _ in range(20):  # 1 s of wall time, 10 s of sim time: twice FS_GCS_TIMEOUT
+            gcs.position_global(1, s["lat_deg"], s["lon_deg"], 5.0)
+            await asyncio.sleep(0.05)
+        state = await stub.query(1)
+        assert state["failsafe"] is None and state["mode"] == "GUIDED"
+
+
+async def test_param_flag_sets_start_up_values_for_every_vehicle() -> None:
+    async with ardupilot(vehicles=2, extra_args=("--param", "FS_GCS_TIMEOUT=30")) as (_, stub):
+        for sysid in stub.sysids:
+            assert (await stub.query(sysid))["params"]["FS_GCS_TIMEOUT"] == 30.0

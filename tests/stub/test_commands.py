@@ -138,3 +138,21 @@ async def test_vehicles_report_local_positions_about_their_own_boot_points() -> 
         ga, gb = gcs.latest[1]["GLOBAL_POSITION_INT"], gcs.latest[2]["GLOBAL_POSITION_INT"]
         east_m = (gb.lon - ga.lon) / 1e7 * 111_319.5 * math.cos(math.radians(HOME[0]))
         assert east_m == pytest.approx(20.0, abs=0.1)
+
+
+async def test_wind_gust_flag_makes_a_hovering_vehicle_wander_a_little() -> None:
+    async with open_udp_gcs() as gcs, open_stub(
+        autopilot="px4", gcs=f"udpout:127.0.0.1:{gcs.port}", speedup=10.0, fast_boot=True,
+        home=HOME, extra_args=("--wind-gust", "2.0"),
+    ) as stub:  # fmt: skip
+        await gcs.wait_msg(1, "HOME_POSITION")
+        await gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        await gcs.command(1, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 6, HOME[2] + 10.0)
+        hold = await wait_state(stub, 1, lambda s: s["mode"] == "AUTO.LOITER", timeout_s=15)
+        offsets = []
+        for _ in range(10):
+            await asyncio.sleep(0.1)
+            s = await stub.query(1)
+            offsets.append(math.hypot(s["north_m"] - hold["north_m"], s["east_m"] - hold["east_m"]))
+        assert max(offsets) > 0.02
+        assert max(offsets) < 3.0

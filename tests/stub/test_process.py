@@ -66,3 +66,13 @@ async def test_cli_exits_cleanly_on_signal(sig: signal.Signals) -> None:
     proc.send_signal(sig)
     async with asyncio.timeout(10):
         assert await proc.wait() == 0
+
+
+async def test_more_vehicles_than_sysids_wrap_round_and_still_run() -> None:
+    async with open_stub(
+        vehicles=260, gcs=f"udpout:127.0.0.1:{free_udp_port()}", home=HOME, sysid_base=250
+    ) as stub:
+        sysids = [sysid for sysid, _ in stub.vehicles]
+        assert sysids[:7] == [250, 251, 252, 253, 254, 255, 1]
+        assert len({ep for _, ep in stub.vehicles}) == 260
+        assert (await stub.stats())["vehicles"] == 260
