@@ -869,7 +869,9 @@ class _Flight:
         for m in self.members:
             s = m.link.state
             landed = s.landed
-            if landed is LandedState.UNKNOWN and not s.armed and s.last_heard_s is not None:
+            if not s.armed and s.last_heard_s is not None:
+                # A disarmed multirotor is on the ground, whatever the last (1 Hz)
+                # EXTENDED_SYS_STATE still said.
                 landed = LandedState.ON_GROUND
             if s.age_s(self.clock.now_s()) > self.mission.safety.link_lost_s:
                 landed = LandedState.UNKNOWN

@@ -128,11 +128,26 @@ def tls_context(url: MqttUrl, ca_file: str | None) -> ssl.SSLContext | None:
     if ca_file is not None and not Path(ca_file).is_file():
         raise MqttConfigError("mqtt.ca_file", f"no such file (got {ca_file!r})")
     try:
-        return ssl.create_default_context(cafile=ca_file)
+        context = ssl.create_default_context(cafile=ca_file)
     except (ssl.SSLError, OSError) as exc:
         raise MqttConfigError(
             "mqtt.ca_file", f"not a PEM CA bundle: {exc} (got {ca_file!r})"
         ) from exc
+    context.sslsocket_class = _ClosingSSLSocket
+    return context
+
+
+class _ClosingSSLSocket(ssl.SSLSocket):
+    """paho-mqtt 2.2 leaves the socket of a failed TLS handshake open: close it here."""
+
+    def do_handshake(self, block: bool = False) -> None:
+        try:
+            super().do_handshake(block)
+        except (ssl.SSLWantReadError, ssl.SSLWantWriteError):
+            raise
+        except OSError:
+            self.close()
+            raise
 
 
 @dataclass(frozen=True)
@@ -813,6 +828,11 @@ class MqttBridge:
                 log.error("mqtt: internal error, reconnecting", exc_info=error)
             self._connected = False
             self._last_error = str(error)
+            task = asyncio.current_task()
+            if task is not None and task.cancelling():
+                # Python 3.11's wait_for (inside aiomqtt) can swallow a cancellation that
+                # races with the result; the request is still pending: honour it.
+                raise asyncio.CancelledError
             if self._connections > connections:
                 backoff_s = p.backoff_initial_s
                 log.warning(

@@ -25,7 +25,7 @@ from collections import Counter
 from collections.abc import AsyncIterator, Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from bee_gcs.link.transport import Address, Port, open_port
 from bee_gcs.link.vehicle import LAND_MODE, RTL_MODE, mode_name
 from bee_gcs.mission import Mission
 from bee_gcs.model import Autopilot, LandedState
+
+if TYPE_CHECKING:
+    from bee_gcs.mqtt import SwarmSnapshot
 
 log = logging.getLogger(__name__)
 
@@ -54,6 +57,7 @@ _SEVERITY_CRITICAL = 2
 _EVENTS_KEPT = 200  # per vehicle and list: a log full of warnings stays bounded
 _PACE_SLACK_S = 0.002  # do not sleep for less than this (wall seconds)
 _SNAPSHOT_PERIOD_S = 0.05  # wall seconds between swarm snapshots handed to the MQTT bridge
+_YIELD_EVERY = 256  # frames between yields to the event loop when re-streaming flat out
 
 _ID = codec.message_id
 _HEARTBEAT = _ID("HEARTBEAT")
@@ -152,7 +156,7 @@ class _Vehicle:
 
 
 class _Replay:
-    """The pure part: frames in, coverage, tracks and per-vehicle facts out."""
+    """The accounting, without I/O: frames in; coverage, tracks and per-vehicle facts out."""
 
     def __init__(self, mission: Mission, *, batch_ticks: int = 256) -> None:
         self.mission = mission
@@ -210,9 +214,8 @@ class _Replay:
         handler = self._handlers.get(fr.msgid)
         if handler is None:
             return
-        if self.t0_unix_s is None:
-            self._start_clock(fr)
-        t_s = (fr.t_unix_s - self.t0_unix_s) * self.speedup  # type: ignore[operator]
+        t0_unix_s = self.t0_unix_s if self.t0_unix_s is not None else self._start_clock(fr)
+        t_s = (fr.t_unix_s - t0_unix_s) * self.speedup
         if t_s >= self.next_tick_s:
             if self.dirty:
                 self._tick(self.next_tick_s)
@@ -228,7 +231,7 @@ class _Replay:
             return
         handler(vehicle, self._decode[fr.msgid](fr.payload))
 
-    def _start_clock(self, fr: TlogFrame) -> None:
+    def _start_clock(self, fr: TlogFrame) -> float:
         """Mission time 0: the GCS clock marker if the log starts with one, else the log start."""
         self.t0_unix_s = fr.t_unix_s
         if fr.msgid == _STATUSTEXT and fr.sysid == self.gcs_sysid:
@@ -237,7 +240,7 @@ class _Replay:
             if speedup is not None:
                 self.clock = "bee-gcs mission clock"
                 self.speedup = speedup
-                log.info("mission clock from the log: speedup %g", speedup)
+        return fr.t_unix_s
 
     def _admit(self, fr: TlogFrame) -> _Vehicle | None:
         """A new vehicle on an autopilot's HEARTBEAT; other unknown sysids are ignored."""
@@ -263,7 +266,6 @@ class _Replay:
                     path_length_cells=np.append(t.path_length_cells, 0.0),
                     min_separation_cells=t.min_separation_cells,
                 )
-                log.info("vehicle %d (%s) at %.1f s", fr.sysid, dialect.value, self.t_s)
                 return vehicle
         if fr.sysid != self.gcs_sysid:
             self.ignored_sysids[fr.sysid] += 1
@@ -368,8 +370,14 @@ class _Replay:
         self._pending.clear()
 
     def _account(self, t_s: float, ends: np.ndarray, surveying: np.ndarray) -> None:
-        """One tick of fly's `_account`: each vehicle's segment since the last tick."""
+        """One tick of fly's `_account`: each vehicle's segment since the last tick.
+
+        Once every hotspot is covered nothing more is accounted: there fly's survey ends.
+        """
         finite = np.all(np.isfinite(ends), axis=1)
+        if self.coverage.all_covered and self.coverage.n_hotspots:
+            self.positions = np.where(finite[:, None], ends, self.positions)
+            return
         start_ok = np.all(np.isfinite(self.positions), axis=1)
         surveying = surveying & finite
         if surveying.any():
@@ -389,7 +397,6 @@ class _Replay:
                 for k in np.flatnonzero(self.coverage.covered & ~before):
                     sysid = self.order[int(self.coverage.covered_by[k])].sysid
                     self.covered_events.append((t_s, int(k), sysid))
-                    log.info("hotspot %d covered by vehicle %d at %.1f s", k, sysid, t_s)
             self.tracks = metrics.advance_tracks(self.tracks, ends, active=surveying)
         self.positions = np.where(finite[:, None], ends, self.positions)
 
@@ -514,6 +521,16 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
         raise LogError(
             str(tlog_path), f"no autopilot HEARTBEAT among {reader.records} valid frames"
         )
+    log.info(
+        "%s: vehicles %s; mission clock: %s (speedup %g)",
+        tlog_path,
+        ", ".join(f"{v.sysid} ({v.autopilot.value})" for v in state.by_sysid()),
+        state.clock,
+        state.speedup,
+    )
+    if not streaming:
+        for t_s, k, sysid in state.covered_events:
+            log.info("hotspot %d covered by vehicle %d at %.1f s", k, sysid, t_s)
     if reader.bad_records:
         log.warning(
             "%s: %d bad records (%d bytes) skipped",
@@ -603,17 +620,22 @@ async def _stream(reader: TlogReader, state: _Replay, options: ReplayOptions) ->
             first_unix_s: float | None = None
             published = 0
             next_update_s = 0.0
-            for fr in reader:
+            for n, fr in enumerate(reader):
                 if first_unix_s is None:
                     first_unix_s = fr.t_unix_s
                 ahead_s = (fr.t_unix_s - first_unix_s) / speed - (time.monotonic() - wall0)
                 if ahead_s > _PACE_SLACK_S:
                     await asyncio.sleep(ahead_s)
+                elif n % _YIELD_EVERY == 0:
+                    await asyncio.sleep(0)  # behind schedule: still let the bridge run
                 if send is not None and fr.sysid != state.gcs_sysid:
                     send(fr.frame)
                 state.feed(fr)
-                if bridge is not None and len(state.covered_events) > published:
+                if len(state.covered_events) > published:
                     for t_s, k, sysid in state.covered_events[published:]:
+                        log.info("hotspot %d covered by vehicle %d at %.1f s", k, sysid, t_s)
+                        if bridge is None:
+                            continue
                         bridge.event(
                             "hotspot_covered",
                             t_s=t_s,
@@ -625,12 +647,14 @@ async def _stream(reader: TlogReader, state: _Replay, options: ReplayOptions) ->
                 if bridge is not None and time.monotonic() >= next_update_s:
                     bridge.update(_snapshot(state))  # the bridge samples the latest anyway
                     next_update_s = time.monotonic() + _SNAPSHOT_PERIOD_S
+            if bridge is not None:
+                bridge.update(_snapshot(state))
         finally:
             for task in background:
                 task.cancel()
 
 
-def _snapshot(state: _Replay) -> Any:
+def _snapshot(state: _Replay) -> SwarmSnapshot:
     from bee_gcs.mqtt import CoverageSnapshot, SwarmSnapshot, VehicleSnapshot
 
     vehicles = tuple(

@@ -482,6 +482,9 @@ class Vehicle:
     ) -> None:
         if pos is None and vel is None:
             return
+        if not all(math.isfinite(x) for x in (pos or vel or ())):
+            log.debug("vehicle %d ignores a setpoint with NaN or inf", self.sysid)
+            return  # the autopilots drop these too; one would poison the controller
         self.setpoint_at_s = self._now_s
         if self.dialect.setpoints_only_in_guided and (
             self.mode.behaviour is not Behaviour.GUIDED or not self.in_air

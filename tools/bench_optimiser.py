@@ -43,6 +43,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SEED_BASE = 1000  # held out: development never used these seeds or these generators
 LEVY_WEIGHTS = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 8.0)
 HEATMAP_WEIGHTS = (1.5, 2.0, 2.5, 3.0)
+# Seconds past the planning budget a large-case child may take to finish its last step.
+_LARGE_GRACE_S = 25.0
 SIZE = 100
 
 
@@ -177,6 +179,22 @@ def levy_task(args: tuple[str, float, int, int]) -> tuple[float, int, int | None
     return weight, seed, run.metrics.steps_to_cover_all, run.coverage.visits
 
 
+CLAIM_MISSIONS = ("paper-20-hotspots", "paper-adversarial")
+CLAIM_ALGORITHMS = ("abc-levy", "abc", "pso", "pso-levy", "abc-levy-assign")
+
+
+def claim_task(args: tuple[str, str, int, int]) -> tuple[str, str, int, int | None]:
+    name, algorithm, seed, max_steps = args
+    mission = load_mission(ROOT / "missions" / f"{name}.yaml")
+    mission = replace(mission, limits=Limits(max_steps=max_steps))
+    return (
+        name,
+        algorithm,
+        seed,
+        run_once(mission, seed=seed, algorithm=algorithm).metrics.steps_to_cover_all,
+    )
+
+
 # -- throughput --------------------------------------------------------------------------------
 
 
@@ -247,7 +265,7 @@ def large_throughput(algorithm: str, *, steps: int, budget_s: float) -> Timing |
     child.start()
     result: Timing | None
     try:
-        result = queue.get(timeout=budget_s * 2 + 60)
+        result = queue.get(timeout=budget_s + _LARGE_GRACE_S)
     except Empty:  # the child is stuck in one huge step
         result = None
     child.join(timeout=5)
@@ -259,7 +277,7 @@ def large_throughput(algorithm: str, *, steps: int, budget_s: float) -> Timing |
 
 def _large_cells(big: Timing | None, steps: int, budget_s: float) -> str:
     if big is None:
-        return f" no step within {budget_s * 2 + 60:.0f} s | — | — |"
+        return f" no step within {budget_s + _LARGE_GRACE_S:.0f} s | — | — |"
     short = "" if len(big.step_s) == steps else f" ({len(big.step_s)} steps in {budget_s:g} s)"
     cruise = f"{big.rate(20):,.1f}" if len(big.step_s) > 20 else "—"
     return f" {big.rate(0, 20):,.1f}{short} | {cruise} | {big.rate_without_final():,.1f} |"
@@ -391,6 +409,76 @@ def levy_section(
     return lines
 
 
+def claims_section(
+    levy: list[tuple[float, int, int | None, IntArray]],
+    claims: list[tuple[str, str, int, int | None]],
+    seeds: int,
+    max_steps: int,
+) -> list[str]:
+    """The paper's claims, each checked against the runs above and below."""
+    lines = [
+        "### The paper's claims",
+        "",
+        f"The baselines on the paper's two missions ({seeds} seeds each, step cap {max_steps}):",
+        "",
+        "| mission | algorithm | completed | median steps |",
+        "|---|---|---|---|",
+    ]
+    done: dict[tuple[str, str], list[int]] = {}
+    for name in CLAIM_MISSIONS:
+        for algorithm in CLAIM_ALGORITHMS:
+            runs = [s for m, a, _, s in claims if m == name and a == algorithm]
+            ok = sorted(s for s in runs if s is not None)
+            done[(name, algorithm)] = ok
+            shown = f"{statistics.median(ok):g}" if ok else "—"
+            lines.append(f"| {name} | {algorithm} | {len(ok)}/{len(runs)} | {shown} |")
+    medians: dict[float, float] = {}
+    for w in LEVY_WEIGHTS:
+        ok_w = [float(s) for v, _, s, _ in levy if v == w and s is not None]
+        medians[w] = statistics.median(ok_w) if ok_w else math.nan
+    finite = {w: m for w, m in medians.items() if not math.isnan(m)}
+    best = min(finite, key=lambda w: finite[w]) if finite else math.nan
+    slower = medians[5.0] / medians[3.0]
+
+    def rate(name: str, algorithm: str) -> str:
+        runs = sum(1 for m, a, _, _ in claims if m == name and a == algorithm)
+        return f"{len(done[(name, algorithm)])}/{runs}"
+
+    def med(name: str, algorithm: str) -> float:
+        ok = done[(name, algorithm)]
+        return statistics.median(ok) if ok else math.inf
+
+    def verdict(algorithm: str) -> str:
+        """Stuck: under half the runs cover everything; slow: > 2x abc-levy's median."""
+        runs = sum(1 for m, a, _, _ in claims if m == "paper-adversarial" and a == algorithm)
+        ok = len(done[("paper-adversarial", algorithm)])
+        ratio = med("paper-adversarial", algorithm) / med("paper-adversarial", "abc-levy")
+        if ok < runs / 2:
+            return f"{algorithm} stuck ({ok}/{runs} covered all)"
+        slow = "slow" if ratio > 2 else "not stuck"
+        return f"{algorithm} {slow} ({ok}/{runs} covered all, x{ratio:.1f} abc-levy's median)"
+
+    stuck = [verdict(a) for a in ("abc", "pso")]
+    n_stuck = sum(" stuck " in v for v in stuck)
+    pso_levy_poor = med("paper-20-hotspots", "pso-levy") > 1.2 * med(
+        "paper-20-hotspots", "abc-levy"
+    )
+    lines += [
+        "",
+        f"- *LevyWeight 3 is best*: {'holds' if best == 3.0 else 'does not hold'} here"
+        f" (best median at {best:g}: {finite.get(best, math.nan):g} steps; at 3:"
+        f" {medians[3.0]:g}).",
+        f"- *LevyWeight 5 is much slower* (the paper: 351 s against 228 s, x1.54):"
+        f" x{slower:.2f} here, {'holds' if slower >= 1.2 else 'does not hold'}.",
+        "- *Standard ABC and PSO get stuck on the adversarial case*:"
+        f" {['does not hold', 'holds in part', 'holds'][n_stuck]}: {'; '.join(stuck)}.",
+        f"- *PSO-Levy performs poorly*: {'holds' if pso_levy_poor else 'does not hold'}"
+        f" (pso-levy {rate('paper-20-hotspots', 'pso-levy')} completed on the paper mission,"
+        f" abc-levy {rate('paper-20-hotspots', 'abc-levy')}).",
+    ]
+    return lines
+
+
 def draw_heatmaps(
     results: list[tuple[float, int, int | None, IntArray]], mission: Mission, out: Path
 ) -> None:
@@ -440,9 +528,37 @@ def main(argv: list[str] | None = None) -> int:
         f" {platform.machine()}, {args.workers} worker processes on a shared 2-core machine).",
         "",
         "Held out: the layouts below come from this file's generators with seeds"
-        f" {SEED_BASE} and up. The default planner (`{ALGORITHMS[0]}`) was developed on"
-        " different generators and seeds 0-9 of three families (uniform, clusters, adversarial),"
-        " at the paper's size only; `far` and `line` were never looked at before this run.",
+        f" {SEED_BASE} and up. The default planner's knobs (`{ALGORITHMS[0]}`,"
+        " `AssignParams`) were chosen on development layouts from other generators: seeds 0-9"
+        " of uniform, clusters and adversarial, 3, 5 and 8 vehicles, paper-size grid. `far` and"
+        " `line` were never used for a choice. A `--quick` run of this bench (seeds"
+        f" {SEED_BASE}-{SEED_BASE + 2}) served as a smoke test during development; one change"
+        " came after it (the hotspot-to-hotspot leg discount, 1 -> 0.5 cover radius, picked"
+        " on the development set).",
+        "",
+        "## The default planner in brief",
+        "",
+        f"`{ALGORITHMS[0]}` (bee_gcs/optimiser/assign.py) runs an artificial bee colony over"
+        " whole plans: a food source is a visiting order per vehicle, its cost the longest"
+        " vehicle path (cells, counting a leg to a hotspot's disk as max(0, d - r) from a"
+        " vehicle and max(0, d - r/2) between hotspots) plus 1 % of the total. Employed bees"
+        " mutate their source with one move sized by a Levy step (or-opt relocation of a run of"
+        " 1 + |L| hotspots to its cheapest place in any route, 2-opt, run exchange between two"
+        " vehicles, ruin-and-recreate of the 1 + |L| hotspots nearest a random one); onlookers"
+        " choose sources with probability proportional to 1 / (1 + cost); greedy acceptance; a"
+        " source not improved for `abandon_limit` trials is replaced by a scout (a Levy-sized"
+        " ruin-and-recreate of the best plan). The first plan is one tour (nearest neighbour +"
+        " 2-opt) cut into balanced runs. *Adaptive LevyWeight* (the paper's future work):"
+        " lambda = levy_weight / 3 x clip(c, 0.5, 3), where c = (RMS distance of the open"
+        " hotspots to their centroid / their mean nearest-neighbour distance) / (0.82 sqrt(k))"
+        " is about 1 for uniformly scattered hotspots and grows for clusters and lines, where"
+        " moving whole runs between vehicles pays. Each step re-plans warm: covered and"
+        " removed hotspots leave every plan, new ones and a lost vehicle's share are inserted"
+        " where they cost least, then 1 ABC cycle (5 after such an event, 20 at the start);"
+        " the flown plan changes only for one shorter by 0.5 cell. Each vehicle flies to the"
+        " point of its next hotspot's disk that bends toward the hotspot after, and turns on"
+        " the step it covers it. Above 20,000 active vehicles x open hotspots it runs a cheap"
+        " mode: persistent nearest claims through a KD-tree (as `greedy`), same flight.",
         "",
     ]
     with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
@@ -463,16 +579,25 @@ def main(argv: list[str] | None = None) -> int:
             levy = pool.map(levy_task, jobs, chunksize=4)
             mission = replace(load_mission(path), limits=Limits(max_steps=args.max_steps))
             draw_heatmaps(levy, mission, args.out.parent / "levy_weight_heatmaps.png")
+            claim_jobs = [
+                (name, algorithm, seed, args.max_steps)
+                for name in CLAIM_MISSIONS
+                for algorithm in CLAIM_ALGORITHMS
+                for seed in range(args.levy_seeds)
+            ]
+            claims = pool.map(claim_task, claim_jobs, chunksize=2)
             lines += [
                 *levy_section(
                     levy, replace(mission, path="missions/paper-20-hotspots.yaml"), args.levy_seeds
                 ),
                 "",
+                *claims_section(levy, claims, args.levy_seeds, args.max_steps),
+                "",
             ]
     if "throughput" in sections:
         paper = load_mission(ROOT / "missions" / "paper-20-hotspots.yaml")
         small_runs, big_steps = (2, 25) if args.quick else (10, 60)
-        large_budget_s = 15.0 if args.quick else 30.0
+        large_budget_s = 10.0 if args.quick else 20.0
         lines += [
             "## Throughput (one core)",
             "",

@@ -63,7 +63,7 @@ async def trial(vehicles: int, speedup: float, seconds: float, cpu: int) -> Tria
     try:
         async with open_stub(
             vehicles=vehicles, autopilot="px4", gcs=f"udpout:127.0.0.1:{port}",
-            speedup=speedup, spacing_m=2.0, ready_timeout_s=120.0,
+            speedup=speedup, spacing_m=2.0, fast_boot=True, ready_timeout_s=120.0,
         ) as stub:  # fmt: skip
             pid = stub.process.pid
             if cpu >= 0:
@@ -101,6 +101,7 @@ async def main() -> None:
     )
     args = parser.parse_args()
     seconds = 4.0 if args.quick else 8.0
+    load_start = os.getloadavg()[0]
 
     trials: list[Trial] = []
 
@@ -117,7 +118,7 @@ async def main() -> None:
         if not t.keeps_up:
             break
     speedups: list[Trial] = []
-    for k in (20.0, 50.0, 100.0, 200.0, 400.0):
+    for k in (20.0, 50.0, 70.0, 100.0, 150.0, 200.0, 400.0):
         t = run(await trial(5, k, seconds, args.cpu))
         speedups.append(t)
         if not t.keeps_up:
@@ -133,10 +134,13 @@ async def main() -> None:
         f" ({seconds:g} s per trial; the stub is one single-threaded process"
         f"{f' pinned to core {args.cpu}' if args.cpu >= 0 else ''}).",
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python"
-        f" {platform.python_version()}, load average {os.getloadavg()[0]:.2f} at the end.",
+        f" {platform.python_version()}; 1-minute load average {load_start:.1f} at the start"
+        f" and {os.getloadavg()[0]:.1f} at the end (the machine is shared, so a trial that"
+        " does not keep up may have been starved of CPU, not short of it).",
         "",
-        "PX4 dialect with its default telemetry set (about 30 messages per second per"
-        " vehicle), vehicles on the ground, dynamics at 50 Hz of sim time.",
+        "PX4 dialect with its default telemetry set (about 25 messages per second of sim"
+        " time per vehicle, position estimate ready: `--fast-boot`), vehicles on the"
+        " ground, dynamics at 50 Hz of sim time.",
         "",
         "| vehicles | speedup asked | achieved | lag events | CPU (one core) | RSS MiB"
         " | keeps up |",

@@ -1,9 +1,9 @@
 """The planners, one interface: `make_planner(name, mission, rng) -> Planner`.
 
-Every algorithm module exposes `NAME` and
+Every algorithm module exposes `NAME` and a factory
 `make(mission, rng, *, levy_weight: float, params: Mapping[str, float]) -> Planner`
-and is imported only when asked for, so one module's import error cannot take
-the others down.
+(`pso.make_levy` for `pso-levy`), imported only when asked for, so one
+module's import error cannot take the others down.
 """
 
 from __future__ import annotations
@@ -18,17 +18,17 @@ from bee_gcs.errors import ParamsError
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.planner import Planner
 
-# Name -> module; the first is the default.
-_MODULES = {
-    "abc-levy-assign": "bee_gcs.optimiser.assign",
-    "abc-levy": "bee_gcs.optimiser.abc_levy",
-    "abc": "bee_gcs.optimiser.abc",
-    "pso": "bee_gcs.optimiser.pso",
-    "pso-levy": "bee_gcs.optimiser.pso",
-    "lawnmower": "bee_gcs.optimiser.lawnmower",
-    "greedy": "bee_gcs.optimiser.greedy",
+# Name -> (module, factory); the first is the default.
+_FACTORIES = {
+    "abc-levy-assign": ("bee_gcs.optimiser.assign", "make"),
+    "abc-levy": ("bee_gcs.optimiser.abc_levy", "make"),
+    "abc": ("bee_gcs.optimiser.abc", "make"),
+    "pso": ("bee_gcs.optimiser.pso", "make"),
+    "pso-levy": ("bee_gcs.optimiser.pso", "make_levy"),
+    "lawnmower": ("bee_gcs.optimiser.lawnmower", "make"),
+    "greedy": ("bee_gcs.optimiser.greedy", "make"),
 }
-ALGORITHMS: tuple[str, ...] = tuple(_MODULES)
+ALGORITHMS: tuple[str, ...] = tuple(_FACTORIES)
 DEFAULT_ALGORITHM = ALGORITHMS[0]
 
 __all__ = ["ALGORITHMS", "DEFAULT_ALGORITHM", "Planner", "make_planner"]
@@ -48,8 +48,8 @@ def make_planner(
     `levy_weight` overrides `mission.algorithm.levy_weight`. Raises ParamsError
     for an unknown algorithm or knob, or a knob out of range.
     """
-    module_name = _MODULES.get(name)
-    if module_name is None:
+    factory = _FACTORIES.get(name)
+    if factory is None:
         raise ParamsError(
             "algorithm.name",
             f"unknown algorithm, expected one of {', '.join(ALGORITHMS)} (got {name})",
@@ -63,9 +63,12 @@ def make_planner(
         raise ParamsError("algorithm.levy_weight", f"must be a number >= 0 (got {weight!r})")
     knobs = dict(mission.algorithm.params)
     knobs.update(params or {})
-    module = importlib.import_module(module_name)
-    if name == "pso-levy":
-        planner: Planner = module.make_levy(mission, rng, levy_weight=float(weight), params=knobs)
-    else:
-        planner = module.make(mission, rng, levy_weight=float(weight), params=knobs)
+    if "levy_weight" in knobs:
+        # One place for lambda, so that an explicit --levy-weight always wins.
+        raise ParamsError(
+            "algorithm.params.levy_weight",
+            f"set it as algorithm.levy_weight (got {knobs['levy_weight']!r})",
+        )
+    make = getattr(importlib.import_module(factory[0]), factory[1])
+    planner: Planner = make(mission, rng, levy_weight=float(weight), params=knobs)
     return planner

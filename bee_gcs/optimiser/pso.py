@@ -1,6 +1,10 @@
 """`pso` and `pso-levy`: the paper's particle swarm baselines.
 
-Every vehicle is a particle at its measured position. The paper's update,
+Every vehicle follows a particle: by default a virtual one, initialised
+uniformly at random over the grid as in standard PSO, which the vehicle flies
+toward at `max_step` per step (knob `particles = 0` makes the vehicles'
+measured positions the particles, all starting at the launch point). The
+paper's update,
 v <- omega v + c1 r1 (p_i - x_i) + c2 r2 (g - x_i) and x <- x + v, with the
 velocity limited to `max_step` (the classic v_max), over the paper's fitness
 (the weight of the open hotspots within r). Personal bests are re-scored every
@@ -22,7 +26,7 @@ from bee_gcs.mission import Mission
 from bee_gcs.optimiser.avoidance import finalise
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
 from bee_gcs.optimiser.params import build_params, knob
-from bee_gcs.optimiser.spatial import limit_step, weight_within
+from bee_gcs.optimiser.spatial import clip_grid, limit_step, weight_within
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -43,6 +47,14 @@ class PsoParams:
     )
     levy_weight: float = knob(3.0, lo=0.0, doc="pso-levy: lambda, the paper's LevyWeight")
     levy_beta: float = knob(1.5, lo=BETA_MIN, hi=BETA_MAX, doc="pso-levy: Levy stability index")
+    particles: float = knob(
+        1.0,
+        lo=0.0,
+        hi=1.0,
+        integer=True,
+        doc="0: the particles are the vehicles' measured positions; 1: virtual particles "
+        "initialised at random over the grid, which the vehicles fly toward",
+    )
 
 
 def pso_update(
@@ -82,6 +94,7 @@ class PsoPlanner:
         self._separation = mission.safety.min_separation_m / mission.grid.cell_m
         self._radius = params.fitness_radius or float(mission.cover_radius)
         self._v = np.zeros((0, 2))
+        self._x = np.zeros((0, 2))
         self._pbest = np.zeros((0, 2))
 
     def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
@@ -90,13 +103,20 @@ class PsoPlanner:
         n = positions.shape[0]
         if self._v.shape[0] != n:
             self._v = self._rng.uniform(-self._max_step, self._max_step, (n, 2))
-            self._pbest = positions.copy()
+            if int(self._p.particles) == 1:
+                hi = np.array([self._grid[0] - 1, self._grid[1] - 1], dtype=np.float64)
+                self._x = self._rng.uniform(0.0, hi, (n, 2))
+            self._pbest = self._x.copy() if int(self._p.particles) == 1 else positions.copy()
         idx = np.flatnonzero(active)
         desired = positions.copy()
         open_mask = ~coverage.covered
         open_xy, open_w = coverage.hotspots_xy[open_mask], coverage.weights[open_mask]
         if idx.size and open_xy.shape[0]:
-            desired[idx] = self._move(idx, positions[idx], open_xy, open_w)
+            virtual = int(self._p.particles) == 1
+            x = self._x[idx] if virtual else positions[idx]
+            desired[idx] = self._move(idx, x, open_xy, open_w)
+            if virtual:
+                self._x[idx] = clip_grid(desired[idx], self._grid)
         return finalise(
             desired,
             positions,

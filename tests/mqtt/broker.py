@@ -165,7 +165,8 @@ async def running(bridge: MqttBridge) -> AsyncIterator[asyncio.Task[None]]:
     finally:
         task.cancel()
         with contextlib.suppress(asyncio.CancelledError):
-            await task
+            async with asyncio.timeout(10):
+                await task
 
 
 async def eventually(condition: Callable[[], bool], *, timeout_s: float = 10.0) -> None:

@@ -50,7 +50,7 @@ def test_commands_keep_the_safe_separation_when_positions_do(
     desired = np.where(
         rng.random((n, 1)) < 0.5, common[rng.integers(0, 3, n)], rng.uniform(-5, 45, (n, 2))
     )
-    active = rng.random(n) < 0.8
+    active = np.asarray(rng.random(n) < 0.8, dtype=np.bool_)
     out = finalise(
         desired, positions, active, max_step=max_step, grid_shape=GRID, min_separation=sep
     )

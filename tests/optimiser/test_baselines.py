@@ -16,7 +16,8 @@ from bee_gcs.simulate import initial_coverage
 
 
 def sphere(x: np.ndarray) -> np.ndarray:
-    return np.sum(x * x, axis=1)
+    total: np.ndarray = np.sum(x * x, axis=1)
+    return total
 
 
 def test_pso_update_converges_on_a_sphere() -> None:

@@ -191,6 +191,14 @@ def test_a_negative_levy_weight_is_a_params_error() -> None:
     assert info.value.field == "algorithm.levy_weight"
 
 
+def test_levy_weight_is_not_a_knob_of_its_own() -> None:
+    with pytest.raises(ParamsError) as info:
+        make_planner(
+            "abc-levy", paper_mission(), np.random.default_rng(0), params={"levy_weight": 2.0}
+        )
+    assert info.value.field == "algorithm.params.levy_weight"
+
+
 def test_explicit_knobs_override_the_missions() -> None:
     base = paper_mission()
     mission = replace(

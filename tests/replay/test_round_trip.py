@@ -63,13 +63,14 @@ def _ensure_clock_marker(tlog: Path, speedup: float) -> bool:
     return False
 
 
-async def test_replay_reproduces_the_flight_metrics(tmp_path: Path) -> None:
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+async def test_replay_reproduces_the_flight_metrics(tmp_path: Path, autopilot: str) -> None:
     mission = _small_mission()
     lat, lon = cell_to_wgs84(mission, np.asarray(mission.start, dtype=np.float64))
     port = _free_udp_port()
     out_dir = tmp_path / "flight"
     async with open_stub(
-        vehicles=2, autopilot="ardupilot", gcs=f"udpout:127.0.0.1:{port}", speedup=SPEEDUP,
+        vehicles=2, autopilot=autopilot, gcs=f"udpout:127.0.0.1:{port}", speedup=SPEEDUP,
         fast_boot=True, home=(float(lat), float(lon), mission.origin.alt_m),
     ):  # fmt: skip
         options = FlyOptions(
@@ -91,18 +92,20 @@ async def test_replay_reproduces_the_flight_metrics(tmp_path: Path) -> None:
     assert replayed["time_to_cover_all_s"] == pytest.approx(
         flown["time_to_cover_all_s"], abs=period_s + start_slack_s + 1e-6
     )
-    # Every hotspot by the same vehicle, at the same time up to one common offset.
+    # Every hotspot by the same vehicle, at the same time up to one common offset (fly's
+    # start-up): each is accounted within one telemetry period after its sample, by fly's
+    # ticks and by replay's, so two accounts of a hotspot are within a period either way.
     placements = json.loads((out_dir / "placements.geojson").read_text())["features"]
     flown_at = {f["properties"]["hotspot"]: f["properties"] for f in placements}
     offsets = []
     for h in replayed["hotspots"]:
         assert h["vehicle"] == flown_at[h["hotspot"]]["vehicle"]
         offsets.append(flown_at[h["hotspot"]]["t_s"] - h["t_s"])
-    assert max(offsets) - min(offsets) <= period_s + 0.01
+    assert max(offsets) - min(offsets) <= 2 * period_s + 0.01
     assert [v["sysid"] for v in replayed["vehicles"]] == [v["sysid"] for v in flown["vehicles"]]
     for got, want in zip(replayed["path_length_m"], flown["path_length_m"], strict=True):
-        # One telemetry period of flight at cruise speed at each end of the survey.
-        assert got == pytest.approx(want, abs=2 * period_s * mission.cruise_speed_mps + 1.0)
+        # The same segments but at either end of the survey (within a tick).
+        assert got == pytest.approx(want, abs=period_s * mission.cruise_speed_mps)
     assert replayed["min_separation_m"] == pytest.approx(flown["min_separation_m"], abs=2.0)
     for got, want in zip(replayed["vehicles"], flown["vehicles"], strict=True):
         assert got["flight_time_s"] == pytest.approx(want["flight_time_s"], abs=2.0)

@@ -241,3 +241,22 @@ async def test_param_flag_sets_start_up_values_for_every_vehicle() -> None:
     async with ardupilot(vehicles=2, extra_args=("--param", "FS_GCS_TIMEOUT=30")) as (_, stub):
         for sysid in stub.sysids:
             assert (await stub.query(sysid))["params"]["FS_GCS_TIMEOUT"] == 30.0
+
+
+async def test_ardupilot_disarms_itself_disarm_delay_after_arming_without_takeoff() -> None:
+    async with ardupilot() as (gcs, stub):
+        await wait_state(stub, 1, lambda s: s["position_ok"])
+        await gcs.command(1, M.MAV_CMD_DO_SET_MODE, 1, GUIDED)
+        assert await gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        start = (await stub.query(1))["sim_time_s"]
+        state = await wait_state(stub, 1, lambda s: not s["armed"], timeout_s=5)
+        assert 9.5 < state["sim_time_s"] - start < 11.5  # DISARM_DELAY 10 s
+
+
+async def test_setpoints_with_nan_are_ignored() -> None:
+    async with ardupilot() as (gcs, stub):
+        await take_off(gcs, stub, alt_m=5.0)
+        gcs.position_local(1, M.MAV_FRAME_LOCAL_NED, math.nan, 0.0, -5.0)
+        await asyncio.sleep(0.3)
+        state = await stub.query(1)
+        assert math.isfinite(state["north_m"]) and abs(state["alt_m"] - 5.0) < 0.5
