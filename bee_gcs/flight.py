@@ -530,18 +530,24 @@ class _Flight:
                 return "no vehicle left in the plan"
             reached = np.linalg.norm(positions - setpoints, axis=1) <= _REACHED_CELLS
             if active.any() and (now_s >= next_plan_s or bool(reached[active].all())):
-                setpoints = self._plan(planner, positions, active)
+                setpoints = await self._plan(planner, positions, active)
                 next_plan_s = now_s + mission.step_period_s
 
-    def _plan(self, planner: Planner, positions: np.ndarray, active: np.ndarray) -> np.ndarray:
+    async def _plan(
+        self, planner: Planner, positions: np.ndarray, active: np.ndarray
+    ) -> np.ndarray:
         rows = np.where(np.isfinite(positions), positions, np.asarray(self.mission.start))
-        planned = np.asarray(planner.step(rows, self.coverage, active), dtype=np.float64)
+        # A step of a large swarm takes tens of ms: in a worker thread, so the setpoint
+        # stream and the telemetry keep their pace meanwhile. Nothing else plans or
+        # touches the coverage while we wait.
+        step = await asyncio.to_thread(planner.step, rows, self.coverage, active)
+        planned = np.asarray(step, dtype=np.float64)
         margin = self.mission.safety.geofence_margin_cells
         planned[:, 0] = np.clip(planned[:, 0], margin, self.mission.grid.size_x - 1 - margin)
         planned[:, 1] = np.clip(planned[:, 1], margin, self.mission.grid.size_y - 1 - margin)
         lat, lon = cell_to_wgs84(self.mission, planned)
         for m in self.members:
-            if active[m.index]:
+            if active[m.index] and m.role == "plan":  # not sent home while we planned
                 m.link.setpoint = GlobalSetpoint(
                     float(lat[m.index]), float(lon[m.index]), self.mission.survey_altitude_m
                 )

@@ -105,6 +105,34 @@ def parse_url(url: str, *, field: str = "mqtt.url") -> MqttUrl:
     )
 
 
+def _honour_cancellation() -> None:
+    """Raise CancelledError if this task was asked to stop but did not hear it.
+
+    Python 3.11's asyncio.wait_for (which aiomqtt awaits on) can swallow a
+    cancellation that races with its result; the request stays pending.
+    """
+    task = asyncio.current_task()
+    if task is not None and task.cancelling():
+        raise asyncio.CancelledError
+
+
+async def _first_to_fail(*tasks: asyncio.Task[None]) -> None:
+    """Wait until one task ends, cancel and await the others, re-raise the first one's error.
+
+    Not a TaskGroup: in Python 3.11 a child's failure while the group waits to exit
+    leaves the parent task's cancellation count raised for good (fixed in 3.12), which
+    would hide a real cancellation from `run`.
+    """
+    try:
+        done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for task in tasks:
+            task.cancel()
+        await asyncio.wait(tasks)
+    for task in done:
+        task.result()
+
+
 def _is_auth_failure(error: Exception | None) -> bool:
     rc = getattr(error, "rc", None)
     return isinstance(error, MqttConnectError) and getattr(rc, "value", rc) in _AUTH_CODES
@@ -820,19 +848,15 @@ class MqttBridge:
             error: Exception | None = None
             try:
                 await self._session()
-            except* (aiomqtt.MqttError, OSError) as group:
-                error = group.exceptions[0]
-            except* Exception as group:
+            except (aiomqtt.MqttError, OSError) as exc:
+                error = exc
+            except Exception as exc:
                 # A bug of ours: log it with its traceback, then carry on as after a drop.
-                error = group.exceptions[0]
-                log.error("mqtt: internal error, reconnecting", exc_info=error)
+                error = exc
+                log.error("mqtt: internal error, reconnecting", exc_info=exc)
             self._connected = False
             self._last_error = str(error)
-            task = asyncio.current_task()
-            if task is not None and task.cancelling():
-                # Python 3.11's wait_for (inside aiomqtt) can swallow a cancellation that
-                # races with the result; the request is still pending: honour it.
-                raise asyncio.CancelledError
+            _honour_cancellation()
             if self._connections > connections:
                 backoff_s = p.backoff_initial_s
                 log.warning(
@@ -898,9 +922,10 @@ class MqttBridge:
                     self.topics.status, self._status(online=True), qos=1, retain=True
                 )
                 await self._subscribe(client)
-                async with asyncio.TaskGroup() as tg:
-                    tg.create_task(self._receive(client), name="mqtt.receive")
-                    tg.create_task(self._send(client), name="mqtt.send")
+                await _first_to_fail(
+                    asyncio.create_task(self._receive(client), name="mqtt.receive"),
+                    asyncio.create_task(self._send(client), name="mqtt.send"),
+                )
             except asyncio.CancelledError:
                 await self._goodbye(client)
                 raise
@@ -928,6 +953,7 @@ class MqttBridge:
         loop = asyncio.get_running_loop()
         next_state_s = loop.time()
         while True:
+            _honour_cancellation()
             self._wake.clear()
             await self._drain(client)
             if loop.time() >= next_state_s:

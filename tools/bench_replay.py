@@ -25,6 +25,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -181,8 +182,11 @@ def _message(name: str) -> Any:
     raise ValueError(name)
 
 
-def bench_replay(path: Path) -> tuple[float, dict[str, Any]]:
+def bench_replay(path: Path, *, cover_radius: float | None = None) -> tuple[float, dict[str, Any]]:
+    """Seconds to replay into the metrics JSON, and the run; optionally another cover radius."""
     mission = load_mission(MISSION)
+    if cover_radius is not None:
+        mission = replace(mission, cover_radius=cover_radius)
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "metrics.json"
         start = time.perf_counter()
@@ -227,12 +231,17 @@ def main() -> int:
         print(f"generated {n} messages ({size_mb:.1f} MB) in {gen_s:.1f} s", flush=True)
         ours_s, run = bench_replay(path)
         print(f"replay: {ours_s:.2f} s", flush=True)
+        # The survey above covers every hotspot early, after which replay (like fly) stops
+        # accounting: the worst case accounts every tick to the end of the log.
+        worst_s, worst = bench_replay(path, cover_radius=0.01)
+        print(f"replay, accounting to the end: {worst_s:.2f} s", flush=True)
         dump_s = bench_mavlogdump(path)
         print(f"mavlogdump.py: {dump_s:.2f} s", flush=True)
         loop_s, loop_n = bench_mavutil(path)
         print(f"mavutil recv_match loop: {loop_s:.2f} s ({loop_n} messages)", flush=True)
     rows = [
         ("bee-gcs replay into metrics", ours_s),
+        ("bee-gcs replay, accounting every tick (cover_radius 0.01)", worst_s),
         ("mavlogdump.py > /dev/null", dump_s),
         ("mavutil recv_match() loop", loop_s),
     ]
@@ -257,15 +266,22 @@ def main() -> int:
     ]
     for name, seconds in rows:
         lines.append(f"| {name} | {seconds:.2f} | {n / seconds:,.0f} | {dump_s / seconds:.1f}x |")
+    all_s = run["time_to_cover_all_s"]
+    done = "not all" if all_s is None else f"all by {all_s:.0f} s"
     lines += [
         "",
-        f"Replay result: covered {run['covered']}/{run['n_hotspots']}, "
-        f"{run['source']['records']} records, {run['source']['bad_records']} bad, "
-        f"duration {run['duration_s']:.0f} s of mission time.",
+        f"Replay result: covered {run['covered']}/{run['n_hotspots']} ({done}), "
+        f"{run['source']['records']} records, "
+        f"{run['source']['bad_records']} bad, duration {run['duration_s']:.0f} s of mission "
+        "time. Like fly, replay stops accounting once every hotspot is covered (fly's survey "
+        "ends there) and then only reads the log; the second row is the worst case, a cover "
+        f"radius so small that {worst['n_hotspots'] - worst['covered']} hotspots stay "
+        "uncovered and coverage and tracks are accounted at every tick "
+        f"({1 / load_mission(MISSION).rates.telemetry_hz:g} s) to the end.",
         "",
-        f"Targets: >= 3x mavlogdump ({dump_s / ours_s:.1f}x: "
-        f"{'met' if dump_s / ours_s >= 3 else 'NOT met'}), faster than the mavutil loop "
-        f"({loop_s / ours_s:.1f}x: {'met' if loop_s > ours_s else 'NOT met'}).",
+        f"Targets, on the worst case: >= 3x mavlogdump ({dump_s / worst_s:.1f}x: "
+        f"{'met' if dump_s / worst_s >= 3 else 'NOT met'}), faster than the mavutil loop "
+        f"({loop_s / worst_s:.1f}x: {'met' if loop_s > worst_s else 'NOT met'}).",
         "",
     ]
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -140,7 +140,8 @@ async def main() -> None:
         "",
         "PX4 dialect with its default telemetry set (about 25 messages per second of sim"
         " time per vehicle, position estimate ready: `--fast-boot`), vehicles on the"
-        " ground, dynamics at 50 Hz of sim time.",
+        " ground, dynamics at 50 Hz of sim time. Above 255 vehicles the sysids repeat"
+        " (MAVLink has no more), which costs the stub nothing.",
         "",
         "| vehicles | speedup asked | achieved | lag events | CPU (one core) | RSS MiB"
         " | keeps up |",

@@ -175,8 +175,9 @@ class AbcLevyPlanner:
         self._trials[idx] = np.where(gained, 0, self._trials[idx] + 1)
         scouting = self._scouting[idx] & ~gained
         # Reached: the scout's flight ends once its random point is within one step.
-        reach = np.hypot(*(self._scout_xy[idx] - x).T) <= self._max_step
-        done = scouting & reach
+        done = scouting.copy()
+        if scouting.any():
+            done &= np.hypot(*(self._scout_xy[idx] - x).T) <= self._max_step
         start = ~scouting & (self._trials[idx] >= int(self._p.stagnation_limit))
         if np.any(start):
             hi = np.array([self._grid[0] - 1, self._grid[1] - 1], dtype=np.float64)

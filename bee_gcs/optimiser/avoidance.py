@@ -37,6 +37,13 @@ BoolArray = NDArray[np.bool_]
 
 _GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
 _ITERATIONS = 30
+# Above this many vehicles, identical commands are fanned out on a sunflower
+# before the field runs: n coincident points are n^2 / 2 pairs, and the dense
+# path below this size resolves them as cheaply by itself.
+_SPREAD_ABOVE = 64
+# Seating vehicles one by one costs O(n) each; past this many crowded vehicles
+# the swarm is too dense to seat in one step and the field's result stands.
+_SEAT_AT_MOST = 64
 # Resolve each pair to 1 % beyond d: against a wall the field converges
 # geometrically, and it stops as soon as no pair is inside d.
 _MARGIN = 1.01
@@ -56,18 +63,25 @@ def finalise(
     Inactive vehicles get their own position. All distances are in cells.
     """
     positions = np.asarray(positions, dtype=np.float64)
+    desired = np.asarray(desired, dtype=np.float64)
     active = np.asarray(active, dtype=np.bool_)
-    out = positions.copy()
-    idx = np.flatnonzero(active)
-    if idx.size == 0:
-        return out
-    pos = positions[idx]
-    cmd = clip_grid(
-        limit_step(np.asarray(desired, dtype=np.float64)[idx], pos, max_step), grid_shape
-    )
-    obstacles = positions[~active]
-    if min_separation > 0.0 and idx.size + obstacles.shape[0] >= 2:
+    everyone = bool(active.all())
+    if everyone:  # the usual case, without the index bookkeeping
+        pos, obstacles = positions, positions[:0]
+        cmd = clip_grid(limit_step(desired, pos, max_step), grid_shape)
+    else:
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            return positions.copy()
+        pos, obstacles = positions[idx], positions[~active]
+        cmd = clip_grid(limit_step(desired[idx], pos, max_step), grid_shape)
+    if min_separation > 0.0 and cmd.shape[0] + obstacles.shape[0] >= 2:
+        if cmd.shape[0] > _SPREAD_ABOVE:
+            cmd = _fan_out(cmd, pos, max_step, grid_shape, min_separation)
         cmd = _separate(cmd, pos, obstacles, max_step, grid_shape, min_separation)
+    if everyone:
+        return cmd
+    out = positions.copy()
     out[idx] = cmd
     return out
 
@@ -83,13 +97,65 @@ def _separate(
     m = cmd.shape[0]
     target = min_separation * _MARGIN
     for _ in range(_ITERATIONS):
-        pairs = _movable_pairs(np.vstack([cmd, obstacles]), m, min_separation)
+        points = np.vstack([cmd, obstacles]) if obstacles.shape[0] else cmd
+        pairs = _movable_pairs(points, m, min_separation)
         if pairs.shape[0] == 0:
             return cmd
-        push = _pushes(np.vstack([cmd, obstacles]), pairs, m, target)
+        push = _pushes(points, pairs, m, target)
         cmd = clip_grid(limit_step(cmd + push, pos, max_step), grid_shape)
     cmd = _place_one_by_one(cmd, pos, obstacles, max_step, grid_shape, min_separation)
     return _hold_clear(cmd, pos, obstacles, min_separation)
+
+
+# Directions a swarm can fan out into from a point on the grid's boundary:
+# (first angle, span) by which edges the point is on (1 left, 2 right, 4 bottom, 8 top).
+_SECTORS = {
+    0: (0.0, 2.0 * np.pi),
+    1: (-0.5 * np.pi, np.pi),
+    2: (0.5 * np.pi, np.pi),
+    4: (0.0, np.pi),
+    8: (np.pi, np.pi),
+    5: (0.0, 0.5 * np.pi),
+    6: (0.5 * np.pi, 0.5 * np.pi),
+    9: (1.5 * np.pi, 0.5 * np.pi),
+    10: (np.pi, 0.5 * np.pi),
+}
+
+
+def _fan_out(
+    cmd: FloatArray,
+    pos: FloatArray,
+    max_step: float,
+    grid_shape: tuple[int, int],
+    min_separation: float,
+) -> FloatArray:
+    """Identical commands spread on a sunflower about their point, about 1.15 d apart.
+
+    On the grid's edge or in a corner the sunflower is squeezed into the
+    half or quarter disc that lies inside the grid, at the same density.
+    """
+    _, group, counts = np.unique(cmd, axis=0, return_inverse=True, return_counts=True)
+    group = group.reshape(-1)
+    if counts.max() == 1:
+        return cmd
+    order = np.argsort(group, kind="stable")
+    first = np.cumsum(counts) - counts
+    rank = np.empty(cmd.shape[0], dtype=np.float64)
+    rank[order] = np.arange(cmd.shape[0]) - first[group[order]]
+    hi = np.array([grid_shape[0] - 1, grid_shape[1] - 1], dtype=np.float64)
+    edges = (
+        (cmd[:, 0] <= 0.0) * 1
+        + (cmd[:, 0] >= hi[0]) * 2
+        + (cmd[:, 1] <= 0.0) * 4
+        + (cmd[:, 1] >= hi[1]) * 8
+    )
+    sector = np.array([_SECTORS.get(int(e), _SECTORS[0]) for e in range(16)])[edges]
+    start, span = sector[:, 0], sector[:, 1]
+    # Vogel's sunflower: radius 0.65 d sqrt(k) puts neighbours about 1.15 d apart.
+    radius = 0.65 * min_separation * np.sqrt(rank * (2.0 * np.pi / span))
+    angle = start + np.mod(_GOLDEN_ANGLE * rank, 2.0 * np.pi) * (span / (2.0 * np.pi))
+    offset = np.stack([radius * np.cos(angle), radius * np.sin(angle)], axis=1)
+    return clip_grid(limit_step(cmd + offset, pos, max_step), grid_shape)
 
 
 def _place_one_by_one(
@@ -112,6 +178,8 @@ def _place_one_by_one(
     crowded = np.zeros(m + obstacles.shape[0], dtype=np.bool_)
     crowded[pairs.ravel()] = True
     crowded = crowded[:m]
+    if np.count_nonzero(crowded) > _SEAT_AT_MOST:
+        return cmd
     cmd = cmd.copy()
     seated = np.vstack([cmd[~crowded], obstacles])
     lattice = _sunflower(min_separation, max_step)

@@ -77,7 +77,11 @@ def pairs_within(points: FloatArray, radius: float) -> IntArray:
     if n < 2 or radius <= 0.0:
         return np.zeros((0, 2), dtype=np.int64)
     if n * n <= _DENSE_PAIRS:
-        i, j = np.nonzero(_dense_sq(points, points) < radius * radius)
+        dist_sq = _dense_sq(points, points)
+        np.fill_diagonal(dist_sq, np.inf)
+        if dist_sq.min() >= radius * radius:  # the usual case, answered cheaply
+            return np.zeros((0, 2), dtype=np.int64)
+        i, j = np.nonzero(dist_sq < radius * radius)
         upper = i < j
         return np.stack([i[upper], j[upper]], axis=1).astype(np.int64)
     pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")

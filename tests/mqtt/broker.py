@@ -203,7 +203,7 @@ class Listener:
                 return s
         async with asyncio.timeout(timeout_s):
             async for message in self.client.messages:
-                s = Seen(str(message.topic), json.loads(bytes(message.payload)), message.retain)  # type: ignore[arg-type]
+                s = Seen(str(message.topic), json.loads(bytes(message.payload)), message.retain)
                 self.seen.append(s)
                 if message.topic.matches(topic) and where(s.doc):
                     return s

@@ -286,7 +286,8 @@ async def test_wrong_credentials_log_one_clear_error_and_raise_nothing(
             bridge.update(snapshot())
             await eventually(lambda: bridge.stats.attempts >= 4)
             assert not task.done() and bridge.stats.connections == 0
-    errors = [r for r in caplog.records if r.levelno >= logging.ERROR]
+    # Ours only: aiomqtt 2.5.1 may log an asyncio callback error when cancelled mid-connect.
+    errors = [r for r in caplog.records if r.levelno >= logging.ERROR and r.name == "bee_gcs.mqtt"]
     assert len(errors) == 1, [r.getMessage() for r in errors]
     message = errors[0].getMessage()
     assert "refused the credentials of user 'field'" in message

@@ -318,7 +318,7 @@ _json = (
 def test_any_bytes_give_a_command_or_a_rejection(payload: bytes) -> None:
     assert isinstance(
         parse_command(payload, grid=GRID, origin=ORIGIN),
-        (Rejection, *Command.__args__),  # type: ignore[attr-defined]
+        (Rejection, *Command.__args__),
     )
 
 

@@ -161,3 +161,20 @@ def test_escape_targets_the_nearest_open_hotspot_outside_every_zone() -> None:
     np.testing.assert_array_equal(targets[0], [10.0, 0.0])
     none, _ = escape_targets(points, np.zeros((0, 2)), zone_radius=5.0)
     assert not none.any()
+
+
+def test_a_hundred_vehicles_launched_from_an_edge_fan_out_in_one_step() -> None:
+    grid = (1000, 1000)
+    for start in [(500.0, 0.0), (500.0, 500.0)]:
+        positions = np.tile(start, (100, 1))
+        out = finalise(
+            positions.copy(),
+            positions,
+            np.ones(100, dtype=bool),
+            max_step=5.0,
+            grid_shape=grid,
+            min_separation=0.5,
+        )
+        assert pairs_within(out, 0.5 - EPS).shape[0] == 0
+        assert np.all(np.linalg.norm(out - positions, axis=1) <= 5.0 + EPS)
+        assert np.all(out[:, 1] >= 0.0)
