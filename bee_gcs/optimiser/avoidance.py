@@ -12,14 +12,17 @@ set of setpoints when one exists nearby.
 Where the field stalls (vehicles pressed against a wall or into a corner of
 the grid), the crowded vehicles are seated one by one on the nearest free
 point of a sunflower lattice within their reach. If violations still remain,
-every vehicle in a violated pair
-whose own position is clear of every other vehicle by d holds its position;
-holding is always collision-free for such vehicles, so the result is at least
-d apart whenever the positions themselves are. Vehicles that start co-located
-(the whole swarm launches from `mission.start`) have no clear position: for
-them a pair at exactly the same point is pushed apart along a fixed direction
-per pair (the golden angle times the pair's index), so the swarm fans out in
-its first step without drawing on the planner's random stream.
+every vehicle in a violated pair whose own position is clear of every other
+vehicle by d holds its position; holding is always collision-free for such
+vehicles, so the result is at least d apart whenever the positions
+themselves are.
+
+Vehicles that start co-located (the whole swarm launches from
+`mission.start`) have no clear position. A pair at exactly the same point is
+pushed apart along a fixed direction per pair (the golden angle times the
+pair's index), so a small swarm fans out in its first step without drawing on
+the planner's random stream; a large one (more than 64) is first spread on a
+sunflower about the common point, as n coincident points are n^2 / 2 pairs.
 
 Inactive vehicles are fixed obstacles at their last position: a vehicle whose
 link is lost may still be flying there.

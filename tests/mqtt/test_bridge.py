@@ -102,9 +102,14 @@ async def test_subscriber_sees_state_coverage_events_and_retained_status(broker:
 
 async def test_clean_exit_publishes_retained_offline(broker: Broker) -> None:
     bridge = make_bridge(broker)
-    async with running(bridge):
-        bridge.update(snapshot(phase="done"))
-        await eventually(lambda: bridge.stats.published >= 2)
+    async with listening(broker, f"{BASE}/events") as sub:
+        async with running(bridge):
+            bridge.update(snapshot(phase="done"))
+            await eventually(lambda: bridge.stats.published >= 2)
+            # Queued just before the exit: flushed before the goodbye.
+            bridge.event("failsafe", t_s=9.0, message="last words")
+        last = await sub.wait_for(f"{BASE}/events", lambda d: d["message"] == "last words")
+        assert last.doc["event"] == "failsafe"
     async with listening(broker, f"{BASE}/status") as late:
         status = await late.wait_for(f"{BASE}/status")
     assert status.retain

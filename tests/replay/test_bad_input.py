@@ -140,3 +140,22 @@ def test_random_corruption_never_crashes(tmp_path: Path, hand_mission: Mission) 
         frames = list(reader)
         assert reader.records == len(frames) <= _GOOD_RECORDS
         assert all(f.frame[0] in (0xFD, 0xFE) for f in frames)
+
+
+def test_cli_prints_the_summary(
+    tmp_path: Path, hand_mission: Mission, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from .conftest import HAND_MISSION
+
+    mission = tmp_path / "m.yaml"
+    mission.write_text(HAND_MISSION)
+    tlog = two_vehicle_flight(hand_mission).write(tmp_path / "hand.tlog")
+    out = tmp_path / "out.json"
+    code = main(["replay", str(tlog), "--mission", str(mission), "--json", str(out)])
+    assert code == 0
+    printed = capsys.readouterr().out.strip().splitlines()
+    assert printed == [
+        f"hand.tlog: {_GOOD_RECORDS} records (0 bad, skipped), 21.0 s; vehicles 1, 2; "
+        "covered 3/3 hotspots, all in 10.0 s"
+    ]
+    assert json.loads(out.read_text())["mission"] == "replay-hand"

@@ -22,7 +22,42 @@ async def test_metrics_equal_the_hand_computed_ones(tmp_path: Path, hand_mission
     # accounts the segment to the sample at T - 0.5. Hotspot 0 (5,5) is within 1.5 cells
     # once vehicle 1 reaches x=4 (sample 4.5, tick 5); hotspot 1 (10,5) at x=9 (tick 10);
     # hotspot 2 (15,15) once vehicle 2 reaches x=16 (sample 3.5, tick 4).
-    tlog = two_vehicle_flight(hand_mission).write(tmp_path / "hand.tlog")
+    log = two_vehicle_flight(hand_mission)
+    log.add(
+        15.0,
+        1,
+        "SYS_STATUS",
+        onboard_control_sensors_present=0,
+        onboard_control_sensors_enabled=0,
+        onboard_control_sensors_health=0,
+        load=0,
+        voltage_battery=12000,
+        current_battery=-1,
+        battery_remaining=73,
+        drop_rate_comm=0,
+        errors_comm=0,
+        errors_count1=0,
+        errors_count2=0,
+        errors_count3=0,
+        errors_count4=0,
+    )
+    log.add(
+        15.0,
+        2,
+        "BATTERY_STATUS",
+        id=0,
+        battery_function=0,
+        type=0,
+        temperature=0,
+        voltages=[0] * 10,
+        current_battery=0,
+        current_consumed=0,
+        energy_consumed=0,
+        battery_remaining=42,
+    )
+    log.add(16.0, 2, "EXTENDED_SYS_STATE", vtol_state=0, landed_state=2)
+    log.add(17.0, 2, "COMMAND_ACK", command=400, result=4)  # ARM refused: FAILED
+    tlog = log.write(tmp_path / "hand.tlog")
     out = tmp_path / "metrics.json"
     summary = await replay(tlog, hand_mission, ReplayOptions(json_path=out))
     doc = json.loads(out.read_text())
@@ -39,6 +74,10 @@ async def test_metrics_equal_the_hand_computed_ones(tmp_path: Path, hand_mission
     assert [m["mode"] for m in v1["mode_changes"]] == ["GUIDED", "RTL"]
     assert v1["failsafes"] == ["12.2s Battery Failsafe"]
     assert v1["position_samples"] == 20
+    v2 = run["vehicles"][1]
+    assert (v1["battery_pct"], v2["battery_pct"]) == (73.0, 42.0)
+    assert v2["landed_state"] == "in_air"
+    assert v2["rejected_commands"] == ["17.0s COMPONENT_ARM_DISARM FAILED"]
     assert run["source"]["bad_records"] == 0
     assert run["source"]["clock"] == "log start"
     assert run["source"]["ignored_components"] == 1  # the gimbal's HEARTBEAT
