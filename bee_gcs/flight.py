@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import hashlib
 import logging
 import os
@@ -51,6 +52,20 @@ from bee_gcs.link.vehicle import (
 )
 from bee_gcs.mission import Mission
 from bee_gcs.model import Autopilot, GlobalSetpoint, LandedState, MissionClock, VehicleState
+from bee_gcs.mqtt import (
+    AddHotspotCommand,
+    Command,
+    CoverageSnapshot,
+    EventKind,
+    LandCommand,
+    MqttBridge,
+    PauseCommand,
+    RemoveHotspotCommand,
+    ResumeCommand,
+    RtlCommand,
+    SwarmSnapshot,
+    VehicleSnapshot,
+)
 from bee_gcs.optimiser import Planner, make_planner
 
 log = logging.getLogger(__name__)
@@ -141,14 +156,18 @@ class _Member:
     flight_time_s: float = 0.0  # mission seconds armed
     covered_xy: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
     action: asyncio.Task[None] | None = None
+    bridge: MqttBridge | None = None
 
     @property
     def sysid(self) -> int:
         return self.link.sysid
 
-    def note(self, t_s: float, what: str) -> None:
+    def note(self, t_s: float, what: str, *, kind: EventKind = "failsafe") -> None:
+        """Record a failsafe (metrics.json), log it and tell MQTT."""
         self.failsafes.append(f"{t_s:.1f}s {what}")
         log.warning("vehicle %d: %s", self.sysid, what, extra={"vehicle_id": self.sysid})
+        if self.bridge is not None:
+            self.bridge.event(kind, t_s=t_s, sysid=self.sysid, message=what)
 
 
 async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
@@ -163,8 +182,9 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
     # take a while, which must not happen with vehicles in the air.
     planner = make_planner(mission.algorithm.name, mission, np.random.default_rng(mission.seed))
     signing_key = _signing_key(mission)
+    bridge = MqttBridge.from_mission(mission)  # a bad mqtt.url fails here, before anything
     options.out_dir.mkdir(parents=True, exist_ok=True)
-    flight = _Flight(mission, options, planner=planner, signing_key=signing_key)
+    flight = _Flight(mission, options, planner=planner, signing_key=signing_key, bridge=bridge)
     with TlogWriter(options.out_dir / "flight.tlog") as tlog:
         flight.router = Router(flight.router_params(), clock=flight.clock, tlog=tlog)
         try:
@@ -238,9 +258,13 @@ class _Flight:
         *,
         planner: Planner,
         signing_key: bytes | None,
+        bridge: MqttBridge | None = None,
     ) -> None:
         self.mission = mission
         self._planner = planner
+        self._bridge = bridge
+        self._paused = False
+        self._survey_start_s: float | None = None
         self.options = options
         self.clock = MissionClock(speedup=options.speedup)
         self._signing_key = signing_key
@@ -300,6 +324,14 @@ class _Flight:
                             tg.create_task(self._display.run(self._rows), name="display"),
                             tg.create_task(self._time_flights(), name="flight.times"),
                         ]
+                        if self._bridge is not None:
+                            background += [
+                                tg.create_task(self._bridge.run(), name="mqtt"),
+                                tg.create_task(self._mqtt_state(self._bridge), name="mqtt.state"),
+                                tg.create_task(
+                                    self._mqtt_commands(self._bridge), name="mqtt.commands"
+                                ),
+                            ]
                         try:
                             await self._supervise()
                         finally:
@@ -380,7 +412,7 @@ class _Flight:
             self.router.new_vehicle.clear()
             await self.router.new_vehicle.wait()
         links = sorted(self._known(), key=lambda link: link.sysid)[:count]
-        self.members = [_Member(i, link) for i, link in enumerate(links)]
+        self.members = [_Member(i, link, bridge=self._bridge) for i, link in enumerate(links)]
         for m in self.members:
             log.info("vehicle %d: %s", m.sysid, m.link.state.autopilot.value)
         return "connected"
@@ -506,6 +538,7 @@ class _Flight:
         for m in self.members:
             m.covered_xy = setpoints[m.index].copy()
         self._setpoints_at_start = {m.sysid: m.link.setpoints_sent for m in self.members}
+        self._survey_start_s = start_s
         while True:
             # Sleep first: take in what arrived while we computed before judging ages.
             await asyncio.sleep(self.clock.wall_s(tick_s))
@@ -529,6 +562,8 @@ class _Flight:
             if not active.any() and not any(m.role == "lost" for m in self.members):
                 return "no vehicle left in the plan"
             reached = np.linalg.norm(positions - setpoints, axis=1) <= _REACHED_CELLS
+            if self._paused:
+                continue  # holding where the pause found them
             if active.any() and (now_s >= next_plan_s or bool(reached[active].all())):
                 setpoints = await self._plan(planner, positions, active)
                 next_plan_s = now_s + mission.step_period_s
@@ -580,9 +615,21 @@ class _Flight:
             ]
         )
         if surveying.any():
+            before = self.coverage.covered
             self.coverage = cov.advance(
                 self.coverage, starts, positions, t_s=now_s, step=self.step, active=surveying
             )
+            if self._bridge is not None:
+                for k in np.flatnonzero(self.coverage.covered & ~before):
+                    x, y = (float(v) for v in self.coverage.hotspots_xy[k])
+                    by = self.members[int(self.coverage.covered_by[k])].sysid
+                    self._bridge.event(
+                        "hotspot_covered",
+                        t_s=now_s,
+                        sysid=by,
+                        message=f"hotspot {k} covered",
+                        data={"index": int(k), "x": x, "y": y},
+                    )
         airborne = np.array([not m.link.state.on_ground for m in self.members])
         finite = np.all(np.isfinite(positions), axis=1)
         self.tracks = metrics.advance_tracks(self.tracks, positions, active=airborne & finite)
@@ -600,13 +647,17 @@ class _Flight:
             silent = s.age_s(now_s) > safety.link_lost_s
             if m.role == "plan" and silent:
                 m.role = "lost"
-                m.note(now_s, f"link lost (silent {s.age_s(now_s):.1f} s): out of the plan")
+                m.note(
+                    now_s,
+                    f"link lost (silent {s.age_s(now_s):.1f} s): out of the plan",
+                    kind="vehicle_lost",
+                )
             elif m.role == "lost" and not silent:
                 if s.on_ground:
                     m.role = "down"
                     m.note(now_s, "link back, on the ground")
                 elif not busy:
-                    m.note(now_s, "link back: rejoining the plan")
+                    m.note(now_s, "link back: rejoining the plan", kind="vehicle_rejoined")
                     m.action = actions.create_task(
                         self._rejoin(m, now_s), name=f"vehicle[{m.sysid}].rejoin"
                     )
@@ -687,6 +738,8 @@ class _Flight:
         """Every vehicle not on the ground (or not known to be) goes home, all at once."""
         async with asyncio.TaskGroup() as tg:
             for m in self.members:
+                if m.role == "home" and m.home_commanded:
+                    continue  # already on its way (battery, the operator, its own failsafe)
                 if m.action is not None and not m.action.done():
                     m.action.cancel()
                 s = m.link.state
@@ -919,6 +972,8 @@ class _Flight:
             "ignored_sysids": {str(k): v for k, v in self.router.ignored_sysids.items()},
             "gcs": self._gcs_stats(),
         }
+        if self._bridge is not None:
+            extra["mqtt"] = dataclasses.asdict(self._bridge.stats)
         run = metrics.run_metrics(
             self.coverage,
             self.tracks,
@@ -963,6 +1018,90 @@ class _Flight:
             "tick_lateness_ms_p99": pct(lateness, 99, 1000.0),
             "telemetry_age_s_p99": pct(self._telemetry_age_s, 99),  # mission time
         }
+
+    # -- MQTT (observability plus operator commands; the bridge never raises) ----------------
+
+    async def _mqtt_state(self, bridge: MqttBridge) -> None:
+        period_s = 1.0 / self.mission.mqtt.state_rate_hz
+        while True:
+            now_s = self.clock.now_s()
+            positions = self._positions()
+            since = now_s if self._survey_start_s is None else self._survey_start_s
+            bridge.update(
+                SwarmSnapshot(
+                    t_s=now_s,
+                    phase=self.phase,
+                    vehicles=tuple(
+                        VehicleSnapshot.of(m.link.state, xy=positions[m.index], role=m.role)
+                        for m in self.members
+                    ),
+                    coverage=CoverageSnapshot.of(self.coverage, elapsed_s=now_s - since),
+                )
+            )
+            await asyncio.sleep(self.clock.wall_s(period_s))
+
+    async def _mqtt_commands(self, bridge: MqttBridge) -> None:
+        async with asyncio.TaskGroup() as tg:
+            async for command in bridge.commands():
+                reason = self._obey(command, tg)
+                bridge.ack(command, accepted=not reason, reason=reason)
+
+    def _obey(self, command: Command, tg: asyncio.TaskGroup) -> str:
+        """Carry out an operator's command; the reason it is refused, or ''."""
+        now_s = self.clock.now_s()
+        if isinstance(command, PauseCommand | ResumeCommand):
+            if self.phase != "survey":
+                return f"only during the survey (phase {self.phase})"
+            if isinstance(command, ResumeCommand):
+                if not self._paused:
+                    return "not paused"
+                self._paused = False
+                return ""
+            self._paused = True
+            for m in self.members:  # hold where they are
+                s = m.link.state
+                if m.role == "plan" and s.lat_deg is not None and s.lon_deg is not None:
+                    m.link.setpoint = GlobalSetpoint(
+                        s.lat_deg, s.lon_deg, self.mission.survey_altitude_m
+                    )
+            return ""
+        if isinstance(command, RtlCommand | LandCommand):
+            mode = "rtl" if isinstance(command, RtlCommand) else "land"
+            targets = [m for m in self.members if command.sysid in (None, m.sysid)]
+            if not targets:
+                return f"vehicle {command.sysid} is not in this flight"
+            for m in targets:
+                if m.link.state.on_ground:
+                    continue
+                if m.action is not None and not m.action.done():
+                    m.action.cancel()
+                m.role = "home"
+                m.note(now_s, f"operator: {mode}")
+                m.action = tg.create_task(
+                    self._send_home(m, mode=mode), name=f"vehicle[{m.sysid}].{mode}"
+                )
+            return ""
+        if isinstance(command, AddHotspotCommand):
+            self.coverage = cov.with_hotspot(self.coverage, command.x, command.y, command.weight)
+            log.info("hotspot added at (%g, %g), weight %g", command.x, command.y, command.weight)
+            return ""
+        if isinstance(command, RemoveHotspotCommand):
+            n = self.coverage.n_hotspots
+            if command.index is not None:
+                index = command.index
+            elif command.x is not None and command.y is not None and n:
+                d = np.linalg.norm(self.coverage.hotspots_xy - [command.x, command.y], axis=1)
+                index = int(np.argmin(d))
+                if d[index] > self.mission.cover_radius:
+                    return f"no hotspot within {self.mission.cover_radius:g} cells of that point"
+            else:
+                return "give index, or x and y"
+            if not 0 <= index < n:
+                return f"no hotspot {index} (there are {n})"
+            self.coverage = cov.without_hotspot(self.coverage, index)
+            log.info("hotspot %d removed", index)
+            return ""
+        return f"unknown command {command.name}"
 
     # -- display ---------------------------------------------------------------------------------
 

@@ -22,6 +22,8 @@ from bee_gcs.coverage import BoolArray, CoverageState, FloatArray
 # Rounding of floats in the JSON: far below any physical meaning, and it keeps
 # the output byte-identical across numpy builds whose last bits differ.
 _DECIMALS = 6
+# Below this many vehicles a dense distance matrix beats building a KD-tree every sample.
+_DENSE_PAIRS_MAX = 64
 
 
 @dataclass(frozen=True)
@@ -50,7 +52,12 @@ def advance_tracks(
     last_xy = np.where(mask[:, None], xy, stats.last_xy)
     separation = stats.min_separation_cells
     live = xy[mask]
-    if live.shape[0] >= 2:
+    if 2 <= live.shape[0] <= _DENSE_PAIRS_MAX:
+        d = live[:, None, :] - live[None, :, :]
+        dist_sq = np.einsum("ijk,ijk->ij", d, d)
+        np.fill_diagonal(dist_sq, np.inf)
+        separation = min(separation, float(np.sqrt(dist_sq.min())))
+    elif live.shape[0] > _DENSE_PAIRS_MAX:
         dist, _ = cKDTree(live).query(live, k=2)
         separation = min(separation, float(dist[:, 1].min()))
     return replace(

@@ -602,7 +602,7 @@ def main(argv: list[str] | None = None) -> int:
             "## Throughput (one core)",
             "",
             "Planning steps per second: only `planner.step` is timed (the shared final stage,"
-            " `avoidance.finalise`, included; its share is given), over flights from the"
+            " `avoidance.finalise`, included, and without it), over flights from the"
             " co-located start. Paper size: the paper's mission, 5 vehicles x 20 hotspots,"
             f" {small_runs} flights each to completion (at most 300 steps), the planning-heavy"
             " first step included. Large: 1,000 vehicles x 1,000 uniform hotspots on a"

@@ -96,12 +96,12 @@ class AbcPlanner:
         self._grid = (mission.grid.size_x, mission.grid.size_y)
         self._separation = mission.safety.min_separation_m / mission.grid.cell_m
         self._radius = params.fitness_radius or float(mission.cover_radius)
+        self._grid_hi = np.array([self._grid[0] - 1, self._grid[1] - 1], dtype=np.float64)
         self._sources = np.zeros((0, 2))
         self._trials = np.zeros(0, dtype=np.int64)
 
     def _random_points(self, count: int) -> FloatArray:
-        hi = np.array([self._grid[0] - 1, self._grid[1] - 1], dtype=np.float64)
-        points: FloatArray = self._rng.uniform(0.0, hi, (count, 2))
+        points: FloatArray = self._rng.uniform(0.0, self._grid_hi, (count, 2))
         return points
 
     def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
@@ -112,7 +112,7 @@ class AbcPlanner:
             # Karaboga's initialisation: food sources at random.
             self._sources = self._random_points(n)
             self._trials = np.zeros(n, dtype=np.int64)
-        idx = np.flatnonzero(active)
+        idx = active.nonzero()[0]
         desired = positions.copy()
         open_mask = ~coverage.covered
         open_xy, open_w = coverage.hotspots_xy[open_mask], coverage.weights[open_mask]
@@ -133,11 +133,14 @@ class AbcPlanner:
         src = self._sources[idx]
         trials = self._trials[idx]
         f = weight_within(src, open_xy, open_w, self._radius)
-        # Employed bees.
+        # Employed bees: one candidate per source, kept if strictly fitter.
         cand = clip_grid(karaboga_candidates(src, rng), self._grid)
         cand_f = weight_within(cand, open_xy, open_w, self._radius)
-        src, f, improved = greedy_select(src, f, np.arange(m), cand, cand_f)
-        trials = np.where(improved, 0, trials + 1)
+        improved = cand_f > f
+        src[improved] = cand[improved]
+        f[improved] = cand_f[improved]
+        trials = trials + 1
+        trials[improved] = 0
         # Onlooker bees: P_i = fit_i / sum_j fit_j (uniform while every fitness is 0).
         count = round(self._p.onlookers * m)
         if count:
@@ -145,11 +148,12 @@ class AbcPlanner:
             cand = clip_grid(karaboga_candidates(src, rng)[chosen], self._grid)
             cand_f = weight_within(cand, open_xy, open_w, self._radius)
             src, f, improved = greedy_select(src, f, chosen, cand, cand_f)
-            trials = np.where(improved, 0, trials)
+            trials[improved] = 0
         # Scouts: abandoned sources are replaced by random ones.
         abandon = trials >= int(self._p.abandon_limit)
-        if np.any(abandon):
-            src[abandon] = self._random_points(int(abandon.sum()))
+        count = int(np.count_nonzero(abandon))
+        if count:
+            src[abandon] = self._random_points(count)
             trials[abandon] = 0
         self._sources[idx] = src
         self._trials[idx] = trials

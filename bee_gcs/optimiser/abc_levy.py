@@ -87,6 +87,7 @@ class AbcLevyPlanner:
         self._covered = np.zeros(0, dtype=np.int64)
         self._coverage_key = (-1, -1)
         self._best_xy = np.zeros((0, 2))
+        self._grid_hi = np.array([self._grid[0] - 1, self._grid[1] - 1], dtype=np.float64)
 
     def _reset(self, positions: FloatArray) -> None:
         n = positions.shape[0]
@@ -107,7 +108,7 @@ class AbcLevyPlanner:
         active = np.asarray(active, dtype=np.bool_)
         if positions.shape[0] != self._n:
             self._reset(positions)
-        idx = np.flatnonzero(active)
+        idx = active.nonzero()[0]
         desired = positions.copy()
         open_mask = ~coverage.covered
         open_xy, open_w = coverage.hotspots_xy[open_mask], coverage.weights[open_mask]
@@ -142,7 +143,7 @@ class AbcLevyPlanner:
         # 3: exploitation for high-fitness bees, exploration for the others. One
         # fitness evaluation serves the new points and the remembered best ones.
         memory = self._best_xy[idx]
-        both = self._fitness(np.vstack([y, memory]), open_xy, open_w)
+        both = self._fitness(np.concatenate((y, memory)), open_xy, open_w)
         f, memory_f = both[:m], both[m:]
         y = self._balance(y, f, memory, memory_f, open_xy, open_w)
         # The Results section's extras override the foraging move: leave an empty
@@ -170,19 +171,25 @@ class AbcLevyPlanner:
             counts = np.bincount(by[by >= 0], minlength=self._n)[: self._n]
             gained = counts[idx] > self._covered[idx]
             self._covered[idx] = counts[idx]
-        else:
-            gained = np.zeros(idx.size, dtype=np.bool_)
-        self._trials[idx] = np.where(gained, 0, self._trials[idx] + 1)
-        scouting = self._scouting[idx] & ~gained
+            trials = self._trials[idx] + 1
+            trials[gained] = 0
+            scouting = self._scouting[idx] & ~gained
+        else:  # the usual step: nobody gained, so nobody's flight is cut short
+            trials = self._trials[idx] + 1
+            scouting = self._scouting[idx]
         # Reached: the scout's flight ends once its random point is within one step.
-        done = scouting.copy()
-        if scouting.any():
-            done &= np.hypot(*(self._scout_xy[idx] - x).T) <= self._max_step
-        start = ~scouting & (self._trials[idx] >= int(self._p.stagnation_limit))
-        if np.any(start):
-            hi = np.array([self._grid[0] - 1, self._grid[1] - 1], dtype=np.float64)
-            self._scout_xy[idx[start]] = self._rng.uniform(0.0, hi, (int(start.sum()), 2))
-            self._trials[idx[start]] = 0
+        if np.count_nonzero(scouting):
+            d = self._scout_xy[idx] - x
+            done = scouting & (np.hypot(d[:, 0], d[:, 1]) <= self._max_step)
+        else:
+            done = scouting
+        start = trials >= int(self._p.stagnation_limit)
+        start &= ~scouting
+        count = int(np.count_nonzero(start))
+        if count:
+            self._scout_xy[idx[start]] = self._rng.uniform(0.0, self._grid_hi, (count, 2))
+            trials[start] = 0
+        self._trials[idx] = trials
         scouting = (scouting & ~done) | start
         self._scouting[idx] = scouting
         flying: BoolArray = scouting | done
@@ -199,8 +206,9 @@ class AbcLevyPlanner:
     ) -> FloatArray:
         """Step 3: x_i += beta (x_i - x_j) if high fitness, else x_i += alpha (x_best - x_i)."""
         y = y.copy()
-        high = (f > 0.0) & (f >= f.mean())
-        hi_idx = np.flatnonzero(high)
+        # np.add.reduce / m is f.mean() to the bit, without its Python wrapper.
+        high = (f > 0.0) & (f >= np.add.reduce(f) / f.size)
+        hi_idx = high.nonzero()[0]
         if hi_idx.size >= 2:
             dist, j = nearest_other(y[hi_idx])
             near = dist <= 2.0 * self._fitness_radius  # their fitness discs overlap
@@ -216,7 +224,7 @@ class AbcLevyPlanner:
             y[low] += self._p.alpha * (richest[near_idx] - y[low])
             return y
         # The swarm's best-known position: the best remembered point by current fitness.
-        k = int(np.argmax(memory_f))
+        k = int(memory_f.argmax())
         if memory_f[k] > 0.0:
             y[low] += self._p.alpha * (memory[k] - y[low])
         return y
@@ -237,7 +245,7 @@ class AbcLevyPlanner:
         """
         p, rng = self._p, self._rng
         f = self._fitness(y, open_xy, open_w)
-        sources = np.flatnonzero(eligible)
+        sources = eligible.nonzero()[0]
         count = round(p.onlookers * sources.size)
         if count == 0:
             return y, f

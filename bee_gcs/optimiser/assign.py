@@ -97,7 +97,7 @@ class AssignParams:
         integer=True,
         doc="cycles after a hotspot appears or a vehicle leaves or rejoins the plan",
     )
-    step_cycles: float = knob(1, lo=0, integer=True, doc="cycles on every other step")
+    step_cycles: float = knob(1, lo=0, integer=True, doc="cycles on a step without such an event")
     adaptive_levy: float = knob(
         1, lo=0, hi=1, integer=True, doc="1: scale levy_weight by the hotspot layout; 0: as given"
     )
@@ -204,7 +204,7 @@ class AssignPlanner:
         n = positions.shape[0]
         self._refresh_table()
         xy = self._table.xy
-        eff = np.linalg.norm(positions[:, None, :] - xy[None, :, :], axis=2) - self._r
+        eff = _norm(positions[:, None, :] - xy[None, :, :]) - self._r
         self._dv = np.maximum(eff, 0.0).tolist()
         open_set = frozenset(open_ids.tolist())
         active_t = tuple(bool(a) for a in active)
@@ -529,23 +529,24 @@ def fly_plan(
     h2 = np.where(has2[:, None], seconds_xy[busy], h1)
     back = _unit(p - h1)
     bend = back + np.where(has2[:, None], _unit(h2 - h1), 0.0)
-    bend = np.where(np.linalg.norm(bend, axis=1, keepdims=True) > 1e-9, bend, back)
+    bend = np.where((_norm(bend) > 1e-9)[:, None], bend, back)
     aim = h1 + aim_radius * _unit(bend)
-    to_aim = np.linalg.norm(aim - p, axis=1)
-    out = p + _unit(aim - p) * np.minimum(to_aim, max_step)[:, None]
+    to_aim_xy = aim - p
+    to_aim = _norm(to_aim_xy)
+    out = p + to_aim_xy * (np.minimum(to_aim, max_step) / np.maximum(to_aim, 1e-12))[:, None]
     near = has2 & (to_aim < max_step)
     if near.any():
         # Candidate directions from "at the disk" (always covers) to "at the one after";
         # take the one nearest the latter that still passes within aim_radius.
         pn, hn = p[near], h1[near]
-        u1 = _unit(aim[near] - pn)[:, None, :]
+        u1 = _unit(to_aim_xy[near])[:, None, :]
         u2 = _unit(h2[near] - pn)[:, None, :]
         frac = _TURN_FRACTIONS[None, :, None]
         ends = pn[:, None, :] + _unit((1.0 - frac) * u1 + frac * u2 + 1e-9 * u1) * max_step
         ab = ends - pn[:, None, :]
         rel = (hn - pn)[:, None, :]
         t = np.clip(np.sum(rel * ab, axis=2) / np.maximum(np.sum(ab * ab, axis=2), 1e-12), 0, 1)
-        miss = np.linalg.norm(rel - t[:, :, None] * ab, axis=2)
+        miss = _norm(rel - t[:, :, None] * ab)
         ok = miss <= aim_radius
         ok[:, -1] = True
         first = np.argmax(ok, axis=1)
@@ -554,9 +555,14 @@ def fly_plan(
     return setpoints
 
 
+def _norm(v: FloatArray) -> FloatArray:
+    result: FloatArray = np.hypot(v[..., 0], v[..., 1])
+    return result
+
+
 def _unit(v: FloatArray) -> FloatArray:
-    length = np.linalg.norm(v, axis=-1, keepdims=True)
-    result: FloatArray = np.where(length > 1e-12, v / np.maximum(length, 1e-12), 0.0)
+    """Unit vectors along the last axis; a zero vector stays zero."""
+    result: FloatArray = v / np.maximum(_norm(v), 1e-12)[..., None]
     return result
 
 

@@ -68,12 +68,12 @@ def finalise(
     positions = np.asarray(positions, dtype=np.float64)
     desired = np.asarray(desired, dtype=np.float64)
     active = np.asarray(active, dtype=np.bool_)
-    everyone = bool(active.all())
+    everyone = np.count_nonzero(active) == active.size
     if everyone:  # the usual case, without the index bookkeeping
         pos, obstacles = positions, positions[:0]
         cmd = clip_grid(limit_step(desired, pos, max_step), grid_shape)
     else:
-        idx = np.flatnonzero(active)
+        idx = active.nonzero()[0]
         if idx.size == 0:
             return positions.copy()
         pos, obstacles = positions[idx], positions[~active]
@@ -100,7 +100,7 @@ def _separate(
     m = cmd.shape[0]
     target = min_separation * _MARGIN
     for _ in range(_ITERATIONS):
-        points = np.vstack([cmd, obstacles]) if obstacles.shape[0] else cmd
+        points = np.concatenate((cmd, obstacles)) if obstacles.shape[0] else cmd
         pairs = _movable_pairs(points, m, min_separation)
         if pairs.shape[0] == 0:
             return cmd
@@ -212,6 +212,8 @@ def _sunflower(spacing: float, radius: float) -> FloatArray:
 def _movable_pairs(points: FloatArray, m: int, radius: float) -> NDArray[np.int64]:
     """Pairs closer than `radius` with at least one of the first `m` (movable) points."""
     pairs = pairs_within(points, radius)
+    if pairs.shape[0] == 0 or points.shape[0] == m:  # no obstacles: every pair is movable
+        return pairs
     return pairs[pairs[:, 0] < m]  # pairs are (i < j): i >= m means two obstacles
 
 

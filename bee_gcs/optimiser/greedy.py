@@ -4,8 +4,7 @@ The baseline the default planner must beat. A claim is kept until its hotspot
 is covered or removed (or the vehicle leaves the plan), so a vehicle never
 dithers between two hotspots at equal distance. Vehicles left without an
 unclaimed hotspot fly to the nearest unvisited one. The helpers here (stable
-hotspot ids, nearest-claim matching) are shared with
-`abc-levy-assign`.
+hotspot ids, nearest-claim matching) are shared with `abc-levy-assign`.
 """
 
 from __future__ import annotations
@@ -142,10 +141,9 @@ class GreedyPlanner:
         ids = self._table.ids(coverage.hotspots_xy)
         open_rows = np.flatnonzero(~coverage.covered)
         open_ids = ids[open_rows]
-        setpoints = positions.copy()
         if open_rows.size == 0:
             self._claims[:] = -1
-            return setpoints
+            return positions.copy()
         # A claim lapses when its hotspot is covered or removed, or its vehicle leaves the plan.
         self._claims[~np.isin(self._claims, open_ids) | ~active] = -1
         free_vehicles = np.flatnonzero(active & (self._claims < 0))

@@ -40,6 +40,11 @@ def levy_steps(
     the step a symmetric beta-stable variable.
     """
     u, v = rng.standard_normal((2, n, dims))
-    v = np.maximum(np.abs(v), _V_FLOOR)
-    steps: FloatArray = (weight * mantegna_sigma(beta)) * u / v ** (1.0 / beta)
+    # In place: at swarm sizes each temporary costs as much as the arithmetic.
+    np.abs(v, out=v)
+    np.maximum(v, _V_FLOOR, out=v)
+    np.power(v, 1.0 / beta, out=v)
+    u *= weight * mantegna_sigma(beta)
+    u /= v
+    steps: FloatArray = u
     return steps

@@ -23,10 +23,19 @@ _TINY = 1e-12
 
 def _dense_sq(points: FloatArray, targets: FloatArray) -> FloatArray:
     """Squared distances (n, k) between every point and every target."""
-    dx = points[:, 0, None] - targets[None, :, 0]
-    dy = points[:, 1, None] - targets[None, :, 1]
-    result: FloatArray = dx * dx + dy * dy
+    d = points[:, None, :] - targets[None, :, :]
+    d *= d
+    result: FloatArray = d[:, :, 0] + d[:, :, 1]
     return result
+
+
+@lru_cache(maxsize=64)
+def _upper_pairs(n: int) -> tuple[IntArray, IntArray]:
+    """Every index pair (i < j) of n points, row by row (read-only, shared between calls)."""
+    i, j = np.triu_indices(n, 1)
+    i, j = i.astype(np.int64), j.astype(np.int64)
+    i.flags.writeable = j.flags.writeable = False
+    return i, j
 
 
 def choose(rng: np.random.Generator, weights: FloatArray, count: int) -> IntArray:
@@ -34,12 +43,12 @@ def choose(rng: np.random.Generator, weights: FloatArray, count: int) -> IntArra
 
     Inverse-CDF sampling: Generator.choice costs tens of microseconds more per call.
     """
-    cdf = np.cumsum(weights)
+    cdf = weights.cumsum()
     total = float(cdf[-1]) if cdf.size else 0.0
     if total <= 0.0:
-        return rng.integers(0, weights.size, size=count).astype(np.int64)
-    idx = np.searchsorted(cdf, rng.random(count) * total, side="right")
-    return np.minimum(idx, weights.size - 1).astype(np.int64)
+        return rng.integers(0, weights.size, size=count).astype(np.int64, copy=False)
+    idx = cdf.searchsorted(rng.random(count) * total, side="right")
+    return np.minimum(idx, weights.size - 1).astype(np.int64, copy=False)
 
 
 def nearest(points: FloatArray, targets: FloatArray) -> tuple[FloatArray, IntArray]:
@@ -49,8 +58,8 @@ def nearest(points: FloatArray, targets: FloatArray) -> tuple[FloatArray, IntArr
         return np.full(n, np.inf), np.full(n, -1, dtype=np.int64)
     if n * k <= _DENSE_PAIRS:
         dist_sq = _dense_sq(points, targets)
-        idx = np.argmin(dist_sq, axis=1)
-        return np.sqrt(dist_sq[np.arange(n), idx]), idx.astype(np.int64)
+        idx = dist_sq.argmin(axis=1).astype(np.int64, copy=False)
+        return np.sqrt(np.minimum.reduce(dist_sq, axis=1)), idx
     dist, idx = cKDTree(targets).query(points, k=1)
     return np.asarray(dist, dtype=np.float64), np.asarray(idx, dtype=np.int64)
 
@@ -77,13 +86,13 @@ def pairs_within(points: FloatArray, radius: float) -> IntArray:
     if n < 2 or radius <= 0.0:
         return np.zeros((0, 2), dtype=np.int64)
     if n * n <= _DENSE_PAIRS:
-        dist_sq = _dense_sq(points, points)
-        np.fill_diagonal(dist_sq, np.inf)
-        if dist_sq.min() >= radius * radius:  # the usual case, answered cheaply
+        i, j = _upper_pairs(n)
+        d = points.take(i, axis=0) - points.take(j, axis=0)
+        d *= d
+        close = d[:, 0] + d[:, 1] < radius * radius
+        if not np.count_nonzero(close):  # the usual case, answered cheaply
             return np.zeros((0, 2), dtype=np.int64)
-        i, j = np.nonzero(dist_sq < radius * radius)
-        upper = i < j
-        return np.stack([i[upper], j[upper]], axis=1).astype(np.int64)
+        return np.stack([i[close], j[close]], axis=1)
     pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
     pairs = pairs.astype(np.int64).reshape(-1, 2)
     # query_pairs is inclusive of `radius`; keep the strict comparison of the dense path.
@@ -102,10 +111,11 @@ def unit(vectors: FloatArray) -> tuple[FloatArray, FloatArray]:
 def limit_step(targets: FloatArray, positions: FloatArray, max_step: float) -> FloatArray:
     """Each target pulled into the disc of radius `max_step` about its position (same direction)."""
     d = targets - positions
-    norm = np.hypot(d[:, 0], d[:, 1])
-    scale = np.minimum(1.0, max_step / np.maximum(norm, _TINY))
-    result: FloatArray = positions + d * scale[:, None]
-    return result
+    scale = max_step / np.maximum(np.hypot(d[:, 0], d[:, 1]), _TINY)
+    np.minimum(scale, 1.0, out=scale)
+    d *= scale[:, None]
+    d += positions
+    return d
 
 
 def clip_grid(points: FloatArray, grid_shape: tuple[int, int]) -> FloatArray:
@@ -129,8 +139,8 @@ def nearest_other(points: FloatArray) -> tuple[FloatArray, IntArray]:
         return np.full(n, np.inf), np.full(n, -1, dtype=np.int64)
     if n * n <= _DENSE_PAIRS:
         dist_sq = _dense_sq(points, points)
-        np.fill_diagonal(dist_sq, np.inf)
-        idx = np.argmin(dist_sq, axis=1)
-        return np.sqrt(dist_sq[np.arange(n), idx]), idx.astype(np.int64)
+        dist_sq.ravel()[:: n + 1] = np.inf  # the diagonal; np.fill_diagonal costs more here
+        idx = dist_sq.argmin(axis=1).astype(np.int64, copy=False)
+        return np.sqrt(np.minimum.reduce(dist_sq, axis=1)), idx
     dist, idx = cKDTree(points).query(points, k=2)
     return np.asarray(dist[:, 1], dtype=np.float64), np.asarray(idx[:, 1], dtype=np.int64)

@@ -213,6 +213,6 @@ async def test_bad_algorithm_is_rejected_before_connecting(tmp_path: Path) -> No
 
     mission = replace(small_mission(), algorithm=Algorithm(name="no-such-planner"))
     options = FlyOptions(connect=("udpin:127.0.0.1:0",), out_dir=tmp_path / "out", quiet=True)
-    with pytest.raises(ParamsError, match="algorithm.name"):
+    with pytest.raises(ParamsError, match=r"algorithm\.name"):
         await fly(mission, options)
     assert not (tmp_path / "out").exists()

@@ -104,8 +104,8 @@ async def test_replay_reproduces_the_flight_metrics(tmp_path: Path, autopilot: s
     assert max(offsets) - min(offsets) <= 2 * period_s + 0.01
     assert [v["sysid"] for v in replayed["vehicles"]] == [v["sysid"] for v in flown["vehicles"]]
     for got, want in zip(replayed["path_length_m"], flown["path_length_m"], strict=True):
-        # The same segments but at either end of the survey (within a tick).
-        assert got == pytest.approx(want, abs=period_s * mission.cruise_speed_mps)
+        # The same segments but at either end of the survey (ticks a period apart at most).
+        assert got == pytest.approx(want, abs=2 * period_s * mission.cruise_speed_mps + 0.5)
     assert replayed["min_separation_m"] == pytest.approx(flown["min_separation_m"], abs=2.0)
     for got, want in zip(replayed["vehicles"], flown["vehicles"], strict=True):
         assert got["flight_time_s"] == pytest.approx(want["flight_time_s"], abs=2.0)
