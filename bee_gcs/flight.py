@@ -18,6 +18,7 @@ import logging
 import os
 import signal
 import sys
+import time
 from collections import deque
 from collections.abc import AsyncIterator, Awaitable, Callable
 from dataclasses import dataclass, field
@@ -39,7 +40,7 @@ from bee_gcs.errors import (
 )
 from bee_gcs.geo import cell_to_wgs84, wgs84_to_cell
 from bee_gcs.link.router import Router, RouterParams
-from bee_gcs.link.tlog import TlogWriter
+from bee_gcs.link.tlog import TlogWriter, clock_marker_frame
 from bee_gcs.link.vehicle import (
     ESTIMATOR_MESSAGE,
     LAND_MODE,
@@ -82,6 +83,7 @@ _REJOIN_PAUSE_S = 0.5
 _TLOG_FLUSH_S = 0.5  # wall seconds: a crash loses at most this much of the log
 _STUB_STOP_S = 5.0
 _STUB_READY_S = 30.0
+_SITL_SPACING_M = 5.0
 _AGES_KEPT = 100_000
 
 
@@ -186,6 +188,13 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
     options.out_dir.mkdir(parents=True, exist_ok=True)
     flight = _Flight(mission, options, planner=planner, signing_key=signing_key, bridge=bridge)
     with TlogWriter(options.out_dir / "flight.tlog") as tlog:
+        # The first record marks when the mission clock read 0 and its speedup, so a
+        # replay of a sped-up flight lands on the same mission times as the flight.
+        zero_unix_s = time.time() - (time.monotonic() - flight.clock.start_monotonic_s)
+        tlog.write(
+            clock_marker_frame(gcs_sysid=mission.link.gcs_sysid, speedup=options.speedup),
+            t_unix_s=zero_unix_s,
+        )
         flight.router = Router(flight.router_params(), clock=flight.clock, tlog=tlog)
         try:
             try:
@@ -876,6 +885,9 @@ class _Flight:
             "--speedup",
             f"{self.options.speedup:g}",
             f"--home={float(lat):.8f},{float(lon):.8f},{mission.origin.alt_m:g}",
+            # Side by side with room to spare: they must never come closer than the safe distance.
+            "--spacing",
+            f"{max(_SITL_SPACING_M, 1.5 * mission.safety.min_separation_m):g}",
             *self.options.sitl_args,
         ]
         log_path = self.options.out_dir / "sitl.log"

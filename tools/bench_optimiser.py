@@ -46,6 +46,8 @@ HEATMAP_WEIGHTS = (1.5, 2.0, 2.5, 3.0)
 # Seconds past the planning budget a large-case child may take to finish its last step.
 _LARGE_GRACE_S = 25.0
 SIZE = 100
+# The default planner with its LevyWeight left as given: the adaptive weight's ablation.
+FIXED_LAMBDA = "abc-levy-assign, fixed LevyWeight"
 
 
 # -- hotspot layouts --------------------------------------------------------------------------
@@ -145,7 +147,7 @@ def fly(mission: Mission, planner: Planner) -> int | None:
 class Task:
     family: str
     seed: int
-    algorithm: str  # a registry name or "oracle"
+    algorithm: str  # a registry name, "oracle" or FIXED_LAMBDA
     max_steps: int
     oracle_s: float
 
@@ -168,7 +170,12 @@ def run_task(task: Task) -> tuple[Task, int | None, float]:
             fly(mission, oracle.RoutePlanner(mission, sol.routes)),
             float(oracle.model_steps(sol, mission.max_step)),
         )
-    run = run_once(mission, seed=task.seed, algorithm=task.algorithm)
+    if task.algorithm == FIXED_LAMBDA:
+        run = run_once(
+            mission, seed=task.seed, algorithm=ALGORITHMS[0], params={"adaptive_levy": 0}
+        )
+    else:
+        run = run_once(mission, seed=task.seed, algorithm=task.algorithm)
     return task, run.metrics.steps_to_cover_all, math.nan
 
 
@@ -312,7 +319,7 @@ def _fmt(x: float | None, digits: int = 1) -> str:
 def family_section(results: list[tuple[Task, int | None, float]], seeds: int) -> list[str]:
     oracle = {(t.family, t.seed): (s, m) for t, s, m in results if t.algorithm == "oracle"}
     flown = {key: s for key, (s, _) in oracle.items() if s is not None}
-    algorithms = ["oracle", *ALGORITHMS]
+    algorithms = ["oracle", ALGORITHMS[0], FIXED_LAMBDA, *ALGORITHMS[1:]]
     lines = [
         "## Families",
         "",
@@ -323,7 +330,9 @@ def family_section(results: list[tuple[Task, int | None, float]], seeds: int) ->
         " bound ceil(max_k(|h_k - start| - r) / max_step); *oracle*: median of steps / the"
         " oracle's flown steps on the same layout (OR-tools min-max routes flown with the same"
         " disk-aware flight; tools/oracle.py). *oracle (model)* is the oracle's route model alone,"
-        " ceil(makespan / max_step), which does not pay for turning or for the step granularity.",
+        " ceil(makespan / max_step), which does not pay for turning or for the step granularity."
+        f" *{FIXED_LAMBDA}* is the default with `adaptive_levy: 0` (the mission's LevyWeight"
+        " as given), the ablation of the adaptive LevyWeight.",
         "",
         "| family | algorithm | completed | steps | x LB | x oracle |",
         "|---|---|---|---|---|---|",
@@ -567,7 +576,7 @@ def main(argv: list[str] | None = None) -> int:
                 Task(family, seed, algorithm, args.max_steps, args.oracle_s)
                 for family in FAMILIES
                 for seed in range(args.seeds)
-                for algorithm in ("oracle", *ALGORITHMS)
+                for algorithm in ("oracle", *ALGORITHMS, FIXED_LAMBDA)
             ]
             results = pool.map(run_task, tasks, chunksize=1)
             lines += [*verdict_section(results), "", *family_section(results, args.seeds), ""]

@@ -25,7 +25,7 @@ log = logging.getLogger(__name__)
 Address = Hashable
 OnReceive = Callable[["Port", Address, bytes], None]
 
-_TCP_RETRY_S = 1.0
+_RETRY_S = 1.0
 _READ_CHUNK = 65536
 _UDP_BUFFER_BYTES = 4 << 20
 
@@ -181,16 +181,22 @@ class StreamPort(Port):
         return await serial_asyncio_fast.open_serial_connection(url=ep.device, baudrate=ep.baud)
 
     async def run(self) -> None:
+        """Connect, read, and on loss reconnect every second (a radio's USB may come back).
+
+        Only a serial device that cannot be opened at all is an error: a wrong path.
+        """
+        ever_connected = False
         while True:
             try:
                 reader, writer = await self._open()
-            except OSError as exc:
-                if self._endpoint.scheme != "tcp":
+            except OSError as exc:  # serial.SerialException is an OSError too
+                if self._endpoint.scheme != "tcp" and not ever_connected:
                     raise LinkError(f"{self.url}: {exc}") from exc
                 log.debug("%s: connect failed (%s); retrying", self.url, exc)
-                await asyncio.sleep(_TCP_RETRY_S)
+                await asyncio.sleep(_RETRY_S)
                 continue
             log.info("%s: connected", self.url)
+            ever_connected = True
             self._writer = writer
             self.connected.set()
             try:
@@ -202,10 +208,8 @@ class StreamPort(Port):
                 self._writer = None
                 self.connected.clear()
                 writer.close()
-            if self._endpoint.scheme != "tcp":
-                raise LinkError(f"{self.url}: the serial port closed")
             log.warning("%s: connection lost; reconnecting", self.url)
-            await asyncio.sleep(_TCP_RETRY_S)
+            await asyncio.sleep(_RETRY_S)
 
     def close(self) -> None:
         if self._writer is not None:

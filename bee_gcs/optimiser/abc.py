@@ -76,11 +76,15 @@ def greedy_select(
         return sources, fitness, improved
     order = np.lexsort((-cand_fitness, which))  # per source, its best candidate first
     grouped = which[order]
-    first = order[np.concatenate(([True], grouped[1:] != grouped[:-1]))]
+    head = np.empty(order.size, dtype=np.bool_)
+    head[0] = True
+    np.not_equal(grouped[1:], grouped[:-1], out=head[1:])
+    first = order[head]
     win = first[cand_fitness[first] > fitness[which[first]]]
-    sources[which[win]] = cand[win]
-    fitness[which[win]] = cand_fitness[win]
-    improved[which[win]] = True
+    target = which[win]
+    sources[target] = cand[win]
+    fitness[target] = cand_fitness[win]
+    improved[target] = True
     return sources, fitness, improved
 
 

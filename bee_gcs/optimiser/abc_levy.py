@@ -149,11 +149,14 @@ class AbcLevyPlanner:
         # The Results section's extras override the foraging move: leave an empty
         # zone toward the nearest open hotspot; a scout flies to its random point.
         y[escaping] = escape_xy[escaping]
-        y[scouting] = self._scout_xy[idx[scouting]]
+        if np.count_nonzero(scouting):
+            y[scouting] = self._scout_xy[idx[scouting]]
         y = clip_grid(limit_step(y, x, self._max_step), self._grid)
         # 4: safe-zone repulsion between bees closer than r.
         if p.safe_radius > 0.0:
-            y = clip_grid(repel(y, p.safe_radius, rng), self._grid)
+            repelled = repel(y, p.safe_radius, rng)
+            if repelled is not y:  # else no pair was within r, and y is inside the grid already
+                y = clip_grid(repelled, self._grid)
         # Onlooker bee phase. 5-6: Levy candidates for sources drawn by fitness, kept if better.
         y, f = self._onlookers(y, x, ~scouting, open_xy, open_w)
         # Each bee remembers its best-known position, re-scored every step as hotspots close.
@@ -204,8 +207,10 @@ class AbcLevyPlanner:
         open_xy: FloatArray,
         open_w: FloatArray,
     ) -> FloatArray:
-        """Step 3: x_i += beta (x_i - x_j) if high fitness, else x_i += alpha (x_best - x_i)."""
-        y = y.copy()
+        """Step 3: x_i += beta (x_i - x_j) if high fitness, else x_i += alpha (x_best - x_i).
+
+        Updates `y` in place and returns it.
+        """
         # np.add.reduce / m is f.mean() to the bit, without its Python wrapper.
         high = (f > 0.0) & (f >= np.add.reduce(f) / f.size)
         hi_idx = high.nonzero()[0]

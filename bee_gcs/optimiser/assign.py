@@ -23,13 +23,14 @@ covered and removed hotspots leave every plan, new ones and the share of a
 vehicle that left are inserted where they cost least, then a few ABC cycles
 run (more after such an event). The flown plan only changes when a better one
 is better by `switch_margin_cells`, so commands are stable step to step. A
-vehicle flies toward the point of its next hotspot's disk that bends least
-toward the hotspot after it, and on the step it covers one it turns toward
-the next as far as still covering it allows.
+vehicle flies toward the point of its next hotspot's disk on the bisector of
+the directions to itself and to the hotspot after (`fly_plan`), and on the
+step it covers one it turns toward the next as far as still covering it allows.
 
-Above `large_size` (active vehicles x open hotspots) the colony would not keep
-20 steps/s, and the planner runs a cheaper mode: persistent nearest claims
-through a KD-tree (as `greedy`) with the same disk-aware flight.
+Above `large_size` (active vehicles x open hotspots), or with more hotspots
+than its dense distance table allows, the colony would not keep 20 steps/s and
+the planner runs a cheaper mode: persistent nearest claims through a KD-tree
+(as `greedy`) with the same disk-aware flight.
 """
 
 from __future__ import annotations

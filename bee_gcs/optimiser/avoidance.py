@@ -187,10 +187,17 @@ def _place_one_by_one(
     seated = np.vstack([cmd[~crowded], obstacles])
     lattice = _sunflower(min_separation, max_step)
     limit = (min_separation * _MARGIN) ** 2
+    # Every candidate is within max_step of the vehicle's position, so only seated
+    # points within max_step + d of it can be too close (one cell of slack for
+    # rounding). Measured: abc-levy's first 60 steps at 1,000 vehicles x 1,000
+    # hotspots took 5.0 s of CPU against every seated point, 1.6 s with this filter.
+    reach_sq = (max_step + min_separation * _MARGIN + 1.0) ** 2
     for i in np.flatnonzero(crowded):
         cand = clip_grid(limit_step(pos[i] + lattice, pos[i], max_step), grid_shape)
         cand = np.vstack([cmd[i], cand])
-        d2 = ((cand[:, None, :] - seated[None, :, :]) ** 2).sum(axis=2)
+        off = seated - pos[i]
+        near = seated[np.einsum("pj,pj->p", off, off) <= reach_sq]
+        d2 = ((cand[:, None, :] - near[None, :, :]) ** 2).sum(axis=2)
         ok = np.flatnonzero(np.all(d2 >= limit, axis=1))
         if ok.size:
             cost = ((cand[ok] - cmd[i]) ** 2).sum(axis=1)
@@ -235,10 +242,7 @@ def _pushes(points: FloatArray, pairs: NDArray[np.int64], m: int, target: float)
     b_movable = b < m  # a < b, so a fixed obstacle can only be b
     share = np.where(b_movable, 0.5, 1.0)
     delta = direction * ((target - dist) * share)[:, None]
-    push = np.zeros((points.shape[0], 2))
-    np.add.at(push, a, delta)
-    np.add.at(push, b, -delta)
-    result: FloatArray = push[:m]
+    result: FloatArray = _pair_sums(points.shape[0], a, b, delta)[:m]
     return result
 
 
@@ -269,6 +273,7 @@ def repel(points: FloatArray, radius: float, rng: np.random.Generator) -> FloatA
 
     x_i <- x_i + r (x_i - x_j) / |x_i - x_j| for every j with |x_i - x_j| < r,
     summed over j; a coincident pair separates along a random direction.
+    Returns `points` itself (not a copy) when no pair is closer than `radius`.
     """
     pairs = pairs_within(points, radius)
     if pairs.shape[0] == 0:
@@ -279,11 +284,22 @@ def repel(points: FloatArray, radius: float, rng: np.random.Generator) -> FloatA
     if np.any(coincident):
         angle = rng.uniform(0.0, 2.0 * np.pi, int(np.count_nonzero(coincident)))
         direction[coincident] = np.stack([np.cos(angle), np.sin(angle)], axis=1)
-    push = np.zeros_like(points)
-    np.add.at(push, a, radius * direction)
-    np.add.at(push, b, -radius * direction)
-    result: FloatArray = points + push
+    result: FloatArray = points + _pair_sums(points.shape[0], a, b, radius * direction)
     return result
+
+
+def _pair_sums(n: int, a: NDArray[np.int64], b: NDArray[np.int64], delta: FloatArray) -> FloatArray:
+    """Row k: the sum of delta[p] over pairs with a[p] = k, minus that over pairs with b[p] = k.
+
+    The same sums, in the same order, as np.add.at(push, a, delta) then
+    np.add.at(push, b, -delta); bincount is 3x faster on the ~500,000 pairs of
+    a launch of 1,000 coincident vehicles.
+    """
+    index = np.concatenate((a, b))
+    push = np.empty((n, 2))
+    for k in range(2):
+        push[:, k] = np.bincount(index, np.concatenate((delta[:, k], -delta[:, k])), minlength=n)
+    return push
 
 
 def escape_targets(

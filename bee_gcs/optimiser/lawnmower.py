@@ -102,14 +102,14 @@ class LawnmowerPlanner:
         active = np.asarray(active, dtype=np.bool_)
         if coverage.all_covered:
             return positions.copy()
-        if not np.array_equal(active, self._active):
+        if active.shape != self._active.shape or np.count_nonzero(active != self._active):
             self._split(positions, active)
             self._active = active.copy()
         desired = positions.copy()
-        idx = np.flatnonzero(active)
+        idx = active.nonzero()[0]
         if idx.size:
             self._start_lanes(idx[self._lane[idx] < 0], positions)
-            if np.all(self._lane[idx] < 0):
+            if not np.count_nonzero(self._lane[idx] >= 0):
                 # Every vehicle's block is swept yet hotspots remain: sweep again.
                 self._split(positions, active)
                 self._start_lanes(idx, positions)
@@ -141,16 +141,20 @@ class LawnmowerPlanner:
         targets = positions[idx].copy()
         if on.size == 0:
             return targets
-        goal = np.stack([self._goal_x[on], self._lanes[self._lane[on]]], axis=1)
-        step = limit_step(goal, positions[on], self._max_step)
-        reached = np.hypot(*(goal - positions[on]).T) <= self._max_step + _REACHED
+        goal = np.empty((on.size, 2))
+        goal[:, 0] = self._goal_x[on]
+        goal[:, 1] = self._lanes[self._lane[on]]
+        here = positions[on]
+        step = limit_step(goal, here, self._max_step)
+        d = goal - here
+        reached = np.hypot(d[:, 0], d[:, 1]) <= self._max_step + _REACHED
         # Arriving at the entry end starts the sweep toward the far end; arriving at
         # the far end finishes the lane.
-        entering = on[reached & ~self._sweeping[on]]
+        sweeping = self._sweeping[on]
+        entering = on[reached & ~sweeping]
+        finishing = on[reached & sweeping]
         self._sweeping[entering] = True
         self._goal_x[entering] = self._x_end - self._goal_x[entering]
-        finishing = on[reached & self._sweeping[on]]
-        finishing = np.setdiff1d(finishing, entering)
         self._done[self._lane[finishing]] = True
         self._lane[finishing] = -1
         pos_in = np.searchsorted(idx, on)

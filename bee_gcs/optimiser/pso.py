@@ -15,6 +15,7 @@ as performing poorly.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -73,7 +74,7 @@ def pso_update(
     r1 = rng.uniform(0.0, 1.0, x.shape)
     r2 = rng.uniform(0.0, 1.0, x.shape)
     v_new = omega * v + c1 * r1 * (pbest - x) + c2 * r2 * (gbest - x)
-    if np.isfinite(v_max):
+    if math.isfinite(v_max):
         v_new = limit_step(v_new, np.zeros_like(v_new), v_max)
     x_new: FloatArray = x + v_new
     return x_new, v_new
@@ -107,7 +108,7 @@ class PsoPlanner:
                 hi = np.array([self._grid[0] - 1, self._grid[1] - 1], dtype=np.float64)
                 self._x = self._rng.uniform(0.0, hi, (n, 2))
             self._pbest = self._x.copy() if int(self._p.particles) == 1 else positions.copy()
-        idx = np.flatnonzero(active)
+        idx = active.nonzero()[0]
         desired = positions.copy()
         open_mask = ~coverage.covered
         open_xy, open_w = coverage.hotspots_xy[open_mask], coverage.weights[open_mask]
@@ -131,12 +132,13 @@ class PsoPlanner:
     ) -> FloatArray:
         p = self._p
         pbest = self._pbest[idx]
-        f_x = weight_within(x, open_xy, open_w, self._radius)
-        f_p = weight_within(pbest, open_xy, open_w, self._radius)
+        # One fitness evaluation serves the particles and their personal bests.
+        both = weight_within(np.concatenate((x, pbest)), open_xy, open_w, self._radius)
+        f_x, f_p = both[: idx.size], both[idx.size :]
         better = f_x > f_p
         pbest[better] = x[better]
-        f_p = np.where(better, f_x, f_p)
-        gbest = pbest[int(np.argmax(f_p))]
+        f_p[better] = f_x[better]
+        gbest = pbest[int(f_p.argmax())]
         x_new, v_new = pso_update(
             x,
             self._v[idx],

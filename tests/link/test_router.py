@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import os
+import tty
 from collections.abc import AsyncIterator
 
 import pytest
@@ -208,3 +211,32 @@ def test_urls() -> None:
     assert parse_url("udpout:127.0.0.1:14550").port == 14550
     with pytest.raises(ConnectionUrlError, match="unknown scheme"):
         parse_url("http:x:1")
+
+
+async def test_serial_port_over_a_pty() -> None:
+    master, slave = os.openpty()
+    tty.setraw(master)
+    tty.setraw(slave)
+    os.set_blocking(master, False)
+    r = Router(RouterParams(max_vehicles=1, heartbeat_hz=20.0), clock=MissionClock())
+    fake = FakeVehicle(1)
+    try:
+        async with r.open([f"serial:{os.ttyname(slave)}:115200"]):
+            task = asyncio.create_task(r.run(), name="test.router")
+            heard = bytearray()
+            async with asyncio.timeout(5):
+                while 1 not in r.vehicles or not heard:
+                    fake.mav.send(mavlink.MAVLink_heartbeat_message(2, 3, 0, 4, 4, 3))
+                    os.write(master, fake._out.frame)
+                    await asyncio.sleep(0.05)
+                    with contextlib.suppress(BlockingIOError):
+                        heard += os.read(master, 4096)
+            task.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await task
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert r.vehicles[1].state.mode == "GUIDED"
+    gcs = [m.get_type() for m in fake.mav.parse_buffer(bytes(heard)) or []]
+    assert "HEARTBEAT" in gcs  # the GCS heartbeat went out on the serial line

@@ -4,22 +4,18 @@ from __future__ import annotations
 
 import json
 import socket
-import struct
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from bee_gcs.flight import FlyOptions, fly
 from bee_gcs.geo import cell_to_wgs84
-from bee_gcs.link.tlog import TlogReader, clock_marker, parse_clock_marker
+from bee_gcs.link.tlog import TlogReader, parse_clock_marker
 from bee_gcs.mission import Hotspot, Mission, load_mission
 from bee_gcs.replay import ReplayOptions, replay
 from sitl_stub.process import open_stub
-
-from .logs import _Capture
 
 pytestmark = pytest.mark.slow
 
@@ -44,23 +40,10 @@ def _small_mission() -> Mission:
     )
 
 
-def _ensure_clock_marker(tlog: Path, speedup: float) -> bool:
-    """Prepend the mission-clock marker at the first record if fly did not write one.
-
-    Returns whether fly wrote it. (Until fly writes it, the test supplies it, at the
-    first record: fly's clock starts within milliseconds of its first record here,
-    because the stub is already sending when fly opens its port.)
-    """
+def _first_record_is_the_clock_marker(tlog: Path) -> bool:
     first = next(iter(TlogReader(tlog)))
     text = first.payload[1:51].split(b"\0")[0].decode(errors="replace")
-    if first.sysid == 255 and first.msgid == 253 and parse_clock_marker(text) is not None:
-        return True
-    out = _Capture()
-    mav = mav2.MAVLink(out, srcSystem=255, srcComponent=190)
-    mav.statustext_send(mav2.MAV_SEVERITY_INFO, clock_marker(speedup).encode())
-    marker = struct.pack(">Q", int(first.t_unix_s * 1e6)) + out.frame
-    tlog.write_bytes(marker + tlog.read_bytes())
-    return False
+    return first.sysid == 255 and first.msgid == 253 and parse_clock_marker(text) == SPEEDUP
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
@@ -78,7 +61,7 @@ async def test_replay_reproduces_the_flight_metrics(tmp_path: Path, autopilot: s
         )
         await fly(mission, options)
     flown = json.loads((out_dir / "metrics.json").read_text())["runs"][0]
-    fly_wrote_marker = _ensure_clock_marker(out_dir / "flight.tlog", SPEEDUP)
+    assert _first_record_is_the_clock_marker(out_dir / "flight.tlog")
     replayed_path = tmp_path / "replayed.json"
     await replay(out_dir / "flight.tlog", mission, ReplayOptions(json_path=replayed_path))
     replayed = json.loads(replayed_path.read_text())["runs"][0]
@@ -86,22 +69,16 @@ async def test_replay_reproduces_the_flight_metrics(tmp_path: Path, autopilot: s
 
     assert replayed["source"]["bad_records"] == 0
     assert replayed["covered"] == flown["covered"] == flown["n_hotspots"]
-    # fly's clock starts a little before its first record (its start-up, ~0.1 s wall);
-    # only fly's own marker pins mission time 0 exactly.
-    start_slack_s = 0.0 if fly_wrote_marker else 1.5
     assert replayed["time_to_cover_all_s"] == pytest.approx(
-        flown["time_to_cover_all_s"], abs=period_s + start_slack_s + 1e-6
+        flown["time_to_cover_all_s"], abs=period_s + 1e-6
     )
-    # Every hotspot by the same vehicle, at the same time up to one common offset (fly's
-    # start-up): each is accounted within one telemetry period after its sample, by fly's
-    # ticks and by replay's, so two accounts of a hotspot are within a period either way.
+    # Every hotspot by the same vehicle at the same time: each is accounted within one
+    # telemetry period after its sample, by fly's ticks and by replay's.
     placements = json.loads((out_dir / "placements.geojson").read_text())["features"]
     flown_at = {f["properties"]["hotspot"]: f["properties"] for f in placements}
-    offsets = []
     for h in replayed["hotspots"]:
         assert h["vehicle"] == flown_at[h["hotspot"]]["vehicle"]
-        offsets.append(flown_at[h["hotspot"]]["t_s"] - h["t_s"])
-    assert max(offsets) - min(offsets) <= 2 * period_s + 0.01
+        assert h["t_s"] == pytest.approx(flown_at[h["hotspot"]]["t_s"], abs=period_s + 0.01)
     assert [v["sysid"] for v in replayed["vehicles"]] == [v["sysid"] for v in flown["vehicles"]]
     for got, want in zip(replayed["path_length_m"], flown["path_length_m"], strict=True):
         # The same segments but at either end of the survey (ticks a period apart at most).
