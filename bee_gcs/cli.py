@@ -38,34 +38,28 @@ EXIT_ABORTED = 130
 log = logging.getLogger("bee_gcs")
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number (got {text!r})") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be at least 1 (got {value})")
-    return value
+def _number(
+    convert: Callable[[str], float], *, low: float, strict: bool
+) -> Callable[[str], float]:
+    """An argparse type: `convert`, then a lower bound, with a one-line reason when it fails."""
+    kind = "a whole number" if convert is int else "a number"
+    bound = f"greater than {low:g}" if strict else f"at least {low:g}"
+
+    def parse(text: str) -> float:
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not {kind} (got {text!r})") from None
+        if not (value > low if strict else value >= low):
+            raise argparse.ArgumentTypeError(f"must be {bound} (got {value:g})")
+        return value
+
+    return parse
 
 
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number (got {text!r})") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be 0 or more (got {value})")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number (got {text!r})") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be greater than 0 (got {value:g})")
-    return value
+_positive_int = _number(int, low=1, strict=False)
+_non_negative_int = _number(int, low=0, strict=False)
+_positive_float = _number(float, low=0, strict=True)
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -18,11 +18,17 @@ nearest-neighbour distance) / (0.82 sqrt(k)), which is about 1 for uniformly
 scattered hotspots and grows for clusters and lines, where moving whole runs
 of hotspots between vehicles pays. lambda = levy_weight / 3 * clip(c, 0.5, 3).
 
-Each step re-plans incrementally, warm-started from the previous population:
-covered and removed hotspots leave every plan, new ones and the share of a
-vehicle that left are inserted where they cost least, then a few ABC cycles
-run (more after such an event). The flown plan only changes when a better one
-is better by `switch_margin_cells`, so commands are stable step to step. A
+The colony re-plans when the plan's inputs change, warm-started from the
+previous population: on an *event* (a hotspot added, a vehicle leaving or
+rejoining the plan, a vehicle more than `off_track_steps` max steps from its last
+setpoint) new hotspots and the share of a vehicle that left are inserted where
+they cost least and `event_cycles` ABC cycles run; otherwise the current plan is
+flown and the colony only gets `step_cycles` background cycles every
+`cycle_every` steps (covered hotspots simply leave the flown routes; the
+population is repaired lazily when it next runs). That keeps quality at a
+fraction of the cost: the plan barely changes between events. The flown plan
+only changes when a better one is better by `switch_margin_cells`, so commands
+are stable step to step. A
 vehicle flies toward the point of its next hotspot's disk on the bisector of
 the directions to itself and to the hotspot after (`fly_plan`), and on the
 step it covers one it turns toward the next as far as still covering it allows.
@@ -49,7 +55,7 @@ from scipy.spatial import cKDTree
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.avoidance import finalise
-from bee_gcs.optimiser.greedy import HotspotTable, claim_nearest
+from bee_gcs.optimiser.greedy import HotspotTable, claim_nearest, member
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
 from bee_gcs.optimiser.params import build_params, knob
 from bee_gcs.optimiser.spatial import nearest
@@ -57,6 +63,7 @@ from bee_gcs.optimiser.spatial import nearest
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
+ComplexArray = NDArray[np.complex128]
 
 NAME = "abc-levy-assign"
 
@@ -72,9 +79,12 @@ _ADAPT_MIN, _ADAPT_MAX = 0.5, 3.0
 # Directions tried, between "at the disk" and "at the next hotspot", on the step
 # a vehicle covers a hotspot.
 _TURN_FRACTIONS = np.linspace(1.0, 0.0, 9)  # the last (0) is straight at the disk
+_TURN_KEEP = 1.0 - _TURN_FRACTIONS
 # 2-opt of the initial giant tour is O(k^2) per pass in Python: above this the
 # colony's own 2-opt moves do the work.
 _TOUR_2OPT_MAX = 150
+# The balanced split of the first tour bisects its longest run down to this (cells).
+_SPLIT_TOL_CELLS = 1e-3
 # The colony keeps a dense table of path lengths between every hotspot seen.
 _COLONY_MAX_HOTSPOTS = 600
 
@@ -90,7 +100,7 @@ class AssignParams:
         15, lo=1, integer=True, doc="failed trials before a scout replaces a plan"
     )
     initial_cycles: float = knob(
-        20, lo=0, integer=True, doc="ABC cycles when the first plan is built"
+        8, lo=0, integer=True, doc="ABC cycles when the first plan is built"
     )
     event_cycles: float = knob(
         5,
@@ -98,7 +108,18 @@ class AssignParams:
         integer=True,
         doc="cycles after a hotspot appears or a vehicle leaves or rejoins the plan",
     )
-    step_cycles: float = knob(1, lo=0, integer=True, doc="cycles on a step without such an event")
+    step_cycles: float = knob(
+        1, lo=0, integer=True, doc="background cycles every `cycle_every` steps without an event"
+    )
+    cycle_every: float = knob(
+        4, lo=1, integer=True, doc="steps between background cycles; between them the plan is flown"
+    )
+    off_track_steps: float = knob(
+        1.0,
+        lo=0,
+        lo_open=True,
+        doc="a vehicle this many max steps from its last setpoint is an event (re-plan)",
+    )
     adaptive_levy: float = knob(
         1, lo=0, hi=1, integer=True, doc="1: scale levy_weight by the hotspot layout; 0: as given"
     )
@@ -168,11 +189,15 @@ class AssignPlanner:
         self._near: list[list[int]] = []  # every hotspot's ids by distance
         self._dv: list[list[float]] = []  # effective vehicle-to-hotspot lengths, this step
         self._active: tuple[bool, ...] = ()
+        self._open: frozenset[int] = frozenset()  # open hotspots the population was repaired to
+        self._quiet_steps = 0  # steps since the colony last ran
+        self._setpoints: FloatArray | None = None  # the last commands, to spot an off-track vehicle
         self._pop: list[_Source] = []
         self._plan: _Source | None = None
         self._levy: list[float] = []
         self._lambda = self._levy_weight / _PAPER_LEVY_WEIGHT
         self._claims = np.full(mission.vehicles.count, -1, dtype=np.int64)  # cheap mode
+        self._xy_nan: FloatArray = np.zeros((0, 2))
 
     # -- the step ---------------------------------------------------------------------------
 
@@ -190,7 +215,7 @@ class AssignPlanner:
             firsts, seconds = self._claim_step(positions, open_ids, active)
         else:
             firsts, seconds = self._colony_step(positions, open_ids, active)
-        return finalise(
+        self._setpoints = finalise(
             self._fly(positions, firsts, seconds),
             positions,
             active,
@@ -198,21 +223,65 @@ class AssignPlanner:
             grid_shape=self._grid_shape,
             min_separation=self._separation,
         )
+        return self._setpoints.copy()
+
+    def _off_track(self, positions: FloatArray, active: BoolArray) -> bool:
+        """Whether an active vehicle is far from where it was last sent (wind, a manual move)."""
+        last = self._setpoints
+        if last is None or last.shape != positions.shape:
+            return True
+        gap = _norm(positions[active] - last[active])
+        return bool(np.any(gap > self._p.off_track_steps * self._max_step))
 
     def _colony_step(
         self, positions: FloatArray, open_ids: IntArray, active: BoolArray
     ) -> tuple[IntArray, IntArray]:
         n = positions.shape[0]
+        open_set = frozenset(open_ids.tolist())
+        active_t = tuple(bool(a) for a in active)
+        plan = self._plan
+        fresh = plan is None or len(plan.routes) != n
+        changed = (
+            fresh
+            or active_t != self._active
+            or not open_set <= self._open
+            or self._off_track(positions, active)
+        )
+        self._quiet_steps += 1
+        if changed or self._quiet_steps >= self._p.cycle_every:
+            self._quiet_steps = 0
+            plan = self._optimise(positions, open_set, active_t, fresh=fresh, changed=changed)
+        else:
+            assert plan is not None  # not fresh
+            # Between colony runs only covered hotspots leave the flown routes; the population
+            # catches up in `_repair` when it next runs.
+            plan.routes = [[h for h in route if h in open_set] for route in plan.routes]
+            self._open = open_set
+        firsts = np.full(n, -1, dtype=np.int64)
+        seconds = np.full(n, -1, dtype=np.int64)
+        for i, route in enumerate(plan.routes):
+            if route:
+                firsts[i] = route[0]
+                seconds[i] = route[1] if len(route) > 1 else -1
+        return firsts, seconds
+
+    def _optimise(
+        self,
+        positions: FloatArray,
+        open_set: frozenset[int],
+        active_t: tuple[bool, ...],
+        *,
+        fresh: bool,
+        changed: bool,
+    ) -> _Source:
+        """Repair the population to the current inputs, run the colony, pick the plan to fly."""
+        n = positions.shape[0]
         self._refresh_table()
         xy = self._table.xy
         eff = _norm(positions[:, None, :] - xy[None, :, :]) - self._r
         self._dv = np.maximum(eff, 0.0).tolist()
-        open_set = frozenset(open_ids.tolist())
-        active_t = tuple(bool(a) for a in active)
         vehicles = [i for i in range(n) if active_t[i]]
         plan = self._plan
-        fresh = plan is None or len(plan.routes) != n
-        changed = fresh or active_t != self._active or not open_set <= self._planned()
         if changed:
             self._lambda = self._levy_weight / _PAPER_LEVY_WEIGHT
             if self._p.adaptive_levy:
@@ -228,24 +297,14 @@ class AssignPlanner:
                 self._repair(src, open_set, vehicles)
             cycles = self._p.event_cycles if changed else self._p.step_cycles
         self._active = active_t
+        self._open = open_set
         for _ in range(int(cycles)):
             self._cycle(vehicles)
         best = min(self._pop, key=lambda s: s.value)
         if best.value < plan.value - self._p.switch_margin_cells:
             plan = best.copy()
         self._plan = plan
-        firsts = np.full(n, -1, dtype=np.int64)
-        seconds = np.full(n, -1, dtype=np.int64)
-        for i in vehicles:
-            route = plan.routes[i]
-            if route:
-                firsts[i] = route[0]
-                seconds[i] = route[1] if len(route) > 1 else -1
-        return firsts, seconds
-
-    def _planned(self) -> set[int]:
-        routes = self._plan.routes if self._plan is not None else []
-        return {h for route in routes for h in route}
+        return plan
 
     def _refresh_table(self) -> None:
         if self._table_version == self._table.version:
@@ -475,11 +534,11 @@ class AssignPlanner:
             grown = np.full(n, -1, dtype=np.int64)
             grown[: min(n, self._claims.size)] = self._claims[:n]
             self._claims = grown
-        self._claims[~np.isin(self._claims, open_ids) | ~active] = -1
+        self._claims[~active | ~member(self._claims, open_ids, self._table.size)] = -1
         xy = self._table.xy
         free = np.flatnonzero(active & (self._claims < 0))
         if free.size:
-            unclaimed = open_ids[~np.isin(open_ids, self._claims)]
+            unclaimed = open_ids[~member(open_ids, self._claims, self._table.size)]
             got = claim_nearest(positions[free], xy[unclaimed])
             ok = got >= 0
             self._claims[free[ok]] = unclaimed[got[ok]]
@@ -494,11 +553,13 @@ class AssignPlanner:
     # -- flying the plan --------------------------------------------------------------------
 
     def _fly(self, positions: FloatArray, firsts: IntArray, seconds: IntArray) -> FloatArray:
-        xy = self._table.xy
+        if self._xy_nan.shape[0] != self._table.size + 1:
+            # Hotspot positions by id with a nan row last, so that id -1 (none) reads as nan.
+            self._xy_nan = np.vstack((self._table.xy, np.full((1, 2), np.nan)))
         return fly_plan(
             positions,
-            np.where((firsts >= 0)[:, None], xy[np.maximum(firsts, 0)], np.nan),
-            np.where((seconds >= 0)[:, None], xy[np.maximum(seconds, 0)], np.nan),
+            self._xy_nan[firsts],
+            self._xy_nan[seconds],
             max_step=self._max_step,
             aim_radius=self._p.aim_fraction * self._r,
         )
@@ -524,46 +585,51 @@ def fly_plan(
     busy = np.flatnonzero(~np.isnan(firsts_xy[:, 0]))
     if busy.size == 0:
         return setpoints
-    p = positions[busy]
-    h1 = firsts_xy[busy]
-    has2 = ~np.isnan(seconds_xy[busy, 0])
-    h2 = np.where(has2[:, None], seconds_xy[busy], h1)
+    # Points as complex numbers: a 2-D vector operation is one numpy call, not two or three,
+    # which is most of the cost at a few vehicles (this runs every step).
+    p, h1, h2 = _complex(positions[busy]), _complex(firsts_xy[busy]), _complex(seconds_xy[busy])
+    has2 = ~np.isnan(h2.real)
+    h2 = np.where(has2, h2, h1)
     back = _unit(p - h1)
-    bend = back + np.where(has2[:, None], _unit(h2 - h1), 0.0)
-    bend = np.where((_norm(bend) > 1e-9)[:, None], bend, back)
-    aim = h1 + aim_radius * _unit(bend)
-    to_aim_xy = aim - p
-    to_aim = _norm(to_aim_xy)
-    out = p + to_aim_xy * (np.minimum(to_aim, max_step) / np.maximum(to_aim, 1e-12))[:, None]
+    bend = back + _unit(h2 - h1)  # without a second hotspot h2 - h1 is zero, so is its unit
+    bend = np.where(np.abs(bend) > 1e-9, bend, back)
+    to_aim_v = h1 + aim_radius * _unit(bend) - p
+    to_aim = np.abs(to_aim_v)
+    out = p + to_aim_v * (np.minimum(to_aim, max_step) / np.maximum(to_aim, 1e-12))
     near = has2 & (to_aim < max_step)
     if near.any():
         # Candidate directions from "at the disk" (always covers) to "at the one after";
         # take the one nearest the latter that still passes within aim_radius.
-        pn, hn = p[near], h1[near]
-        u1 = _unit(to_aim_xy[near])[:, None, :]
-        u2 = _unit(h2[near] - pn)[:, None, :]
-        frac = _TURN_FRACTIONS[None, :, None]
-        ends = pn[:, None, :] + _unit((1.0 - frac) * u1 + frac * u2 + 1e-9 * u1) * max_step
-        ab = ends - pn[:, None, :]
-        rel = (hn - pn)[:, None, :]
-        t = np.clip(np.sum(rel * ab, axis=2) / np.maximum(np.sum(ab * ab, axis=2), 1e-12), 0, 1)
-        miss = _norm(rel - t[:, :, None] * ab)
-        ok = miss <= aim_radius
+        pn = p[near, None]
+        u1 = _unit(to_aim_v[near])[:, None]
+        u2 = _unit(h2[near, None] - pn)
+        ab = _unit(_TURN_KEEP * u1 + _TURN_FRACTIONS * u2 + 1e-9 * u1) * max_step
+        rel = h1[near, None] - pn
+        t = np.minimum(
+            np.maximum((rel * ab.conj()).real / np.maximum(ab.real**2 + ab.imag**2, 1e-12), 0.0),
+            1.0,
+        )
+        ok = np.abs(rel - t * ab) <= aim_radius
         ok[:, -1] = True
-        first = np.argmax(ok, axis=1)
-        out[near] = ends[np.arange(first.size), first]
-    setpoints[busy] = out
+        out[near] = (pn + ab)[np.arange(ok.shape[0]), np.argmax(ok, axis=1)]
+    setpoints[busy] = np.column_stack((out.real, out.imag))
     return setpoints
+
+
+def _complex(xy: FloatArray) -> ComplexArray:
+    """(m, 2) points as m complex numbers x + iy."""
+    result: ComplexArray = np.ascontiguousarray(xy, dtype=np.float64).view(np.complex128)[:, 0]
+    return result
+
+
+def _unit(v: ComplexArray) -> ComplexArray:
+    """Unit vectors; a zero vector stays zero."""
+    result: ComplexArray = v / np.maximum(np.abs(v), 1e-12)
+    return result
 
 
 def _norm(v: FloatArray) -> FloatArray:
     result: FloatArray = np.hypot(v[..., 0], v[..., 1])
-    return result
-
-
-def _unit(v: FloatArray) -> FloatArray:
-    """Unit vectors along the last axis; a zero vector stays zero."""
-    result: FloatArray = v / np.maximum(_norm(v), 1e-12)[..., None]
     return result
 
 
@@ -613,6 +679,8 @@ def _split(
     lo, hi = 0.0, max(from_start[tour[0]], from_start[tour[-1]]) + pref[-1]
     best = cut(hi) or [tour]
     for _ in range(40):
+        if hi - lo <= _SPLIT_TOL_CELLS:
+            break
         mid = (lo + hi) / 2.0
         runs = cut(mid)
         if runs is None:

@@ -79,6 +79,15 @@ class HotspotTable:
         return self._xy_array
 
 
+def member(ids: IntArray, of: IntArray, size: int) -> BoolArray:
+    """`np.isin(ids, of)` for ids in [-1, size) (-1: none, never a member), by a lookup table."""
+    table = np.zeros(size + 1, dtype=np.bool_)  # the last slot stands for -1
+    table[of] = True
+    table[-1] = False
+    result: BoolArray = table[ids]
+    return result
+
+
 def claim_nearest(vehicle_xy: FloatArray, hotspot_xy: FloatArray) -> IntArray:
     """Match vehicles to distinct hotspots, closest pairs first; -1 for a vehicle left without one.
 
@@ -92,9 +101,13 @@ def claim_nearest(vehicle_xy: FloatArray, hotspot_xy: FloatArray) -> IntArray:
     claim = np.full(m, -1, dtype=np.int64)
     if m == 0 or k == 0:
         return claim
-    points, group = np.unique(vehicle_xy, axis=0, return_inverse=True)
-    group = group.reshape(-1)
-    members = [list(np.flatnonzero(group == g)) for g in range(points.shape[0])]
+    # Complex numbers sort by real then imaginary part: the order of np.unique(axis=0) on
+    # (x, y) rows, at a fraction of its cost.
+    keys, group = np.unique(vehicle_xy[:, 0] + 1j * vehicle_xy[:, 1], return_inverse=True)
+    points = np.column_stack((keys.real, keys.imag))
+    by_group = np.argsort(group.reshape(-1), kind="stable")
+    bounds = np.searchsorted(group.reshape(-1)[by_group], np.arange(1, keys.size))
+    members = [part.tolist() for part in np.split(by_group, bounds)]
     tree = cKDTree(hotspot_xy)
     taken = np.zeros(k, dtype=np.bool_)
     pending = np.arange(points.shape[0])
@@ -145,10 +158,10 @@ class GreedyPlanner:
             self._claims[:] = -1
             return positions.copy()
         # A claim lapses when its hotspot is covered or removed, or its vehicle leaves the plan.
-        self._claims[~np.isin(self._claims, open_ids) | ~active] = -1
+        self._claims[~active | ~member(self._claims, open_ids, self._table.size)] = -1
         free_vehicles = np.flatnonzero(active & (self._claims < 0))
         if free_vehicles.size:
-            unclaimed = ~np.isin(open_ids, self._claims)
+            unclaimed = ~member(open_ids, self._claims, self._table.size)
             if unclaimed.any():
                 rows = np.flatnonzero(unclaimed)
                 got = claim_nearest(positions[free_vehicles], coverage.hotspots_xy[open_rows[rows]])
@@ -156,9 +169,7 @@ class GreedyPlanner:
                 self._claims[free_vehicles[ok]] = open_ids[rows[got[ok]]]
         goals = positions.copy()
         claimed = active & (self._claims >= 0)
-        row_of = {int(h): int(r) for h, r in zip(open_ids, open_rows, strict=True)}
-        goal_rows = [row_of[int(h)] for h in self._claims[claimed]]
-        goals[claimed] = coverage.hotspots_xy[goal_rows]
+        goals[claimed] = self._table.xy[self._claims[claimed]]
         spare = np.flatnonzero(active & (self._claims < 0))
         if spare.size:
             _, idx = nearest(positions[spare], coverage.hotspots_xy[open_rows])

@@ -71,8 +71,9 @@ def pso_update(
     v_max: float = np.inf,
 ) -> tuple[FloatArray, FloatArray]:
     """One PSO update of positions `x` and velocities `v` (rows are particles); returns (x, v)."""
-    r1 = rng.uniform(0.0, 1.0, x.shape)
-    r2 = rng.uniform(0.0, 1.0, x.shape)
+    # rng.random is rng.uniform(0, 1) to the bit (0 + 1 * u, one double each), at half the cost.
+    r1 = rng.random(x.shape)
+    r2 = rng.random(x.shape)
     v_new = omega * v + c1 * r1 * (pbest - x) + c2 * r2 * (gbest - x)
     if math.isfinite(v_max):
         v_new = limit_step(v_new, np.zeros_like(v_new), v_max)
@@ -94,6 +95,7 @@ class PsoPlanner:
         self._grid = (mission.grid.size_x, mission.grid.size_y)
         self._separation = mission.safety.min_separation_m / mission.grid.cell_m
         self._radius = params.fitness_radius or float(mission.cover_radius)
+        self._virtual = int(params.particles) == 1
         self._v = np.zeros((0, 2))
         self._x = np.zeros((0, 2))
         self._pbest = np.zeros((0, 2))
@@ -104,20 +106,20 @@ class PsoPlanner:
         n = positions.shape[0]
         if self._v.shape[0] != n:
             self._v = self._rng.uniform(-self._max_step, self._max_step, (n, 2))
-            if int(self._p.particles) == 1:
+            if self._virtual:
                 hi = np.array([self._grid[0] - 1, self._grid[1] - 1], dtype=np.float64)
                 self._x = self._rng.uniform(0.0, hi, (n, 2))
-            self._pbest = self._x.copy() if int(self._p.particles) == 1 else positions.copy()
+            self._pbest = self._x.copy() if self._virtual else positions.copy()
         idx = active.nonzero()[0]
         desired = positions.copy()
         open_mask = ~coverage.covered
         open_xy, open_w = coverage.hotspots_xy[open_mask], coverage.weights[open_mask]
         if idx.size and open_xy.shape[0]:
-            virtual = int(self._p.particles) == 1
-            x = self._x[idx] if virtual else positions[idx]
-            desired[idx] = self._move(idx, x, open_xy, open_w)
-            if virtual:
-                self._x[idx] = clip_grid(desired[idx], self._grid)
+            x = self._x[idx] if self._virtual else positions[idx]
+            moved = self._move(idx, x, open_xy, open_w)
+            desired[idx] = moved
+            if self._virtual:
+                self._x[idx] = clip_grid(moved, self._grid)
         return finalise(
             desired,
             positions,
@@ -151,7 +153,7 @@ class PsoPlanner:
             v_max=self._max_step,
         )
         if self._levy:
-            x_new = x_new + levy_steps(self._rng, idx.size, weight=p.levy_weight, beta=p.levy_beta)
+            x_new += levy_steps(self._rng, idx.size, weight=p.levy_weight, beta=p.levy_beta)
         self._pbest[idx] = pbest
         self._v[idx] = v_new
         return x_new
