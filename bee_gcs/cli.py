@@ -38,9 +38,7 @@ EXIT_ABORTED = 130
 log = logging.getLogger("bee_gcs")
 
 
-def _number(
-    convert: Callable[[str], float], *, low: float, strict: bool
-) -> Callable[[str], float]:
+def _number(convert: Callable[[str], float], *, low: float, strict: bool) -> Callable[[str], float]:
     """An argparse type: `convert`, then a lower bound, with a one-line reason when it fails."""
     kind = "a whole number" if convert is int else "a number"
     bound = f"greater than {low:g}" if strict else f"at least {low:g}"

@@ -295,6 +295,11 @@ class AssignPlanner:
         else:
             for src in [plan, *self._pop]:
                 self._repair(src, open_set, vehicles)
+            if active_t != self._active:
+                # Repair only moves a leaving vehicle's share; a scout with a plan built afresh
+                # for the new set of vehicles gives one that rejoins a share at once.
+                worst = max(range(len(self._pop)), key=lambda j: self._pop[j].value)
+                self._pop[worst] = self._construct(positions, sorted(open_set), vehicles, n)
             cycles = self._p.event_cycles if changed else self._p.step_cycles
         self._active = active_t
         self._open = open_set
