@@ -274,6 +274,7 @@ class _Flight:
         self._bridge = bridge
         self._paused = False
         self._survey_start_s: float | None = None
+        self._first_survey_sample_s: float | None = None
         self.options = options
         self.clock = MissionClock(speedup=options.speedup)
         self._signing_key = signing_key
@@ -624,9 +625,14 @@ class _Flight:
             ]
         )
         if surveying.any():
+            if self._first_survey_sample_s is None:
+                self._first_survey_sample_s = now_s
+            # Steps in the metrics are nominal step periods since the first survey sample,
+            # as in replay (and as the unit of time in simulate); re-plans are `planning_steps`.
+            step = 1 + int((now_s - self._first_survey_sample_s) // self.mission.step_period_s)
             before = self.coverage.covered
             self.coverage = cov.advance(
-                self.coverage, starts, positions, t_s=now_s, step=self.step, active=surveying
+                self.coverage, starts, positions, t_s=now_s, step=step, active=surveying
             )
             if self._bridge is not None:
                 for k in np.flatnonzero(self.coverage.covered & ~before):

@@ -100,7 +100,7 @@ class AssignParams:
         15, lo=1, integer=True, doc="failed trials before a scout replaces a plan"
     )
     initial_cycles: float = knob(
-        8, lo=0, integer=True, doc="ABC cycles when the first plan is built"
+        20, lo=0, integer=True, doc="ABC cycles when the first plan is built"
     )
     event_cycles: float = knob(
         5,
