@@ -85,6 +85,8 @@ _STUB_STOP_S = 5.0
 _STUB_READY_S = 30.0
 _SITL_SPACING_M = 5.0
 _AGES_KEPT = 100_000
+# Phases in which the survey is still to come or going on.
+_BEFORE_RETURN = frozenset({"connect", "preflight", "takeoff", "survey"})
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -300,6 +302,8 @@ class _Flight:
         self._setpoints_at_start: dict[int, int] = {}
         self._telemetry_age_s: deque[float] = deque(maxlen=_AGES_KEPT)
         self._abort = asyncio.Event()
+        # Set when the operator sends every vehicle home over MQTT: (mode, what they said).
+        self._operator_stop: tuple[str, str] | None = None
         self._signals = 0
         self._command = CommandParams(
             timeout_s=mission.timeouts.command_s, retries=mission.timeouts.command_retries
@@ -368,11 +372,15 @@ class _Flight:
             phases.cancel()
         # The phases task is cancelled (its own errors are dropped: the operator decided).
         self.phase = "abort"
-        log.warning("abort: every vehicle in the air goes home (%s)", self.mission.safety.on_abort)
         mode = "land" if self.mission.safety.on_abort == "land" else "rtl"
+        how = ""
+        if self._operator_stop is not None:  # over MQTT: in the mode the operator asked for
+            mode, said = self._operator_stop
+            how = f" over MQTT ({said})"
+        log.warning("abort%s: every vehicle in the air goes home (%s)", how, mode)
         await self._come_home(mode=mode)
         await self._wait_down(timeout_s=self.mission.timeouts.return_s, phase="abort")
-        raise AbortedError("aborted by the operator; every vehicle is down")
+        raise AbortedError(f"aborted by the operator{how}; every vehicle is down")
 
     async def _phases(self) -> None:
         t, limits = self.mission.timeouts, self.mission.limits
@@ -592,7 +600,8 @@ class _Flight:
         planned[:, 1] = np.clip(planned[:, 1], margin, self.mission.grid.size_y - 1 - margin)
         lat, lon = cell_to_wgs84(self.mission, planned)
         for m in self.members:
-            if active[m.index] and m.role == "plan":  # not sent home while we planned
+            # Not sent home, and no pause, while we planned: a pause's hold point stands.
+            if active[m.index] and m.role == "plan" and not self._paused:
                 m.link.setpoint = GlobalSetpoint(
                     float(lat[m.index]), float(lon[m.index]), self.mission.survey_altitude_m
                 )
@@ -1085,6 +1094,13 @@ class _Flight:
             return ""
         if isinstance(command, RtlCommand | LandCommand):
             mode = "rtl" if isinstance(command, RtlCommand) else "land"
+            if command.sysid is None and self.phase in _BEFORE_RETURN:
+                # Everyone home is the operator ending the flight, as Ctrl-C does: the
+                # phases stop (a take-off too) and the flight ends "aborted".
+                if not self._abort.is_set():
+                    self._operator_stop = (mode, f"{mode}, command {command.id!r}")
+                    self._abort.set()
+                return ""
             targets = [m for m in self.members if command.sysid in (None, m.sysid)]
             if not targets:
                 return f"vehicle {command.sysid} is not in this flight"
@@ -1099,6 +1115,9 @@ class _Flight:
                     self._send_home(m, mode=mode), name=f"vehicle[{m.sysid}].{mode}"
                 )
             return ""
+        hotspots = isinstance(command, AddHotspotCommand | RemoveHotspotCommand)
+        if hotspots and self.phase not in _BEFORE_RETURN:
+            return f"the survey is over (phase {self.phase})"
         if isinstance(command, AddHotspotCommand):
             self.coverage = cov.with_hotspot(self.coverage, command.x, command.y, command.weight)
             log.info("hotspot added at (%g, %g), weight %g", command.x, command.y, command.weight)

@@ -8,9 +8,12 @@ details stay here; the rest of the link speaks keyword-named functions.
 
 from __future__ import annotations
 
+import binascii
 import enum
+import operator
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,6 +55,13 @@ _POSITION_ONLY_MASK = (
 # MAVLink signing timestamps count 10 us units since 2015-01-01 00:00 UTC.
 _SIGNING_EPOCH_UNIX_S = 1420070400
 _V2_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sysid, compid, msgid
+_V2_MAGIC = 0xFD
+_V2_OVERHEAD = 12  # header (10) and CRC (2) of an unsigned MAVLink 2 frame
+
+# Bytes with their bits reversed: the MAVLink CRC (CRC-16/MCRF4XX) is the reflected
+# form of CRC-CCITT, so binascii.crc_hqx (C speed) over bit-reversed bytes computes it
+# with the result bit-reversed too. Shared with the .tlog reader.
+BIT_REVERSED = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
 
 
 class FrameKind(enum.Enum):
@@ -140,7 +150,46 @@ class Codec:
         return self._mav.signing.secret_key is not None
 
     def decode(self, data: bytes) -> list[Frame]:
-        """Every complete frame in `data` (partial frames wait for the next call)."""
+        """Every complete frame in `data` (partial frames wait for the next call).
+
+        Whole, unsigned, CRC-valid frames of the common telemetry messages at the
+        front of `data` are decoded here (pymavlink's parser costs several times
+        more); the first frame that is anything else, and everything after it, goes
+        to pymavlink, as does all of `data` while signing is on or pymavlink holds
+        a partial frame. pymavlink would have accepted those frames the same way
+        and been left with an empty buffer, so the results are the same as its.
+        """
+        mav = self._mav
+        if mav.signing.secret_key is not None or mav.buf_len():
+            return self._parse(data)
+        frames: list[Frame] = []
+        n = len(data)
+        pos = 0
+        reversed_data = b""
+        while n - pos >= _V2_OVERHEAD and data[pos] == _V2_MAGIC and data[pos + 2] == 0:
+            end = pos + _V2_OVERHEAD + data[pos + 1]
+            fast = _FAST_DECODERS.get(data[pos + 7] | data[pos + 8] << 8 | data[pos + 9] << 16)
+            if fast is None or end > n:
+                break
+            if not reversed_data:
+                reversed_data = bytes(data).translate(BIT_REVERSED)
+            crc_at = end - 2
+            crc = binascii.crc_hqx(
+                fast.reversed_extra, binascii.crc_hqx(reversed_data[pos + 1 : crc_at], 0xFFFF)
+            )
+            if crc != reversed_data[crc_at] << 8 | reversed_data[crc_at + 1]:
+                break  # pymavlink reports it
+            frames.append(fast.frame(bytes(data[pos:end])))
+            pos = end
+        if pos:  # leave pymavlink as its own parse of these frames would have
+            mav.total_packets_received += len(frames)
+            mav.total_bytes_received += pos
+            mav.expected_length = _V2_OVERHEAD
+        if pos < n:
+            frames.extend(self._parse(data[pos:]))
+        return frames
+
+    def _parse(self, data: bytes) -> list[Frame]:
         parsed = self._mav.parse_buffer(data)
         return [] if parsed is None else [_frame(m) for m in parsed]
 
@@ -225,7 +274,39 @@ class Codec:
         lon_deg: float,
         rel_alt_m: float,
     ) -> bytes:
-        """SET_POSITION_TARGET_GLOBAL_INT, position only, altitude relative to home."""
+        """SET_POSITION_TARGET_GLOBAL_INT, position only, altitude relative to home.
+
+        Unsigned frames are packed here, byte for byte as pymavlink would (it is
+        the one message sent at the setpoint rate to every vehicle); signed ones
+        by pymavlink, which owns the signing timestamp.
+        """
+        mav = self._mav
+        if not mav.signing.sign_outgoing:
+            payload = _SETPOINT.unpacker.pack(
+                self._time_boot_ms(),
+                round(lat_deg * 1e7),
+                round(lon_deg * 1e7),
+                rel_alt_m,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                _POSITION_ONLY_MASK,
+                target_system,
+                target_component,
+                mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            )
+            frame = _pack_unsigned(
+                _SETPOINT, payload, seq=mav.seq, sysid=mav.srcSystem, compid=mav.srcComponent
+            )
+            mav.seq = (mav.seq + 1) % 256
+            mav.total_packets_sent += 1
+            mav.total_bytes_sent += len(frame)
+            return frame
         return self._pack(
             mavlink.MAVLink_set_position_target_global_int_message(
                 time_boot_ms=self._time_boot_ms(),
@@ -255,6 +336,122 @@ class Codec:
         )
 
 
+# -- dialect tables for the .tlog reader and the fast paths below -------------------------
+# The reader in link/tlog.py checks and decodes frames itself for speed; these give it
+# the dialect's facts so that it needs no pymavlink import of its own.
+
+
+def crc_extras() -> dict[int, int]:
+    """Message id -> CRC_EXTRA for every message of the dialect (ardupilotmega and common)."""
+    return {int(msgid): int(cls.crc_extra) for msgid, cls in mavlink.mavlink_map.items()}
+
+
+def payload_format(name: str) -> str:
+    """The struct format of a message's payload on the wire, fields in wire order.
+
+    E.g. 'HEARTBEAT' -> '<IBBBBB'. MAVLink 2 may trim trailing zero bytes: pad
+    the payload to `struct.calcsize` before unpacking.
+    """
+    return str(mavlink.mavlink_map[message_id(name)].unpacker.format)
+
+
+def payload_decoder(name: str) -> Callable[[bytes], tuple[Any, ...]]:
+    """A payload (as on the wire) to its field values in wire order, zero-padding trimmed ones.
+
+    Longer payloads (fields of a newer dialect) are cut to the known fields, as pymavlink does.
+    """
+    unpacker = struct.Struct(payload_format(name))
+    size = unpacker.size
+    unpack = unpacker.unpack_from
+
+    def decode(payload: bytes) -> tuple[Any, ...]:
+        if len(payload) < size:
+            payload = payload + bytes(size - len(payload))
+        return unpack(payload)
+
+    return decode
+
+
+# -- fast paths -----------------------------------------------------------------------------
+
+_SETPOINT = mavlink.MAVLink_set_position_target_global_int_message
+
+
+def _pack_unsigned(msgtype: Any, payload: bytes, *, seq: int, sysid: int, compid: int) -> bytes:
+    """An unsigned MAVLink 2 frame, as pymavlink's `MAVLink_message._pack` makes it."""
+    payload = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 trims trailing zeros
+    msgid = int(msgtype.id)
+    header = _V2_HEADER.pack(
+        _V2_MAGIC, len(payload), 0, 0, seq, sysid, compid, msgid & 0xFFFF, msgid >> 16
+    )
+    body = header[1:] + payload
+    crc = binascii.crc_hqx(
+        bytes([BIT_REVERSED[msgtype.crc_extra]]),
+        binascii.crc_hqx(body.translate(BIT_REVERSED), 0xFFFF),
+    )
+    return header + payload + bytes([BIT_REVERSED[crc >> 8], BIT_REVERSED[crc & 0xFF]])
+
+
+class _FastDecoder:
+    """Builds pymavlink's message object for one message type from a checked frame.
+
+    The result is what pymavlink's `MAVLink.decode` returns for an unsigned
+    frame: same class, same field values (wire order sorted back to the
+    definition's, arrays as lists), same `_msgbuf`, `_payload`, `_crc`, `_header`.
+    """
+
+    def __init__(self, msgtype: Any) -> None:
+        self._msgtype = msgtype
+        self.reversed_extra = bytes([BIT_REVERSED[msgtype.crc_extra]])
+        self._unpack = payload_decoder(msgtype.msgname)
+        self._args = _argument_builder(list(msgtype.orders), list(msgtype.lengths))
+
+    def frame(self, raw: bytes) -> Frame:
+        m = self._msgtype(*self._args(self._unpack(raw[10:-2])))
+        msgbuf = bytearray(raw)
+        m._signed = False
+        m._msgbuf = msgbuf
+        m._payload = msgbuf[6:-2]  # (sic: pymavlink's offset, kept for equality)
+        m._crc = raw[-2] | raw[-1] << 8
+        _, mlen, incompat, compat, seq, sysid, compid, low, high = _V2_HEADER.unpack_from(raw)
+        m._header = mavlink.MAVLink_header(
+            low | high << 16, incompat, compat, mlen, seq, sysid, compid
+        )
+        return Frame(FrameKind.MESSAGE, raw, sysid, compid, seq, m)
+
+
+def _argument_builder(orders: list[int], lengths: list[int]) -> Callable[[tuple[Any, ...]], Any]:
+    """Wire-order values to constructor arguments, as pymavlink's decode sorts them."""
+    if all(n == 1 for n in lengths):
+        return operator.itemgetter(*orders)  # every fast message has several fields
+    spans = []
+    for order in orders:
+        start = sum(lengths[:order])
+        spans.append((start, lengths[order]))
+    return lambda t: [t[a] if n == 1 else list(t[a : a + n]) for a, n in spans]
+
+
+# The messages that make up nearly all inbound traffic: the vehicles' telemetry
+# streams and command answers. None has a char array (pymavlink strips those).
+_FAST_MESSAGES = (
+    "HEARTBEAT",
+    "GLOBAL_POSITION_INT",
+    "SYS_STATUS",
+    "BATTERY_STATUS",
+    "GPS_RAW_INT",
+    "EKF_STATUS_REPORT",
+    "ESTIMATOR_STATUS",
+    "EXTENDED_SYS_STATE",
+    "HOME_POSITION",
+    "VFR_HUD",
+    "COMMAND_ACK",
+    "ATTITUDE",
+)
+_FAST_DECODERS = {
+    message_id(name): _FastDecoder(mavlink.mavlink_map[message_id(name)]) for name in _FAST_MESSAGES
+}
+
+
 def _frame(m: Any) -> Frame:
     raw = bytes(m.get_msgbuf())
     if m.get_type() != "BAD_DATA":
@@ -274,22 +471,3 @@ def _frame(m: Any) -> Frame:
         _, _, _, _, seq, sysid, compid, _, _ = _V2_HEADER.unpack_from(raw)
         return Frame(kind, raw, sysid, compid, seq)
     return Frame(kind, raw, 0, 0, 0)
-
-
-# -- dialect tables for the .tlog reader (added for replay; additive) ----------------------
-# The reader in link/tlog.py checks and decodes frames itself for speed; these give it
-# the dialect's facts so that it needs no pymavlink import of its own.
-
-
-def crc_extras() -> dict[int, int]:
-    """Message id -> CRC_EXTRA for every message of the dialect (ardupilotmega and common)."""
-    return {int(msgid): int(cls.crc_extra) for msgid, cls in mavlink.mavlink_map.items()}
-
-
-def payload_format(name: str) -> str:
-    """The struct format of a message's payload on the wire, fields in wire order.
-
-    E.g. 'HEARTBEAT' -> '<IBBBBB'. MAVLink 2 may trim trailing zero bytes: pad
-    the payload to `struct.calcsize` before unpacking.
-    """
-    return str(mavlink.mavlink_map[message_id(name)].unpacker.format)

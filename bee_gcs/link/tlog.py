@@ -73,10 +73,9 @@ _V1_HEADER = 6  # magic, len, seq, sysid, compid, msgid
 _SIGNATURE = 13
 _MAX_RECORD = _TS + _V2_HEADER + 255 + 2 + _SIGNATURE
 _MIN_RECORD = _TS + _V1_HEADER + 2
-# Bytes with their bits reversed: the MAVLink CRC (CRC-16/MCRF4XX) is the reflected
-# form of CRC-CCITT, so binascii.crc_hqx (C speed) over bit-reversed bytes computes it
-# with the result bit-reversed too; reversing the stored CRC's bytes compares them.
-_REVERSED = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+# binascii.crc_hqx over bit-reversed bytes computes the MAVLink CRC bit-reversed
+# (codec.BIT_REVERSED says why); reversing the stored CRC's bytes compares them.
+_REVERSED = codec.BIT_REVERSED
 
 
 def _reversed_crc_extras() -> dict[int, bytes]:
@@ -243,16 +242,7 @@ class TlogReader:
 
 def decoder(name: str) -> Callable[[bytes], tuple[Any, ...]]:
     """A struct unpacker for one message type's payload (zero-padding trimmed payloads)."""
-    unpacker = struct.Struct(codec.payload_format(name))
-    size = unpacker.size
-    unpack = unpacker.unpack_from
-
-    def decode(payload: bytes) -> tuple[Any, ...]:
-        if len(payload) < size:
-            payload = payload + bytes(size - len(payload))
-        return unpack(payload)
-
-    return decode
+    return codec.payload_decoder(name)  # the one the live link's fast decode uses too
 
 
 # A STATUSTEXT the GCS logs as the first record of a flight: the instant its mission clock

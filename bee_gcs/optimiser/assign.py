@@ -459,17 +459,19 @@ class AssignPlanner:
         best_value, best_at = math.inf, (vehicles[0], 0, False)
         for b in vehicles:
             route = src.routes[b]
+            dvb = dv[b]
             rest_max = second if b == top else costs[top]
             for flip, (enter, leave) in enumerate(ends):
                 # The plan's value only grows with the delta: the best place in a route is its
                 # smallest delta.
                 if not route:
-                    delta, pos = dv[b][enter], 0
+                    delta, pos = dvb[enter], 0
                 else:
+                    # `d` is symmetric: d[x][enter] is row_in[x].
                     row_in, row_out = d[enter], d[leave]
-                    deltas = [dv[b][enter] + row_out[route[0]] - dv[b][route[0]]]
+                    deltas = [dvb[enter] + row_out[route[0]] - dvb[route[0]]]
                     deltas += [
-                        d[x][enter] + row_out[y] - d[x][y] for x, y in itertools.pairwise(route)
+                        row_in[x] + row_out[y] - d[x][y] for x, y in itertools.pairwise(route)
                     ]
                     deltas.append(row_in[route[-1]])
                     delta = min(deltas)

@@ -163,6 +163,27 @@ def test_a_hotspot_added_mid_run_is_covered_and_a_removed_one_is_forgotten() -> 
     assert min(np.linalg.norm(t - [95.0, 95.0], axis=1).min() for t in tracks) <= 3.0
 
 
+def test_a_vehicle_pushed_off_its_leg_is_planned_from_where_it_is() -> None:
+    # Between events the planner flies its current plan; a vehicle far from its last setpoint
+    # (wind, a manual move) is such an event.
+    mission = _mission(_layout("uniform", np.random.default_rng(12)))
+    planner = _default(mission, 3)
+    positions = np.tile(np.asarray(mission.start, dtype=np.float64), (5, 1))
+    coverage = initial_coverage(mission)
+    active = np.ones(5, dtype=np.bool_)
+    for step in range(1, 401):
+        if step == 5:
+            positions = positions.copy()
+            positions[0] = (2.0, 97.0)  # blown into the far corner
+        setpoints = planner.step(positions, coverage, active)
+        assert np.all(np.linalg.norm(setpoints - positions, axis=1) <= mission.max_step + 1e-9)
+        coverage = cov.advance(coverage, positions, setpoints, t_s=float(step), step=step)
+        positions = setpoints
+        if coverage.all_covered:
+            break
+    assert coverage.all_covered
+
+
 def test_same_seed_same_flight() -> None:
     mission = _mission(_layout("adversarial", np.random.default_rng(8)))
     first = run_once(mission, seed=11, max_steps=400)
