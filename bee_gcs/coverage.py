@@ -9,9 +9,13 @@ A hotspot is covered when the segment a vehicle flies (one planning step in
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from bee_gcs.mission import Mission
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -81,6 +85,17 @@ def initial(
         visits=np.zeros((grid_size[1], grid_size[0]), dtype=np.int64),
         last_cell=np.full((n_vehicles, 2), -1, dtype=np.int64),
         cover_radius=float(cover_radius),
+    )
+
+
+def for_mission(mission: Mission, *, n_vehicles: int | None = None) -> CoverageState:
+    """Nothing covered yet, for the mission's hotspots (and its vehicle count by default)."""
+    return initial(
+        np.array([[h.x, h.y] for h in mission.hotspots], dtype=np.float64).reshape(-1, 2),
+        np.array([h.weight for h in mission.hotspots], dtype=np.float64),
+        grid_size=(mission.grid.size_x, mission.grid.size_y),
+        cover_radius=mission.cover_radius,
+        n_vehicles=mission.vehicles.count if n_vehicles is None else n_vehicles,
     )
 
 

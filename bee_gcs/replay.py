@@ -167,13 +167,7 @@ class _Replay:
         self.gcs_sysid = mission.link.gcs_sysid
         self.alt_min_m = AT_ALTITUDE * mission.survey_altitude_m
         self.tick_s = 1.0 / mission.rates.telemetry_hz
-        self.coverage = cov.initial(
-            np.array([[h.x, h.y] for h in mission.hotspots], dtype=np.float64).reshape(-1, 2),
-            np.array([h.weight for h in mission.hotspots], dtype=np.float64),
-            grid_size=(mission.grid.size_x, mission.grid.size_y),
-            cover_radius=mission.cover_radius,
-            n_vehicles=0,
-        )
+        self.coverage = cov.for_mission(mission, n_vehicles=0)
         self.tracks = metrics.initial_tracks(0)
         self.vehicles: dict[int, _Vehicle] = {}
         self.order: list[_Vehicle] = []  # by index (order of appearance)

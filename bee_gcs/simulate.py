@@ -20,17 +20,6 @@ class SimulatedRun:
     tracks_xy: np.ndarray  # (steps + 1, n, 2) cells, the start included
 
 
-def initial_coverage(mission: Mission) -> cov.CoverageState:
-    """Nothing covered yet, for this mission's hotspots and vehicles."""
-    return cov.initial(
-        np.array([[h.x, h.y] for h in mission.hotspots], dtype=np.float64).reshape(-1, 2),
-        np.array([h.weight for h in mission.hotspots], dtype=np.float64),
-        grid_size=(mission.grid.size_x, mission.grid.size_y),
-        cover_radius=mission.cover_radius,
-        n_vehicles=mission.vehicles.count,
-    )
-
-
 def run_once(
     mission: Mission,
     *,
@@ -48,7 +37,7 @@ def run_once(
     n = mission.vehicles.count
     positions = np.tile(np.asarray(mission.start, dtype=np.float64), (n, 1))
     active = np.ones(n, dtype=np.bool_)
-    coverage = initial_coverage(mission)
+    coverage = cov.for_mission(mission)
     # The launch point is shared in simulate, so separation is measured from the first step on.
     tracks = initial_tracks(n, positions)
     history = [positions]

@@ -32,10 +32,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bee_gcs import coverage as cov
+from bee_gcs.coverage import for_mission
 from bee_gcs.mission import Grid, Hotspot, Limits, Mission, Vehicles, load_mission
 from bee_gcs.optimiser import ALGORITHMS, make_planner
 from bee_gcs.optimiser.planner import Planner
-from bee_gcs.simulate import initial_coverage, run_once
+from bee_gcs.simulate import run_once
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -131,7 +132,7 @@ def fly(mission: Mission, planner: Planner) -> int | None:
     n = mission.vehicles.count
     positions = np.tile(np.asarray(mission.start, dtype=np.float64), (n, 1))
     active = np.ones(n, dtype=np.bool_)
-    coverage = initial_coverage(mission)
+    coverage = for_mission(mission)
     for step in range(1, mission.limits.max_steps + 1):
         setpoints = planner.step(positions, coverage, active)
         coverage = cov.advance(
@@ -244,7 +245,7 @@ def throughput(
         n = mission.vehicles.count
         positions = np.tile(np.asarray(mission.start, dtype=np.float64), (n, 1))
         active = np.ones(n, dtype=np.bool_)
-        coverage = initial_coverage(mission)
+        coverage = for_mission(mission)
         try:
             for step in range(1, steps + 1):
                 t0 = time.perf_counter()
@@ -561,10 +562,12 @@ def main(argv: list[str] | None = None) -> int:
         " lambda = levy_weight / 3 x clip(c, 0.5, 3), where c = (RMS distance of the open"
         " hotspots to their centroid / their mean nearest-neighbour distance) / (0.82 sqrt(k))"
         " is about 1 for uniformly scattered hotspots and grows for clusters and lines, where"
-        " moving whole runs between vehicles pays. Each step re-plans warm: covered and"
-        " removed hotspots leave every plan, new ones and a lost vehicle's share are inserted"
-        " where they cost least, then 1 ABC cycle (5 after such an event, 20 at the start);"
-        " the flown plan changes only for one shorter by 0.5 cell. Each vehicle flies to the"
+        " moving whole runs between vehicles pays. Plans are kept warm: covered and removed"
+        " hotspots leave every plan, new ones and a lost vehicle's share are inserted where"
+        " they cost least; an event (a hotspot added, a vehicle leaving or rejoining, or one"
+        " more than a max step off its last setpoint) runs 5 ABC cycles, otherwise 1 cycle"
+        " runs every 4 steps (20 at the start); the flown plan changes only for one shorter"
+        " by 0.5 cell. Each vehicle flies to the"
         " point of its next hotspot's disk that bends toward the hotspot after, and turns on"
         " the step it covers it. Above 20,000 active vehicles x open hotspots it runs a cheap"
         " mode: persistent nearest claims through a KD-tree (as `greedy`), same flight.",

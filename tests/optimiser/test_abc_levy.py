@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from bee_gcs import coverage as cov
+from bee_gcs.coverage import for_mission
 from bee_gcs.mission import Grid, Hotspot, Mission, Vehicles, load_mission
 from bee_gcs.optimiser import make_planner
-from bee_gcs.simulate import initial_coverage, run_once
+from bee_gcs.simulate import run_once
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
@@ -69,7 +70,7 @@ def fly(
     planner = make_planner("abc-levy", mission, np.random.default_rng(planner_seed))
     n = mission.vehicles.count
     positions = np.tile(np.asarray(mission.start, dtype=np.float64), (n, 1))
-    state = state or initial_coverage(mission)
+    state = state or for_mission(mission)
     for step in range(1, steps + 1):
         active = active_at(step) if callable(active_at) else np.ones(n, dtype=bool)
         if add_at and step in add_at:
@@ -122,7 +123,7 @@ def test_zone_escape_flies_straight_at_the_nearest_open_hotspot() -> None:
         levy_weight=0.0,
         params={"safe_radius": 0.0, "onlookers": 0.0},
     )
-    state = initial_coverage(mission)
+    state = for_mission(mission)
     position = np.array([[0.0, 0.0]])
     for _ in range(10):
         out = planner.step(position, state, np.ones(1, dtype=bool))
@@ -140,7 +141,7 @@ def test_a_stagnating_bee_scouts_by_flying_not_by_teleporting() -> None:
         np.random.default_rng(5),
         params={"stagnation_limit": 3.0, "zone_radius": 200.0},
     )
-    state = initial_coverage(mission)
+    state = for_mission(mission)
     position = np.array([[50.0, 0.0]])
     scouted = 0
     for _ in range(300):

@@ -12,12 +12,13 @@ import pytest
 from numpy.typing import NDArray
 
 from bee_gcs import coverage as cov
+from bee_gcs.coverage import for_mission
 from bee_gcs.errors import ParamsError
 from bee_gcs.mission import Grid, Hotspot, Mission, Vehicles, load_mission
 from bee_gcs.optimiser import DEFAULT_ALGORITHM, make_planner
 from bee_gcs.optimiser.assign import adaptive_factor, fly_plan
 from bee_gcs.optimiser.planner import Planner
-from bee_gcs.simulate import initial_coverage, run_once
+from bee_gcs.simulate import run_once
 
 ROOT = Path(__file__).resolve().parents[2]
 FloatArray = NDArray[np.float64]
@@ -63,7 +64,7 @@ def _fly(
     """simulate's loop with a hook to change coverage and the active set between steps."""
     n = mission.vehicles.count
     positions = np.tile(np.asarray(mission.start, dtype=np.float64), (n, 1))
-    coverage = initial_coverage(mission)
+    coverage = for_mission(mission)
     tracks = [positions]
     for step in range(1, cap + 1):
         active = np.ones(n, dtype=np.bool_) if active_at is None else active_at(step)
@@ -169,7 +170,7 @@ def test_a_vehicle_pushed_off_its_leg_is_planned_from_where_it_is() -> None:
     mission = _mission(_layout("uniform", np.random.default_rng(12)))
     planner = _default(mission, 3)
     positions = np.tile(np.asarray(mission.start, dtype=np.float64), (5, 1))
-    coverage = initial_coverage(mission)
+    coverage = for_mission(mission)
     active = np.ones(5, dtype=np.bool_)
     for step in range(1, 401):
         if step == 5:

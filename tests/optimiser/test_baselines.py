@@ -7,12 +7,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bee_gcs import coverage as cov
+from bee_gcs.coverage import for_mission
 from bee_gcs.mission import Grid, Hotspot, Mission, Vehicles
 from bee_gcs.optimiser import make_planner
 from bee_gcs.optimiser.abc import greedy_select, karaboga_candidates
 from bee_gcs.optimiser.lawnmower import lane_ys
 from bee_gcs.optimiser.pso import pso_update
-from bee_gcs.simulate import initial_coverage
 
 
 def sphere(x: np.ndarray) -> np.ndarray:
@@ -109,7 +109,7 @@ def fly(mission: Mission, algorithm: str, steps: int, lost: int | None = None) -
     planner = make_planner(algorithm, mission, np.random.default_rng(0))
     n = mission.vehicles.count
     positions = np.tile(np.asarray(mission.start, dtype=np.float64), (n, 1))
-    state = initial_coverage(mission)
+    state = for_mission(mission)
     for step in range(1, steps + 1):
         active = np.ones(n, dtype=bool)
         if lost is not None and step >= 10:

@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 
 from bee_gcs import coverage as cov
+from bee_gcs.coverage import for_mission
 from bee_gcs.errors import ParamsError
 from bee_gcs.mission import load_mission
 from bee_gcs.optimiser import make_planner
 from bee_gcs.optimiser.greedy import HotspotTable, claim_nearest
-from bee_gcs.simulate import initial_coverage, run_once
+from bee_gcs.simulate import run_once
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "missions" / "paper-20-hotspots.yaml"
@@ -35,7 +36,7 @@ def test_vehicles_head_for_distinct_hotspots() -> None:
     mission = load_mission(PAPER)
     planner = make_planner("greedy", mission, np.random.default_rng(0))
     positions = np.array([[50.0, 0.0], [50.0, 0.0], [20.0, 20.0], [80.0, 10.0], [5.0, 95.0]])
-    setpoints = planner.step(positions, initial_coverage(mission), np.ones(5, dtype=np.bool_))
+    setpoints = planner.step(positions, for_mission(mission), np.ones(5, dtype=np.bool_))
     xy = np.array([[h.x, h.y] for h in mission.hotspots])
     heading = setpoints - positions
     goals = []
@@ -61,7 +62,7 @@ def test_claim_nearest_scales_to_a_co_located_swarm() -> None:
 
 def test_hotspot_ids_survive_additions_and_removals() -> None:
     mission = load_mission(PAPER)
-    state = initial_coverage(mission)
+    state = for_mission(mission)
     table = HotspotTable()
     before = table.ids(state.hotspots_xy)
     state = cov.with_hotspot(cov.without_hotspot(state, 3), 1.0, 2.0, 1.0)

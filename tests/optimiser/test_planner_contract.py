@@ -39,16 +39,6 @@ def missions(draw: st.DrawFn) -> Mission:
     )
 
 
-def initial_coverage(mission: Mission) -> cov.CoverageState:
-    return cov.initial(
-        np.array([[h.x, h.y] for h in mission.hotspots], dtype=np.float64).reshape(-1, 2),
-        np.array([h.weight for h in mission.hotspots], dtype=np.float64),
-        grid_size=(mission.grid.size_x, mission.grid.size_y),
-        cover_radius=mission.cover_radius,
-        n_vehicles=mission.vehicles.count,
-    )
-
-
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 @settings(
     max_examples=100,
@@ -64,7 +54,7 @@ def test_every_setpoint_is_within_max_step_and_the_grid(
     n = mission.vehicles.count
     hi = np.array([mission.grid.size_x - 1, mission.grid.size_y - 1], dtype=np.float64)
     positions = np.tile(np.asarray(mission.start, dtype=np.float64), (n, 1))
-    state = initial_coverage(mission)
+    state = cov.for_mission(mission)
     active = np.ones(n, dtype=bool)
     for step in range(1, data.draw(st.integers(1, 25), label="steps") + 1):
         event = rng.random()
@@ -94,7 +84,7 @@ def test_setpoints_keep_the_safe_separation_once_spread(algorithm: str) -> None:
     sep = mission.safety.min_separation_m / mission.grid.cell_m
     planner = make_planner(algorithm, mission, np.random.default_rng(4))
     positions = np.tile(np.asarray(mission.start, dtype=np.float64), (5, 1))
-    state = initial_coverage(mission)
+    state = cov.for_mission(mission)
     active = np.ones(5, dtype=bool)
     for step in range(1, 60):
         out = planner.step(positions, state, active)
@@ -111,7 +101,7 @@ def test_the_same_seed_gives_the_same_flight(algorithm: str) -> None:
     def fly(seed: int) -> np.ndarray:
         planner = make_planner(algorithm, mission, np.random.default_rng(seed))
         positions = np.tile(np.asarray(mission.start, dtype=np.float64), (5, 1))
-        state = initial_coverage(mission)
+        state = cov.for_mission(mission)
         track = []
         for step in range(1, 80):
             active = np.arange(5) != (step // 20) % 5  # one vehicle out at a time
