@@ -284,13 +284,7 @@ class _Flight:
         self.phase = "connect"
         self.members: list[_Member] = []
         n = mission.vehicles.count
-        self.coverage = cov.initial(
-            np.array([[h.x, h.y] for h in mission.hotspots], dtype=np.float64).reshape(-1, 2),
-            np.array([h.weight for h in mission.hotspots], dtype=np.float64),
-            grid_size=(mission.grid.size_x, mission.grid.size_y),
-            cover_radius=mission.cover_radius,
-            n_vehicles=n,
-        )
+        self.coverage = cov.for_mission(mission, n_vehicles=n)
         self.tracks = metrics.initial_tracks(n)
         self.step = 0
         self.status = "completed"
