@@ -35,12 +35,14 @@ from bee_gcs.errors import (
     CommandError,
     CommandRejectedError,
     CommandTimeoutError,
+    ConnectionUrlError,
     InputError,
     MissionFailedError,
 )
 from bee_gcs.geo import cell_to_wgs84, wgs84_to_cell
 from bee_gcs.link.router import Router, RouterParams
 from bee_gcs.link.tlog import TlogWriter, clock_marker_frame
+from bee_gcs.link.transport import parse_url
 from bee_gcs.link.vehicle import (
     ESTIMATOR_MESSAGE,
     LAND_MODE,
@@ -185,6 +187,11 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
     # Bad input is rejected before anything connects; building the planner can also
     # take a while, which must not happen with vehicles in the air.
     planner = make_planner(mission.algorithm.name, mission, np.random.default_rng(mission.seed))
+    for url in options.connect:
+        try:
+            parse_url(url)
+        except ConnectionUrlError as exc:
+            raise InputError(f"--connect {exc}") from exc
     signing_key = _signing_key(mission)
     bridge = MqttBridge.from_mission(mission)  # a bad mqtt.url fails here, before anything
     options.out_dir.mkdir(parents=True, exist_ok=True)

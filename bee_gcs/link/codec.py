@@ -153,8 +153,8 @@ class Codec:
         """Every complete frame in `data` (partial frames wait for the next call).
 
         Whole, unsigned, CRC-valid frames of the common telemetry messages at the
-        front of `data` are decoded here (pymavlink's parser costs several times
-        more); the first frame that is anything else, and everything after it, goes
+        front of `data` are decoded here (in half the time pymavlink's parser
+        takes); the first frame that is anything else, and everything after it, goes
         to pymavlink, as does all of `data` while signing is on or pymavlink holds
         a partial frame. pymavlink would have accepted those frames the same way
         and been left with an empty buffer, so the results are the same as its.
