@@ -6,7 +6,8 @@ import csv
 import html
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -26,6 +27,30 @@ from bee_gcs.metrics import covered_hotspots
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+
+
+@contextmanager
+def _figure(path: Path, *, size_in: tuple[float, float]) -> Iterator[Axes]:
+    """One figure's axes; the PNG is written when the block ends without an error."""
+    fig, ax = plt.subplots(figsize=size_in, dpi=110)
+    try:
+        yield ax
+        fig.tight_layout()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, metadata={"Software": None})
+    finally:
+        plt.close(fig)
+
+
+def _grid_axes(ax: Axes, coverage: CoverageState, *, title: str | None) -> None:
+    """Axes spanning the mission grid, in cells, east and north."""
+    size_x, size_y = coverage.grid_shape
+    ax.set_xlim(-0.5, size_x - 0.5)
+    ax.set_ylim(-0.5, size_y - 0.5)
+    ax.set_xlabel("x (cells, east)")
+    ax.set_ylabel("y (cells, north)")
+    if title:
+        ax.set_title(title)
 
 
 def plot_heatmap(ax: Axes, coverage: CoverageState, *, title: str | None = None) -> None:
@@ -57,26 +82,15 @@ def plot_heatmap(ax: Axes, coverage: CoverageState, *, title: str | None = None)
         linewidths=1.2,
         label="not covered",
     )
-    ax.set_xlim(-0.5, size_x - 0.5)
-    ax.set_ylim(-0.5, size_y - 0.5)
-    ax.set_xlabel("x (cells, east)")
-    ax.set_ylabel("y (cells, north)")
-    if title:
-        ax.set_title(title)
+    _grid_axes(ax, coverage, title=title)
     ax.figure.colorbar(image, ax=ax, fraction=0.046, pad=0.04, label="vehicle entries per cell")
 
 
 def write_heatmap(path: Path, coverage: CoverageState, *, title: str | None = None) -> None:
     """The coverage heat map as a PNG."""
-    fig, ax = plt.subplots(figsize=(6.4, 5.6), dpi=110)
-    try:
+    with _figure(path, size_in=(6.4, 5.6)) as ax:
         plot_heatmap(ax, coverage, title=title)
         ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
-        fig.tight_layout()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, metadata={"Software": None})
-    finally:
-        plt.close(fig)
 
 
 def placements_geojson(
@@ -154,9 +168,7 @@ def write_tracks_plot(
 
     The part flown at survey altitude is drawn solid, the rest (take-off, return) dotted.
     """
-    size_x, size_y = coverage.grid_shape
-    fig, ax = plt.subplots(figsize=(6.4, 6.0), dpi=110)
-    try:
+    with _figure(path, size_in=(6.4, 6.0)) as ax:
         xy = coverage.hotspots_xy
         for k in range(coverage.n_hotspots):
             ax.add_patch(
@@ -185,20 +197,10 @@ def write_tracks_plot(
                 label=f"vehicle {track.vehicle_id}",
             )
             ax.plot(track.xy[0, 0], track.xy[0, 1], "o", color=colour, markersize=4)
-        ax.set_xlim(-0.5, size_x - 0.5)
-        ax.set_ylim(-0.5, size_y - 0.5)
+        _grid_axes(ax, coverage, title=title)
         ax.set_aspect("equal")
-        ax.set_xlabel("x (cells, east)")
-        ax.set_ylabel("y (cells, north)")
-        if title:
-            ax.set_title(title)
         if tracks:
             ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
-        fig.tight_layout()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, metadata={"Software": None})
-    finally:
-        plt.close(fig)
 
 
 def write_coverage_plot(
@@ -220,8 +222,7 @@ def write_coverage_plot(
     )
     ids = list(vehicle_ids) if vehicle_ids is not None else list(range(coverage.last_cell.shape[0]))
     colour_of = {v: _COLOURS(j % 10) for j, v in enumerate(sorted(ids))}  # as write_tracks_plot
-    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
-    try:
+    with _figure(path, size_in=(6.4, 3.6)) as ax:
         ax.step(t, count, where="post", color="#444444", label="hotspots covered")
         seen = set()
         for j, k in enumerate(order):
@@ -248,11 +249,6 @@ def write_coverage_plot(
         if title:
             ax.set_title(title)
         ax.legend(loc="lower right", fontsize=7, framealpha=0.8)
-        fig.tight_layout()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, metadata={"Software": None})
-    finally:
-        plt.close(fig)
 
 
 _CSV_COLUMNS = ("vehicle", "t_s", "lat_deg", "lon_deg", "rel_alt_m", "x", "y", "surveying")
