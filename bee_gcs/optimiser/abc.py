@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
-from bee_gcs.optimiser.avoidance import finalise
+from bee_gcs.optimiser.avoidance import FinalStage
 from bee_gcs.optimiser.params import build_params, knob
 from bee_gcs.optimiser.spatial import choose, clip_grid, weight_within
 
@@ -96,11 +96,9 @@ class AbcPlanner:
     def __init__(self, mission: Mission, rng: np.random.Generator, params: AbcParams) -> None:
         self._rng = rng
         self._p = params
-        self._max_step = float(mission.max_step)
-        self._grid = (mission.grid.size_x, mission.grid.size_y)
-        self._separation = mission.safety.min_separation_m / mission.grid.cell_m
+        self._final = FinalStage.for_mission(mission)
         self._radius = params.fitness_radius or float(mission.cover_radius)
-        self._grid_hi = np.array([self._grid[0] - 1, self._grid[1] - 1], dtype=np.float64)
+        self._grid_hi = np.array(self._final.grid_shape, dtype=np.float64) - 1.0
         self._sources = np.zeros((0, 2))
         self._trials = np.zeros(0, dtype=np.int64)
 
@@ -123,14 +121,7 @@ class AbcPlanner:
         if idx.size and open_xy.shape[0]:
             self._cycle(idx, open_xy, open_w)
             desired[idx] = self._sources[idx]
-        return finalise(
-            desired,
-            positions,
-            active,
-            max_step=self._max_step,
-            grid_shape=self._grid,
-            min_separation=self._separation,
-        )
+        return self._final(desired, positions, active)
 
     def _cycle(self, idx: IntArray, open_xy: FloatArray, open_w: FloatArray) -> None:
         rng, m = self._rng, idx.size
@@ -138,7 +129,7 @@ class AbcPlanner:
         trials = self._trials[idx]
         f = weight_within(src, open_xy, open_w, self._radius)
         # Employed bees: one candidate per source, kept if strictly fitter.
-        cand = clip_grid(karaboga_candidates(src, rng), self._grid)
+        cand = clip_grid(karaboga_candidates(src, rng), self._final.grid_shape)
         cand_f = weight_within(cand, open_xy, open_w, self._radius)
         improved = cand_f > f
         src[improved] = cand[improved]
@@ -149,7 +140,7 @@ class AbcPlanner:
         count = round(self._p.onlookers * m)
         if count:
             chosen = choose(rng, f, count)
-            cand = clip_grid(karaboga_candidates(src, rng)[chosen], self._grid)
+            cand = clip_grid(karaboga_candidates(src, rng)[chosen], self._final.grid_shape)
             cand_f = weight_within(cand, open_xy, open_w, self._radius)
             src, f, improved = greedy_select(src, f, chosen, cand, cand_f)
             trials[improved] = 0

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.abc import greedy_select
-from bee_gcs.optimiser.avoidance import escape_targets, finalise, repel
+from bee_gcs.optimiser.avoidance import FinalStage, escape_targets, repel
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
 from bee_gcs.optimiser.params import build_params, knob
 from bee_gcs.optimiser.spatial import (
@@ -74,9 +74,7 @@ class AbcLevyPlanner:
     def __init__(self, mission: Mission, rng: np.random.Generator, params: AbcLevyParams) -> None:
         self._rng = rng
         self._p = params
-        self._max_step = float(mission.max_step)
-        self._grid = (mission.grid.size_x, mission.grid.size_y)
-        self._separation = mission.safety.min_separation_m / mission.grid.cell_m
+        self._final = FinalStage.for_mission(mission)
         self._cover_radius = float(mission.cover_radius)
         self._fitness_radius = params.fitness_radius or self._cover_radius
         self._zone_radius = params.zone_radius or 2.0 * self._cover_radius
@@ -87,7 +85,7 @@ class AbcLevyPlanner:
         self._covered = np.zeros(0, dtype=np.int64)
         self._coverage_key = (-1, -1)
         self._best_xy = np.zeros((0, 2))
-        self._grid_hi = np.array([self._grid[0] - 1, self._grid[1] - 1], dtype=np.float64)
+        self._grid_hi = np.array(self._final.grid_shape, dtype=np.float64) - 1.0
 
     def _reset(self, positions: FloatArray) -> None:
         n = positions.shape[0]
@@ -114,14 +112,7 @@ class AbcLevyPlanner:
         open_xy, open_w = coverage.hotspots_xy[open_mask], coverage.weights[open_mask]
         if idx.size and open_xy.shape[0]:
             desired[idx] = self._forage(idx, positions[idx], coverage, open_xy, open_w)
-        return finalise(
-            desired,
-            positions,
-            active,
-            max_step=self._max_step,
-            grid_shape=self._grid,
-            min_separation=self._separation,
-        )
+        return self._final(desired, positions, active)
 
     def _forage(
         self,
@@ -139,7 +130,9 @@ class AbcLevyPlanner:
         self._trials[idx[escaping]] = 0  # heading for a hotspot is progress, not stagnation
 
         # Employed bee phase. 1-2: Levy step, then the boundary clamp.
-        y = clip_grid(x + levy_steps(rng, m, weight=p.levy_weight, beta=p.levy_beta), self._grid)
+        y = clip_grid(
+            x + levy_steps(rng, m, weight=p.levy_weight, beta=p.levy_beta), self._final.grid_shape
+        )
         # 3: exploitation for high-fitness bees, exploration for the others. One
         # fitness evaluation serves the new points and the remembered best ones.
         memory = self._best_xy[idx]
@@ -151,12 +144,12 @@ class AbcLevyPlanner:
         y[escaping] = escape_xy[escaping]
         if np.count_nonzero(scouting):
             y[scouting] = self._scout_xy[idx[scouting]]
-        y = clip_grid(limit_step(y, x, self._max_step), self._grid)
+        y = clip_grid(limit_step(y, x, self._final.max_step), self._final.grid_shape)
         # 4: safe-zone repulsion between bees closer than r.
         if p.safe_radius > 0.0:
             repelled = repel(y, p.safe_radius, rng)
             if repelled is not y:  # else no pair was within r, and y is inside the grid already
-                y = clip_grid(repelled, self._grid)
+                y = clip_grid(repelled, self._final.grid_shape)
         # Onlooker bee phase. 5-6: Levy candidates for sources drawn by fitness, kept if better.
         y, f = self._onlookers(y, x, ~scouting, open_xy, open_w)
         # Each bee remembers its best-known position, re-scored every step as hotspots close.
@@ -183,7 +176,7 @@ class AbcLevyPlanner:
         # Reached: the scout's flight ends once its random point is within one step.
         if np.count_nonzero(scouting):
             d = self._scout_xy[idx] - x
-            done = scouting & (np.hypot(d[:, 0], d[:, 1]) <= self._max_step)
+            done = scouting & (np.hypot(d[:, 0], d[:, 1]) <= self._final.max_step)
         else:
             done = scouting
         start = trials >= int(self._p.stagnation_limit)
@@ -256,7 +249,9 @@ class AbcLevyPlanner:
             return y, f
         chosen = sources[choose(rng, f[sources], count)]
         step = levy_steps(rng, count, weight=p.levy_weight, beta=p.levy_beta)
-        cand = clip_grid(limit_step(y[chosen] + step, x[chosen], self._max_step), self._grid)
+        cand = clip_grid(
+            limit_step(y[chosen] + step, x[chosen], self._final.max_step), self._final.grid_shape
+        )
         cand_f = self._fitness(cand, open_xy, open_w)
         y, f, _ = greedy_select(y, f, chosen, cand, cand_f)
         return y, f

@@ -54,7 +54,7 @@ from scipy.spatial import cKDTree
 
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
-from bee_gcs.optimiser.avoidance import finalise
+from bee_gcs.optimiser.avoidance import FinalStage
 from bee_gcs.optimiser.greedy import HotspotTable, claim_nearest, member
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
 from bee_gcs.optimiser.params import build_params, knob
@@ -179,10 +179,8 @@ class AssignPlanner:
         self._rng = rng
         self._py = random.Random(int(rng.integers(2**62)))
         self._levy_weight = float(levy_weight)
-        self._max_step = float(mission.max_step)
+        self._final = FinalStage.for_mission(mission)
         self._r = float(mission.cover_radius)
-        self._grid_shape = (mission.grid.size_x, mission.grid.size_y)
-        self._separation = mission.safety.min_separation_m / mission.grid.cell_m
         self._table = HotspotTable()
         self._table_version = -1
         self._dist: list[list[float]] = []  # effective hotspot-to-hotspot path lengths
@@ -215,14 +213,7 @@ class AssignPlanner:
             firsts, seconds = self._claim_step(positions, open_ids, active)
         else:
             firsts, seconds = self._colony_step(positions, open_ids, active)
-        self._setpoints = finalise(
-            self._fly(positions, firsts, seconds),
-            positions,
-            active,
-            max_step=self._max_step,
-            grid_shape=self._grid_shape,
-            min_separation=self._separation,
-        )
+        self._setpoints = self._final(self._fly(positions, firsts, seconds), positions, active)
         return self._setpoints.copy()
 
     def _off_track(self, positions: FloatArray, active: BoolArray) -> bool:
@@ -231,7 +222,7 @@ class AssignPlanner:
         if last is None or last.shape != positions.shape:
             return True
         gap = _norm(positions[active] - last[active])
-        return bool(np.any(gap > self._p.off_track_steps * self._max_step))
+        return bool(np.any(gap > self._p.off_track_steps * self._final.max_step))
 
     def _colony_step(
         self, positions: FloatArray, open_ids: IntArray, active: BoolArray
@@ -567,7 +558,7 @@ class AssignPlanner:
             positions,
             self._xy_nan[firsts],
             self._xy_nan[seconds],
-            max_step=self._max_step,
+            max_step=self._final.max_step,
             aim_radius=self._p.aim_fraction * self._r,
         )
 

@@ -30,9 +30,12 @@ link is lost may still be flying there.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
+from bee_gcs.mission import Mission
 from bee_gcs.optimiser.spatial import clip_grid, limit_step, nearest, pairs_within, unit
 
 FloatArray = NDArray[np.float64]
@@ -50,6 +53,33 @@ _SEAT_AT_MOST = 64
 # Resolve each pair to 1 % beyond d: against a wall the field converges
 # geometrically, and it stops as soon as no pair is inside d.
 _MARGIN = 1.01
+
+
+@dataclass(frozen=True)
+class FinalStage:
+    """`finalise` bound to one mission's step limit, grid and safe separation (in cells)."""
+
+    max_step: float
+    grid_shape: tuple[int, int]
+    min_separation: float
+
+    @classmethod
+    def for_mission(cls, mission: Mission) -> FinalStage:
+        return cls(
+            max_step=float(mission.max_step),
+            grid_shape=(mission.grid.size_x, mission.grid.size_y),
+            min_separation=mission.safety.min_separation_m / mission.grid.cell_m,
+        )
+
+    def __call__(self, desired: FloatArray, positions: FloatArray, active: BoolArray) -> FloatArray:
+        return finalise(
+            desired,
+            positions,
+            active,
+            max_step=self.max_step,
+            grid_shape=self.grid_shape,
+            min_separation=self.min_separation,
+        )
 
 
 def finalise(

@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
-from bee_gcs.optimiser.avoidance import finalise
+from bee_gcs.optimiser.avoidance import FinalStage
 from bee_gcs.optimiser.params import build_params
 from bee_gcs.optimiser.spatial import limit_step, nearest
 
@@ -137,9 +137,7 @@ class GreedyPlanner:
     name = NAME
 
     def __init__(self, mission: Mission) -> None:
-        self._max_step = float(mission.max_step)
-        self._grid_shape = (mission.grid.size_x, mission.grid.size_y)
-        self._separation = mission.safety.min_separation_m / mission.grid.cell_m
+        self._final = FinalStage.for_mission(mission)
         self._table = HotspotTable()
         self._claims = np.full(mission.vehicles.count, -1, dtype=np.int64)  # stable ids
 
@@ -174,14 +172,7 @@ class GreedyPlanner:
         if spare.size:
             _, idx = nearest(positions[spare], coverage.hotspots_xy[open_rows])
             goals[spare] = coverage.hotspots_xy[open_rows[idx]]
-        return finalise(
-            limit_step(goals, positions, self._max_step),
-            positions,
-            active,
-            max_step=self._max_step,
-            grid_shape=self._grid_shape,
-            min_separation=self._separation,
-        )
+        return self._final(limit_step(goals, positions, self._final.max_step), positions, active)
 
 
 def make(

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
-from bee_gcs.optimiser.avoidance import finalise
+from bee_gcs.optimiser.avoidance import FinalStage
 from bee_gcs.optimiser.params import build_params, knob
 from bee_gcs.optimiser.spatial import limit_step
 
@@ -61,9 +61,7 @@ class LawnmowerPlanner:
     name = NAME
 
     def __init__(self, mission: Mission, params: LawnmowerParams) -> None:
-        self._max_step = float(mission.max_step)
-        self._grid = (mission.grid.size_x, mission.grid.size_y)
-        self._separation = mission.safety.min_separation_m / mission.grid.cell_m
+        self._final = FinalStage.for_mission(mission)
         self._lanes = lane_ys(mission.grid.size_y, float(mission.cover_radius), params.overlap)
         self._x_end = float(mission.grid.size_x - 1)
         self._done = np.zeros(self._lanes.size, dtype=np.bool_)
@@ -114,14 +112,7 @@ class LawnmowerPlanner:
                 self._split(positions, active)
                 self._start_lanes(idx, positions)
             desired[idx] = self._advance(idx, positions)
-        return finalise(
-            desired,
-            positions,
-            active,
-            max_step=self._max_step,
-            grid_shape=self._grid,
-            min_separation=self._separation,
-        )
+        return self._final(desired, positions, active)
 
     def _start_lanes(self, idx: IntArray, positions: FloatArray) -> None:
         """Vehicles without a lane take the next of their block, entering at its nearer end."""
@@ -145,9 +136,9 @@ class LawnmowerPlanner:
         goal[:, 0] = self._goal_x[on]
         goal[:, 1] = self._lanes[self._lane[on]]
         here = positions[on]
-        step = limit_step(goal, here, self._max_step)
+        step = limit_step(goal, here, self._final.max_step)
         d = goal - here
-        reached = np.hypot(d[:, 0], d[:, 1]) <= self._max_step + _REACHED
+        reached = np.hypot(d[:, 0], d[:, 1]) <= self._final.max_step + _REACHED
         # Arriving at the entry end starts the sweep toward the far end; arriving at
         # the far end finishes the lane.
         sweeping = self._sweeping[on]

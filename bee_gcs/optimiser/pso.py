@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
-from bee_gcs.optimiser.avoidance import finalise
+from bee_gcs.optimiser.avoidance import FinalStage
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
 from bee_gcs.optimiser.params import build_params, knob
 from bee_gcs.optimiser.spatial import clip_grid, limit_step, weight_within
@@ -91,9 +91,7 @@ class PsoPlanner:
         self._levy = levy
         self._rng = rng
         self._p = params
-        self._max_step = float(mission.max_step)
-        self._grid = (mission.grid.size_x, mission.grid.size_y)
-        self._separation = mission.safety.min_separation_m / mission.grid.cell_m
+        self._final = FinalStage.for_mission(mission)
         self._radius = params.fitness_radius or float(mission.cover_radius)
         self._virtual = int(params.particles) == 1
         self._v = np.zeros((0, 2))
@@ -105,9 +103,9 @@ class PsoPlanner:
         active = np.asarray(active, dtype=np.bool_)
         n = positions.shape[0]
         if self._v.shape[0] != n:
-            self._v = self._rng.uniform(-self._max_step, self._max_step, (n, 2))
+            self._v = self._rng.uniform(-self._final.max_step, self._final.max_step, (n, 2))
             if self._virtual:
-                hi = np.array([self._grid[0] - 1, self._grid[1] - 1], dtype=np.float64)
+                hi = np.array(self._final.grid_shape, dtype=np.float64) - 1.0
                 self._x = self._rng.uniform(0.0, hi, (n, 2))
             self._pbest = self._x.copy() if self._virtual else positions.copy()
         idx = active.nonzero()[0]
@@ -119,15 +117,8 @@ class PsoPlanner:
             moved = self._move(idx, x, open_xy, open_w)
             desired[idx] = moved
             if self._virtual:
-                self._x[idx] = clip_grid(moved, self._grid)
-        return finalise(
-            desired,
-            positions,
-            active,
-            max_step=self._max_step,
-            grid_shape=self._grid,
-            min_separation=self._separation,
-        )
+                self._x[idx] = clip_grid(moved, self._final.grid_shape)
+        return self._final(desired, positions, active)
 
     def _move(
         self, idx: NDArray[np.int64], x: FloatArray, open_xy: FloatArray, open_w: FloatArray
@@ -150,7 +141,7 @@ class PsoPlanner:
             omega=p.omega,
             c1=p.c1,
             c2=p.c2,
-            v_max=self._max_step,
+            v_max=self._final.max_step,
         )
         if self._levy:
             x_new += levy_steps(self._rng, idx.size, weight=p.levy_weight, beta=p.levy_beta)
