@@ -233,7 +233,6 @@ def test_the_flight_turns_toward_the_next_hotspot_once_the_disk_is_reached() -> 
 
 
 def test_oracle_on_a_tiny_instance() -> None:
-    pytest.importorskip("ortools")
     sys.path.insert(0, str(ROOT / "tools"))
     import oracle
 

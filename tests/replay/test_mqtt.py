@@ -16,10 +16,7 @@ from bee_gcs.replay import ReplayOptions, replay
 
 from .logs import two_vehicle_flight
 
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(shutil.which("mosquitto") is None, reason="needs mosquitto"),
-]
+pytestmark = pytest.mark.slow
 
 
 def _free_tcp_port() -> int:

@@ -14,13 +14,11 @@ from sitl_stub.process import open_stub
 from tests.stub.conftest import HOME, wait_state
 
 pytestmark = pytest.mark.slow
+# The test extra installs MAVProxy next to this interpreter; a missing one fails the test.
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
-MAVPROXY_FOUND = Path(MAVPROXY).exists()
 
 
 async def test_mavproxy_sets_guided_arms_and_takes_off(tmp_path: Path) -> None:
-    if not MAVPROXY_FOUND:
-        pytest.skip("mavproxy.py not installed")
     async with open_stub(listen="tcp:127.0.0.1:0", speedup=2.0, fast_boot=True, home=HOME) as stub:
         proc = await asyncio.create_subprocess_exec(
             sys.executable, MAVPROXY, f"--master={stub.endpoint(1)}",

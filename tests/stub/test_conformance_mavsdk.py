@@ -9,16 +9,14 @@ from collections.abc import AsyncIterator
 from typing import Any
 
 import pytest
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.offboard import OffboardAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk.plugins.offboard import PositionNedYaw
 
 from sitl_stub.process import Stub, open_stub
 from tests.stub.conftest import HOME, free_udp_port, wait_state
-
-mavsdk = pytest.importorskip("mavsdk.asyncio")
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
-from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
-from mavsdk.asyncio.plugins.offboard import OffboardAsync  # noqa: E402
-from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
-from mavsdk.plugins.offboard import PositionNedYaw  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
