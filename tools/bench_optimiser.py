@@ -34,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bee_gcs import coverage as cov
 from bee_gcs.coverage import for_mission
 from bee_gcs.mission import Grid, Hotspot, Limits, Mission, Vehicles, load_mission
-from bee_gcs.optimiser import ALGORITHMS, make_planner
+from bee_gcs.optimiser import ALGORITHMS, avoidance, make_planner
 from bee_gcs.optimiser.planner import Planner
 from bee_gcs.simulate import run_once
 
@@ -209,7 +209,7 @@ def claim_task(args: tuple[str, str, int, int]) -> tuple[str, str, int, int | No
 @dataclass(frozen=True)
 class Timing:
     step_s: tuple[float, ...]  # planner.step wall time of every step, in order
-    final_s: float  # of which in the shared final stage (avoidance.finalise)
+    final_s: float  # of which in the shared final stage (avoidance.FinalStage)
 
     def rate(self, first: int = 0, last: int | None = None) -> float:
         window = self.step_s[first:last]
@@ -220,33 +220,49 @@ class Timing:
         return len(self.step_s) / max(sum(self.step_s) - self.final_s, 1e-9)
 
 
+def _timed_final_stage(final_s: list[float], calls: list[int]) -> Callable[[], None]:
+    """Wrap `FinalStage.__call__` to add its wall time to `final_s`; returns the undo.
+
+    Raises RuntimeError if the hook is gone: a bench that silently timed
+    nothing once reported 0 s in the final stage.
+    """
+    original = vars(avoidance.FinalStage).get("__call__")
+    if original is None:
+        raise RuntimeError("avoidance.FinalStage.__call__ not found: nothing to time")
+
+    def timed(self: avoidance.FinalStage, *a: Any, **k: Any) -> Any:
+        t0 = time.perf_counter()
+        out = original(self, *a, **k)
+        final_s[0] += time.perf_counter() - t0
+        calls[0] += 1
+        return out
+
+    avoidance.FinalStage.__call__ = timed  # type: ignore[method-assign]
+
+    def undo() -> None:
+        avoidance.FinalStage.__call__ = original  # type: ignore[method-assign]
+
+    return undo
+
+
 def throughput(
     algorithm: str, mission: Mission, *, steps: int, runs: int, budget_s: float
 ) -> Timing:
     """Time `planner.step` alone over flights from the co-located start (until all covered).
 
     Stops early once `budget_s` of planning time is spent, so a slow planner ends the bench.
+    Raises RuntimeError if the planner's steps did not all go through the timed final stage.
     """
     step_s: list[float] = []
-    final_s = [0.0]
-    for seed in range(runs):
-        planner = make_planner(algorithm, mission, np.random.default_rng(seed))
-        module = sys.modules[type(planner).__module__]
-        original = getattr(module, "finalise", None)
-        if original is not None:
-
-            def timed(*a: Any, _f: Any = original, **k: Any) -> Any:
-                t0 = time.perf_counter()
-                out = _f(*a, **k)
-                final_s[0] += time.perf_counter() - t0
-                return out
-
-            module.finalise = timed  # type: ignore[attr-defined]
-        n = mission.vehicles.count
-        positions = np.tile(np.asarray(mission.start, dtype=np.float64), (n, 1))
-        active = np.ones(n, dtype=np.bool_)
-        coverage = for_mission(mission)
-        try:
+    final_s, calls = [0.0], [0]
+    undo = _timed_final_stage(final_s, calls)
+    try:
+        for seed in range(runs):
+            planner = make_planner(algorithm, mission, np.random.default_rng(seed))
+            n = mission.vehicles.count
+            positions = np.tile(np.asarray(mission.start, dtype=np.float64), (n, 1))
+            active = np.ones(n, dtype=np.bool_)
+            coverage = for_mission(mission)
             for step in range(1, steps + 1):
                 t0 = time.perf_counter()
                 setpoints = planner.step(positions, coverage, active)
@@ -255,9 +271,13 @@ def throughput(
                 positions = setpoints
                 if coverage.all_covered or sum(step_s) > budget_s:
                     break
-        finally:
-            if original is not None:
-                module.finalise = original  # type: ignore[attr-defined]
+    finally:
+        undo()
+    if calls[0] != len(step_s):
+        raise RuntimeError(
+            f"{algorithm}: {calls[0]} final-stage calls in {len(step_s)} steps; the bench"
+            " times avoidance.FinalStage.__call__ and the planner no longer goes through it"
+        )
     return Timing(tuple(step_s), final_s[0])
 
 
@@ -614,7 +634,7 @@ def main(argv: list[str] | None = None) -> int:
             "## Throughput (one core)",
             "",
             "Planning steps per second: only `planner.step` is timed (the shared final stage,"
-            " `avoidance.finalise`, included, and without it), over flights from the"
+            " `avoidance.FinalStage`, included, and without it), over flights from the"
             " co-located start. Paper size: the paper's mission, 5 vehicles x 20 hotspots,"
             f" {small_runs} flights each to completion (at most 300 steps), the planning-heavy"
             " first step included. Large: 1,000 vehicles x 1,000 uniform hotspots on a"
