@@ -35,7 +35,7 @@ from bee_gcs.errors import InputError, LogError
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link import codec
 from bee_gcs.link.tlog import TlogFrame, TlogReader, decoder, parse_clock_marker
-from bee_gcs.link.transport import Address, Port, open_port
+from bee_gcs.link.transport import open_transport
 from bee_gcs.link.vehicle import LAND_MODE, RTL_MODE, mode_name
 from bee_gcs.mission import Mission
 from bee_gcs.model import Autopilot, LandedState
@@ -680,19 +680,16 @@ async def _open_forward(url: str | None) -> AsyncIterator[Callable[[bytes], None
     if url is None:
         yield None
         return
-    async with open_port(url, _ignore) as port:
+    async with open_transport(url) as port:
         if not port.initial_addresses:
             raise InputError(f"--forward: {url}: needs a destination, e.g. udpout:HOST:PORT")
         address = port.initial_addresses[0]
+        # Nothing is attached to the port: what the destination sends back is discarded.
 
         def send(frame: bytes) -> None:
             port.send(frame, address)
 
         yield send
-
-
-def _ignore(port: Port, address: Address, data: bytes) -> None:
-    """Whatever the forward destination sends back (a GCS's heartbeats) is not ours to read."""
 
 
 # -- the report folder -----------------------------------------------------------------------

@@ -1,6 +1,8 @@
-"""Routes MAVLink between ports and vehicle links by (sysid, compid).
+"""Routes MAVLink between transports and vehicle links by (sysid, compid).
 
-Each (port, address) a frame came from is a peer with its own codec; a vehicle
+The router is given its transports (`link/transport.py`: sockets and serial
+lines; `link/memory.py` in tests) and opens none itself. Each (transport,
+address) a frame came from is a peer with its own codec; a vehicle
 is answered unicast at the peer its packets last came from. Frames from sysids
 that are not ours are counted and ignored. The router also owns the two
 fixed-rate loops of the link: GCS HEARTBEAT and the setpoint stream.
@@ -13,13 +15,13 @@ import contextlib
 import logging
 import time
 from collections import Counter, deque
-from collections.abc import AsyncIterator, Iterable
+from collections.abc import AsyncIterator, Iterable, Sequence
 from dataclasses import dataclass, field
 
 from bee_gcs.link import codec as mav
 from bee_gcs.link.codec import Codec, Frame, FrameKind
 from bee_gcs.link.tlog import TlogWriter
-from bee_gcs.link.transport import Address, Port, open_port
+from bee_gcs.link.transport import Address, Transport, open_transports
 from bee_gcs.link.vehicle import CommandParams, Peer, VehicleLink
 from bee_gcs.model import MissionClock
 
@@ -41,15 +43,22 @@ class RouterParams:
 
 
 class Router:
-    """Every port of the GCS, every peer behind them and one VehicleLink per sysid."""
+    """Every transport of the GCS, every peer behind them and one VehicleLink per sysid."""
 
     def __init__(
-        self, params: RouterParams, *, clock: MissionClock, tlog: TlogWriter | None = None
+        self,
+        params: RouterParams,
+        transports: Sequence[Transport] = (),
+        *,
+        clock: MissionClock,
+        tlog: TlogWriter | None = None,
     ) -> None:
         self.params = params
         self._clock = clock
         self._tlog = tlog
-        self.ports: list[Port] = []
+        self.transports: list[Transport] = []
+        for transport in transports:
+            self.add_transport(transport)
         self.vehicles: dict[int, VehicleLink] = {}
         self._peers: dict[tuple[int, Address], Peer] = {}
         self.ignored_sysids: Counter[int] = Counter()
@@ -57,25 +66,35 @@ class Router:
         self.new_vehicle = asyncio.Event()  # set whenever a vehicle joins
         self.tick_lateness_s: deque[float] = deque(maxlen=_LATENESS_KEPT)  # wall seconds
 
+    def add_transport(self, transport: Transport) -> None:
+        """Route what `transport` receives from now on, and talk through it."""
+        transport.attach(self._receive)
+        self.transports.append(transport)
+
+    @property
+    def ports(self) -> list[Transport]:
+        """The transports (the flight's name for them until it opens them itself)."""
+        return self.transports
+
     @contextlib.asynccontextmanager
     async def open(self, urls: Iterable[str]) -> AsyncIterator[Router]:
-        """Open every port (all or none); close them on exit."""
-        async with contextlib.AsyncExitStack() as stack:
-            for url in urls:
-                self.ports.append(await stack.enter_async_context(open_port(url, self._receive)))
+        """Open every URL's transport (all or none) and add it; close them on exit."""
+        async with open_transports(urls) as transports:
+            for transport in transports:
+                self.add_transport(transport)
             yield self
 
     async def run(self) -> None:
-        """Keep ports alive and stream HEARTBEAT and setpoints until cancelled."""
+        """Keep transports alive and stream HEARTBEAT and setpoints until cancelled."""
         async with asyncio.TaskGroup() as tg:
-            for port in self.ports:
-                tg.create_task(port.run(), name=f"link.port[{port.url}]")
+            for transport in self.transports:
+                tg.create_task(transport.run(), name=f"link.transport[{transport.url}]")
             tg.create_task(self._heartbeats(), name="link.heartbeat")
             tg.create_task(self._setpoints(), name="link.setpoints")
 
     # -- receive ---------------------------------------------------------------------------
 
-    def _peer(self, port: Port, address: Address) -> Peer:
+    def _peer(self, port: Transport, address: Address) -> Peer:
         key = (id(port), address)
         peer = self._peers.get(key)
         if peer is None:
@@ -85,7 +104,7 @@ class Router:
                 signing_key=self.params.signing_key,
             )
 
-            def send(frame: bytes, port: Port = port, address: Address = address) -> None:
+            def send(frame: bytes, port: Transport = port, address: Address = address) -> None:
                 if self._tlog is not None:
                     self._tlog.write(frame)
                 port.send(frame, address)
@@ -94,7 +113,7 @@ class Router:
             self._peers[key] = peer
         return peer
 
-    def _receive(self, port: Port, address: Address, data: bytes) -> None:
+    def _receive(self, port: Transport, address: Address, data: bytes) -> None:
         peer = self._peer(port, address)
         for frame in peer.codec.decode(data):
             if frame.kind is FrameKind.MESSAGE and self._tlog is not None:
@@ -151,7 +170,7 @@ class Router:
     def heartbeat_peers(self) -> list[Peer]:
         """One peer per address a vehicle talks from, plus every port's initial address."""
         peers = {id(link.peer): link.peer for link in self.vehicles.values() if link.peer}
-        for port in self.ports:
+        for port in self.transports:
             for address in port.initial_addresses:
                 peer = self._peer(port, address)
                 peers[id(peer)] = peer

@@ -1,10 +1,12 @@
-"""Byte transports for MAVLink: udpin, udpout, tcp (client, reconnecting) and serial.
+"""Byte transports for MAVLink: the `Transport` seam and udpin, udpout, tcp, serial.
 
 URLs follow pymavlink/MAVProxy: `udpin:0.0.0.0:14550`, `udpout:127.0.0.1:14550`,
-`tcp:127.0.0.1:5760`, `serial:/dev/ttyUSB0:57600`. A port hands every chunk it
-receives to `on_receive(port, address, data)` with the address it came from,
-and sends to an address: one socket can carry many vehicles, each answered
-where its packets came from.
+`tcp:127.0.0.1:5760`, `serial:/dev/ttyUSB0:57600`. A transport hands every chunk
+it receives to the receiver attached to it, `on_receive(transport, address,
+data)`, with the address it came from, and sends to an address: one socket can
+carry many vehicles, each answered where its packets came from. Whoever builds
+a router opens its transports (`open_transport`) and gives them to it; tests
+give it in-memory ones (`link/memory.py`).
 """
 
 from __future__ import annotations
@@ -13,8 +15,9 @@ import asyncio
 import contextlib
 import logging
 import socket
-from collections.abc import AsyncIterator, Callable, Hashable
+from collections.abc import AsyncIterator, Callable, Hashable, Iterable
 from dataclasses import dataclass
+from typing import Protocol
 
 import serial_asyncio_fast
 
@@ -23,7 +26,7 @@ from bee_gcs.errors import ConnectionUrlError, LinkError
 log = logging.getLogger(__name__)
 
 Address = Hashable
-OnReceive = Callable[["Port", Address, bytes], None]
+OnReceive = Callable[["Transport", Address, bytes], None]
 
 _RETRY_S = 1.0
 _READ_CHUNK = 65536
@@ -61,13 +64,44 @@ def parse_url(url: str) -> Endpoint:
     return Endpoint("udpin" if scheme == "udp" else scheme, host=host, port=int(port))
 
 
-class Port:
-    """One open transport. `send` never blocks: a frame that cannot go now is dropped."""
+class Transport(Protocol):
+    """One open connection. `send` never blocks: a frame that cannot go now is dropped."""
 
-    def __init__(self, url: str, on_receive: OnReceive) -> None:
+    url: str
+    frames_dropped: int  # outbound frames that could not be sent
+
+    @property
+    def initial_addresses(self) -> tuple[Address, ...]:
+        """Where to send before anything was heard (udpout's remote, a stream's far end)."""
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        """The bound (host, port) of a socket; None for others."""
+
+    def attach(self, on_receive: OnReceive) -> None:
+        """Deliver every chunk received from now on to `on_receive` (before: discarded)."""
+
+    def send(self, data: bytes, address: Address) -> None:
+        """Send one chunk to `address`, or drop it (and count it) if it cannot go now."""
+
+    async def run(self) -> None:
+        """Keep the connection alive (reconnect a stream) until cancelled."""
+
+
+def discard(transport: Transport, address: Address, data: bytes) -> None:
+    """The receiver of a transport nobody has attached to yet."""
+
+
+class Port:
+    """The shared part of the OS transports below (a `Transport`)."""
+
+    def __init__(self, url: str) -> None:
         self.url = url
-        self._on_receive = on_receive
+        self._on_receive: OnReceive = discard
         self.frames_dropped = 0
+
+    def attach(self, on_receive: OnReceive) -> None:
+        self._on_receive = on_receive
 
     @property
     def initial_addresses(self) -> tuple[Address, ...]:
@@ -82,7 +116,6 @@ class Port:
         raise NotImplementedError
 
     async def run(self) -> None:
-        """Keep the port alive (reconnect a stream) until cancelled."""
         await asyncio.Event().wait()
 
     def close(self) -> None:
@@ -104,8 +137,8 @@ class _Datagrams(asyncio.DatagramProtocol):
 class UdpPort(Port):
     """udpin (bound, learns its peers) or udpout (an ephemeral socket that talks to one address)."""
 
-    def __init__(self, url: str, on_receive: OnReceive, remote: tuple[str, int] | None) -> None:
-        super().__init__(url, on_receive)
+    def __init__(self, url: str, remote: tuple[str, int] | None) -> None:
+        super().__init__(url)
         self._remote = remote
         self._transport: asyncio.DatagramTransport | None = None
 
@@ -152,8 +185,8 @@ class UdpPort(Port):
 class StreamPort(Port):
     """A byte stream (TCP client, serial) with one peer; TCP reconnects when it drops."""
 
-    def __init__(self, url: str, on_receive: OnReceive, endpoint: Endpoint) -> None:
-        super().__init__(url, on_receive)
+    def __init__(self, url: str, endpoint: Endpoint) -> None:
+        super().__init__(url)
         self._endpoint = endpoint
         self._writer: asyncio.StreamWriter | None = None
         self.connected = asyncio.Event()
@@ -217,21 +250,28 @@ class StreamPort(Port):
 
 
 @contextlib.asynccontextmanager
-async def open_port(url: str, on_receive: OnReceive) -> AsyncIterator[Port]:
+async def open_transport(url: str) -> AsyncIterator[Transport]:
     """Open the transport a URL names. UDP is bound on entry; streams connect in `run()`."""
     endpoint = parse_url(url)
     port: Port
     if endpoint.scheme == "udpin":
-        udp = UdpPort(url, on_receive, remote=None)
+        udp = UdpPort(url, remote=None)
         await udp.open((endpoint.host, endpoint.port))
         port = udp
     elif endpoint.scheme == "udpout":
-        udp = UdpPort(url, on_receive, remote=(endpoint.host, endpoint.port))
+        udp = UdpPort(url, remote=(endpoint.host, endpoint.port))
         await udp.open(("0.0.0.0", 0))
         port = udp
     else:
-        port = StreamPort(url, on_receive, endpoint)
+        port = StreamPort(url, endpoint)
     try:
         yield port
     finally:
         port.close()
+
+
+@contextlib.asynccontextmanager
+async def open_transports(urls: Iterable[str]) -> AsyncIterator[list[Transport]]:
+    """Open every URL's transport (all or none); close them on exit."""
+    async with contextlib.AsyncExitStack() as stack:
+        yield [await stack.enter_async_context(open_transport(url)) for url in urls]

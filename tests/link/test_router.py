@@ -1,4 +1,8 @@
-"""The router and vehicle links over real loopback sockets against tiny pymavlink vehicles."""
+"""The router and vehicle links against tiny pymavlink vehicles, in memory and on real UDP.
+
+Every router test runs over both wires: `memory` checks the routing logic without
+sockets, `udp` that the same holds on loopback sockets.
+"""
 
 from __future__ import annotations
 
@@ -13,79 +17,61 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bee_gcs.errors import CommandRejectedError, CommandTimeoutError, ConnectionUrlError
 from bee_gcs.link.router import Router, RouterParams
-from bee_gcs.link.transport import parse_url
+from bee_gcs.link.transport import open_transport, parse_url
 from bee_gcs.link.vehicle import CommandParams
 from bee_gcs.model import Autopilot, GlobalSetpoint, MissionClock
-from tests.link.fakes import FakeVehicle, open_fake
+from tests.link.fakes import DEADLINE_S, FakeVehicle, Wire, heartbeat_bytes, open_wire
 
 FAST = CommandParams(timeout_s=0.2, retries=2)
 
 
+@pytest.fixture(params=["memory", "udp"])
+async def wire(request: pytest.FixtureRequest) -> AsyncIterator[Wire]:
+    async with open_wire(request.param) as w:
+        yield w
+
+
 @pytest.fixture
-async def router() -> AsyncIterator[Router]:
+async def router(wire: Wire) -> AsyncIterator[Router]:
     r = Router(
         RouterParams(sysids=(1, 2), command=FAST, setpoint_hz=50.0, heartbeat_hz=20.0),
+        [wire.gcs],
         clock=MissionClock(),
     )
-    async with r.open(["udpin:127.0.0.1:0"]):
-        task = asyncio.create_task(r.run(), name="test.router")
-        yield r
-        task.cancel()
-        with pytest.raises(asyncio.CancelledError):
-            await task
-
-
-@pytest.fixture
-async def fakes() -> AsyncIterator[list[FakeVehicle]]:
-    made: list[FakeVehicle] = []
-    yield made
-    for fake in made:
-        assert fake.transport is not None
-        fake.transport.close()
-
-
-async def _fake(made: list[FakeVehicle], router: Router, sysid: int, **kw: object) -> FakeVehicle:
-    fake = await open_fake(sysid, _gcs_address(router), **kw)
-    made.append(fake)
-    return fake
-
-
-def _gcs_address(router: Router) -> tuple[str, int]:
-    address = router.ports[0].local_address
-    assert address is not None
-    return address
+    task = asyncio.create_task(r.run(), name="test.router")
+    yield r
+    task.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await task
 
 
 async def _joined(router: Router, fake: FakeVehicle) -> None:
     fake.heartbeat()
-    async with asyncio.timeout(2):
+    async with asyncio.timeout(DEADLINE_S):
         while fake.sysid not in router.vehicles:
             router.new_vehicle.clear()
             await router.new_vehicle.wait()
 
 
 async def test_vehicles_routed_answered_unicast_and_strangers_ignored(
-    router: Router, fakes: list[FakeVehicle]
+    router: Router, wire: Wire
 ) -> None:
-    one, two, stranger = [await _fake(fakes, router, s) for s in (1, 2, 9)]
+    one, two, stranger = [await wire.vehicle(s) for s in (1, 2, 9)]
+    stranger.heartbeat()  # arrives before vehicle 1's: one socket queues in order
     await _joined(router, one)
     await _joined(router, two)
-    stranger.heartbeat()
     router.vehicles[1].setpoint = GlobalSetpoint(-3.0, -62.0, 30.0)
-    async with asyncio.timeout(2):
-        await one.until(lambda r: any(m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT" for m in r))
-        await two.until(lambda r: any(m.get_type() == "HEARTBEAT" for m in r))
+    await one.until(lambda r: any(m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT" for m in r))
+    await two.until(lambda r: any(m.get_type() == "HEARTBEAT" for m in r))
     # GCS heartbeats reach every vehicle; setpoints only the one they are for.
-    assert not [m for m in two.received if m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT"]
+    assert not two.of_type("SET_POSITION_TARGET_GLOBAL_INT")
     assert not stranger.received
     assert router.ignored_sysids[9] == 1 and 9 not in router.vehicles
     assert router.vehicles[1].state.autopilot is Autopilot.ARDUPILOT
 
 
-async def test_command_retries_with_confirmation_then_accepted(
-    router: Router, fakes: list[FakeVehicle]
-) -> None:
-    fake = await _fake(fakes, router, 1)
+async def test_command_retries_with_confirmation_then_accepted(router: Router, wire: Wire) -> None:
+    fake = await wire.vehicle(1)
     await _joined(router, fake)
     answers = iter([[], [mavlink.MAV_RESULT_IN_PROGRESS], [mavlink.MAV_RESULT_ACCEPTED]])
     fake.on_command = lambda m: next(answers)
@@ -96,32 +82,28 @@ async def test_command_retries_with_confirmation_then_accepted(
     assert [m.confirmation for m in sent] == [0, 1, 2]
 
 
-async def test_in_progress_extends_the_wait(router: Router, fakes: list[FakeVehicle]) -> None:
-    fake = await _fake(fakes, router, 1)
+async def test_in_progress_extends_the_wait(router: Router, wire: Wire) -> None:
+    fake = await wire.vehicle(1)
     await _joined(router, fake)
     link = router.vehicles[1]
+    loop = asyncio.get_running_loop()
 
     def slow(m: object) -> list[int]:
-        async def later() -> None:
-            for _ in range(3):  # 3 x 0.15 s of IN_PROGRESS: longer than one 0.2 s timeout
-                await asyncio.sleep(0.15)
-                fake.send(mavlink.MAVLink_command_ack_message(22, 5, 0, 0, 255, 190))
-            fake.send(mavlink.MAVLink_command_ack_message(22, 0, 0, 0, 255, 190))
-
-        tasks.append(asyncio.create_task(later(), name="test.ack-later"))
+        # 3 x 0.15 s of IN_PROGRESS (longer than one 0.2 s timeout), then ACCEPTED.
+        for k in (1, 2, 3):
+            loop.call_later(
+                0.15 * k, fake.send, mavlink.MAVLink_command_ack_message(22, 5, 0, 0, 255, 190)
+            )
+        loop.call_later(0.5, fake.send, mavlink.MAVLink_command_ack_message(22, 0, 0, 0, 255, 190))
         return [mavlink.MAV_RESULT_IN_PROGRESS]
 
-    tasks: list[asyncio.Task[None]] = []
     fake.on_command = slow
     await link.command(mavlink.MAV_CMD_NAV_TAKEOFF, param7=30.0)
     assert len(fake.commands(mavlink.MAV_CMD_NAV_TAKEOFF)) == 1
-    await asyncio.gather(*tasks)
 
 
-async def test_rejection_and_timeout_are_specific_errors(
-    router: Router, fakes: list[FakeVehicle]
-) -> None:
-    fake = await _fake(fakes, router, 1)
+async def test_rejection_and_timeout_are_specific_errors(router: Router, wire: Wire) -> None:
+    fake = await wire.vehicle(1)
     await _joined(router, fake)
     link = router.vehicles[1]
     fake.on_command = lambda m: [mavlink.MAV_RESULT_TEMPORARILY_REJECTED]
@@ -134,32 +116,22 @@ async def test_rejection_and_timeout_are_specific_errors(
     assert len(fake.commands(mavlink.MAV_CMD_NAV_LAND)) == FAST.retries + 1
 
 
-async def test_mode_and_arming_confirmed_from_heartbeat(
-    router: Router, fakes: list[FakeVehicle]
-) -> None:
-    fake = await _fake(fakes, router, 1)
+async def test_mode_and_arming_confirmed_from_heartbeat(router: Router, wire: Wire) -> None:
+    fake = await wire.vehicle(1)
     await _joined(router, fake)
     link = router.vehicles[1]
-
-    async def beat() -> None:
-        while True:
-            await asyncio.sleep(0.05)
-            fake.heartbeat()
-
-    task = asyncio.create_task(beat(), name="test.heartbeat")
     await link.set_mode("GUIDED")
     assert link.state.mode == "GUIDED"
     await link.arm()
     assert link.state.armed
     # A vehicle that ACKs a mode but never shows it: not confirmed.
-    fake.on_command = lambda m: [mavlink.MAV_RESULT_ACCEPTED] if m.param2 != 6 else []
+    fake.show_mode = lambda m: m.param2 != 6
     with pytest.raises(CommandTimeoutError):
         await link.set_mode("RTL", params=CommandParams(timeout_s=0.1, retries=0))
-    task.cancel()
 
 
-async def test_px4_mode_numbers(router: Router, fakes: list[FakeVehicle]) -> None:
-    fake = await _fake(fakes, router, 2, autopilot=mavlink.MAV_AUTOPILOT_PX4)
+async def test_px4_mode_numbers(router: Router, wire: Wire) -> None:
+    fake = await wire.vehicle(2, autopilot=mavlink.MAV_AUTOPILOT_PX4)
     await _joined(router, fake)
     link = router.vehicles[2]
     assert link.state.autopilot is Autopilot.PX4
@@ -168,6 +140,19 @@ async def test_px4_mode_numbers(router: Router, fakes: list[FakeVehicle]) -> Non
         await link.set_mode("OFFBOARD", params=CommandParams(timeout_s=0.05, retries=0))
     (sent,) = fake.commands(mavlink.MAV_CMD_DO_SET_MODE)
     assert (sent.param1, sent.param2, sent.param3) == (1.0, 6.0, 0.0)
+
+
+@contextlib.asynccontextmanager
+async def _running(url: str, params: RouterParams, clock: MissionClock) -> AsyncIterator[Router]:
+    async with open_transport(url) as transport:
+        r = Router(params, [transport], clock=clock)
+        task = asyncio.create_task(r.run(), name="test.router")
+        try:
+            yield r
+        finally:
+            task.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await task
 
 
 async def test_tcp_client_reconnects() -> None:
@@ -179,9 +164,7 @@ async def test_tcp_client_reconnects() -> None:
         connections.append(writer)
         if len(connections) == 2:
             reconnected.set()
-        fake = FakeVehicle(1)
-        fake.mav.send(mavlink.MAVLink_heartbeat_message(2, 3, 0, 4, 4, 3))
-        writer.write(fake._out.frame)
+        writer.write(heartbeat_bytes(1))
         data = await reader.read(4096)
         if data:
             heard.set()
@@ -190,15 +173,11 @@ async def test_tcp_client_reconnects() -> None:
 
     server = await asyncio.start_server(serve, "127.0.0.1", 0)
     port = server.sockets[0].getsockname()[1]
-    r = Router(RouterParams(max_vehicles=1), clock=MissionClock(speedup=5.0))
-    async with r.open([f"tcp:127.0.0.1:{port}"]):
-        task = asyncio.create_task(r.run(), name="test.router")
-        async with asyncio.timeout(5):
+    params = RouterParams(max_vehicles=1)
+    async with _running(f"tcp:127.0.0.1:{port}", params, MissionClock(speedup=5.0)) as r:
+        async with asyncio.timeout(DEADLINE_S):
             await reconnected.wait()
             await heard.wait()
-        task.cancel()
-        with pytest.raises(asyncio.CancelledError):
-            await task
     for writer in connections:
         writer.close()
     server.close()
@@ -214,29 +193,33 @@ def test_urls() -> None:
 
 
 async def test_serial_port_over_a_pty() -> None:
+    """The vehicle answers each chunk the GCS writes with a HEARTBEAT of its own."""
     master, slave = os.openpty()
     tty.setraw(master)
     tty.setraw(slave)
     os.set_blocking(master, False)
-    r = Router(RouterParams(max_vehicles=1, heartbeat_hz=20.0), clock=MissionClock())
-    fake = FakeVehicle(1)
+    heard = bytearray()
+    wrote = asyncio.Event()
+
+    def readable() -> None:
+        with contextlib.suppress(BlockingIOError):
+            heard.extend(os.read(master, 4096))
+            os.write(master, heartbeat_bytes(1))
+            wrote.set()
+
+    loop = asyncio.get_running_loop()
+    loop.add_reader(master, readable)
+    params = RouterParams(max_vehicles=1, heartbeat_hz=20.0)
     try:
-        async with r.open([f"serial:{os.ttyname(slave)}:115200"]):
-            task = asyncio.create_task(r.run(), name="test.router")
-            heard = bytearray()
-            async with asyncio.timeout(5):
-                while 1 not in r.vehicles or not heard:
-                    fake.mav.send(mavlink.MAVLink_heartbeat_message(2, 3, 0, 4, 4, 3))
-                    os.write(master, fake._out.frame)
-                    await asyncio.sleep(0.05)
-                    with contextlib.suppress(BlockingIOError):
-                        heard += os.read(master, 4096)
-            task.cancel()
-            with pytest.raises(asyncio.CancelledError):
-                await task
+        async with _running(f"serial:{os.ttyname(slave)}:115200", params, MissionClock()) as r:
+            async with asyncio.timeout(DEADLINE_S):
+                while 1 not in r.vehicles:
+                    wrote.clear()
+                    await wrote.wait()
     finally:
+        loop.remove_reader(master)
         os.close(master)
         os.close(slave)
     assert r.vehicles[1].state.mode == "GUIDED"
-    gcs = [m.get_type() for m in fake.mav.parse_buffer(bytes(heard)) or []]
+    gcs = [m.get_type() for m in mavlink.MAVLink(None).parse_buffer(bytes(heard)) or []]
     assert "HEARTBEAT" in gcs  # the GCS heartbeat went out on the serial line
