@@ -112,3 +112,12 @@ class MqttConfigError(InputError):
         self.field = field
         self.message = message
         super().__init__(f"{field}: {message}")
+
+
+class MapConfigError(InputError):
+    """A bad `--map` or `map:` setting (address, token, tiles): rejected before take-off."""
+
+    def __init__(self, field: str, message: str) -> None:
+        self.field = field
+        self.message = message
+        super().__init__(f"{field}: {message}")
