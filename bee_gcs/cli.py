@@ -25,7 +25,8 @@ from bee_gcs.errors import (
     ParamsError,
 )
 from bee_gcs.metrics import document, dumps
-from bee_gcs.mission import Mission, load_mission
+from bee_gcs.mission import Mission
+from bee_gcs.mission_file import load_mission
 from bee_gcs.optimiser import ALGORITHMS
 from bee_gcs.report import write_heatmap
 from bee_gcs.simulate import SimulatedRun, run_once

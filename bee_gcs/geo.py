@@ -8,21 +8,24 @@ origin (WGS84 ellipsoid). Cells lie on that plane at ground level.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Annotated, Protocol
 
 import numpy as np
 import pymap3d
+from annotated_types import Ge, Le
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
+Latitude = Annotated[float, Ge(-90), Le(90)]
+Longitude = Annotated[float, Ge(-180), Le(180)]
 
 
 @dataclass(frozen=True)
 class Origin:
     """WGS84 of cell (0, 0); alt_m is the ground's altitude above mean sea level."""
 
-    lat_deg: float = -3.4653
-    lon_deg: float = -62.2159
+    lat_deg: Latitude = -3.4653
+    lon_deg: Longitude = -62.2159
     alt_m: float = 60.0
 
 

@@ -30,7 +30,8 @@ sys.path.insert(0, str(ROOT))
 from bee_gcs.errors import BeeGcsError  # noqa: E402
 from bee_gcs.flight import FlyOptions, fly  # noqa: E402
 from bee_gcs.geo import cell_to_wgs84  # noqa: E402
-from bee_gcs.mission import Grid, Mission, load_mission  # noqa: E402
+from bee_gcs.mission import Grid, Mission  # noqa: E402
+from bee_gcs.mission_file import load_mission  # noqa: E402
 from sitl_stub.process import open_stub  # noqa: E402
 
 log = logging.getLogger("bench_fly")

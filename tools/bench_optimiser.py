@@ -33,7 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bee_gcs import coverage as cov
 from bee_gcs.coverage import for_mission
-from bee_gcs.mission import Grid, Hotspot, Limits, Mission, Vehicles, load_mission
+from bee_gcs.mission import Grid, Hotspot, Limits, Mission, Vehicles
+from bee_gcs.mission_file import load_mission
 from bee_gcs.optimiser import ALGORITHMS, avoidance, make_planner
 from bee_gcs.optimiser.planner import Planner
 from bee_gcs.simulate import run_once

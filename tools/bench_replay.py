@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from bee_gcs.geo import cell_to_wgs84  # noqa: E402
-from bee_gcs.mission import load_mission  # noqa: E402
+from bee_gcs.mission_file import load_mission  # noqa: E402
 from bee_gcs.replay import ReplayOptions, replay  # noqa: E402
 
 MISSION = ROOT / "missions" / "paper-20-hotspots.yaml"

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from bee_gcs.errors import MissionError
-from bee_gcs.mission import load_mission
+from bee_gcs.mission_file import load_mission
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = sorted((ROOT / "missions").glob("*.yaml"))

@@ -11,7 +11,7 @@ import matplotlib.image
 import pytest
 
 from bee_gcs.cli import main
-from bee_gcs.mission import load_mission
+from bee_gcs.mission_file import load_mission
 from bee_gcs.simulate import run_once
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -8,7 +8,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from bee_gcs.mission import Hotspot, Mission, load_mission
+from bee_gcs.mission import Hotspot, Mission
+from bee_gcs.mission_file import load_mission
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "missions" / "paper-20-hotspots.yaml"

@@ -16,7 +16,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from bee_gcs.flight import FlyOptions, fly
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link.router import Router, RouterParams
-from bee_gcs.mission import LinkSettings, load_mission
+from bee_gcs.mission import LinkSettings
+from bee_gcs.mission_file import load_mission
 from bee_gcs.model import MissionClock
 from sitl_stub.process import Stub, open_stub
 from tests.flight.helpers import ROOT, free_udp_port, read_metrics, small_mission

@@ -10,7 +10,8 @@ import pytest
 
 from bee_gcs import coverage as cov
 from bee_gcs.coverage import for_mission
-from bee_gcs.mission import Grid, Hotspot, Mission, Vehicles, load_mission
+from bee_gcs.mission import Grid, Hotspot, Mission, Vehicles
+from bee_gcs.mission_file import load_mission
 from bee_gcs.optimiser import make_planner
 from bee_gcs.simulate import run_once
 

@@ -14,7 +14,8 @@ from numpy.typing import NDArray
 from bee_gcs import coverage as cov
 from bee_gcs.coverage import for_mission
 from bee_gcs.errors import ParamsError
-from bee_gcs.mission import Grid, Hotspot, Mission, Vehicles, load_mission
+from bee_gcs.mission import Grid, Hotspot, Mission, Vehicles
+from bee_gcs.mission_file import load_mission
 from bee_gcs.optimiser import DEFAULT_ALGORITHM, make_planner
 from bee_gcs.optimiser.assign import adaptive_factor, fly_plan
 from bee_gcs.optimiser.planner import Planner

@@ -4,7 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from bee_gcs.mission import Mission, load_mission
+from bee_gcs.mission import Mission
+from bee_gcs.mission_file import load_mission
 
 HAND_MISSION = """\
 name: replay-hand

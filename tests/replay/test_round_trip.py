@@ -13,7 +13,8 @@ import pytest
 from bee_gcs.flight import FlyOptions, fly
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.link.tlog import TlogReader, parse_clock_marker
-from bee_gcs.mission import Hotspot, Mission, load_mission
+from bee_gcs.mission import Hotspot, Mission
+from bee_gcs.mission_file import load_mission
 from bee_gcs.replay import ReplayOptions, replay
 from sitl_stub.process import open_stub
 

@@ -1,0 +1,128 @@
+"""`load_mission(path) -> Mission`: read, validate, and report every problem at once."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+from pydantic import ValidationError
+
+from bee_gcs.errors import MissionError, Problem
+from bee_gcs.geo import Origin
+from bee_gcs.mission import Grid, Hotspot, Mission
+from bee_gcs.mission_file.document import Document, describe, read_document
+from bee_gcs.mission_file.hotspots import (
+    GridCheck,
+    checked_hotspots,
+    geojson_entries,
+    grid_check,
+    inline_entries,
+)
+from bee_gcs.mission_file.problems import Problems
+from bee_gcs.mission_file.schema import MISSION_FILE, build
+
+_URL = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):[^:/\s]+:\d{1,5}$|^serial:[^:\s]+(:\d+)?$")
+_MQTT_URL = re.compile(r"^mqtts?://([^@/\s]+@)?[^:/\s]+(:\d{1,5})?(/[^\s]*)?$")
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read and validate a mission file; every problem at once in one MissionError."""
+    p = Path(path)
+    shown = str(path)
+    raw, doc = read_document(p, shown)
+    problems = Problems(shown, doc)
+    if not isinstance(raw, dict):
+        problems.add("", f"a mission is a mapping of keys (got {describe(raw)})")
+        raise MissionError(problems.found)
+    for key_path, where in doc.duplicate_keys:
+        problems.found.append(Problem(shown, *where, key_path, "key given twice"))
+    try:
+        model = MISSION_FILE.model_validate(raw)
+    except ValidationError as exc:
+        problems.add_validation(exc)
+        if isinstance(raw.get("hotspots"), tuple):
+            # Report the hotspots' own problems too, so one run shows them all.
+            list(inline_entries(raw["hotspots"], "hotspots", Origin(), Grid(2, 2), problems))
+        raise MissionError(problems.in_order()) from exc
+    mission = _checked(model, p, shown, doc, problems)
+    if problems.found or mission is None:
+        raise MissionError(problems.in_order())
+    return mission
+
+
+def _checked(m: Any, p: Path, shown: str, doc: Document, problems: Problems) -> Mission | None:
+    """The Mission, after the checks that span fields; None if any failed."""
+    grid: Grid = build(Grid, m.grid)
+    origin: Origin = build(Origin, m.origin)
+    for i, n in enumerate(m.grid.size):
+        if n < 2:
+            problems.add(f"grid.size[{i}]", f"a grid needs at least 2 cells a side (got {n})")
+    in_grid = grid_check(grid.size_x, grid.size_y)
+    for i, v in enumerate(m.start):
+        why = in_grid(i, v)
+        if why:
+            problems.add(f"start[{i}]", why)
+    hotspots = _hotspots(m, p, origin, grid, problems, in_grid)
+    _check_links(m, problems)
+    if problems.found:
+        return None
+    mission: Mission = build(
+        Mission,
+        m,
+        path=shown,
+        hotspots=tuple(hotspots),
+        locations=MappingProxyType(dict(doc.locations)),
+    )
+    return mission
+
+
+def _hotspots(
+    m: Any, p: Path, origin: Origin, grid: Grid, problems: Problems, in_grid: GridCheck
+) -> list[Hotspot]:
+    if (m.hotspots is None) == (m.hotspots_file is None):
+        problems.add("hotspots", "give exactly one of hotspots or hotspots_file")
+        return []
+    if m.hotspots is not None:
+        entries = list(inline_entries(m.hotspots, "hotspots", origin, grid, problems))
+    else:
+        entries = list(geojson_entries(p.parent / m.hotspots_file, origin, grid, problems))
+    hotspots = checked_hotspots(entries, problems, in_grid)
+    if not entries and not problems.found:
+        problems.add("hotspots", "a mission needs at least one hotspot (got none)")
+    return hotspots
+
+
+def _check_links(m: Any, problems: Problems) -> None:
+    """Connection URLs, sysids, battery thresholds and the MQTT URL."""
+    for i, url in enumerate(m.vehicles.connect):
+        if not _URL.match(url):
+            problems.add(
+                f"vehicles.connect[{i}]",
+                "not a connection URL like udpin:0.0.0.0:14550, udpout:HOST:PORT, "
+                f"tcp:HOST:PORT or serial:DEVICE:BAUD (got {url!r})",
+            )
+    if m.vehicles.sysids is not None:
+        ids = list(m.vehicles.sysids)
+        if len(ids) != m.vehicles.count:
+            problems.add(
+                "vehicles.sysids",
+                f"lists {len(ids)} sysids for {m.vehicles.count} vehicles (got {ids})",
+            )
+        for i, s in enumerate(ids):
+            if not 1 <= s <= 254:
+                problems.add(f"vehicles.sysids[{i}]", f"a sysid is 1..254 (got {s})")
+        if len(set(ids)) != len(ids):
+            problems.add("vehicles.sysids", f"sysids must differ (got {ids})")
+    if m.safety.reserve_battery_pct >= m.safety.min_battery_pct:
+        problems.add(
+            "safety.reserve_battery_pct",
+            f"must be below safety.min_battery_pct ({m.safety.min_battery_pct:g}) "
+            f"(got {m.safety.reserve_battery_pct:g})",
+        )
+    if m.mqtt.url is not None and not _MQTT_URL.match(m.mqtt.url):
+        problems.add(
+            "mqtt.url",
+            f"not an MQTT URL like mqtt://[user:pass@]host:port/prefix (got {m.mqtt.url!r})",
+        )
