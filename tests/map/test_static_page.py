@@ -10,7 +10,7 @@ from bee_gcs import coverage
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.map.frames import VehicleView, frame, mission_doc
 from bee_gcs.map.static_page import write_static_map
-from bee_gcs.mission import load_mission
+from bee_gcs.mission_file import load_mission
 from tests.map.browser import js, open_browser, screenshot, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
