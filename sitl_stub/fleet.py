@@ -22,7 +22,9 @@ import numpy as np
 from sitl_stub import dynamics
 from sitl_stub.autopilots import DIALECTS
 from sitl_stub.faults import Fault, FaultState
-from sitl_stub.vehicle import BootParams, Link, Vehicle, World
+from sitl_stub.link import Link
+from sitl_stub.vehicle import Vehicle
+from sitl_stub.world import BootParams, World
 
 log = logging.getLogger(__name__)
 

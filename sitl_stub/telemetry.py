@@ -8,14 +8,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from sitl_stub.arming import prearm_failure
 from sitl_stub.autopilots import Behaviour
-
-if TYPE_CHECKING:
-    from sitl_stub.vehicle import Vehicle
+from sitl_stub.state import VehicleState
 
 M = mavlink2
 
@@ -42,7 +40,7 @@ _EKF_GOOD = (
 _EKF_BOOTING = M.EKF_ATTITUDE | M.EKF_VELOCITY_VERT | M.EKF_POS_VERT_ABS | M.EKF_CONST_POS_MODE
 
 
-def heartbeat(v: Vehicle) -> mavlink2.MAVLink_message:
+def heartbeat(v: VehicleState) -> mavlink2.MAVLink_message:
     base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
     if v.mode.behaviour is not Behaviour.HOLD:
         base |= M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_AUTO_ENABLED
@@ -63,18 +61,18 @@ def heartbeat(v: Vehicle) -> mavlink2.MAVLink_message:
     )
 
 
-def boot_ms(v: Vehicle) -> int:
-    return int(v._now_s * 1000.0) & 0xFFFFFFFF
+def boot_ms(v: VehicleState) -> int:
+    return int(v.now_s * 1000.0) & 0xFFFFFFFF
 
 
-def reported_ned(v: Vehicle) -> tuple[float, float, float]:
+def reported_ned(v: VehicleState) -> tuple[float, float, float]:
     n, e, d = v.world.pos[v.i]
-    return n + v.faults.gps_offset_m(v._now_s), e, d
+    return n + v.faults.gps_offset_m(v.now_s), e, d
 
 
-def sys_status(v: Vehicle) -> mavlink2.MAVLink_message:
+def sys_status(v: VehicleState) -> mavlink2.MAVLink_message:
     health = _SENSORS if v.gps_ok else _SENSORS & ~M.MAV_SYS_STATUS_SENSOR_GPS
-    if v.position_ok and v.prearm_failure() is None:
+    if v.position_ok and prearm_failure(v) is None:
         health |= M.MAV_SYS_STATUS_PREARM_CHECK
     if not v.fence_breached:
         health |= M.MAV_SYS_STATUS_GEOFENCE
@@ -88,27 +86,27 @@ def sys_status(v: Vehicle) -> mavlink2.MAVLink_message:
     )  # fmt: skip
 
 
-def voltage_v(v: Vehicle) -> float:
+def voltage_v(v: VehicleState) -> float:
     return 4 * (3.3 + 0.9 * v.battery_pct / 100.0)
 
 
-def gps_raw(v: Vehicle) -> mavlink2.MAVLink_message:
+def gps_raw(v: VehicleState) -> mavlink2.MAVLink_message:
     n, e, d = reported_ned(v)
     vn, ve, _ = v.world.vel[v.i]
     if not v.gps_ok:
         return M.MAVLink_gps_raw_int_message(
-            int(v._now_s * 1e6), M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 9999, 9999, 0, 0, 0
+            int(v.now_s * 1e6), M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 9999, 9999, 0, 0, 0
         )
     lat, lon = v.world.to_wgs84(n, e)
     cog = int((math.degrees(math.atan2(ve, vn)) % 360.0) * 100)
     return M.MAVLink_gps_raw_int_message(
-        int(v._now_s * 1e6), M.GPS_FIX_TYPE_3D_FIX, int(lat * 1e7), int(lon * 1e7),
+        int(v.now_s * 1e6), M.GPS_FIX_TYPE_3D_FIX, int(lat * 1e7), int(lon * 1e7),
         int((v.world.home_alt_m - d) * 1000), 80, 120, int(math.hypot(vn, ve) * 100),
         cog, 14,
     )  # fmt: skip
 
 
-def global_position(v: Vehicle) -> mavlink2.MAVLink_message | None:
+def global_position(v: VehicleState) -> mavlink2.MAVLink_message | None:
     if not v.position_ok:
         if not v.dialect.sends_ekf_status:
             return None  # PX4 sends no global position without an estimate
@@ -116,7 +114,7 @@ def global_position(v: Vehicle) -> mavlink2.MAVLink_message | None:
     n, e, d = reported_ned(v)
     vn, ve, vd = v.world.vel[v.i]
     lat, lon = v.world.to_wgs84(n, e)
-    home = v.home_ned or v.boot_ned
+    home = v.home_or_boot_ned
     hdg = int((math.degrees(v.yaw_rad) % 360.0) * 100)
     return M.MAVLink_global_position_int_message(
         boot_ms(v), int(lat * 1e7), int(lon * 1e7),
@@ -125,7 +123,7 @@ def global_position(v: Vehicle) -> mavlink2.MAVLink_message | None:
     )  # fmt: skip
 
 
-def local_position(v: Vehicle) -> mavlink2.MAVLink_message | None:
+def local_position(v: VehicleState) -> mavlink2.MAVLink_message | None:
     if not v.position_ok:
         return None
     n, e, d = reported_ned(v)
@@ -136,12 +134,12 @@ def local_position(v: Vehicle) -> mavlink2.MAVLink_message | None:
     )
 
 
-def attitude(v: Vehicle) -> mavlink2.MAVLink_message:
+def attitude(v: VehicleState) -> mavlink2.MAVLink_message:
     yaw = math.atan2(math.sin(v.yaw_rad), math.cos(v.yaw_rad))
     return M.MAVLink_attitude_message(boot_ms(v), 0.0, 0.0, yaw, 0.0, 0.0, 0.0)
 
 
-def vfr_hud(v: Vehicle) -> mavlink2.MAVLink_message:
+def vfr_hud(v: VehicleState) -> mavlink2.MAVLink_message:
     vn, ve, vd = v.world.vel[v.i]
     speed = math.hypot(vn, ve)
     throttle = 50 if v.in_air else (10 if v.armed else 0)
@@ -150,7 +148,7 @@ def vfr_hud(v: Vehicle) -> mavlink2.MAVLink_message:
     return M.MAVLink_vfr_hud_message(speed, speed, heading, throttle, alt, -vd)
 
 
-def battery_status(v: Vehicle) -> mavlink2.MAVLink_message:
+def battery_status(v: VehicleState) -> mavlink2.MAVLink_message:
     cell_mv = int(voltage_v(v) * 250)
     voltages = [cell_mv] * 4 + [65535] * 6
     return M.MAVLink_battery_status_message(
@@ -159,7 +157,7 @@ def battery_status(v: Vehicle) -> mavlink2.MAVLink_message:
     )  # fmt: skip
 
 
-def extended_sys_state(v: Vehicle) -> mavlink2.MAVLink_message:
+def extended_sys_state(v: VehicleState) -> mavlink2.MAVLink_message:
     if not v.in_air:
         landed = M.MAV_LANDED_STATE_ON_GROUND
     elif v.mode.behaviour is Behaviour.LAND or (
@@ -173,7 +171,7 @@ def extended_sys_state(v: Vehicle) -> mavlink2.MAVLink_message:
     return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_MC, landed)
 
 
-def home_position(v: Vehicle) -> mavlink2.MAVLink_message | None:
+def home_position(v: VehicleState) -> mavlink2.MAVLink_message | None:
     if v.home_ned is None:
         return None
     n, e, d = v.home_ned
@@ -182,22 +180,22 @@ def home_position(v: Vehicle) -> mavlink2.MAVLink_message | None:
     return M.MAVLink_home_position_message(
         int(lat * 1e7), int(lon * 1e7), int((v.world.home_alt_m - d) * 1000),
         n - b[0], e - b[1], d - b[2], [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-        int(v._now_s * 1e6),
+        int(v.now_s * 1e6),
     )  # fmt: skip
 
 
-def ekf_status(v: Vehicle) -> mavlink2.MAVLink_message | None:
+def ekf_status(v: VehicleState) -> mavlink2.MAVLink_message | None:
     if not v.dialect.sends_ekf_status:
         return None
     flags = _EKF_GOOD if v.position_ok else _EKF_BOOTING
     return M.MAVLink_ekf_status_report_message(flags, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0)
 
 
-def position_target_global(v: Vehicle) -> mavlink2.MAVLink_message:
+def position_target_global(v: VehicleState) -> mavlink2.MAVLink_message:
     sp = v.world.setpoint
     n, e, d = sp.pos_ned[v.i].tolist()
     lat, lon = v.world.to_wgs84(n, e)
-    home = v.home_ned or v.boot_ned
+    home = v.home_or_boot_ned
     vn, ve, vd = sp.vel_ned[v.i].tolist()
     return M.MAVLink_position_target_global_int_message(
         boot_ms(v), M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0b110111111000,
@@ -205,7 +203,7 @@ def position_target_global(v: Vehicle) -> mavlink2.MAVLink_message:
     )  # fmt: skip
 
 
-def position_target_local(v: Vehicle) -> mavlink2.MAVLink_message:
+def position_target_local(v: VehicleState) -> mavlink2.MAVLink_message:
     sp = v.world.setpoint
     n, e, d = sp.pos_ned[v.i].tolist()
     vn, ve, vd = sp.vel_ned[v.i].tolist()
@@ -216,11 +214,11 @@ def position_target_local(v: Vehicle) -> mavlink2.MAVLink_message:
     )  # fmt: skip
 
 
-def system_time(v: Vehicle) -> mavlink2.MAVLink_message:
+def system_time(v: VehicleState) -> mavlink2.MAVLink_message:
     return M.MAVLink_system_time_message(0, boot_ms(v))
 
 
-def autopilot_version(v: Vehicle) -> mavlink2.MAVLink_message:
+def autopilot_version(v: VehicleState) -> mavlink2.MAVLink_message:
     d = v.dialect
     return M.MAVLink_autopilot_version_message(
         d.capabilities, d.flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
@@ -228,7 +226,7 @@ def autopilot_version(v: Vehicle) -> mavlink2.MAVLink_message:
     )  # fmt: skip
 
 
-BUILDERS: dict[int, Callable[[Vehicle], mavlink2.MAVLink_message | None]] = {
+BUILDERS: dict[int, Callable[[VehicleState], mavlink2.MAVLink_message | None]] = {
     M.MAVLINK_MSG_ID_HEARTBEAT: heartbeat,
     M.MAVLINK_MSG_ID_SYS_STATUS: sys_status,
     M.MAVLINK_MSG_ID_GPS_RAW_INT: gps_raw,
@@ -245,3 +243,8 @@ BUILDERS: dict[int, Callable[[Vehicle], mavlink2.MAVLink_message | None]] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: system_time,
     M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: autopilot_version,
 }
+
+
+def build(v: VehicleState, msg_id: int) -> mavlink2.MAVLink_message | None:
+    builder = BUILDERS.get(msg_id)
+    return None if builder is None else builder(v)

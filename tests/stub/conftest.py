@@ -237,3 +237,23 @@ async def wait_state(
         while not predicate(state := await stub.query(sysid)):  # noqa: ASYNC110
             await asyncio.sleep(0.05)
         return state
+
+
+async def sim_wait(stub: Any, sim_s: float, timeout_s: float = 20.0) -> float:
+    """Wait until the stub's clock has run `sim_s` sim seconds on; returns its time then.
+
+    For "nothing happens for a while" checks: counts sim time, which a loaded machine
+    slows down, rather than wall time.
+    """
+    start = float((await stub.stats())["sim_s"])
+    async with asyncio.timeout(timeout_s):
+        while (now := float((await stub.stats())["sim_s"])) < start + sim_s:  # noqa: ASYNC110
+            await asyncio.sleep(0.02)
+        return now
+
+
+async def sim_wait_state(stub: Any, sim_s: float, sysid: int = 1) -> dict[str, Any]:
+    """`sim_wait`, then the vehicle's true state."""
+    await sim_wait(stub, sim_s)
+    state: dict[str, Any] = await stub.query(sysid)
+    return state

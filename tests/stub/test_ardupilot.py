@@ -6,12 +6,13 @@ import asyncio
 import contextlib
 import math
 from collections.abc import AsyncIterator
+from typing import Any
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub.process import Stub, open_stub
-from tests.stub.conftest import HOME, Gcs, open_udp_gcs, wait_state
+from tests.stub.conftest import HOME, Gcs, open_udp_gcs, sim_wait, sim_wait_state, wait_state
 
 M = mavlink2
 GUIDED, RTL, LAND = 4, 6, 9
@@ -39,8 +40,8 @@ async def take_off(gcs: Gcs, stub: Stub, sysid: int = 1, alt_m: float = 10.0) ->
 
 
 async def test_ardupilot_sends_only_heartbeat_until_asked() -> None:
-    async with ardupilot() as (gcs, _):
-        await asyncio.sleep(0.5)  # 5 s of sim time
+    async with ardupilot() as (gcs, stub):
+        await sim_wait(stub, 5.0)
         assert set(gcs.counts[1]) <= {"HEARTBEAT", "STATUSTEXT"}
         gcs.request_streams(1, hz=4)
         await gcs.wait_msg(1, "GLOBAL_POSITION_INT")
@@ -48,32 +49,32 @@ async def test_ardupilot_sends_only_heartbeat_until_asked() -> None:
 
 
 async def test_set_message_interval_sets_that_message_rate_per_link() -> None:
-    async with ardupilot() as (gcs, _):
+    async with ardupilot() as (gcs, stub):
         msg_id = M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
         result = await gcs.command(1, M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 200_000)
         assert result == M.MAV_RESULT_ACCEPTED
         first = await gcs.wait_msg(1, "GLOBAL_POSITION_INT")
         count0 = gcs.counts[1]["GLOBAL_POSITION_INT"]
-        await asyncio.sleep(0.5)
+        await sim_wait(stub, 5.0)
         last = gcs.latest[1]["GLOBAL_POSITION_INT"]
         sim_s = (last.time_boot_ms - first.time_boot_ms) / 1000.0
         rate_hz = (gcs.counts[1]["GLOBAL_POSITION_INT"] - count0) / sim_s
         assert 3.5 < rate_hz < 5.5
         assert "ATTITUDE" not in gcs.counts[1]
         await gcs.command(1, M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1)
-        await asyncio.sleep(0.2)
+        await sim_wait(stub, 2.0)
         count1 = gcs.counts[1]["GLOBAL_POSITION_INT"]
-        await asyncio.sleep(0.4)
+        await sim_wait(stub, 4.0)
         assert gcs.counts[1]["GLOBAL_POSITION_INT"] == count1
 
 
 async def test_request_message_answers_once_with_ack_then_message() -> None:
-    async with ardupilot() as (gcs, _):
+    async with ardupilot() as (gcs, stub):
+        await wait_state(stub, 1, lambda s: s["position_ok"])  # HOME_POSITION needs a home
         for msg_id, name in (
             (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, "AUTOPILOT_VERSION"),
             (M.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION"),
         ):
-            await asyncio.sleep(0.1)
             result = await gcs.command(1, M.MAV_CMD_REQUEST_MESSAGE, msg_id)
             assert result == M.MAV_RESULT_ACCEPTED
             await gcs.wait_msg(1, name)
@@ -83,7 +84,7 @@ async def test_request_message_answers_once_with_ack_then_message() -> None:
 
 async def test_every_command_gets_exactly_one_ack_and_retries_are_idempotent() -> None:
     async with ardupilot() as (gcs, stub):
-        await asyncio.sleep(0.2)
+        await wait_state(stub, 1, lambda s: s["position_ok"])  # GUIDED needs a position
         for confirmation in range(3):
             gcs.send(
                 1,
@@ -92,7 +93,8 @@ async def test_every_command_gets_exactly_one_ack_and_retries_are_idempotent() -
                 ),
             )
         gcs.send(1, M.MAVLink_command_int_message(1, 1, 0, 31999, 0, 0, 0, 0, 0, 0, 0, 0, 0))
-        await asyncio.sleep(0.5)
+        await gcs.wait_for(lambda: len(gcs.acks[1]) >= 4)
+        await sim_wait(stub, 2.0)  # and no more
         acks = [(a.command, a.result) for a in gcs.acks[1]]
         assert acks == [(M.MAV_CMD_DO_SET_MODE, M.MAV_RESULT_ACCEPTED)] * 3 + [
             (31999, M.MAV_RESULT_UNSUPPORTED)
@@ -109,25 +111,24 @@ async def test_ardupilot_guided_takeoff_then_flies_to_global_relative_setpoint()
         lon = start["lon_deg"]
         for _ in range(3):  # a GCS sends it a few times; ArduCopter holds the last one
             gcs.position_global(1, lat, lon, 15.0)
-            await asyncio.sleep(0.02)
-        max_alt = 0.0
-        async with asyncio.timeout(20):
-            while True:
-                s = await stub.query(1)
-                max_alt = max(max_alt, s["alt_m"])
-                if abs(s["north_m"] - start["north_m"] - 30.0) < 0.5 and abs(s["alt_m"] - 15) < 0.5:
-                    break
-                await asyncio.sleep(0.05)
-        assert max_alt < 16.0  # no more than about a metre of overshoot
+        max_alt = [0.0]
+
+        def arrived(s: dict[str, Any]) -> bool:
+            max_alt[0] = max(max_alt[0], s["alt_m"])
+            return abs(s["north_m"] - start["north_m"] - 30.0) < 0.5 and abs(s["alt_m"] - 15) < 0.5
+
+        await wait_state(stub, 1, arrived, timeout_s=20)
+        assert max_alt[0] < 16.0  # no more than about a metre of overshoot
 
 
 async def test_ardupilot_ignores_setpoints_until_flying_in_guided() -> None:
     async with ardupilot() as (gcs, stub):
-        await asyncio.sleep(0.2)
-        await gcs.command(1, M.MAV_CMD_DO_SET_MODE, 1, GUIDED)
-        await gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        await wait_state(stub, 1, lambda s: s["position_ok"])
+        assert await gcs.command(1, M.MAV_CMD_DO_SET_MODE, 1, GUIDED) == M.MAV_RESULT_ACCEPTED
+        assert await gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
         gcs.position_local(1, M.MAV_FRAME_LOCAL_NED, 0, 0, -10)
-        await asyncio.sleep(0.3)
+        await wait_state(stub, 1, lambda s: s["setpoint_age_s"] is not None)
+        await sim_wait(stub, 3.0)
         assert (await stub.query(1))["alt_m"] == 0.0
 
 
@@ -147,12 +148,15 @@ async def test_local_frames_and_velocity_type_masks(
         s0 = await stub.query(1)
         gcs.position_local(1, frame, 5.0, 5.0, 0.0, mask=mask)
         if expect_ne is None:
-            await asyncio.sleep(0.25)
-            v = (await stub.query(1))["vel_ned_m_s"]
-            assert math.hypot(v[0], v[1]) > 3.0
+            await wait_state(stub, 1, lambda s: math.hypot(*s["vel_ned_m_s"][:2]) > 3.0)
             return
-        await asyncio.sleep(1.5)
-        s = await stub.query(1)
+
+        def arrived(s: dict[str, Any]) -> bool:
+            dn, de = s["north_m"] - s0["north_m"], s["east_m"] - s0["east_m"]
+            return math.hypot(dn - expect_ne[0], de - expect_ne[1]) < 0.5
+
+        await wait_state(stub, 1, arrived)
+        s = await sim_wait_state(stub, 5.0)  # and it stays there
         assert s["north_m"] - s0["north_m"] == pytest.approx(expect_ne[0], abs=0.5)
         assert s["east_m"] - s0["east_m"] == pytest.approx(expect_ne[1], abs=0.5)
         assert s["alt_m"] == pytest.approx(s0["alt_m"], abs=0.5)
@@ -163,15 +167,17 @@ async def test_ardupilot_rtl_climbs_returns_lands_and_disarms() -> None:
         await take_off(gcs, stub, alt_m=5.0)
         s = await stub.query(1)
         gcs.position_global(1, s["lat_deg"] + 20 / 111_319.5, s["lon_deg"], 5.0)
-        await asyncio.sleep(0.5)
+        await wait_state(stub, 1, lambda t: t["north_m"] - s["north_m"] > 10.0)
         assert await gcs.command(1, M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == M.MAV_RESULT_ACCEPTED
         assert gcs.mode(1) in (GUIDED, RTL)
-        async with asyncio.timeout(25):
-            top = 0.0
-            while (s := await stub.query(1))["armed"]:
-                top = max(top, s["alt_m"])
-                await asyncio.sleep(0.05)
-        assert top > 14.0  # RTL_ALT 15 m
+        top = [0.0]
+
+        def disarmed(t: dict[str, Any]) -> bool:
+            top[0] = max(top[0], t["alt_m"])
+            return not t["armed"]
+
+        s = await wait_state(stub, 1, disarmed, timeout_s=25)
+        assert top[0] > 14.0  # RTL_ALT 15 m
         assert s["alt_m"] == 0.0 and s["mode"] == "RTL"
         assert abs(s["north_m"]) < 1.0
 
@@ -230,9 +236,17 @@ async def test_any_message_from_the_gcs_keeps_the_gcs_failsafe_quiet() -> None:
         gcs.heartbeat(1)  # one heartbeat says who the GCS is; setpoints keep it alive
         await take_off(gcs, stub, alt_m=5.0)
         s = await stub.query(1)
-        for _ in range(20):  # 1 s of wall time, 10 s of sim time: twice FS_GCS_TIMEOUT
-            gcs.position_global(1, s["lat_deg"], s["lon_deg"], 5.0)
-            await asyncio.sleep(0.05)
+
+        async def stream() -> None:
+            while True:  # 20 Hz of wall time, 2 Hz of sim time
+                gcs.position_global(1, s["lat_deg"], s["lon_deg"], 5.0)
+                await asyncio.sleep(0.05)
+
+        task = asyncio.create_task(stream(), name="test.setpoints")
+        try:
+            await sim_wait(stub, 10.0)  # twice FS_GCS_TIMEOUT
+        finally:
+            task.cancel()
         state = await stub.query(1)
         assert state["failsafe"] is None and state["mode"] == "GUIDED"
 
@@ -257,6 +271,5 @@ async def test_setpoints_with_nan_are_ignored() -> None:
     async with ardupilot() as (gcs, stub):
         await take_off(gcs, stub, alt_m=5.0)
         gcs.position_local(1, M.MAV_FRAME_LOCAL_NED, math.nan, 0.0, -5.0)
-        await asyncio.sleep(0.3)
-        state = await stub.query(1)
+        state = await sim_wait_state(stub, 3.0)
         assert math.isfinite(state["north_m"]) and abs(state["alt_m"] - 5.0) < 0.5

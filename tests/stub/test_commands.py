@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import asyncio
 import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub.process import open_stub
-from tests.stub.conftest import HOME, open_udp_gcs, wait_state
+from tests.stub.conftest import HOME, open_udp_gcs, sim_wait, wait_state
 
 M = mavlink2
 DEG_PER_M = 1 / 111_319.5
@@ -108,7 +107,7 @@ async def test_position_target_is_reported_when_requested(msg_id: int, name: str
         home=HOME,
     ) as stub:  # fmt: skip
         await gcs.wait_msg(1, "HOME_POSITION")
-        await asyncio.sleep(0.1)
+        await sim_wait(stub, 0.5)
         assert name not in gcs.latest[1]
         assert await gcs.command(1, M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 100_000) == 0
         await gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
@@ -151,7 +150,7 @@ async def test_wind_gust_flag_makes_a_hovering_vehicle_wander_a_little() -> None
         hold = await wait_state(stub, 1, lambda s: s["mode"] == "AUTO.LOITER", timeout_s=15)
         offsets = []
         for _ in range(10):
-            await asyncio.sleep(0.1)
+            await sim_wait(stub, 1.0)
             s = await stub.query(1)
             offsets.append(math.hypot(s["north_m"] - hold["north_m"], s["east_m"] - hold["east_m"]))
         assert max(offsets) > 0.02

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import math
 from collections.abc import AsyncIterator
@@ -12,7 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub.faults import Fault, parse_scheduled
 from sitl_stub.process import Stub, open_stub
-from tests.stub.conftest import HOME, Gcs, open_udp_gcs, wait_state
+from tests.stub.conftest import HOME, Gcs, open_udp_gcs, sim_wait, wait_state
 
 M = mavlink2
 SPEEDUP = 5.0
@@ -37,7 +36,7 @@ async def fly_up(gcs: Gcs, stub: Stub, alt_m: float = 10.0) -> None:
 
 async def test_outgoing_loss_drops_about_that_share_of_packets() -> None:
     async with px4("--loss-out-pct", "50") as (gcs, stub):
-        await asyncio.sleep(1.0)
+        await sim_wait(stub, 5.0)
         s = await stub.query(1)
     total = s["dropped_out"] + sum(gcs.counts[1].values())
     assert 0.35 < s["dropped_out"] / total < 0.65
@@ -56,15 +55,14 @@ async def test_incoming_loss_of_everything_means_no_command_is_answered() -> Non
 async def test_latency_delays_telemetry_by_at_least_that_much_sim_time() -> None:
     async with px4() as (gcs, stub):
         await stub.fault(1, "latency", latency_ms=3000.0, jitter_ms=200.0)
-        await asyncio.sleep(1.5)  # 7.5 s of sim time
-        now_s = (await stub.query(1))["sim_time_s"]
+        now_s = await sim_wait(stub, 7.5)
         newest_s = gcs.latest[1]["GLOBAL_POSITION_INT"].time_boot_ms / 1000.0
         assert now_s - newest_s >= 2.9
 
 
 async def test_corrupted_bytes_are_caught_by_the_receivers_crc() -> None:
     async with px4("--corrupt-pct", "30") as (gcs, stub):
-        await asyncio.sleep(1.0)
+        await gcs.wait_for(lambda: gcs.bad_data > 0)
         s = await stub.query(1)
     assert s["corrupted"] > 0 and gcs.bad_data > 0
     assert gcs.counts[1]["HEARTBEAT"] > 0
@@ -73,9 +71,9 @@ async def test_corrupted_bytes_are_caught_by_the_receivers_crc() -> None:
 async def test_silent_vehicle_sends_nothing_then_comes_back() -> None:
     async with px4() as (gcs, stub):
         await stub.fault(1, "silence", duration_s=4.0)
-        await asyncio.sleep(0.1)
+        await sim_wait(stub, 0.5)  # what was on the way has arrived
         before = sum(gcs.counts[1].values())
-        await asyncio.sleep(0.4)  # 2 s of sim time, still silent
+        await sim_wait(stub, 2.0)  # still silent
         assert sum(gcs.counts[1].values()) == before
         assert (await stub.query(1))["silent"]
         n = gcs.counts[1]["HEARTBEAT"]
@@ -99,7 +97,7 @@ async def test_crashed_vehicle_falls_and_stops_answering() -> None:
         state = await wait_state(stub, 1, lambda s: s["alt_m"] == 0.0, timeout_s=10)
         assert state["crashed"] and not state["armed"]
         n = sum(gcs.counts[1].values())
-        await asyncio.sleep(0.5)
+        await sim_wait(stub, 2.5)
         assert sum(gcs.counts[1].values()) == n
 
 
@@ -124,8 +122,7 @@ async def test_gps_glitch_moves_reported_position_not_the_vehicle() -> None:
 
 async def test_fast_battery_drain_from_the_command_line() -> None:
     async with px4("--battery-drain", "1:0:2000", vehicles=2) as (_, stub):
-        await asyncio.sleep(0.5)
-        assert (await stub.query(1))["battery_pct"] < 95.0
+        await wait_state(stub, 1, lambda s: s["battery_pct"] < 95.0)
         assert (await stub.query(2))["battery_pct"] > 99.0
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import hashlib
 import struct
 
@@ -79,9 +78,8 @@ async def test_signed_vehicles_ignore_unsigned_commands_and_count_them() -> None
         plain.send(
             1, M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
         )
-        await asyncio.sleep(0.3)
-        state = await stub.query(1)
-        assert state["mode"] == "STABILIZE" and state["rejected_unsigned"] >= 1
+        state = await wait_state(stub, 1, lambda s: s["rejected_unsigned"] >= 1)
+        assert state["mode"] == "STABILIZE"
 
     async with open_udp_gcs(signing_key=key) as gcs, open_stub(
         gcs=f"udpout:127.0.0.1:{gcs.port}", fast_boot=True, home=HOME,

@@ -47,6 +47,10 @@ async def streaming(gcs: Gcs, x: float, y: float, z: float) -> AsyncIterator[lis
             await task
 
 
+async def receiving_setpoints(stub: Stub) -> None:
+    await wait_state(stub, 1, lambda s: (age := s["setpoint_age_s"]) is not None and age < 0.5)
+
+
 async def test_px4_streams_its_default_telemetry_without_being_asked() -> None:
     async with px4() as (gcs, _):
         for name in ("GLOBAL_POSITION_INT", "SYS_STATUS", "EXTENDED_SYS_STATE", "ATTITUDE"):
@@ -61,14 +65,14 @@ async def test_px4_refuses_offboard_until_setpoints_stream() -> None:
         result = await gcs.command(1, M.MAV_CMD_DO_SET_MODE, *OFFBOARD)
         assert result == M.MAV_RESULT_TEMPORARILY_REJECTED
         async with streaming(gcs, 0, 0, -5):
-            await asyncio.sleep(0.3)
+            await receiving_setpoints(stub)
             assert await gcs.command(1, M.MAV_CMD_DO_SET_MODE, *OFFBOARD) == M.MAV_RESULT_ACCEPTED
             assert (await stub.query(1))["mode"] == "OFFBOARD"
 
 
 async def test_px4_offboard_flies_to_the_streamed_local_setpoint() -> None:
     async with px4() as (gcs, stub), streaming(gcs, 10.0, -5.0, -8.0):
-        await asyncio.sleep(0.3)
+        await receiving_setpoints(stub)
         assert await gcs.command(1, M.MAV_CMD_DO_SET_MODE, *OFFBOARD) == M.MAV_RESULT_ACCEPTED
         assert await gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
         await gcs.wait_for(lambda: gcs.rel_alt_m(1) > 7.5, timeout_s=15)
@@ -83,7 +87,7 @@ async def test_px4_offboard_flies_to_the_streamed_local_setpoint() -> None:
 async def test_px4_leaves_offboard_when_setpoints_stop() -> None:
     async with px4() as (gcs, stub):
         async with streaming(gcs, 0.0, 0.0, -5.0):
-            await asyncio.sleep(0.3)
+            await receiving_setpoints(stub)
             await gcs.command(1, M.MAV_CMD_DO_SET_MODE, *OFFBOARD)
             await gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
             await gcs.wait_for(lambda: gcs.rel_alt_m(1) > 4.0, timeout_s=15)

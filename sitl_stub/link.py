@@ -1,0 +1,87 @@
+"""One MAVLink session of one vehicle: its codec (sequence, signing, parser) and rates."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+M = mavlink2
+_GOLDEN = 0.6180339887  # spreads phases evenly over [0, 1)
+
+
+class _Sink:
+    """pymavlink wants a file to write to; our links write through `Link.send`."""
+
+    def write(self, data: bytes) -> None:
+        raise RuntimeError("write through Link.send")
+
+
+class Link:
+    """One MAVLink session of one vehicle (a UDP peer or a TCP connection): its own
+    codec (sequence numbers, signing state, parser) and its own stream rates."""
+
+    def __init__(
+        self,
+        name: str,
+        write: Callable[[bytes], None],
+        *,
+        sysid: int,
+        streams_hz: dict[int, float],
+        signing_key: bytes | None,
+        now_s: float,
+        phase: float = 0.0,
+    ) -> None:
+        self.name = name
+        self.write = write
+        self.codec = mavlink2.MAVLink(_Sink(), srcSystem=sysid, srcComponent=1)
+        self.codec.robust_parsing = True
+        if signing_key is not None:
+            self.codec.signing.secret_key = signing_key
+            self.codec.signing.sign_outgoing = True
+            self.codec.signing.link_id = 0
+            self.codec.signing.timestamp = _signing_timestamp()
+            # As ArduPilot: only RADIO_STATUS may come unsigned.
+            self.codec.signing.allow_unsigned_callback = _allow_unsigned
+        self.interval_s: dict[int, float] = {}
+        self.next_due_s: dict[int, float] = {}
+        self.next_any_due_s = math.inf
+        # Spread the links' streams over their periods (`phase` in [0, 1)), as vehicles
+        # that booted at different times would, so that N vehicles do not send in bursts.
+        for k, (msg_id, hz) in enumerate(sorted(streams_hz.items())):
+            self.set_interval(msg_id, 1.0 / hz, now_s + (phase + k * _GOLDEN) % 1.0 / hz)
+        self.next_heartbeat_s = now_s + phase
+        self.rejected = 0
+
+    def set_interval(self, msg_id: int, interval_s: float | None, now_s: float) -> None:
+        """Stream `msg_id` every `interval_s` (None: stop)."""
+        if interval_s is None or interval_s <= 0.0 or not math.isfinite(interval_s):
+            self.interval_s.pop(msg_id, None)
+            self.next_due_s.pop(msg_id, None)
+        else:
+            self.interval_s[msg_id] = interval_s
+            self.next_due_s[msg_id] = now_s
+        self.next_any_due_s = min(self.next_due_s.values(), default=math.inf)
+
+    def send(self, msg: mavlink2.MAVLink_message) -> None:
+        frame = msg.pack(self.codec)
+        self.codec.seq = (self.codec.seq + 1) % 256
+        self.write(frame)
+
+    def parse(self, data: bytes) -> list[mavlink2.MAVLink_message]:
+        msgs = self.codec.parse_buffer(data) or []
+        signing = self.codec.signing
+        self.rejected = signing.reject_count + signing.badsig_count
+        return msgs
+
+
+def _allow_unsigned(_codec: mavlink2.MAVLink, msg_id: int) -> bool:
+    return bool(msg_id == M.MAVLINK_MSG_ID_RADIO_STATUS)
+
+
+def _signing_timestamp() -> int:
+    # MAVLink signing time: 10 us units since 2015-01-01 (wall clock, not sim time:
+    # a peer rejects timestamps that go back across restarts).
+    return int((time.time() - 1420070400) * 100_000)
