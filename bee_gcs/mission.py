@@ -20,6 +20,7 @@ from bee_gcs.geo import Origin
 Positive = Annotated[float, Gt(0)]
 NonNegative = Annotated[float, Ge(0)]
 Percent = Annotated[float, Ge(0), Le(100)]
+Probability = Annotated[float, Gt(0), Le(1)]
 
 
 @dataclass(frozen=True)
@@ -31,9 +32,29 @@ class Grid:
 
 @dataclass(frozen=True)
 class Hotspot:
+    """An expert's estimate of a hotspot, in cells; sigma_m 0 and p_exists 1: exact and real."""
+
     x: float
     y: float
     weight: Positive = 1.0
+    sigma_m: NonNegative = 0.0  # 1-sigma position error of the estimate, metres
+    p_exists: Probability = 1.0  # the experts' confidence that it is real
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """The downward camera: footprint radius at survey altitude, chance one pass detects."""
+
+    detect_radius_m: Positive | None = None  # None: cover_radius cells in metres
+    p_detect: Probability = 1.0
+
+
+@dataclass(frozen=True)
+class SearchArea:
+    """The polygon setpoints stay inside, in grid cells, with holes (no-fly zones)."""
+
+    exterior: tuple[tuple[float, float], ...]
+    holes: tuple[tuple[tuple[float, float], ...], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -119,6 +140,8 @@ class Mission:
     link: LinkSettings = field(default_factory=LinkSettings)
     mqtt: Mqtt = field(default_factory=Mqtt)
     seed: Annotated[int, Ge(0)] = 0
+    sensing: Sensing = field(default_factory=Sensing)
+    search_area: SearchArea | None = None  # None: the whole grid
     locations: Mapping[str, tuple[int, int]] = field(
         default_factory=lambda: MappingProxyType({}), compare=False, repr=False
     )

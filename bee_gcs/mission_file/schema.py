@@ -48,7 +48,7 @@ _FORMS: dict[type, FileForm] = {
         fields_from=lambda m: {"params": tuple(sorted(m.params.items()))},
     ),
     Mission: FileForm(
-        not_in_file=("path", "hotspots", "locations"),
+        not_in_file=("path", "hotspots", "search_area", "locations"),
         extra_keys={
             "hotspots": (tuple[Any, ...] | None, None),
             "hotspots_file": (str | None, None),
