@@ -11,11 +11,13 @@ from contextlib import contextmanager
 from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
 from bee_gcs import __version__
 from bee_gcs.coverage import CoverageState
+from bee_gcs.display import stderr_console
 from bee_gcs.errors import (
     AbortedError,
     BeeGcsError,
@@ -28,7 +30,8 @@ from bee_gcs.metrics import document, dumps
 from bee_gcs.mission import Mission
 from bee_gcs.mission_file import load_mission
 from bee_gcs.optimiser import ALGORITHMS
-from bee_gcs.report import write_heatmap
+from bee_gcs.output_paths import check_output_dir, check_output_file
+from bee_gcs.report import IMAGE_SUFFIXES, write_heatmap
 from bee_gcs.simulate import SimulatedRun, run_once
 
 EXIT_OK = 0
@@ -61,8 +64,15 @@ _non_negative_int = _number(int, low=0, strict=False)
 _positive_float = _number(float, low=0, strict=True)
 
 
+class _Parser(argparse.ArgumentParser):
+    """Flag errors as one line and a pointer to --help, not the whole usage block."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: {message}\ntry '{self.prog} --help'\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="bee-gcs",
         description="Ground-control station for UAV swarms placing sensors at ecological hotspots.",
     )
@@ -90,6 +100,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Fly the swarm over MAVLink, from connection to everyone landed.",
     )
     fly.add_argument("mission", type=Path, metavar="MISSION.yaml")
+    fly.add_argument("--algorithm", choices=ALGORITHMS, help="planner (default: the mission's)")
     fly.add_argument(
         "--connect",
         action="append",
@@ -130,11 +141,11 @@ def _configure_logging(verbosity: int) -> None:
     level = logging.DEBUG if verbosity else logging.INFO
     handler: logging.Handler
     if sys.stderr.isatty():
-        from rich.console import Console
         from rich.logging import RichHandler
 
-        # Through rich, log lines scroll above fly's live table instead of tearing it.
-        handler = RichHandler(console=Console(stderr=True), show_path=False)
+        # The one console the live table and progress bars draw on too: only through it
+        # do log lines scroll above them instead of tearing them.
+        handler = RichHandler(console=stderr_console(), show_path=False)
         handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
     else:
         handler = logging.StreamHandler(sys.stderr)
@@ -151,13 +162,17 @@ def _planner_problem(mission: Mission, exc: ParamsError) -> str:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    if args.json:
+        check_output_file("--json", args.json)
+    if args.heatmap:
+        check_output_file("--heatmap", args.heatmap, suffixes=IMAGE_SUFFIXES)
     mission = load_mission(args.mission)
     algorithm = args.algorithm or mission.algorithm.name
     first = mission.seed if args.seed is None else args.seed
     seeds = list(range(first, first + args.runs))
     runs: list[SimulatedRun] = []
     try:
-        with _progress(len(seeds)) as advance:
+        with _progress(len(seeds), label=f"{mission.name}: {algorithm}") as advance:
             for seed in seeds:
                 runs.append(
                     run_once(
@@ -176,13 +191,32 @@ def _simulate(args: argparse.Namespace) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(dumps(doc), encoding="utf-8")
     if args.heatmap:
-        write_heatmap(args.heatmap, _merged(runs), title=f"{mission.name}: {algorithm}")
+        write_heatmap(
+            args.heatmap,
+            _merged(runs),
+            title=f"{mission.name}: {algorithm}",
+            covered_runs=np.sum([r.coverage.covered for r in runs], axis=0),
+            n_runs=len(runs),
+        )
     _print_summary(mission, algorithm, doc)
+    if not doc["summary"]["completed"]:
+        print(
+            f"bee-gcs: no run covered every hotspot within {_cap(mission, args.max_steps)} steps",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
     return EXIT_OK
 
 
+def _cap(mission: Mission, max_steps: int | None) -> int:
+    return mission.limits.max_steps if max_steps is None else max_steps
+
+
 def _merged(runs: Sequence[SimulatedRun]) -> CoverageState:
-    """Visits summed over runs; a hotspot counts as covered when every run covered it."""
+    """Visits summed over runs; a hotspot counts as covered when every run covered it.
+
+    The heat map's legend says so (covered in all K runs, in some, in none).
+    """
     return replace(
         runs[0].coverage,
         visits=np.sum([r.coverage.visits for r in runs], axis=0),
@@ -191,14 +225,19 @@ def _merged(runs: Sequence[SimulatedRun]) -> CoverageState:
 
 
 @contextmanager
-def _progress(total: int) -> Iterator[Callable[[], None]]:
-    """A progress bar on a terminal when there are several runs; nothing otherwise."""
+def _progress(total: int, *, label: str) -> Iterator[Callable[[], None]]:
+    """A bar counting finished runs on a terminal when there are several; nothing otherwise."""
     if total > 1 and sys.stderr.isatty():
-        from rich.console import Console
-        from rich.progress import Progress
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
-        with Progress(console=Console(stderr=True), transient=True) as progress:
-            task = progress.add_task("runs", total=total)
+        columns = (
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("runs done"),
+        )
+        with Progress(*columns, console=stderr_console(), transient=True) as progress:
+            task = progress.add_task(label, total=total)
             yield lambda: progress.advance(task)
     else:
         yield lambda: None
@@ -239,7 +278,13 @@ def _default_out_dir(mission: Mission) -> Path:
 def _fly(args: argparse.Namespace) -> int:
     from bee_gcs.flight import FlyOptions, fly
 
+    if args.out is not None:
+        check_output_dir("--out", args.out)
     mission = load_mission(args.mission)
+    if args.out is None:
+        check_output_dir("--out (default)", _default_out_dir(mission).parent)
+    if args.algorithm is not None:
+        mission = replace(mission, algorithm=replace(mission.algorithm, name=args.algorithm))
     if args.mqtt is not None:
         mission = replace(mission, mqtt=replace(mission.mqtt, url=args.mqtt))
     options = FlyOptions(
@@ -262,6 +307,10 @@ def _fly(args: argparse.Namespace) -> int:
 def _replay(args: argparse.Namespace) -> int:
     from bee_gcs.replay import ReplayOptions, replay
 
+    if args.json is not None:
+        check_output_file("--json", args.json)
+    if args.report is not None:
+        check_output_dir("--report", args.report)
     mission = load_mission(args.mission)
     options = ReplayOptions(
         json_path=args.json,

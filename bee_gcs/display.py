@@ -7,6 +7,7 @@ plan, and its own failures are logged, never passed on to the flight.
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,6 +37,17 @@ class VehicleRow:
 
 
 Snapshot = Callable[[], tuple[str, float, list[VehicleRow]]]
+
+
+@functools.cache
+def stderr_console() -> Console:
+    """The process's one rich console on stderr.
+
+    The log handler, the live table and progress bars must all draw through the
+    same console: only then does rich print log lines above a live display
+    instead of over it (two consoles on one terminal tear each other's lines).
+    """
+    return Console(stderr=True)
 
 
 def _num(value: float | None, fmt: str) -> str:
@@ -69,7 +81,12 @@ def table(phase: str, covered_fraction: float, rows: list[VehicleRow]) -> Group:
             "-" if r.age_s == float("inf") else f"{r.age_s:.1f}",
             _num(r.to_setpoint_m, ".0f"),
         )
-    bar = ProgressBar(total=1.0, completed=covered_fraction, width=40)
+    bar = Table.grid(padding=(0, 1))
+    bar.add_row(
+        "hotspots covered",
+        ProgressBar(total=1.0, completed=covered_fraction, width=40),
+        f"{100 * covered_fraction:.0f}%",
+    )
     return Group(t, bar)
 
 
@@ -103,8 +120,7 @@ class Display:
             log.error("display stopped: %s", exc)
 
     async def _live(self, snapshot: Snapshot) -> None:
-        console = Console(stderr=True)
-        with Live(table(*snapshot()), console=console, auto_refresh=False) as live:
+        with Live(table(*snapshot()), console=stderr_console(), auto_refresh=False) as live:
             while True:
                 await asyncio.sleep(_LIVE_PERIOD_S)
                 live.update(table(*snapshot()), refresh=True)

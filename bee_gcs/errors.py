@@ -30,6 +30,16 @@ class InputError(BeeGcsError):
     """Bad input from the user: a file, a flag or an argument. Exit code 2."""
 
 
+class OutputPathError(InputError):
+    """An output flag names a place that cannot be written (checked before any work)."""
+
+    def __init__(self, flag: str, path: object, message: str) -> None:
+        self.flag = flag
+        self.path = str(path)
+        self.message = message
+        super().__init__(f"{flag} {self.path}: {message}")
+
+
 class MissionError(InputError):
     """A mission file with one or more problems, all reported at once."""
 

@@ -20,6 +20,7 @@ matplotlib.use("Agg")  # headless: reports are written on CI machines and field 
 import matplotlib.pyplot as plt
 from matplotlib.patches import Circle
 from matplotlib.ticker import MaxNLocator
+from numpy.typing import NDArray
 
 from bee_gcs.coverage import BoolArray, CoverageState, FloatArray
 from bee_gcs.geo import Framed, cell_to_wgs84
@@ -27,6 +28,16 @@ from bee_gcs.metrics import covered_hotspots
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+
+# File extensions the PNG writers accept (matplotlib's Agg formats that need no LaTeX).
+IMAGE_SUFFIXES = frozenset(
+    {".png", ".svg", ".svgz", ".pdf", ".jpg", ".jpeg", ".tif", ".tiff", ".webp", ".eps", ".ps"}
+)
+# What the tracks plot's line styles mean; the HTML reports use the same words.
+TRACKS_CAPTION = (
+    "tracks over the hotspots (solid: surveying, the part counted for coverage; "
+    "dotted: take-off, return and any leg out of the plan, at whatever altitude)"
+)
 
 
 @contextmanager
@@ -53,8 +64,19 @@ def _grid_axes(ax: Axes, coverage: CoverageState, *, title: str | None) -> None:
         ax.set_title(title)
 
 
-def plot_heatmap(ax: Axes, coverage: CoverageState, *, title: str | None = None) -> None:
-    """Draw per-cell visit counts with the hotspots over them (covered filled, missed hollow)."""
+def plot_heatmap(
+    ax: Axes,
+    coverage: CoverageState,
+    *,
+    title: str | None = None,
+    covered_runs: NDArray[np.int64] | None = None,
+    n_runs: int = 1,
+) -> None:
+    """Draw per-cell visit counts with the hotspots over them (covered filled, missed hollow).
+
+    Over several runs `covered_runs` counts, per hotspot, the runs that covered it:
+    the legend then says covered in every run, in some, or in none.
+    """
     size_x, size_y = coverage.grid_shape
     image = ax.imshow(
         coverage.visits,
@@ -64,32 +86,43 @@ def plot_heatmap(ax: Axes, coverage: CoverageState, *, title: str | None = None)
         interpolation="nearest",
     )
     xy = coverage.hotspots_xy
-    ax.scatter(
-        xy[coverage.covered, 0],
-        xy[coverage.covered, 1],
-        s=30,
-        c="#3ddc84",
-        edgecolors="white",
-        linewidths=0.6,
-        label="covered",
-    )
-    ax.scatter(
-        xy[~coverage.covered, 0],
-        xy[~coverage.covered, 1],
-        s=30,
-        facecolors="none",
-        edgecolors="#00bfff",
-        linewidths=1.2,
-        label="not covered",
-    )
+    for mask, style, label in _hotspot_classes(coverage, covered_runs, n_runs):
+        if mask.any():  # no legend entry for a class nothing falls in
+            ax.scatter(xy[mask, 0], xy[mask, 1], s=30, label=f"{label} ({mask.sum()})", **style)
     _grid_axes(ax, coverage, title=title)
     ax.figure.colorbar(image, ax=ax, fraction=0.046, pad=0.04, label="vehicle entries per cell")
 
 
-def write_heatmap(path: Path, coverage: CoverageState, *, title: str | None = None) -> None:
-    """The coverage heat map as a PNG."""
+_COVERED: dict[str, Any] = {"c": "#3ddc84", "edgecolors": "white", "linewidths": 0.6}
+_SOME_RUNS: dict[str, Any] = {"c": "#ffd166", "edgecolors": "#00bfff", "linewidths": 1.0}
+_MISSED: dict[str, Any] = {"facecolors": "none", "edgecolors": "#00bfff", "linewidths": 1.2}
+
+
+def _hotspot_classes(
+    coverage: CoverageState, covered_runs: NDArray[np.int64] | None, n_runs: int
+) -> list[tuple[BoolArray, dict[str, Any], str]]:
+    if covered_runs is None or n_runs <= 1:
+        covered = coverage.covered
+        return [(covered, _COVERED, "covered"), (~covered, _MISSED, "not covered")]
+    runs = np.asarray(covered_runs)
+    return [
+        (runs >= n_runs, _COVERED, f"covered in all {n_runs} runs"),
+        ((runs > 0) & (runs < n_runs), _SOME_RUNS, "covered in some runs"),
+        (runs == 0, _MISSED, "covered in no run"),
+    ]
+
+
+def write_heatmap(
+    path: Path,
+    coverage: CoverageState,
+    *,
+    title: str | None = None,
+    covered_runs: NDArray[np.int64] | None = None,
+    n_runs: int = 1,
+) -> None:
+    """The coverage heat map as an image (format from the suffix: IMAGE_SUFFIXES)."""
     with _figure(path, size_in=(6.4, 5.6)) as ax:
-        plot_heatmap(ax, coverage, title=title)
+        plot_heatmap(ax, coverage, title=title, covered_runs=covered_runs, n_runs=n_runs)
         ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
 
 
@@ -164,43 +197,52 @@ _COLOURS = plt.get_cmap("tab10")
 def write_tracks_plot(
     path: Path, coverage: CoverageState, tracks: Sequence[Track], *, title: str | None = None
 ) -> None:
-    """Every vehicle's track over the hotspots and their cover radius, as a PNG.
-
-    The part flown at survey altitude is drawn solid, the rest (take-off, return) dotted.
-    """
+    """Every vehicle's track over the hotspots and their cover radius, as a PNG."""
     with _figure(path, size_in=(6.4, 6.0)) as ax:
-        xy = coverage.hotspots_xy
-        for k in range(coverage.n_hotspots):
-            ax.add_patch(
-                Circle(
-                    (xy[k, 0], xy[k, 1]),
-                    coverage.cover_radius,
-                    facecolor="#3ddc84" if coverage.covered[k] else "#dddddd",
-                    edgecolor="#2a9d5c" if coverage.covered[k] else "#888888",
-                    alpha=0.35,
-                    linewidth=0.8,
-                )
+        plot_tracks(ax, coverage, tracks, title=title)
+
+
+def plot_tracks(
+    ax: Axes, coverage: CoverageState, tracks: Sequence[Track], *, title: str | None = None
+) -> None:
+    """Draw the tracks: the part counted for coverage (surveying) solid, the rest dotted.
+
+    A return flown at survey altitude is dotted, as it covers nothing: see TRACKS_CAPTION.
+    """
+    xy = coverage.hotspots_xy
+    for k in range(coverage.n_hotspots):
+        ax.add_patch(
+            Circle(
+                (xy[k, 0], xy[k, 1]),
+                coverage.cover_radius,
+                facecolor="#3ddc84" if coverage.covered[k] else "#dddddd",
+                edgecolor="#2a9d5c" if coverage.covered[k] else "#888888",
+                alpha=0.35,
+                linewidth=0.8,
             )
-        ax.scatter(xy[:, 0], xy[:, 1], s=12, c="black", marker="x", linewidths=0.8, zorder=3)
-        for j, track in enumerate(tracks):
-            colour = _COLOURS(j % 10)
-            if len(track) == 0:
-                continue
-            ax.plot(track.xy[:, 0], track.xy[:, 1], ":", color=colour, linewidth=0.8)
-            survey = np.where(track.surveying, track.xy.T, np.nan).T
-            ax.plot(
-                survey[:, 0],
-                survey[:, 1],
-                "-",
-                color=colour,
-                linewidth=1.2,
-                label=f"vehicle {track.vehicle_id}",
-            )
-            ax.plot(track.xy[0, 0], track.xy[0, 1], "o", color=colour, markersize=4)
-        _grid_axes(ax, coverage, title=title)
-        ax.set_aspect("equal")
-        if tracks:
-            ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+        )
+    ax.scatter(xy[:, 0], xy[:, 1], s=12, c="black", marker="x", linewidths=0.8, zorder=3)
+    for j, track in enumerate(tracks):
+        colour = _COLOURS(j % 10)
+        if len(track) == 0:
+            continue
+        ax.plot(track.xy[:, 0], track.xy[:, 1], ":", color=colour, linewidth=0.8)
+        survey = np.where(track.surveying, track.xy.T, np.nan).T
+        ax.plot(
+            survey[:, 0],
+            survey[:, 1],
+            "-",
+            color=colour,
+            linewidth=1.2,
+            label=f"vehicle {track.vehicle_id}",
+        )
+        ax.plot(track.xy[0, 0], track.xy[0, 1], "o", color=colour, markersize=4)
+    _grid_axes(ax, coverage, title=title)
+    ax.set_aspect("equal")
+    if tracks:
+        ax.plot([], [], "-", color="#555555", linewidth=1.2, label="surveying")
+        ax.plot([], [], ":", color="#555555", linewidth=0.8, label="not surveying")
+        ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
 
 
 def write_coverage_plot(
@@ -212,6 +254,19 @@ def write_coverage_plot(
     title: str | None = None,
 ) -> None:
     """Hotspots covered (count and weighted share) against mission time, as a PNG."""
+    with _figure(path, size_in=(6.4, 3.6)) as ax:
+        plot_coverage(ax, coverage, end_s=end_s, vehicle_ids=vehicle_ids, title=title)
+
+
+def plot_coverage(
+    ax: Axes,
+    coverage: CoverageState,
+    *,
+    end_s: float,
+    vehicle_ids: Sequence[int] | None = None,
+    title: str | None = None,
+) -> None:
+    """Draw hotspots covered over time, each marked in its vehicle's colour; legend by vehicle."""
     order = covered_hotspots(coverage)
     times = coverage.covered_t_s[order]
     total_weight = float(coverage.weights.sum()) or 1.0
@@ -222,33 +277,42 @@ def write_coverage_plot(
     )
     ids = list(vehicle_ids) if vehicle_ids is not None else list(range(coverage.last_cell.shape[0]))
     colour_of = {v: _COLOURS(j % 10) for j, v in enumerate(sorted(ids))}  # as write_tracks_plot
-    with _figure(path, size_in=(6.4, 3.6)) as ax:
-        ax.step(t, count, where="post", color="#444444", label="hotspots covered")
-        seen = set()
-        for j, k in enumerate(order):
-            vehicle = ids[int(coverage.covered_by[k])]
-            ax.plot(
-                times[j],
-                j + 1,
-                "o",
-                color=colour_of[vehicle],
-                markersize=5,
-                label=None if vehicle in seen else f"by vehicle {vehicle}",
-            )
-            seen.add(vehicle)
-        ax.set_xlabel("mission time (s)")
-        ax.set_ylabel(f"covered (of {coverage.n_hotspots})")
-        ax.set_ylim(0, max(coverage.n_hotspots, 1) * 1.05)
-        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-        share = ax.twinx()
-        share.step(
-            t, 100.0 * weighted / total_weight, "--", where="post", color="#ff7f0e", alpha=0.7
+    (count_line,) = ax.step(t, count, where="post", color="#444444", label="hotspots covered")
+    by_vehicle = np.array([ids[int(coverage.covered_by[k])] for k in order], dtype=np.int64)
+    markers = []
+    for vehicle in sorted(set(by_vehicle.tolist())):  # legend in vehicle order
+        mine = by_vehicle == vehicle
+        (marker,) = ax.plot(
+            times[mine],
+            np.flatnonzero(mine) + 1,
+            "o",
+            color=colour_of[vehicle],
+            markersize=5,
+            label=f"by vehicle {vehicle}",
         )
-        share.set_ylabel("weighted coverage (%, dashed)")
-        share.set_ylim(0, 105)
-        if title:
-            ax.set_title(title)
-        ax.legend(loc="lower right", fontsize=7, framealpha=0.8)
+        markers.append(marker)
+    ax.set_xlabel("mission time (s)")
+    ax.set_ylabel(f"covered (of {coverage.n_hotspots})")
+    ax.set_ylim(0, max(coverage.n_hotspots, 1) * 1.05)
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    share = ax.twinx()
+    # Black, a colour no vehicle has (vehicles take the tab10 colours).
+    (share_line,) = share.step(
+        t,
+        100.0 * weighted / total_weight,
+        "--",
+        where="post",
+        color="black",
+        alpha=0.7,
+        label="weighted coverage (%, right axis)",
+    )
+    share.set_ylabel("weighted coverage (%, dashed)")
+    share.set_ylim(0, 105)
+    if title:
+        ax.set_title(title)
+    handles = [count_line, share_line, *markers]
+    # On the twin axes, drawn last, so the legend sits above both plots.
+    share.legend(handles=handles, loc="lower right", fontsize=7, framealpha=0.8)
 
 
 _CSV_COLUMNS = ("vehicle", "t_s", "lat_deg", "lon_deg", "rel_alt_m", "x", "y", "surveying")
@@ -340,7 +404,13 @@ def _cell(value: object) -> str:
     if value is None:
         return "-"
     if isinstance(value, float):
-        return f"{value:.6g}"
+        return _decimal(value)
     if isinstance(value, (list, tuple)):
         return ", ".join(_cell(v) for v in value)
     return str(value)
+
+
+def _decimal(value: float) -> str:
+    """Every number of a page to the same 0.01, at least one decimal: 186.0, 7.5, 0.25."""
+    text = f"{value:.2f}".rstrip("0")
+    return text + "0" if text.endswith(".") else text

@@ -28,9 +28,9 @@ RUN_KEYS = {
 }
 
 
-def _simulate(tmp_path: Path, *args: str) -> dict[str, object]:
+def _simulate(tmp_path: Path, *args: str, exit_code: int = 0) -> dict[str, object]:
     out = tmp_path / "m.json"
-    assert main(["simulate", str(PAPER), "--json", str(out), *args]) == 0
+    assert main(["simulate", str(PAPER), "--json", str(out), *args]) == exit_code
     return json.loads(out.read_text())
 
 
@@ -57,7 +57,7 @@ def test_steps_and_seconds_agree_through_the_step_period(tmp_path: Path) -> None
 
 
 def test_the_step_cap_gives_null_never_a_made_up_number(tmp_path: Path) -> None:
-    doc = _simulate(tmp_path, "--max-steps", "3")
+    doc = _simulate(tmp_path, "--max-steps", "3", exit_code=1)
     (run,) = doc["runs"]  # type: ignore[misc]
     assert run["covered"] < 20
     assert run["steps_to_cover_all"] is None and run["time_to_cover_all_s"] is None
@@ -99,6 +99,15 @@ def test_bad_flags_exit_2_with_a_clear_line() -> None:
     )
     assert done.returncode == 2
     assert "--runs: must be at least 1 (got 0)" in done.stderr
+
+
+def test_no_run_completed_exits_1_after_writing_the_results(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    doc = _simulate(tmp_path, "--max-steps", "3", "--runs", "2", exit_code=1)
+    assert doc["summary"]["completed"] == 0  # type: ignore[index]
+    err = capsys.readouterr().err
+    assert "bee-gcs: no run covered every hotspot within 3 steps" in err
 
 
 def test_summary_table_is_printed(capsys: pytest.CaptureFixture[str]) -> None:
