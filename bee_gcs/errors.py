@@ -1,4 +1,24 @@
-"""The one exception tree of bee-gcs. Imports nothing of the project."""
+"""The one exception tree of bee-gcs. Imports nothing of the project.
+
+Every error that leaves a public function of bee_gcs is a BeeGcsError; foreign
+errors (OSError, yaml, pydantic, pymavlink, aiomqtt, TimeoutError) are
+translated where they enter, chained with `from exc`. What each layer raises:
+
+| layer | raises | cli exit |
+|---|---|---|
+| mission_file (load_mission) | MissionError: every problem at once, FILE:LINE:COL: FIELD | 2 |
+| optimiser (make_planner) | ParamsError naming algorithm.params.KNOB | 2 |
+| cli flags, output paths | InputError, OutputPathError | 2 |
+| link (URLs, transports) | ConnectionUrlError (bad URL), LinkError (cannot open) | 2 / 1 |
+| link (commands) | CommandRejectedError, CommandTimeoutError (both CommandError) | 1 |
+| link/tlog, replay | LogError: a log with nothing usable in it | 2 |
+| mqtt, map settings | MqttConfigError, MapConfigError: rejected before take-off | 2 |
+| flight | MissionFailedError (metrics still written), AbortedError (Ctrl-C) | 1 / 130 |
+
+Pure code (optimiser, coverage, mission, geo) raises nothing at run time on a
+validated Mission: what could fail there is refused by the layer that reads the
+input.
+"""
 
 from __future__ import annotations
 
