@@ -122,6 +122,23 @@ class CommandTimeoutError(CommandError):
         super().__init__(vehicle_id, command, f"no answer within {timeout_s:g} s")
 
 
+class CommandRejected(InputError):
+    """An operator command (MQTT, the web map) refused before the flight sees it.
+
+    Not CommandRejectedError, which is a vehicle's COMMAND_ACK. `id` and `command`
+    are None when the message had no usable one; str() is `FIELD: MESSAGE`.
+    """
+
+    def __init__(
+        self, command_id: str | int | None, command: str | None, field: str, message: str
+    ) -> None:
+        self.id = command_id
+        self.command = command
+        self.field = field
+        self.message = message
+        super().__init__(f"{field}: {message}")
+
+
 class MissionFailedError(BeeGcsError):
     """A flight that could not complete: exit code 1, metrics still written."""
 

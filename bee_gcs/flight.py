@@ -29,6 +29,15 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs import metrics, report
+from bee_gcs.commands import (
+    AddHotspotCommand,
+    Command,
+    LandCommand,
+    PauseCommand,
+    RemoveHotspotCommand,
+    ResumeCommand,
+    RtlCommand,
+)
 from bee_gcs.display import Display, VehicleRow
 from bee_gcs.errors import (
     AbortedError,
@@ -55,20 +64,7 @@ from bee_gcs.link.vehicle import (
 )
 from bee_gcs.mission import Mission
 from bee_gcs.model import Autopilot, GlobalSetpoint, LandedState, MissionClock, VehicleState
-from bee_gcs.mqtt import (
-    AddHotspotCommand,
-    Command,
-    CoverageSnapshot,
-    EventKind,
-    LandCommand,
-    MqttBridge,
-    PauseCommand,
-    RemoveHotspotCommand,
-    ResumeCommand,
-    RtlCommand,
-    SwarmSnapshot,
-    VehicleSnapshot,
-)
+from bee_gcs.mqtt import CoverageSnapshot, EventKind, MqttBridge, SwarmSnapshot, VehicleSnapshot
 from bee_gcs.optimiser import Planner, make_planner
 
 log = logging.getLogger(__name__)

@@ -14,13 +14,8 @@ from pathlib import Path
 import aiomqtt
 import pytest
 
-from bee_gcs.mqtt import (
-    CoverageSnapshot,
-    MqttParams,
-    RtlCommand,
-    SwarmSnapshot,
-    VehicleSnapshot,
-)
+from bee_gcs.commands import RtlCommand
+from bee_gcs.mqtt import CoverageSnapshot, MqttParams, SwarmSnapshot, VehicleSnapshot
 from tests.mqtt.broker import (
     MISSION,
     Broker,
@@ -237,7 +232,7 @@ async def test_a_full_command_queue_rejects_instead_of_growing(broker: Broker) -
 
 
 def _pauses(n: int) -> list[object]:
-    from bee_gcs.mqtt import PauseCommand
+    from bee_gcs.commands import PauseCommand
 
     return [PauseCommand(i) for i in range(n)]
 
@@ -292,7 +287,11 @@ async def test_wrong_credentials_log_one_clear_error_and_raise_nothing(
             await eventually(lambda: bridge.stats.attempts >= 4)
             assert not task.done() and bridge.stats.connections == 0
     # Ours only: aiomqtt 2.5.1 may log an asyncio callback error when cancelled mid-connect.
-    errors = [r for r in caplog.records if r.levelno >= logging.ERROR and r.name == "bee_gcs.mqtt"]
+    errors = [
+        r
+        for r in caplog.records
+        if r.levelno >= logging.ERROR and r.name.startswith("bee_gcs.mqtt.")
+    ]
     assert len(errors) == 1, [r.getMessage() for r in errors]
     message = errors[0].getMessage()
     assert "refused the credentials of user 'field'" in message

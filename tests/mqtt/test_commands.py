@@ -1,35 +1,61 @@
-"""Command validation: payload bytes -> a Command or the reason it is rejected. Pure."""
+"""Command validation: a JSON object (or the cmd topic's bytes) -> a Command or the reason. Pure."""
 
 from __future__ import annotations
 
 import json
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, get_args
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from bee_gcs.geo import Origin, cells_to_wgs84
-from bee_gcs.mission import Grid
-from bee_gcs.mqtt import (
+from bee_gcs.commands import (
     AddHotspotCommand,
     Command,
+    CommandId,
     LandCommand,
     PauseCommand,
-    Rejection,
     RemoveHotspotCommand,
     ResumeCommand,
     RtlCommand,
     parse_command,
 )
+from bee_gcs.errors import CommandRejected, InputError
+from bee_gcs.geo import Origin, cells_to_wgs84
+from bee_gcs.mission import Grid
+from bee_gcs.mqtt.payloads import read_command
 
 GRID = Grid(100, 50, 10.0)  # x 0..99, y 0..49
 ORIGIN = Origin()
 
 
+@dataclass(frozen=True)
+class Rejection:
+    """What a CommandRejected says: the id and command it names, and FIELD: MESSAGE."""
+
+    id: CommandId | None
+    command: str | None
+    reason: str
+
+
+def outcome(call: Any, doc: Any, **kwargs: Any) -> Command | Rejection:
+    try:
+        return call(doc, grid=GRID, origin=ORIGIN, **kwargs)  # type: ignore[no-any-return]
+    except CommandRejected as exc:
+        assert isinstance(exc, InputError)
+        assert str(exc) == f"{exc.field}: {exc.message}"
+        return Rejection(exc.id, exc.command, str(exc))
+
+
 def parse(doc: Any) -> Command | Rejection:
-    raw = doc if isinstance(doc, bytes) else json.dumps(doc).encode()
-    return parse_command(raw, grid=GRID, origin=ORIGIN)
+    """Through the one validated path, as the web map will call it: a decoded object."""
+    return outcome(parse_command, doc)
+
+
+def read(payload: bytes, **kwargs: Any) -> Command | Rejection:
+    """As the MQTT bridge calls it: the cmd topic's bytes."""
+    return outcome(read_command, payload, **kwargs)
 
 
 @pytest.mark.parametrize(
@@ -60,6 +86,7 @@ def parse(doc: Any) -> Command | Rejection:
 )
 def test_valid_commands(doc: dict[str, Any], expected: Command) -> None:
     assert parse(doc) == expected
+    assert read(json.dumps(doc).encode()) == expected
 
 
 def test_add_hotspot_in_wgs84_is_converted_to_cells() -> None:
@@ -97,7 +124,7 @@ def test_add_hotspot_in_wgs84_is_converted_to_cells() -> None:
     ],
 )
 def test_unreadable_payloads_are_rejected_without_an_id(payload: bytes, reason: str) -> None:
-    assert parse_command(payload, grid=GRID, origin=ORIGIN) == Rejection(None, None, reason)
+    assert read(payload) == Rejection(None, None, reason)
 
 
 @pytest.mark.parametrize(
@@ -296,11 +323,12 @@ def test_invalid_commands_are_rejected_with_their_id_and_a_reason(
     doc: dict[str, Any], expected: Rejection
 ) -> None:
     assert parse(doc) == expected
+    assert read(json.dumps(doc).encode()) == expected
 
 
 def test_a_smaller_size_limit_applies() -> None:
     payload = json.dumps({"id": "a", "command": "pause"}).encode()
-    got = parse_command(payload, grid=GRID, origin=ORIGIN, max_bytes=10)
+    got = read(payload, max_bytes=10)
     assert got == Rejection(None, None, f"payload: larger than 10 bytes ({len(payload)})")
 
 
@@ -316,10 +344,7 @@ _json = (
 
 @given(st.binary(max_size=200))
 def test_any_bytes_give_a_command_or_a_rejection(payload: bytes) -> None:
-    assert isinstance(
-        parse_command(payload, grid=GRID, origin=ORIGIN),
-        (Rejection, *Command.__args__),
-    )
+    assert isinstance(read(payload), (Rejection, *get_args(Command)))
 
 
 @given(

@@ -15,14 +15,12 @@ from bee_gcs.errors import InputError, MqttConfigError
 from bee_gcs.geo import Origin
 from bee_gcs.mission import Grid, Hotspot, Mission, Mqtt, Vehicles
 from bee_gcs.model import LinkQuality, VehicleState
-from bee_gcs.mqtt import (
+from bee_gcs.mqtt import MqttBridge, MqttUrl, parse_url
+from bee_gcs.mqtt.payloads import (
     CoverageSnapshot,
-    MqttBridge,
-    MqttUrl,
     Topics,
     VehicleSnapshot,
     event_payload,
-    parse_url,
     state_payload,
     status_payload,
     topic_level,

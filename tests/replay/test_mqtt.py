@@ -63,7 +63,10 @@ async def test_replay_publishes_vehicle_states_and_covered_events(
                     hand_mission,
                     ReplayOptions(speed=8.0, mqtt=f"mqtt://127.0.0.1:{port}/bees"),
                 )
-                await asyncio.sleep(0.5)
+                # The bridge flushed its outbox on the way out: wait for it to arrive.
+                async with asyncio.timeout(10):
+                    while len(_covered(got)) < 3:  # noqa: ASYNC110 (filled by `collect`)
+                        await asyncio.sleep(0.02)
                 listener.cancel()
         finally:
             await client.__aexit__(None, None, None)
@@ -73,5 +76,13 @@ async def test_replay_publishes_vehicle_states_and_covered_events(
     assert summary.covered == 3
     base = "bees/replay-hand"
     assert got.get(f"{base}/vehicles/1/state") and got.get(f"{base}/vehicles/2/state")
-    events = [e for e in got.get(f"{base}/events", []) if e.get("event") == "hotspot_covered"]
-    assert sorted((e["sysid"], e["data"]["hotspot"]) for e in events) == [(1, 0), (1, 1), (2, 2)]
+    assert sorted((e["sysid"], e["data"]["hotspot"]) for e in _covered(got)) == [
+        (1, 0),
+        (1, 1),
+        (2, 2),
+    ]
+
+
+def _covered(got: dict[str, list[dict]]) -> list[dict]:
+    events = got.get("bees/replay-hand/events", [])
+    return [e for e in events if e.get("event") == "hotspot_covered"]

@@ -36,6 +36,7 @@ async def test_forward_sends_the_vehicles_frames_paced(
     )
     port = transport.get_extra_info("sockname")[1]
     out = tmp_path / "m.json"
+    vehicle_frames = [f for _, f in sorted(log.records, key=lambda r: r[0]) if f[5] != 255]
     try:
         start = time.monotonic()
         summary = await replay(
@@ -44,10 +45,11 @@ async def test_forward_sends_the_vehicles_frames_paced(
             ReplayOptions(json_path=out, speed=40.0, forward=f"udpout:127.0.0.1:{port}"),
         )
         elapsed = time.monotonic() - start
-        await asyncio.sleep(0.2)  # the last datagrams in flight
+        async with asyncio.timeout(10):  # the last datagrams in flight
+            while len(receiver.datagrams) < len(vehicle_frames):  # noqa: ASYNC110
+                await asyncio.sleep(0.01)
     finally:
         transport.close()
-    vehicle_frames = [f for _, f in sorted(log.records, key=lambda r: r[0]) if f[5] != 255]
     assert receiver.datagrams == vehicle_frames  # every vehicle frame, in order, none of the GCS's
     parser = mav2.MAVLink(None)
     types = {parser.decode(bytearray(d)).get_type() for d in receiver.datagrams}

@@ -1,0 +1,282 @@
+"""Reading a .tlog's frames into per-vehicle facts, ticks and the reconstruction.
+
+`LogReplay.feed` takes every frame `link.tlog.TlogReader` passes (CRC checked),
+decodes the few message types replay needs, splits them by sysid (autopilots
+only: not the GCS, not other components) and hands each telemetry tick to the
+`Reconstruction`. Mission time: the GCS clock marker if the log starts with
+one, else the log start (docs/REPLAY.md).
+"""
+
+from __future__ import annotations
+
+import math
+from array import array
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+from bee_gcs.link import codec
+from bee_gcs.link.tlog import TlogFrame, decoder, parse_clock_marker
+from bee_gcs.link.vehicle import LAND_MODE, RTL_MODE, mode_name
+from bee_gcs.mission import Mission
+from bee_gcs.model import Autopilot, LandedState
+from bee_gcs.replay.reconstruction import Reconstruction
+
+# A sample counts for coverage and tracks at >= this fraction of survey_altitude_m: the
+# threshold `fly` uses for "at survey altitude" (flight._AT_ALTITUDE).
+AT_ALTITUDE = 0.9
+# Modes in which a vehicle is going home, not surveying (fly stops accounting when it
+# sends them home; a return flight over uncovered hotspots does not place sensors).
+_RETURN_MODES = frozenset({*RTL_MODE.values(), *LAND_MODE.values(), "SMART_RTL", "AUTO.PRECLAND"})
+# Failsafes named by the autopilots' STATUSTEXT; CRITICAL and worse count whatever they say.
+_FAILSAFE_WORDS = ("failsafe", "fail-safe")
+_SEVERITY_CRITICAL = 2
+_EVENTS_KEPT = 200  # per vehicle and list: a log full of warnings stays bounded
+
+_ID = codec.message_id
+_HEARTBEAT = _ID("HEARTBEAT")
+_SYS_STATUS = _ID("SYS_STATUS")
+_GLOBAL_POSITION_INT = _ID("GLOBAL_POSITION_INT")
+_COMMAND_ACK = _ID("COMMAND_ACK")
+_BATTERY_STATUS = _ID("BATTERY_STATUS")
+_EXTENDED_SYS_STATE = _ID("EXTENDED_SYS_STATE")
+_STATUSTEXT = _ID("STATUSTEXT")
+WANTED = (  # the message types replay reads
+    _HEARTBEAT,
+    _SYS_STATUS,
+    _GLOBAL_POSITION_INT,
+    _COMMAND_ACK,
+    _BATTERY_STATUS,
+    _EXTENDED_SYS_STATE,
+    _STATUSTEXT,
+)
+_BATTERY_REMAINING = 17  # index in BATTERY_STATUS: 3 scalars, voltages[10], then 4 more
+
+
+class VehicleRecord:
+    """Everything one sysid's telemetry has said so far (mutable, owned by the replay)."""
+
+    def __init__(self, sysid: int, index: int, autopilot: Autopilot) -> None:
+        self.sysid = sysid
+        self.index = index
+        self.autopilot = autopilot
+        self.custom_mode = -1
+        self.mode = "?"
+        self.armed = False
+        self.armed_since_s: float | None = None
+        self.first_armed_s: float | None = None
+        self.flight_time_s = 0.0
+        self.landed = LandedState.UNKNOWN
+        self.battery_pct: float | None = None
+        self.lat_deg = math.nan
+        self.lon_deg = math.nan
+        self.rel_alt_m = math.nan
+        self.fresh = False  # a position sample since the last tick
+        self.mode_changes: list[tuple[float, str]] = []
+        self.failsafes: list[str] = []
+        self.rejected_commands: list[str] = []
+        self.statustexts = 0
+        # The track, one entry per GLOBAL_POSITION_INT: compact columns.
+        self.t_s = array("d")
+        self.lat = array("d")
+        self.lon = array("d")
+        self.alt = array("d")
+        self.surveying_at = array("b")
+
+    def surveying(self, alt_min_m: float) -> bool:
+        return self.armed and self.rel_alt_m >= alt_min_m and self.mode not in _RETURN_MODES
+
+    def note(self, events: list[Any], event: Any) -> None:
+        if len(events) < _EVENTS_KEPT:
+            events.append(event)
+
+
+class LogReplay:
+    """Frames in: per-vehicle facts kept here, telemetry ticks handed to `swarm`. No I/O."""
+
+    def __init__(self, mission: Mission, *, batch_ticks: int = 256) -> None:
+        self.mission = mission
+        self.swarm = Reconstruction(mission, batch_ticks=batch_ticks)
+        self.gcs_sysid = mission.link.gcs_sysid
+        self.alt_min_m = AT_ALTITUDE * mission.survey_altitude_m
+        self.tick_s = 1.0 / mission.rates.telemetry_hz
+        self.vehicles: dict[int, VehicleRecord] = {}
+        self.order: list[VehicleRecord] = []  # by index (order of appearance)
+        self.t0_unix_s: float | None = None
+        self.clock = "log start"
+        self.speedup = 1.0
+        self.t_s = 0.0
+        self.next_tick_s = 0.0
+        self.dirty = False
+        self.ignored_sysids: Counter[int] = Counter()
+        self.ignored_components = 0
+        self._decode: dict[int, Callable[[bytes], tuple[Any, ...]]] = {
+            _HEARTBEAT: decoder("HEARTBEAT"),
+            _SYS_STATUS: decoder("SYS_STATUS"),
+            _GLOBAL_POSITION_INT: decoder("GLOBAL_POSITION_INT"),
+            _COMMAND_ACK: decoder("COMMAND_ACK"),
+            _BATTERY_STATUS: decoder("BATTERY_STATUS"),
+            _EXTENDED_SYS_STATE: decoder("EXTENDED_SYS_STATE"),
+            _STATUSTEXT: decoder("STATUSTEXT"),
+        }
+        self._handlers: dict[int, Callable[[VehicleRecord, tuple[Any, ...]], None]] = {
+            _HEARTBEAT: self._on_heartbeat,
+            _SYS_STATUS: self._on_sys_status,
+            _GLOBAL_POSITION_INT: self._on_position,
+            _COMMAND_ACK: self._on_command_ack,
+            _BATTERY_STATUS: self._on_battery_status,
+            _EXTENDED_SYS_STATE: self._on_extended_sys_state,
+            _STATUSTEXT: self._on_statustext,
+        }
+
+    # -- frames in ------------------------------------------------------------------------------
+
+    def feed(self, fr: TlogFrame) -> None:
+        """Account one frame (any type; those replay does not read are ignored)."""
+        handler = self._handlers.get(fr.msgid)
+        if handler is None:
+            return
+        t0_unix_s = self.t0_unix_s if self.t0_unix_s is not None else self._start_clock(fr)
+        t_s = (fr.t_unix_s - t0_unix_s) * self.speedup
+        if t_s >= self.next_tick_s:
+            if self.dirty:
+                self._tick(self.next_tick_s)
+            self.next_tick_s = (math.floor(t_s / self.tick_s) + 1) * self.tick_s
+        self.t_s = t_s
+        vehicle = self.vehicles.get(fr.sysid)
+        if vehicle is None:
+            vehicle = self._admit(fr)
+            if vehicle is None:
+                return
+        if fr.compid != codec.MAV_COMP_ID_AUTOPILOT1:
+            self.ignored_components += 1
+            return
+        handler(vehicle, self._decode[fr.msgid](fr.payload))
+
+    def _start_clock(self, fr: TlogFrame) -> float:
+        """Mission time 0: the GCS clock marker if the log starts with one, else the log start."""
+        self.t0_unix_s = fr.t_unix_s
+        if fr.msgid == _STATUSTEXT and fr.sysid == self.gcs_sysid:
+            text = _text(self._decode[_STATUSTEXT](fr.payload)[1])
+            speedup = parse_clock_marker(text)
+            if speedup is not None:
+                self.clock = "bee-gcs mission clock"
+                self.speedup = speedup
+        return fr.t_unix_s
+
+    def _admit(self, fr: TlogFrame) -> VehicleRecord | None:
+        """A new vehicle on an autopilot's HEARTBEAT; other unknown sysids are ignored."""
+        if fr.msgid == _HEARTBEAT and fr.sysid != self.gcs_sysid:
+            hb = self._decode[_HEARTBEAT](fr.payload)
+            _, mav_type, autopilot, *_ = hb
+            if (
+                fr.compid == codec.MAV_COMP_ID_AUTOPILOT1
+                and mav_type != codec.MAV_TYPE_GCS
+                and autopilot != codec.MAV_AUTOPILOT_INVALID
+            ):
+                dialect = {
+                    codec.MAV_AUTOPILOT_ARDUPILOTMEGA: Autopilot.ARDUPILOT,
+                    codec.MAV_AUTOPILOT_PX4: Autopilot.PX4,
+                }.get(autopilot, Autopilot.UNKNOWN)
+                vehicle = VehicleRecord(fr.sysid, self.swarm.add_vehicle(fr.sysid), dialect)
+                self.vehicles[fr.sysid] = vehicle
+                self.order.append(vehicle)
+                return vehicle
+        if fr.sysid != self.gcs_sysid:
+            self.ignored_sysids[fr.sysid] += 1
+        return None
+
+    def _on_heartbeat(self, v: VehicleRecord, m: tuple[Any, ...]) -> None:
+        custom_mode, _, _, base_mode, *_ = m
+        t_s = self.t_s
+        armed = bool(base_mode & codec.MAV_MODE_FLAG_SAFETY_ARMED)
+        if custom_mode != v.custom_mode:
+            v.custom_mode = custom_mode
+            v.mode = mode_name(v.autopilot, custom_mode)
+            v.note(v.mode_changes, (t_s, v.mode))
+        if armed and not v.armed:
+            v.armed_since_s = t_s
+            if v.first_armed_s is None:
+                v.first_armed_s = t_s
+        elif v.armed and not armed and v.armed_since_s is not None:
+            v.flight_time_s += t_s - v.armed_since_s
+            v.armed_since_s = None
+        v.armed = armed
+
+    def _on_position(self, v: VehicleRecord, m: tuple[Any, ...]) -> None:
+        _, lat, lon, _, rel_alt, *_ = m
+        if lat == 0 and lon == 0:  # no position yet (ArduPilot before its first fix)
+            return
+        v.lat_deg = lat * 1e-7
+        v.lon_deg = lon * 1e-7
+        v.rel_alt_m = rel_alt * 1e-3
+        v.fresh = True
+        self.dirty = True
+        v.t_s.append(self.t_s)
+        v.lat.append(v.lat_deg)
+        v.lon.append(v.lon_deg)
+        v.alt.append(v.rel_alt_m)
+        v.surveying_at.append(v.surveying(self.alt_min_m))
+
+    def _on_sys_status(self, v: VehicleRecord, m: tuple[Any, ...]) -> None:
+        if m[12] >= 0:  # battery_remaining, -1: unknown
+            v.battery_pct = float(m[12])
+
+    def _on_battery_status(self, v: VehicleRecord, m: tuple[Any, ...]) -> None:
+        if m[_BATTERY_REMAINING] >= 0:
+            v.battery_pct = float(m[_BATTERY_REMAINING])
+
+    def _on_extended_sys_state(self, v: VehicleRecord, m: tuple[Any, ...]) -> None:
+        try:
+            v.landed = LandedState(m[1])
+        except ValueError:
+            v.landed = LandedState.UNKNOWN
+
+    def _on_command_ack(self, v: VehicleRecord, m: tuple[Any, ...]) -> None:
+        command, result, *_ = m
+        if result not in (codec.MAV_RESULT_ACCEPTED, codec.MAV_RESULT_IN_PROGRESS):
+            what = f"{self.t_s:.1f}s {codec.command_name(command)} {codec.result_name(result)}"
+            v.note(v.rejected_commands, what)
+
+    def _on_statustext(self, v: VehicleRecord, m: tuple[Any, ...]) -> None:
+        severity, raw, *_ = m
+        text = _text(raw)
+        v.statustexts += 1
+        lower = text.lower()
+        if severity <= _SEVERITY_CRITICAL or any(w in lower for w in _FAILSAFE_WORDS):
+            v.note(v.failsafes, f"{self.t_s:.1f}s {text}")
+
+    # -- coverage, every telemetry period like fly ----------------------------------------------
+
+    def _tick(self, t_s: float) -> None:
+        """Note one tick: who has a new position, where, and who is surveying now."""
+        self.dirty = False
+        fresh = [v for v in self.order if v.fresh]
+        for v in fresh:
+            v.fresh = False
+        self.swarm.tick(
+            t_s,
+            index=[v.index for v in fresh],
+            lat_deg=[v.lat_deg for v in fresh],
+            lon_deg=[v.lon_deg for v in fresh],
+            surveying=[v.surveying(self.alt_min_m) for v in self.order],
+        )
+
+    def finish(self) -> None:
+        """The last tick, and the flight time of vehicles still armed at the end of the log."""
+        if self.dirty:
+            self._tick(self.next_tick_s)
+        self.swarm.flush()
+        for v in self.order:
+            if v.armed and v.armed_since_s is not None:
+                v.flight_time_s += self.t_s - v.armed_since_s
+                v.armed_since_s = None
+
+    # -- results ---------------------------------------------------------------------------------
+
+    def by_sysid(self) -> list[VehicleRecord]:
+        return sorted(self.order, key=lambda v: v.sysid)
+
+
+def _text(raw: bytes) -> str:
+    return raw.split(b"\0", 1)[0].decode("utf-8", errors="replace")

@@ -1,0 +1,114 @@
+"""The swarm rebuilt from telemetry ticks: coverage and tracks accounted exactly as `fly` does.
+
+Pure accounting through `coverage.advance` and `metrics.advance_tracks`: ticks
+in (time, fresh positions, who is surveying); coverage, tracks and the
+covered events out. docs/REPLAY.md states which samples count and why.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bee_gcs import coverage as cov
+from bee_gcs import metrics
+from bee_gcs.geo import wgs84_to_cell
+from bee_gcs.mission import Mission
+
+_Tick = tuple[float, list[int], list[float], list[float], list[bool]]
+
+
+class Reconstruction:
+    """Coverage, tracks and positions of the vehicles heard so far (mutable, owned by a replay)."""
+
+    def __init__(self, mission: Mission, *, batch_ticks: int = 256) -> None:
+        self.mission = mission
+        # Ticks wait in `_pending` until this many, so that their positions are converted
+        # to cells in one vectorised call (1 when streaming: positions are live).
+        self._batch_ticks = batch_ticks
+        self._pending: list[_Tick] = []
+        self.coverage = cov.for_mission(mission, n_vehicles=0)
+        self.tracks = metrics.initial_tracks(0)
+        self.sysids: list[int] = []  # by coverage index (order of appearance)
+        self.positions = np.zeros((0, 2))  # (n, 2) cells at the last tick, nan before any
+        self.survey_start_s: float | None = None
+        self.covered_events: list[tuple[float, int, int]] = []  # (t_s, hotspot, sysid)
+
+    def add_vehicle(self, sysid: int) -> int:
+        """A new vehicle, not yet placed; its coverage index."""
+        self.sysids.append(sysid)
+        self.positions = np.vstack([self.positions, [[np.nan, np.nan]]])
+        t = self.tracks
+        self.tracks = metrics.TrackStats(
+            last_xy=np.vstack([t.last_xy, [[np.nan, np.nan]]]),
+            path_length_cells=np.append(t.path_length_cells, 0.0),
+            min_separation_cells=t.min_separation_cells,
+        )
+        return len(self.sysids) - 1
+
+    def tick(
+        self,
+        t_s: float,
+        *,
+        index: list[int],
+        lat_deg: list[float],
+        lon_deg: list[float],
+        surveying: list[bool],
+    ) -> None:
+        """One telemetry tick: the vehicles `index` are at new positions; who is surveying."""
+        self._pending.append((t_s, index, lat_deg, lon_deg, surveying))
+        if len(self._pending) >= self._batch_ticks:
+            self.flush()
+
+    def flush(self) -> None:
+        """Account the pending ticks, their positions converted to cells in one call."""
+        if not self._pending:
+            return
+        lat = [x for tick in self._pending for x in tick[2]]
+        lon = [x for tick in self._pending for x in tick[3]]
+        xy = wgs84_to_cell(self.mission, lat, lon).reshape(-1, 2) if lat else np.zeros((0, 2))
+        row = 0
+        n = len(self.sysids)
+        for t_s, index, _, _, surveying in self._pending:
+            ends = self.positions.copy()
+            ends[index] = xy[row : row + len(index)]
+            row += len(index)
+            active = np.zeros(n, dtype=np.bool_)
+            active[: len(surveying)] = surveying  # vehicles heard after the tick: not yet
+            self._account(t_s, ends, active)
+        self._pending.clear()
+
+    def _account(self, t_s: float, ends: np.ndarray, surveying: np.ndarray) -> None:
+        """One tick of fly's `_account`: each vehicle's segment since the last tick.
+
+        Once every hotspot is covered nothing more is accounted: there fly's survey ends.
+        """
+        finite = np.all(np.isfinite(ends), axis=1)
+        if self.coverage.all_covered and self.coverage.n_hotspots:
+            self.positions = np.where(finite[:, None], ends, self.positions)
+            return
+        start_ok = np.all(np.isfinite(self.positions), axis=1)
+        surveying = surveying & finite
+        if surveying.any():
+            if self.survey_start_s is None:
+                self.survey_start_s = t_s
+            before = self.coverage.covered
+            active = surveying & start_ok
+            if active.any():
+                self.coverage = cov.advance(
+                    self.coverage,
+                    np.where(start_ok[:, None], self.positions, ends),
+                    ends,
+                    t_s=t_s,
+                    step=self._step(t_s),
+                    active=active,
+                )
+                for k in np.flatnonzero(self.coverage.covered & ~before):
+                    sysid = self.sysids[int(self.coverage.covered_by[k])]
+                    self.covered_events.append((t_s, int(k), sysid))
+            self.tracks = metrics.advance_tracks(self.tracks, ends, active=surveying)
+        self.positions = np.where(finite[:, None], ends, self.positions)
+
+    def _step(self, t_s: float) -> int:
+        """Planning steps of the mission's nominal period since the survey began."""
+        start = self.survey_start_s if self.survey_start_s is not None else t_s
+        return 1 + int((t_s - start) // self.mission.step_period_s)

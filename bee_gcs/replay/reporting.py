@@ -1,0 +1,207 @@
+"""What a replay reports: the summary line, the metrics run and the report folder."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bee_gcs import metrics, report
+from bee_gcs.geo import wgs84_to_cell
+from bee_gcs.mission import Mission
+from bee_gcs.replay.reading import LogReplay
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ReplaySummary:
+    """The short human summary `bee-gcs replay` prints."""
+
+    tlog: Path
+    vehicles: tuple[int, ...]
+    records: int
+    bad_records: int
+    covered: int
+    n_hotspots: int
+    time_to_cover_all_s: float | None
+    duration_s: float
+
+    def __str__(self) -> str:
+        ids = ", ".join(str(v) for v in self.vehicles) or "none"
+        cover = (
+            f"all in {self.time_to_cover_all_s:.1f} s"
+            if self.time_to_cover_all_s is not None
+            else "not all"
+        )
+        return (
+            f"{self.tlog.name}: {self.records} records ({self.bad_records} bad, skipped), "
+            f"{self.duration_s:.1f} s; vehicles {ids}; "
+            f"covered {self.covered}/{self.n_hotspots} hotspots, {cover}"
+        )
+
+
+def tracks_for_report(state: LogReplay) -> list[report.Track]:
+    """One track per vehicle, in sysid order."""
+    out = []
+    for v in state.by_sysid():
+        lat = np.frombuffer(v.lat, dtype=np.float64) if len(v.lat) else np.zeros(0)
+        lon = np.frombuffer(v.lon, dtype=np.float64) if len(v.lon) else np.zeros(0)
+        xy = wgs84_to_cell(state.mission, lat, lon).reshape(-1, 2) if lat.size else None
+        out.append(
+            report.Track(
+                vehicle_id=v.sysid,
+                t_s=np.array(v.t_s, dtype=np.float64),
+                xy=np.zeros((0, 2)) if xy is None else xy,
+                lat_deg=lat.copy(),
+                lon_deg=lon.copy(),
+                rel_alt_m=np.array(v.alt, dtype=np.float64),
+                surveying=np.array(v.surveying_at, dtype=np.bool_),
+            )
+        )
+    return out
+
+
+def run_metrics(state: LogReplay, source: dict[str, Any]) -> metrics.RunMetrics:
+    """The metrics run, vehicles in sysid order (as fly orders them)."""
+    ordered = state.by_sysid()
+    perm = [v.index for v in ordered]
+    tracks = metrics.TrackStats(
+        last_xy=state.swarm.tracks.last_xy[perm],
+        path_length_cells=state.swarm.tracks.path_length_cells[perm],
+        min_separation_cells=state.swarm.tracks.min_separation_cells,
+    )
+    c = state.swarm.coverage
+    hotspots = [
+        {
+            "hotspot": k,
+            "covered": bool(c.covered[k]),
+            "t_s": round(float(c.covered_t_s[k]), 3) if c.covered[k] else None,
+            "vehicle": state.order[int(c.covered_by[k])].sysid if c.covered[k] else None,
+        }
+        for k in range(c.n_hotspots)
+    ]
+    extra = {
+        "source": source,
+        "duration_s": round(state.t_s, 3),
+        "vehicles": [
+            {
+                "sysid": v.sysid,
+                "autopilot": v.autopilot.value,
+                "flight_time_s": round(v.flight_time_s, 3),
+                "first_armed_s": None if v.first_armed_s is None else round(v.first_armed_s, 3),
+                "landed_state": v.landed.name.lower(),
+                "armed": v.armed,
+                "battery_pct": v.battery_pct,
+                "position_samples": len(v.t_s),
+                "mode_changes": [{"t_s": round(t, 3), "mode": m} for t, m in v.mode_changes],
+                "failsafes": list(v.failsafes),
+                "rejected_commands": list(v.rejected_commands),
+                "statustexts": v.statustexts,
+            }
+            for v in ordered
+        ],
+        "hotspots": hotspots,
+        "ignored_sysids": {str(k): n for k, n in sorted(state.ignored_sysids.items())},
+    }
+    return metrics.run_metrics(
+        c, tracks, seed=state.mission.seed, cell_m=state.mission.grid.cell_m, extra=extra
+    )
+
+
+def write_report(folder: Path, state: LogReplay, doc: dict[str, Any]) -> None:
+    """Every report file, then index.html, which shows only those that were written."""
+    folder.mkdir(parents=True, exist_ok=True)
+    mission = state.mission
+    c = state.swarm.coverage
+    ids = [v.sysid for v in state.order]  # by coverage index
+    tracks = tracks_for_report(state)
+    title = f"{mission.name}: replay of {Path(doc['runs'][0]['source']['tlog']).name}"
+    writers: list[tuple[str, str, Callable[[Path], None]]] = [
+        ("metrics.json", "the metrics JSON", lambda p: _write_text(p, metrics.dumps(doc))),
+        (
+            "heatmap.png",
+            "vehicle entries per cell, hotspots covered (filled) and missed (hollow)",
+            lambda p: report.write_heatmap(p, c, title=mission.name),
+        ),
+        (
+            "tracks.png",
+            "tracks over the hotspots (solid: at survey altitude)",
+            lambda p: report.write_tracks_plot(p, c, tracks, title=mission.name),
+        ),
+        (
+            "coverage.png",
+            "hotspots covered over mission time",
+            lambda p: report.write_coverage_plot(
+                p, c, end_s=state.t_s, vehicle_ids=ids, title=mission.name
+            ),
+        ),
+        (
+            "placements.geojson",
+            "sensor placements (GeoJSON)",
+            lambda p: report.write_placements(p, c, mission, vehicle_ids=ids),
+        ),
+        ("tracks.csv", "every position sample", lambda p: report.write_tracks_csv(p, tracks)),
+    ]
+    files = []
+    for name, caption, write in writers:
+        try:
+            write(folder / name)
+        except (OSError, ValueError) as exc:
+            log.error("could not write %s: %s", folder / name, exc)
+            continue
+        files.append((name, caption))
+    run = doc["runs"][0]
+    source = run["source"]
+    summary = {
+        "mission": mission.name,
+        "log": source["tlog"],
+        "records": source["records"],
+        "bad records skipped": source["bad_records"],
+        "timestamps going backwards": source["timestamps_backwards"],
+        "mission clock": f"{source['clock']} (speedup {source['speedup']:g})",
+        "duration (s)": run["duration_s"],
+        "covered": f"{run['covered']}/{run['n_hotspots']}",
+        "time to cover all (s)": run["time_to_cover_all_s"],
+        "path length (m)": [round(v, 1) for v in run["path_length_m"]],
+        "minimum separation (m)": run["min_separation_m"],
+    }
+    tables = {
+        "Vehicles": (
+            ("sysid", "autopilot", "flight time (s)", "samples", "modes", "failsafes"),
+            [
+                (
+                    v["sysid"],
+                    v["autopilot"],
+                    v["flight_time_s"],
+                    v["position_samples"],
+                    " > ".join(m["mode"] for m in v["mode_changes"]),
+                    "; ".join(v["failsafes"]),
+                )
+                for v in run["vehicles"]
+            ],
+        ),
+        "Hotspots": (
+            ("hotspot", "x", "y", "weight", "covered at (s)", "by vehicle"),
+            [
+                (h["hotspot"], *_xy_weight(mission, h["hotspot"]), h["t_s"], h["vehicle"])
+                for h in run["hotspots"]
+            ],
+        ),
+    }
+    report.write_index(
+        folder / "index.html", title=title, summary=summary, tables=tables, files=files
+    )
+
+
+def _write_text(path: Path, text: str) -> None:
+    path.write_text(text, encoding="utf-8")
+
+
+def _xy_weight(mission: Mission, k: int) -> Iterable[float]:
+    h = mission.hotspots[k]
+    return (h.x, h.y, h.weight)

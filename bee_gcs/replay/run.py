@@ -1,0 +1,141 @@
+"""`bee-gcs replay`: a .tlog into the same coverage, metrics and reports as `fly`.
+
+The log is streamed once (memory grows with the tracks kept, not with the file):
+`reading` decodes and splits it by vehicle, `reconstruction` accounts coverage
+and tracks exactly as `fly` does, `reporting` writes what was asked, and
+`streaming` re-streams it at `--speed X`. docs/REPLAY.md states the
+definitions (mission time, which samples count) and where they come from in `fly`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from bee_gcs import metrics
+from bee_gcs.errors import InputError, LogError
+from bee_gcs.link.tlog import TlogReader
+from bee_gcs.mission import Mission
+from bee_gcs.replay.reading import WANTED, LogReplay
+from bee_gcs.replay.reporting import ReplaySummary, run_metrics, write_report
+from bee_gcs.replay.streaming import stream
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ReplayOptions:
+    """What `bee-gcs replay` writes and streams besides the summary."""
+
+    json_path: Path | None = None
+    report_dir: Path | None = None
+    speed: float | None = None  # re-stream at this multiple of real time
+    forward: str | None = None  # with speed: raw frames to this MAVLink URL
+    mqtt: str | None = None  # with speed: swarm state through the MQTT bridge
+
+
+async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> ReplaySummary:
+    """Replay `tlog_path` against `mission`; write what `options` ask; return the summary.
+
+    Raises LogError (an InputError) when the file holds no vehicle's telemetry at all.
+    """
+    _check(options)
+    _check_file(tlog_path)
+    streaming = options.speed is not None
+    reader = TlogReader(tlog_path, wanted=None if options.forward else WANTED)
+    state = LogReplay(mission, batch_ticks=1 if streaming else 256)
+    try:
+        if options.speed is not None:
+            await stream(
+                reader, state, speed=options.speed, forward=options.forward, mqtt=options.mqtt
+            )
+        else:
+            for fr in reader:
+                state.feed(fr)
+    except OSError as exc:
+        raise LogError(str(tlog_path), f"cannot read: {exc.strerror or exc}") from exc
+    state.finish()
+    if reader.records == 0:
+        raise LogError(
+            str(tlog_path),
+            f"no valid MAVLink frame in {reader.bytes_read} bytes (not a .tlog?)",
+        )
+    if not state.order:
+        raise LogError(
+            str(tlog_path), f"no autopilot HEARTBEAT among {reader.records} valid frames"
+        )
+    log.info(
+        "%s: vehicles %s; mission clock: %s (speedup %g)",
+        tlog_path,
+        ", ".join(f"{v.sysid} ({v.autopilot.value})" for v in state.by_sysid()),
+        state.clock,
+        state.speedup,
+    )
+    if not streaming:
+        for t_s, k, sysid in state.swarm.covered_events:
+            log.info("hotspot %d covered by vehicle %d at %.1f s", k, sysid, t_s)
+    if reader.bad_records:
+        log.warning(
+            "%s: %d bad records (%d bytes) skipped",
+            tlog_path,
+            reader.bad_records,
+            reader.bad_bytes,
+        )
+    if reader.timestamps_backwards:
+        log.warning(
+            "%s: %d records went back in time (kept at the latest time)",
+            tlog_path,
+            reader.timestamps_backwards,
+        )
+    source = {
+        "tlog": str(tlog_path),
+        "records": reader.records,
+        "bad_records": reader.bad_records,
+        "bad_bytes": reader.bad_bytes,
+        "unknown_messages": reader.unknown_messages,
+        "timestamps_backwards": reader.timestamps_backwards,
+        "ignored_components": state.ignored_components,
+        "clock": state.clock,
+        "speedup": state.speedup,
+    }
+    run = run_metrics(state, source)
+    doc = metrics.document(mission.name, mission.algorithm.name, [run])
+    if options.json_path is not None:
+        options.json_path.parent.mkdir(parents=True, exist_ok=True)
+        options.json_path.write_text(metrics.dumps(doc), encoding="utf-8")
+    if options.report_dir is not None:
+        write_report(options.report_dir, state, doc)
+    return ReplaySummary(
+        tlog=tlog_path,
+        vehicles=tuple(v.sysid for v in state.by_sysid()),
+        records=reader.records,
+        bad_records=reader.bad_records,
+        covered=run.covered,
+        n_hotspots=run.n_hotspots,
+        time_to_cover_all_s=run.time_to_cover_all_s,
+        duration_s=state.t_s,
+    )
+
+
+def _check_file(path: Path) -> None:
+    if not path.is_file():
+        raise LogError(str(path), "no such file" if not path.exists() else "not a file")
+
+
+def _check(options: ReplayOptions) -> None:
+    if options.speed is not None and not (math.isfinite(options.speed) and options.speed > 0):
+        raise InputError(f"--speed: must be > 0 (got {options.speed:g})")
+    if options.speed is None:
+        for flag, value in (("--forward", options.forward), ("--mqtt", options.mqtt)):
+            if value is not None:
+                raise InputError(f"{flag}: re-streaming needs --speed X (e.g. --speed 1)")
+    if options.forward is not None:
+        from bee_gcs.link.transport import parse_url
+
+        parse_url(options.forward)  # ConnectionUrlError (an InputError) names the URL
+    if options.mqtt is not None:
+        from bee_gcs.mqtt import parse_url as parse_mqtt_url
+
+        parse_mqtt_url(options.mqtt, field="--mqtt")

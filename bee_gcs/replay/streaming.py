@@ -1,0 +1,127 @@
+"""Re-streaming a log at `--speed X`: raw frames to `--forward URL`, the swarm to `--mqtt URL`."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import time
+from collections.abc import AsyncIterator, Callable
+from typing import TYPE_CHECKING
+
+from bee_gcs.errors import InputError
+from bee_gcs.link.tlog import TlogReader
+from bee_gcs.link.transport import open_transport
+from bee_gcs.replay.reading import LogReplay
+
+if TYPE_CHECKING:
+    from bee_gcs.mqtt import SwarmSnapshot
+
+log = logging.getLogger(__name__)
+
+_PACE_SLACK_S = 0.002  # do not sleep for less than this (wall seconds)
+_SNAPSHOT_PERIOD_S = 0.05  # wall seconds between swarm snapshots handed to the MQTT bridge
+_YIELD_EVERY = 256  # frames between yields to the event loop when re-streaming flat out
+
+
+async def stream(
+    reader: TlogReader, state: LogReplay, *, speed: float, forward: str | None, mqtt: str | None
+) -> None:
+    """Feed the frames at `speed` times the pace they were logged, forwarding as we go."""
+    bridge = None
+    if mqtt is not None:
+        from bee_gcs.mqtt import MqttBridge
+
+        bridge = MqttBridge(
+            mqtt,
+            mission_name=state.mission.name,
+            grid=state.mission.grid,
+            origin=state.mission.origin,
+            state_rate_hz=state.mission.mqtt.state_rate_hz,
+        )
+    async with _open_forward(forward) as send, asyncio.TaskGroup() as tg:
+        background = []
+        if bridge is not None:
+            background.append(tg.create_task(bridge.run(), name="replay.mqtt"))
+        try:
+            wall0 = time.monotonic()
+            first_unix_s: float | None = None
+            published = 0
+            next_update_s = 0.0
+            for n, fr in enumerate(reader):
+                if first_unix_s is None:
+                    first_unix_s = fr.t_unix_s
+                ahead_s = (fr.t_unix_s - first_unix_s) / speed - (time.monotonic() - wall0)
+                if ahead_s > _PACE_SLACK_S:
+                    await asyncio.sleep(ahead_s)
+                elif n % _YIELD_EVERY == 0:
+                    await asyncio.sleep(0)  # behind schedule: still let the bridge run
+                if send is not None and fr.sysid != state.gcs_sysid:
+                    send(fr.frame)
+                state.feed(fr)
+                if len(state.swarm.covered_events) > published:
+                    for t_s, k, sysid in state.swarm.covered_events[published:]:
+                        log.info("hotspot %d covered by vehicle %d at %.1f s", k, sysid, t_s)
+                        if bridge is None:
+                            continue
+                        bridge.event(
+                            "hotspot_covered",
+                            t_s=t_s,
+                            sysid=sysid,
+                            message=f"hotspot {k} covered",
+                            data={"hotspot": k},
+                        )
+                    published = len(state.swarm.covered_events)
+                if bridge is not None and time.monotonic() >= next_update_s:
+                    bridge.update(_snapshot(state))  # the bridge samples the latest anyway
+                    next_update_s = time.monotonic() + _SNAPSHOT_PERIOD_S
+            if bridge is not None:
+                bridge.update(_snapshot(state))
+        finally:
+            for task in background:
+                task.cancel()
+
+
+def _snapshot(state: LogReplay) -> SwarmSnapshot:
+    from bee_gcs.mqtt import CoverageSnapshot, SwarmSnapshot, VehicleSnapshot
+
+    vehicles = tuple(
+        VehicleSnapshot(
+            sysid=v.sysid,
+            x=float(state.swarm.positions[v.index, 0]),
+            y=float(state.swarm.positions[v.index, 1]),
+            lat_deg=None if math.isnan(v.lat_deg) else v.lat_deg,
+            lon_deg=None if math.isnan(v.lon_deg) else v.lon_deg,
+            rel_alt_m=None if math.isnan(v.rel_alt_m) else v.rel_alt_m,
+            battery_pct=v.battery_pct,
+            mode=v.mode,
+            armed=v.armed,
+            role="plan" if v.surveying(state.alt_min_m) else "-",
+        )
+        for v in state.order
+    )
+    return SwarmSnapshot(
+        t_s=state.t_s,
+        phase="replay",
+        vehicles=vehicles,
+        coverage=CoverageSnapshot.of(state.swarm.coverage, elapsed_s=state.t_s),
+    )
+
+
+@contextlib.asynccontextmanager
+async def _open_forward(url: str | None) -> AsyncIterator[Callable[[bytes], None] | None]:
+    """A send function for raw frames to a MAVLink URL through the link's transport."""
+    if url is None:
+        yield None
+        return
+    async with open_transport(url) as port:
+        if not port.initial_addresses:
+            raise InputError(f"--forward: {url}: needs a destination, e.g. udpout:HOST:PORT")
+        address = port.initial_addresses[0]
+        # Nothing is attached to the port: what the destination sends back is discarded.
+
+        def send(frame: bytes) -> None:
+            port.send(frame, address)
+
+        yield send
