@@ -13,6 +13,7 @@ translated where they enter, chained with `from exc`. What each layer raises:
 | link (commands) | CommandRejectedError, CommandTimeoutError (both CommandError) | 1 |
 | link/tlog, replay | LogError: a log with nothing usable in it | 2 |
 | mqtt, map settings | MqttConfigError, MapConfigError: rejected before take-off | 2 |
+| commands (parse_command) | CommandRejected naming the field (sent back as an ack) | - |
 | flight | MissionFailedError (metrics still written), AbortedError (Ctrl-C) | 1 / 130 |
 
 Pure code (optimiser, coverage, mission, geo) raises nothing at run time on a
