@@ -22,6 +22,7 @@ from bee_gcs.mission_file.hotspots import (
 )
 from bee_gcs.mission_file.problems import Problems
 from bee_gcs.mission_file.schema import MISSION_FILE, build
+from bee_gcs.mission_file.sizes import too_big
 
 _URL = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):[^:/\s]+:\d{1,5}$|^serial:[^:\s]+(:\d+)?$")
 _MQTT_URL = re.compile(r"^mqtts?://([^@/\s]+@)?[^:/\s]+(:\d{1,5})?(/[^\s]*)?$")
@@ -66,6 +67,12 @@ def _checked(m: Any, p: Path, shown: str, doc: Document, problems: Problems) -> 
             problems.add(f"start[{i}]", why)
     hotspots = _hotspots(m, p, origin, grid, problems, in_grid)
     _check_links(m, problems)
+    hotspots_field = "hotspots" if m.hotspots is not None else "hotspots_file"
+    oversized = too_big(
+        grid.size_x, grid.size_y, m.vehicles.count, len(hotspots), hotspots_field=hotspots_field
+    )
+    if oversized:
+        problems.add(*oversized)
     if problems.found:
         return None
     mission: Mission = build(

@@ -9,11 +9,17 @@ from pathlib import Path
 import pytest
 
 from bee_gcs.errors import MissionError
-from bee_gcs.mission_file import load_mission
+from bee_gcs.mission_file import load_mission, sizes
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = sorted((ROOT / "missions").glob("*.yaml"))
 INVALID = sorted((ROOT / "missions" / "invalid").glob("*.yaml"))
+
+
+@pytest.fixture(autouse=True)
+def _a_16_gib_machine(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The .expected texts of the bad-sizes cases name the machine's memory: fix it."""
+    monkeypatch.setattr(sizes, "machine_memory_bytes", lambda: 16 * 1024**3)
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
@@ -117,3 +123,37 @@ def test_cli_exits_2_with_one_line_per_problem() -> None:
     )
     assert done.returncode == 2
     assert done.stderr.splitlines() == bad.with_suffix(".expected").read_text().splitlines()
+
+
+@pytest.mark.parametrize("command", ["simulate", "fly", "replay"])
+def test_sizes_the_machine_cannot_hold_exit_2_before_anything_runs(
+    command: str, tmp_path: Path
+) -> None:
+    bad = Path("missions/invalid/huge-grid.yaml")
+    args = {
+        "simulate": [str(bad)],
+        "fly": [str(bad), "--sitl", "--quiet", "--out", str(tmp_path / "out")],
+        "replay": [str(tmp_path / "none.tlog"), "--mission", str(bad)],
+    }[command]
+    done = subprocess.run(
+        [sys.executable, "-m", "bee_gcs", command, *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert done.returncode == 2, done.stderr
+    (line,) = done.stderr.splitlines()
+    assert line.startswith(f"{bad}:3:14: grid.size: 1000000 x 1000000 cells would need about ")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_large_mission_the_machine_holds_loads(tmp_path: Path) -> None:
+    path = tmp_path / "large.yaml"
+    path.write_text(
+        "name: large\ngrid: {size: [5000, 5000]}\nstart: [0, 0]\n"
+        "hotspots:\n  - {x: 10, y: 10}\nvehicles: {count: 1000, connect: [udpin:0.0.0.0:14550]}\n",
+        encoding="utf-8",
+    )
+    assert load_mission(path).vehicles.count == 1000
