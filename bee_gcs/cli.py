@@ -134,6 +134,10 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--speed", type=_positive_float, help="re-stream in scaled real time")
     rep.add_argument("--forward", metavar="URL", help="with --speed: e.g. udpout:127.0.0.1:14550")
     rep.add_argument("--mqtt", metavar="URL", help="with --speed: publish through MQTT")
+
+    from bee_gcs.sweep.command import add_parser as add_sweep
+
+    add_sweep(sub)
     return parser
 
 
@@ -324,10 +328,16 @@ def _replay(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from bee_gcs.sweep.command import run
+
+    return run(args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     _configure_logging(args.verbose)
-    handlers = {"simulate": _simulate, "fly": _fly, "replay": _replay}
+    handlers = {"simulate": _simulate, "fly": _fly, "replay": _replay, "sweep": _sweep}
     try:
         return handlers[args.command](args)
     except MissionError as exc:

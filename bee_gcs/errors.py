@@ -69,6 +69,10 @@ class MissionError(InputError):
         super().__init__("\n".join(str(p) for p in self.problems))
 
 
+class StudyError(MissionError):
+    """A sweep's study file with problems (its missions' own included), all reported at once."""
+
+
 class ParamsError(InputError):
     """An algorithm knob that does not exist or has a bad value."""
 

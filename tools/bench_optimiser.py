@@ -38,6 +38,8 @@ from bee_gcs.mission_file import load_mission
 from bee_gcs.optimiser import ALGORITHMS, avoidance, make_planner
 from bee_gcs.optimiser.planner import Planner
 from bee_gcs.simulate import run_once
+from bee_gcs.sweep import families
+from bee_gcs.sweep.families import FAMILIES
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -55,65 +57,9 @@ FIXED_LAMBDA = "abc-levy-assign, fixed LevyWeight"
 # -- hotspot layouts --------------------------------------------------------------------------
 
 
-def _uniform(rng: np.random.Generator, k: int) -> FloatArray:
-    return rng.uniform(0, SIZE - 1, (k, 2))
-
-
-def _clusters(rng: np.random.Generator, k: int) -> FloatArray:
-    n_clusters = int(rng.integers(2, 6))
-    centres = rng.uniform(12, SIZE - 13, (n_clusters, 2))
-    sigma = rng.uniform(3, 8, n_clusters)
-    which = rng.integers(0, n_clusters, k)
-    return centres[which] + rng.normal(0, 1, (k, 2)) * sigma[which, None]
-
-
-def _adversarial(rng: np.random.Generator, k: int) -> FloatArray:
-    """The paper's case: half near the start edge, half in one cluster on the far side."""
-    near = np.column_stack([rng.uniform(3, SIZE - 4, k // 2), rng.uniform(2, 22, k // 2)])
-    centre = np.array([rng.uniform(15, SIZE - 16), rng.uniform(80, 92)])
-    far = centre + rng.normal(0, rng.uniform(3, 6), (k - k // 2, 2))
-    return np.vstack([near, far])
-
-
-def _far(rng: np.random.Generator, k: int) -> FloatArray:
-    """Everything in the far 40 % of the grid."""
-    return np.column_stack([rng.uniform(0, SIZE - 1, k), rng.uniform(0.6 * SIZE, SIZE - 1, k)])
-
-
-def _line(rng: np.random.Generator, k: int) -> FloatArray:
-    """Along a random straight line across the grid, with a little scatter."""
-    a, b = rng.uniform(5, SIZE - 6, 2), rng.uniform(5, SIZE - 6, 2)
-    while np.linalg.norm(b - a) < 50:
-        b = rng.uniform(5, SIZE - 6, 2)
-    t = rng.uniform(0, 1, (k, 1))
-    return a + t * (b - a) + rng.normal(0, 1.0, (k, 2))
-
-
-FAMILIES: dict[str, Callable[[np.random.Generator, int], FloatArray]] = {
-    "uniform": _uniform,
-    "clusters": _clusters,
-    "adversarial": _adversarial,
-    "far": _far,
-    "line": _line,
-}
-
-
 def family_mission(family: str, seed: int, *, max_steps: int) -> Mission:
-    """A seeded layout of `family`: 3, 5 or 8 vehicles and 10, 20 or 40 hotspots, from (50, 0)."""
-    rng = np.random.default_rng([SEED_BASE + seed, list(FAMILIES).index(family)])
-    n_vehicles = int(rng.choice([3, 5, 5, 8]))
-    k = int(rng.choice([10, 20, 20, 40]))
-    xy = np.clip(FAMILIES[family](rng, k), 0, SIZE - 1)
-    xy = np.unique(np.round(xy, 2), axis=0)
-    return Mission(
-        name=f"{family}-{seed}",
-        path="<bench>",
-        grid=Grid(SIZE, SIZE),
-        start=(50.0, 0.0),
-        hotspots=tuple(Hotspot(float(x), float(y)) for x, y in xy),
-        vehicles=Vehicles(n_vehicles),
-        limits=Limits(max_steps=max_steps),
-    )
+    """Layout SEED_BASE + `seed` of `family` (bee_gcs.sweep.families), capped at `max_steps`."""
+    return replace(families.family_mission(family, SEED_BASE + seed), limits=Limits(max_steps))
 
 
 def lower_bound(mission: Mission) -> int:

@@ -1,0 +1,135 @@
+"""`bee-gcs sweep`: the arguments, the progress bar and the report step. cli.py dispatches here."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from bee_gcs.errors import InputError
+from bee_gcs.sweep.engine import plan, run_sweep
+from bee_gcs.sweep.report import write_report
+from bee_gcs.sweep.study import load_study
+from bee_gcs.sweep.table import ResultsTable
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """The `sweep` subcommand's arguments."""
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a study: many seeded simulations on all cores or a Dask cluster",
+        description=(
+            "Run every (mission, algorithm, parameters, seed) of a study file on a local Dask"
+            " cluster, or on an existing scheduler, into a Parquet results table and a report."
+        ),
+    )
+    sweep.add_argument("study", type=Path, nargs="?", metavar="STUDY.yaml")
+    sweep.add_argument("--out", type=Path, metavar="DIR", help="default: sweeps/<study name>")
+    sweep.add_argument(
+        "--workers", type=_positive, metavar="N", help="local worker processes (default: all cores)"
+    )
+    sweep.add_argument(
+        "--scheduler", metavar="tcp://HOST:8786", help="an existing dask.distributed scheduler"
+    )
+    sweep.add_argument("--resume", action="store_true", help="skip runs already in DIR")
+    sweep.add_argument(
+        "--report", type=Path, metavar="DIR", help="only write the report of DIR's results"
+    )
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number (got {text!r})") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1 (got {value})")
+    return value
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate the study, run what is left of it, write the report. Returns the exit code."""
+    if args.report is not None:
+        if args.study is not None:
+            raise InputError("give STUDY.yaml to run a sweep, or --report DIR, not both")
+        summary = write_report(ResultsTable(args.report).read(), args.report)
+        print(f"report: {summary}")
+        return 0
+    if args.study is None:
+        raise InputError("sweep: give STUDY.yaml (or --report DIR)")
+    if args.workers is not None and args.scheduler is not None:
+        raise InputError("--workers is for the local cluster; an external one has its own")
+    study = load_study(args.study)
+    # dask's own INFO lines (scheduler and worker start-up) would bury the progress.
+    logging.getLogger("distributed").setLevel(logging.WARNING)
+    out = args.out or Path("sweeps") / study.name
+    table = ResultsTable(out)
+    todo = plan(study, table, resume=args.resume)
+    where = args.scheduler or f"a local cluster of {args.workers or 'all'} workers"
+    print(
+        f"study {study.name}: {todo.total} runs, {todo.done} done, {len(todo.todo)} to run"
+        f" on {where}",
+        file=sys.stderr,
+    )
+    started = time.perf_counter()
+    with _progress(len(todo.todo)) as advance:
+        written = run_sweep(
+            todo.todo, table, workers=args.workers, scheduler=args.scheduler, on_row=advance
+        )
+    elapsed = time.perf_counter() - started
+    rate = written / elapsed if elapsed > 0 else 0.0
+    print(f"ran {written} runs in {elapsed:.1f} s ({rate:.2f} runs/s); results in {table.runs_dir}")
+    print(f"report: {write_report(table.read(), out)}")
+    return 0
+
+
+@contextmanager
+def _progress(total: int) -> Iterator[Callable[[], None]]:
+    """Runs done, runs/s and ETA: a live bar on a terminal, a line per tenth otherwise."""
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TaskProgressColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    console = Console(stderr=True)
+    started = time.perf_counter()
+    done = [0]
+    with Progress(
+        TextColumn("runs"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TaskProgressColumn(),
+        TextColumn("{task.fields[rate]} runs/s"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+        console=console,
+        disable=not console.is_terminal,
+    ) as progress:
+        task = progress.add_task("runs", total=total, rate="-")
+
+        def advance() -> None:
+            done[0] += 1
+            rate = done[0] / max(time.perf_counter() - started, 1e-9)
+            progress.update(task, advance=1, rate=f"{rate:.2f}")
+            if (
+                not console.is_terminal
+                and total
+                and done[0] * 10 // total > (done[0] - 1) * 10 // total
+            ):
+                left = (total - done[0]) / rate
+                print(
+                    f"{done[0]}/{total} runs, {rate:.2f} runs/s, ETA {left:.0f} s", file=sys.stderr
+                )
+
+        yield advance

@@ -1,0 +1,101 @@
+"""Running a study on dask.distributed: a LocalCluster of this machine, or an existing scheduler.
+
+Both go through the same client: runs are submitted as tasks, and each row is
+written to the results table by this process as its task finishes. A worker
+that dies has its task re-run elsewhere by the scheduler (up to its
+`allowed-failures`); a sweep that dies is continued with `--resume`, which
+skips every run whose row is written.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+from bee_gcs.errors import InputError
+from bee_gcs.sweep.runs import RunSpec, execute
+from bee_gcs.sweep.study import Study
+from bee_gcs.sweep.table import ResultsTable
+
+log = logging.getLogger(__name__)
+
+# Seconds to wait for an external scheduler to answer.
+_CONNECT_TIMEOUT_S = 30.0
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """What a sweep will do: every run, the ones already written, the ones to run."""
+
+    total: int
+    done: int
+    todo: tuple[RunSpec, ...]
+
+
+def plan(study: Study, table: ResultsTable, *, resume: bool) -> SweepPlan:
+    """The runs left to do; InputError if the folder has results and `resume` is off."""
+    written = table.keys()
+    if written and not resume:
+        raise InputError(
+            f"{table.out_dir}: holds {len(written)} runs already; add --resume to continue"
+            " that sweep, or give another --out"
+        )
+    todo = tuple(spec for spec in study.runs if spec.key not in written)
+    return SweepPlan(total=len(study.runs), done=len(study.runs) - len(todo), todo=todo)
+
+
+@contextmanager
+def open_client(*, workers: int | None, scheduler: str | None) -> Iterator[object]:
+    """A dask client: on `scheduler` if given, else on a LocalCluster of `workers` processes."""
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=_CONNECT_TIMEOUT_S)  # type: ignore[no-untyped-call]
+        except OSError as exc:
+            raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from exc
+        with client:
+            yield client
+        return
+    n = workers or os.cpu_count() or 1
+    # One thread a worker: the planners are numpy on small arrays and hold the GIL.
+    with (
+        LocalCluster(  # type: ignore[no-untyped-call]
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",  # any free port: two sweeps at once must not collide
+            silence_logs=logging.WARNING,
+        ) as cluster,
+        Client(cluster) as client,  # type: ignore[no-untyped-call]
+    ):
+        yield client
+
+
+def run_sweep(
+    todo: Sequence[RunSpec],
+    table: ResultsTable,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    on_row: Callable[[], None] = lambda: None,
+) -> int:
+    """Run `todo` and write each row as it finishes; returns the number of runs written."""
+    if not todo:
+        return 0
+    from distributed import as_completed
+
+    written = 0
+    with open_client(workers=workers, scheduler=scheduler) as client:
+        futures = client.map(  # type: ignore[attr-defined]
+            execute, list(todo), key=[f"bee-gcs-run-{spec.key}" for spec in todo]
+        )
+        for future in as_completed(futures):  # type: ignore[no-untyped-call]
+            table.write(future.result())
+            future.release()
+            written += 1
+            on_row()
+    return written
