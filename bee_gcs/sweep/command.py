@@ -9,6 +9,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from bee_gcs.errors import InputError
 from bee_gcs.sweep.engine import plan, run_sweep
@@ -17,7 +18,7 @@ from bee_gcs.sweep.study import load_study
 from bee_gcs.sweep.table import ResultsTable
 
 
-def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_parser(sub: argparse._SubParsersAction[Any]) -> None:
     """The `sweep` subcommand's arguments."""
     sweep = sub.add_parser(
         "sweep",

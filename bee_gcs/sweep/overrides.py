@@ -3,7 +3,8 @@
 `hotspots.sigma_m` sets the field on every hotspot, `hotspots[3].weight` on one;
 `algorithm.params.zone_radius` sets a planner knob (the planner checks its name
 and range when it is built); everything else names a field of the mission's own
-dataclasses, e.g. `algorithm.levy_weight`, `safety.min_separation_m`.
+dataclasses, e.g. `algorithm.levy_weight`, `safety.min_separation_m`, and its
+value is checked against that field's type and bounds, as in a mission file.
 """
 
 from __future__ import annotations
@@ -11,7 +12,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import typing
 from typing import Any
+
+import pydantic
 
 from bee_gcs.errors import ParamsError
 from bee_gcs.mission import Mission
@@ -24,8 +28,6 @@ _NOT_PARAMETERS = {
     "seed": "give seeds in the study's seeds",
     "algorithm.name": "give algorithms in the study's algorithms",
 }
-# Keys whose numbers may be negative; every other number in a mission is >= 0.
-_SIGNED = ("origin.", "start")
 _PART = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
 
 
@@ -50,7 +52,11 @@ def parse_path(path: str) -> tuple[str | int, ...]:
 
 
 def override(mission: Mission, path: str, value: Any) -> Mission:
-    """`mission` with the key at `path` set to `value`; ParamsError names what is wrong."""
+    """`mission` with the key at `path` set to `value`.
+
+    Raises ParamsError for a path that names no key, pydantic's ValidationError
+    for a value the key's type and bounds refuse.
+    """
     parts = parse_path(path)
     dotted = ".".join(str(p) for p in parts[:2])
     for key in (str(parts[0]), dotted):
@@ -60,7 +66,7 @@ def override(mission: Mission, path: str, value: Any) -> Mission:
         if len(parts) != 3 or not isinstance(parts[2], str):
             raise ParamsError(path, "a planner knob is algorithm.params.NAME")
         knobs = dict(mission.algorithm.params)
-        knobs[parts[2]] = _number(value, path, signed=False)
+        knobs[parts[2]] = _number(value, path)  # its range is the planner's to check
         algorithm = dataclasses.replace(mission.algorithm, params=tuple(sorted(knobs.items())))
         return dataclasses.replace(mission, algorithm=algorithm)
     result: Mission = _set(mission, parts, value, path, "the mission")
@@ -72,7 +78,9 @@ def _set(obj: Any, parts: tuple[str | int, ...], value: Any, path: str, where: s
     if isinstance(obj, tuple) and isinstance(head, int):
         if not 0 <= head < len(obj):
             raise ParamsError(path, f"{where} has {len(obj)} entries, no [{head}]")
-        item = _set(obj[head], rest, value, path, f"{where}[{head}]") if rest else value
+        if not rest:
+            raise ParamsError(path, "set a key of the entry, e.g. hotspots[0].weight")
+        item = _set(obj[head], rest, value, path, f"{where}[{head}]")
         return (*obj[:head], item, *obj[head + 1 :])
     if isinstance(obj, tuple) and obj and dataclasses.is_dataclass(obj[0]):
         # A key of every entry: hotspots.sigma_m.
@@ -86,41 +94,18 @@ def _set(obj: Any, parts: tuple[str | int, ...], value: Any, path: str, where: s
             f"unknown parameter: {where} has no key {head!r}, expected one of {', '.join(names)}",
         )
     child = getattr(obj, head)
-    new = _set(child, rest, value, path, head) if rest else _leaf(child, value, path)
+    if rest:
+        new = _set(child, rest, value, path, head)
+    elif dataclasses.is_dataclass(child):
+        raise ParamsError(path, "a section, not a key: name one of its keys")
+    else:
+        # The field's own type and bounds, as the mission file checks them.
+        kind = typing.get_type_hints(type(obj), include_extras=True)[head]
+        new = pydantic.TypeAdapter(kind).validate_python(value, strict=True)
     return dataclasses.replace(obj, **{head: new})  # type: ignore[type-var]
 
 
-def _leaf(current: Any, value: Any, path: str) -> Any:
-    """`value` checked against the kind of the value it replaces."""
-    signed = path.startswith(_SIGNED)
-    if dataclasses.is_dataclass(current):
-        raise ParamsError(path, "a section, not a key: name one of its keys")
-    if isinstance(current, bool):
-        if not isinstance(value, bool):
-            raise ParamsError(path, f"must be true or false (got {value!r})")
-        return value
-    if isinstance(current, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ParamsError(path, f"must be a whole number (got {value!r})")
-        if value < 0 and not signed:
-            raise ParamsError(path, f"must be at least 0 (got {value!r})")
-        return value
-    if isinstance(current, float) or current is None:
-        return None if value is None else _number(value, path, signed=signed)
-    if isinstance(current, str):
-        if not isinstance(value, str):
-            raise ParamsError(path, f"must be a string (got {value!r})")
-        return value
-    if isinstance(current, tuple):
-        if not isinstance(value, list | tuple) or len(value) != len(current):
-            raise ParamsError(path, f"must be a list of {len(current)} (got {value!r})")
-        return tuple(_leaf(c, v, path) for c, v in zip(current, value, strict=True))
-    raise ParamsError(path, "not a key a study can set")
-
-
-def _number(value: Any, path: str, *, signed: bool) -> float:
+def _number(value: Any, path: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ParamsError(path, f"must be a number (got {value!r})")
-    if value < 0 and not signed:
-        raise ParamsError(path, f"must be at least 0 (got {value!r})")
     return float(value)

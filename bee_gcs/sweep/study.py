@@ -14,11 +14,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from bee_gcs.errors import MissionError, ParamsError, Problem, StudyError
-from bee_gcs.mission import Mission, _Collector, _describe, _Located, load_mission
+from bee_gcs.mission import Mission
+from bee_gcs.mission_file import load_mission
+from bee_gcs.mission_file.document import describe, read_document
+from bee_gcs.mission_file.problems import Problems
 from bee_gcs.optimiser import ALGORITHMS, make_planner
 from bee_gcs.sweep.families import FAMILIES, family_mission
 from bee_gcs.sweep.overrides import override
@@ -42,11 +44,11 @@ class _FamilyMission(_Strict):
 class _Study(_Strict):
     name: str = Field(min_length=1)
     description: str = ""
-    missions: list[Any] = Field(min_length=1)
-    algorithms: list[str] | None = Field(default=None, min_length=1)
+    missions: tuple[Any, ...] = Field(min_length=1)
+    algorithms: tuple[str, ...] | None = Field(default=None, min_length=1)
     fixed: dict[str, Any] = Field(default_factory=dict, alias="set")
-    grid: dict[str, list[Any]] | None = None
-    cases: list[dict[str, Any]] | None = Field(default=None, min_length=1)
+    grid: dict[str, tuple[Any, ...]] | None = None
+    cases: tuple[dict[str, Any], ...] | None = Field(default=None, min_length=1)
     seeds: Any = 1  # checked by _check_seeds, for one clear message instead of a union's three
     keep_visits: bool = False
 
@@ -71,18 +73,21 @@ class _Source:
 def load_study(path: str | Path) -> Study:
     """Read and validate a study file and build its runs; StudyError with every problem."""
     shown = str(path)
-    raw, doc = _read(Path(path), shown)
-    problems = _Collector(shown, doc)
+    try:
+        raw, doc = read_document(Path(path), shown)
+    except MissionError as exc:
+        raise StudyError(list(exc.problems)) from exc
+    problems = Problems(shown, doc)
     if not isinstance(raw, dict):
-        problems.add("", f"a study is a mapping of keys (got {_describe(raw)})")
-        raise StudyError(problems.problems)
+        problems.add("", f"a study is a mapping of keys (got {describe(raw)})")
+        raise StudyError(problems.found)
     for key_path, where in doc.duplicate_keys:
-        problems.problems.append(Problem(shown, *where, key_path, "key given twice"))
+        problems.found.append(Problem(shown, *where, key_path, "key given twice"))
     try:
         model = _Study.model_validate(raw)
     except ValidationError as exc:
         problems.add_validation(exc)
-        raise StudyError(problems.sorted()) from exc
+        raise StudyError(problems.in_order()) from exc
     if model.grid is not None and model.cases is not None:
         problems.add("cases", "give a grid or a list of cases, not both")
     foreign: list[Problem] = []
@@ -100,43 +105,25 @@ def load_study(path: str | Path) -> Study:
         seeds_ok = False
     if not seeds_ok:
         model = model.model_copy(update={"seeds": 1})  # to check the parameters all the same
-    algorithms = [a for a in model.algorithms or () if a in ALGORITHMS]
+    algorithms = tuple(a for a in model.algorithms or () if a in ALGORITHMS)
     if model.algorithms and not algorithms:
         sources = []
     model = model.model_copy(update={"algorithms": algorithms or None})
     runs = _runs(model, sources, cases, problems)
-    if problems.problems or foreign:
-        raise StudyError(foreign + problems.sorted())
+    if problems.found or foreign:
+        raise StudyError(foreign + problems.in_order())
     varying = tuple(dict.fromkeys(p for case in cases for p, _, _ in case))
     return Study(model.name, shown, model.description, runs, varying)
 
 
-def _read(path: Path, shown: str) -> tuple[Any, _Located]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise StudyError([Problem(shown, 0, 0, "", f"cannot read the file ({exc})")]) from exc
-    doc = _Located()
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-        return (doc.convert(root, "") if root is not None else None), doc
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line, column = (mark.line + 1, mark.column + 1) if mark else (0, 0)
-        reason = getattr(exc, "problem", None) or str(exc)
-        raise StudyError([Problem(shown, line, column, "", f"not valid YAML: {reason}")]) from exc
-
-
 def _sources(
-    model: _Study, base: Path, problems: _Collector, foreign: list[Problem]
+    model: _Study, base: Path, problems: Problems, foreign: list[Problem]
 ) -> list[_Source]:
     sources: list[_Source] = []
     for i, item in enumerate(model.missions):
         at = f"missions[{i}]"
         if not isinstance(item, dict):
-            problems.add(
-                at, f"a mission is {{file}} or {{family, layouts}} (got {_describe(item)})"
-            )
+            problems.add(at, f"a mission is {{file}} or {{family, layouts}} (got {describe(item)})")
             continue
         try:
             if "file" in item:
@@ -181,16 +168,21 @@ def _cases(model: _Study) -> list[_Case]:
 
 
 def _runs(
-    model: _Study, sources: list[_Source], cases: list[_Case], problems: _Collector
+    model: _Study, sources: list[_Source], cases: list[_Case], problems: Problems
 ) -> tuple[RunSpec, ...]:
     fixed = tuple((p, v, f"set.{p}") for p, v in model.fixed.items())
     runs: dict[str, RunSpec] = {}
     reported: set[str] = set()
 
-    def report(at: str, message: str) -> None:
-        if at not in reported:
-            reported.add(at)
-            problems.add(at, message, at_key=True)
+    def report(at: str, why: str | ValidationError) -> None:
+        """A problem with the setting at `at`, once however many missions it fails on."""
+        if at in reported:
+            return
+        reported.add(at)
+        if isinstance(why, ValidationError):
+            problems.add_validation(why, (at,))  # a bad value: at the value
+        else:
+            problems.add(at, why, at_key=True)  # an unknown path: at the key
 
     for source in sources:
         for case in cases:
@@ -222,25 +214,23 @@ def _runs(
     return tuple(runs.values())
 
 
-def _check_seeds(seeds: Any, problems: _Collector) -> bool:
+def _check_seeds(seeds: Any, problems: Problems) -> bool:
     if seeds == "layout":
         return True
     if isinstance(seeds, int) and not isinstance(seeds, bool):
         if seeds < 1:
             problems.add("seeds", f"a count of seeds is at least 1 (got {seeds})")
         return seeds >= 1
-    if isinstance(seeds, list) and seeds:
+    if isinstance(seeds, tuple) and seeds:
         bad = [
             i
             for i, seed in enumerate(seeds)
             if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0
         ]
         for i in bad:
-            problems.add(
-                f"seeds[{i}]", f"a seed is a whole number >= 0 (got {_describe(seeds[i])})"
-            )
+            problems.add(f"seeds[{i}]", f"a seed is a whole number >= 0 (got {describe(seeds[i])})")
         return not bad
-    problems.add("seeds", f"give a count, a list of seeds or 'layout' (got {_describe(seeds)})")
+    problems.add("seeds", f"give a count, a list of seeds or 'layout' (got {describe(seeds)})")
     return False
 
 
@@ -252,6 +242,9 @@ def _applied(mission: Mission, settings: _Case, report: Any) -> Mission | None:
             mission = override(mission, path, value)
         except ParamsError as exc:
             report(at, exc.message)
+            ok = False
+        except ValidationError as exc:
+            report(at, exc)
             ok = False
     return mission if ok else None
 

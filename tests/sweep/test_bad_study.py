@@ -54,7 +54,7 @@ seeds: 0
         f"{study}:7:3: grid.algorithm.levy_wieght: unknown parameter: algorithm has no key"
         " 'levy_wieght', expected one of name, levy_weight, params",
         f"{study}:8:3: grid.hotspots.sigma: unknown parameter: hotspots has no key 'sigma',"
-        " expected one of x, y, weight",
+        " expected one of x, y, weight, sigma_m, p_exists",
         f"{study}:9:8: seeds: a count of seeds is at least 1 (got 0)",
     ]
 
@@ -88,6 +88,6 @@ cases:
         " one of "
     )
     assert lines[1:] == [
-        f"{study}:7:6: cases[1].algorithm.levy_weight: must be at least 0 (got -1)",
-        f"{study}:7:33: cases[1].cover_radius: must be a number (got 'big')",
+        f"{study}:7:29: cases[1].algorithm.levy_weight: input should be greater than 0 (got -1)",
+        f"{study}:7:47: cases[1].cover_radius: input should be a valid number (got 'big')",
     ]
