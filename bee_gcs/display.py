@@ -121,8 +121,12 @@ class Display:
 
     async def _live(self, snapshot: Snapshot) -> None:
         with Live(table(*snapshot()), console=stderr_console(), auto_refresh=False) as live:
-            while True:
-                await asyncio.sleep(_LIVE_PERIOD_S)
+            try:
+                while True:
+                    await asyncio.sleep(_LIVE_PERIOD_S)
+                    live.update(table(*snapshot()), refresh=True)
+            finally:
+                # The table left on the screen is the state at the end, not half a second before.
                 live.update(table(*snapshot()), refresh=True)
 
     async def _lines(self, snapshot: Snapshot) -> None:
