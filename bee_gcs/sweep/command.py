@@ -11,7 +11,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from bee_gcs.display import stderr_console
 from bee_gcs.errors import InputError
+from bee_gcs.output_paths import check_output_dir
 from bee_gcs.sweep.engine import plan, run_sweep
 from bee_gcs.sweep.report import write_report
 from bee_gcs.sweep.study import load_study
@@ -54,7 +56,10 @@ def _positive(text: str) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Validate the study, run what is left of it, write the report. Returns the exit code."""
+    if args.out is not None:
+        check_output_dir("--out", args.out)
     if args.report is not None:
+        check_output_dir("--report", args.report)
         if args.study is not None:
             raise InputError("give STUDY.yaml to run a sweep, or --report DIR, not both")
         summary = write_report(ResultsTable(args.report).read(), args.report)
@@ -68,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
     # dask's own INFO lines (scheduler and worker start-up) would bury the progress.
     logging.getLogger("distributed").setLevel(logging.WARNING)
     out = args.out or Path("sweeps") / study.name
+    if args.out is None:
+        check_output_dir("--out (default)", out)
     table = ResultsTable(out)
     todo = plan(study, table, resume=args.resume)
     where = args.scheduler or f"a local cluster of {args.workers or 'all'} workers"
@@ -91,7 +98,6 @@ def run(args: argparse.Namespace) -> int:
 @contextmanager
 def _progress(total: int) -> Iterator[Callable[[], None]]:
     """Runs done, runs/s and ETA: a live bar on a terminal, a line per tenth otherwise."""
-    from rich.console import Console
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -102,7 +108,7 @@ def _progress(total: int) -> Iterator[Callable[[], None]]:
         TimeRemainingColumn,
     )
 
-    console = Console(stderr=True)
+    console = stderr_console()  # the log handler's: log lines scroll above the bar
     started = time.perf_counter()
     done = [0]
     with Progress(

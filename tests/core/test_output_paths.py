@@ -82,6 +82,15 @@ def test_fly_checks_its_default_output_folder(
     assert err == "bee-gcs: --out (default) flights: is a file; a directory is wanted"
 
 
+def test_sweep_checks_its_folders_before_reading_the_study(
+    place: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    err = _bad(["sweep", "none.yaml", "--out", "afile"], capsys)
+    assert err == "bee-gcs: --out afile: is a file; a directory is wanted"
+    err = _bad(["sweep", "--report", "afile/x"], capsys)
+    assert err == "bee-gcs: --report afile/x: afile is a file, not a directory"
+
+
 def test_good_paths_pass_and_leave_nothing_behind(tmp_path: Path) -> None:
     check_output_file("--json", tmp_path / "new" / "deeper" / "m.json")
     check_output_file("--heatmap", tmp_path / "h.PNG", suffixes={".png"})
