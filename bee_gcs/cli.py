@@ -134,6 +134,11 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--speed", type=_positive_float, help="re-stream in scaled real time")
     rep.add_argument("--forward", metavar="URL", help="with --speed: e.g. udpout:127.0.0.1:14550")
     rep.add_argument("--mqtt", metavar="URL", help="with --speed: publish through MQTT")
+    rep.add_argument(
+        "--strict",
+        action="store_true",
+        help="a log that does not fit the mission (vehicles, grid, origin) is an error (exit 2)",
+    )
 
     from bee_gcs.sweep.command import add_parser as add_sweep
 
@@ -322,6 +327,7 @@ def _replay(args: argparse.Namespace) -> int:
         speed=args.speed,
         forward=args.forward,
         mqtt=args.mqtt,
+        strict=args.strict,
     )
     summary = asyncio.run(replay(args.tlog, mission, options))
     print(summary)

@@ -12,6 +12,7 @@ translated where they enter, chained with `from exc`. What each layer raises:
 | link (URLs, transports) | ConnectionUrlError (bad URL), LinkError (cannot open) | 2 / 1 |
 | link (commands) | CommandRejectedError, CommandTimeoutError (both CommandError) | 1 |
 | link/tlog, replay | LogError: a log with nothing usable in it | 2 |
+| replay --strict | MissionMismatchError: the log does not fit the mission | 2 |
 | mqtt, map settings | MqttConfigError, MapConfigError: rejected before take-off | 2 |
 | commands (parse_command) | CommandRejected naming the field (sent back as an ack) | - |
 | flight | MissionFailedError (metrics still written), AbortedError (Ctrl-C) | 1 / 130 |
@@ -71,6 +72,10 @@ class MissionError(InputError):
 
 class StudyError(MissionError):
     """A sweep's study file with problems (its missions' own included), all reported at once."""
+
+
+class MissionMismatchError(MissionError):
+    """`replay --strict`: the log does not fit the mission (each problem at a mission field)."""
 
 
 class ParamsError(InputError):

@@ -30,6 +30,7 @@ class ReplaySummary:
     n_hotspots: int
     time_to_cover_all_s: float | None
     duration_s: float
+    mismatches: int = 0  # ways the log does not fit the mission (logged as warnings)
 
     def __str__(self) -> str:
         ids = ", ".join(str(v) for v in self.vehicles) or "none"
@@ -42,6 +43,11 @@ class ReplaySummary:
             f"{self.tlog.name}: {self.records} records ({self.bad_records} bad, skipped), "
             f"{self.duration_s:.1f} s; vehicles {ids}; "
             f"covered {self.covered}/{self.n_hotspots} hotspots, {cover}"
+            + (
+                f"; does NOT fit the mission ({self.mismatches} problems, see the warnings)"
+                if self.mismatches
+                else ""
+            )
         )
 
 

@@ -15,9 +15,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bee_gcs import metrics
-from bee_gcs.errors import InputError, LogError
+from bee_gcs.errors import InputError, LogError, MissionMismatchError
 from bee_gcs.link.tlog import TlogReader
 from bee_gcs.mission import Mission
+from bee_gcs.replay.matching import mismatches
 from bee_gcs.replay.reading import WANTED, LogReplay
 from bee_gcs.replay.reporting import ReplaySummary, run_metrics, write_report
 from bee_gcs.replay.streaming import stream
@@ -34,12 +35,15 @@ class ReplayOptions:
     speed: float | None = None  # re-stream at this multiple of real time
     forward: str | None = None  # with speed: raw frames to this MAVLink URL
     mqtt: str | None = None  # with speed: swarm state through the MQTT bridge
+    strict: bool = False  # a log that does not fit the mission is an error, not a warning
 
 
 async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> ReplaySummary:
     """Replay `tlog_path` against `mission`; write what `options` ask; return the summary.
 
-    Raises LogError (an InputError) when the file holds no vehicle's telemetry at all.
+    Raises LogError (an InputError) when the file holds no vehicle's telemetry at all,
+    and with `strict` MissionMismatchError when the log does not fit the mission
+    (`matching`; otherwise those are warnings). Nothing is written then.
     """
     _check(options)
     _check_file(tlog_path)
@@ -66,6 +70,11 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
         raise LogError(
             str(tlog_path), f"no autopilot HEARTBEAT among {reader.records} valid frames"
         )
+    problems = mismatches(state)
+    if problems and options.strict:
+        raise MissionMismatchError(problems)
+    for problem in problems:
+        log.warning("%s does not fit the mission: %s", tlog_path, problem)
     log.info(
         "%s: vehicles %s; mission clock: %s (speedup %g)",
         tlog_path,
@@ -99,6 +108,7 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
         "ignored_components": state.ignored_components,
         "clock": state.clock,
         "speedup": state.speedup,
+        "mission_mismatches": [str(p) for p in problems],
     }
     run = run_metrics(state, source)
     doc = metrics.document(mission.name, mission.algorithm.name, [run])
@@ -116,6 +126,7 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
         n_hotspots=run.n_hotspots,
         time_to_cover_all_s=run.time_to_cover_all_s,
         duration_s=state.t_s,
+        mismatches=len(problems),
     )
 
 
