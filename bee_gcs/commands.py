@@ -55,6 +55,15 @@ class LandCommand:
 
 
 @dataclass(frozen=True)
+class RejoinCommand:
+    """Hand one vehicle back to the plan after a pilot, failsafe or quarantine took it out."""
+
+    name: ClassVar[str] = "rejoin"
+    id: CommandId
+    sysid: int
+
+
+@dataclass(frozen=True)
 class AddHotspotCommand:
     """A new hotspot, in grid cells (a lat/lon one is converted through the origin)."""
 
@@ -81,6 +90,7 @@ Command = (
     | ResumeCommand
     | RtlCommand
     | LandCommand
+    | RejoinCommand
     | AddHotspotCommand
     | RemoveHotspotCommand
 )
@@ -90,6 +100,7 @@ _ARGUMENTS: dict[str, frozenset[str]] = {
     "resume": frozenset(),
     "rtl": frozenset({"sysid"}),
     "land": frozenset({"sysid"}),
+    "rejoin": frozenset({"sysid"}),
     "add_hotspot": frozenset({"x", "y", "lat", "lon", "weight"}),
     "remove_hotspot": frozenset({"index", "x", "y"}),
 }
@@ -152,6 +163,13 @@ def _build(
                 f"{name}.sysid", f"a sysid is 1..254, or null for all (got {_show(sysid)})"
             )
         return RtlCommand(command_id, sysid) if name == "rtl" else LandCommand(command_id, sysid)
+    if name == "rejoin":
+        sysid = args.get("sysid")
+        if sysid is None:
+            raise _Invalid(f"{name}.sysid", "required field is missing (the vehicle to hand back)")
+        if not (_is_int(sysid) and 1 <= sysid <= 254):
+            raise _Invalid(f"{name}.sysid", f"a sysid is 1..254 (got {_show(sysid)})")
+        return RejoinCommand(command_id, sysid)
     if name == "add_hotspot":
         x, y = _where(name, args, grid, origin)
         weight = _number(name, "weight", args.get("weight", 1.0))

@@ -78,7 +78,9 @@ class VehicleSnapshot:
     mode: str = "?"
     armed: bool = False
     link_pct: float = 100.0
-    role: str = "-"  # the vehicle's part in the flight: ground, takeoff, plan, lost, home, down
+    # The vehicle's part in the flight, passed through as the flight names it (plan,
+    # returning, lost, pilot, "autopilot failsafe: MODE", quarantined, down, home, ...).
+    role: str = "-"
 
     @classmethod
     def of(cls, state: VehicleState, *, xy: Iterable[float] | None, role: str) -> VehicleSnapshot:
@@ -133,7 +135,13 @@ class SwarmSnapshot:
 
 
 EventKind = Literal[
-    "hotspot_covered", "vehicle_lost", "vehicle_rejoined", "failsafe", "phase_changed"
+    "hotspot_covered",
+    "vehicle_lost",
+    "vehicle_rejoined",  # back in the plan: its link returned, or the operator's rejoin
+    "vehicle_left_plan",  # a pilot or the autopilot took it (its role says which)
+    "vehicle_quarantined",  # a second source claimed its sysid
+    "failsafe",
+    "phase_changed",
 ]
 JsonScalar = str | int | float | bool | None
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import aiomqtt
 import pytest
 
-from bee_gcs.commands import RtlCommand
+from bee_gcs.commands import RejoinCommand, RtlCommand
 from bee_gcs.mqtt import CoverageSnapshot, MqttParams, SwarmSnapshot, VehicleSnapshot
 from tests.mqtt.broker import (
     MISSION,
@@ -216,6 +216,10 @@ async def test_a_valid_command_reaches_the_flight_and_its_ack_is_published(broke
         bridge.ack(land, accepted=True)
         ok = await sub.wait_for(f"{BASE}/cmd/ack", lambda d: d["id"] == "c2")
         assert ok.doc == {**ok.doc, "command": "land", "accepted": True, "reason": ""}
+        # The operator hands vehicle 3 back to the plan (issue 14).
+        await publish(broker, '{"id": "c3", "command": "rejoin", "sysid": 3}')
+        async with asyncio.timeout(10):
+            assert await anext(aiter(bridge.commands())) == RejoinCommand("c3", sysid=3)
 
 
 async def test_a_full_command_queue_rejects_instead_of_growing(broker: Broker) -> None:

@@ -16,6 +16,7 @@ from bee_gcs.commands import (
     CommandId,
     LandCommand,
     PauseCommand,
+    RejoinCommand,
     RemoveHotspotCommand,
     ResumeCommand,
     RtlCommand,
@@ -66,6 +67,8 @@ def read(payload: bytes, **kwargs: Any) -> Command | Rejection:
         ({"id": "a", "command": "rtl"}, RtlCommand("a")),
         ({"id": "a", "command": "rtl", "sysid": None}, RtlCommand("a")),
         ({"id": "a", "command": "rtl", "sysid": 3}, RtlCommand("a", 3)),
+        ({"id": "a", "command": "rejoin", "sysid": 2}, RejoinCommand("a", 2)),
+        ({"id": 7, "command": "rejoin", "sysid": 254}, RejoinCommand(7, 254)),
         ({"id": "a", "command": "land"}, LandCommand("a")),
         ({"id": "a", "command": "land", "sysid": 254}, LandCommand("a", 254)),
         ({"id": "a", "command": "add_hotspot", "x": 12, "y": 40}, AddHotspotCommand("a", 12, 40)),
@@ -169,7 +172,7 @@ def test_unreadable_payloads_are_rejected_without_an_id(payload: bytes, reason: 
                 "a",
                 None,
                 'command: unknown command "fly_away" (known: add_hotspot, '
-                "land, pause, remove_hotspot, resume, rtl)",
+                "land, pause, rejoin, remove_hotspot, resume, rtl)",
             ),
         ),
         (
@@ -178,7 +181,7 @@ def test_unreadable_payloads_are_rejected_without_an_id(payload: bytes, reason: 
                 "a",
                 None,
                 "command: unknown command 3 (known: add_hotspot, land, "
-                "pause, remove_hotspot, resume, rtl)",
+                "pause, rejoin, remove_hotspot, resume, rtl)",
             ),
         ),
         (
@@ -187,12 +190,40 @@ def test_unreadable_payloads_are_rejected_without_an_id(payload: bytes, reason: 
                 "a",
                 None,
                 'command: unknown command "RTL" (known: add_hotspot, land, '
-                "pause, remove_hotspot, resume, rtl)",
+                "pause, rejoin, remove_hotspot, resume, rtl)",
             ),
         ),
         (
             {"id": "a", "command": "pause", "sysid": 1},
             Rejection("a", "pause", "pause: unknown key 'sysid'"),
+        ),
+        (
+            {"id": "a", "command": "rejoin"},
+            Rejection(
+                "a",
+                "rejoin",
+                "rejoin.sysid: required field is missing (the vehicle to hand back)",
+            ),
+        ),
+        (
+            {"id": "a", "command": "rejoin", "sysid": None},
+            Rejection(
+                "a",
+                "rejoin",
+                "rejoin.sysid: required field is missing (the vehicle to hand back)",
+            ),
+        ),
+        (
+            {"id": "a", "command": "rejoin", "sysid": 0},
+            Rejection("a", "rejoin", "rejoin.sysid: a sysid is 1..254 (got 0)"),
+        ),
+        (
+            {"id": "a", "command": "rejoin", "sysid": "2"},
+            Rejection("a", "rejoin", 'rejoin.sysid: a sysid is 1..254 (got "2")'),
+        ),
+        (
+            {"id": "a", "command": "rejoin", "sysid": 1, "x": 3},
+            Rejection("a", "rejoin", "rejoin: unknown key 'x'"),
         ),
         (
             {"id": "a", "command": "rtl", "sysid": 1, "speed": 3, "alt": 2},
@@ -348,7 +379,9 @@ def test_any_bytes_give_a_command_or_a_rejection(payload: bytes) -> None:
 
 
 @given(
-    st.sampled_from(["pause", "resume", "rtl", "land", "add_hotspot", "remove_hotspot", "x"]),
+    st.sampled_from(
+        ["pause", "resume", "rtl", "land", "rejoin", "add_hotspot", "remove_hotspot", "x"]
+    ),
     st.dictionaries(
         st.sampled_from(["sysid", "x", "y", "lat", "lon", "weight", "index", "other"]), _json
     ),

@@ -172,6 +172,15 @@ def test_vehicle_snapshot_from_telemetry_and_nan_positions() -> None:
     assert VehicleSnapshot.of(state, xy=None, role="-").x is None
 
 
+@pytest.mark.parametrize(
+    "role",
+    ["plan", "returning", "lost", "pilot", "autopilot failsafe: SMART_RTL", "quarantined", "down"],
+)
+def test_the_role_string_is_published_as_the_flight_gives_it(role: str) -> None:
+    v = VehicleSnapshot(2, role=role)
+    assert json.loads(state_payload(v, t_s=0.0, phase="survey", wall_s=0.0))["role"] == role
+
+
 def test_coverage_snapshot_from_the_coverage_state() -> None:
     state = cov.initial(
         np.array([[1.0, 1.0], [5.0, 5.0]]),
