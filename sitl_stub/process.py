@@ -15,7 +15,7 @@ import sys
 from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 _ROOT = str(Path(__file__).resolve().parent.parent)  # so the child imports this sitl_stub
 
@@ -131,8 +131,14 @@ async def open_stub(
     extra_args: Sequence[str] = (),
     ready_timeout_s: float = 20.0,
     stop_timeout_s: float = 5.0,
+    stderr: IO[bytes] | None = None,
+    new_session: bool = False,
 ) -> AsyncIterator[Stub]:
-    """Start `python -m sitl_stub` and yield it once every vehicle is up."""
+    """Start `python -m sitl_stub` and yield it once every vehicle is up.
+
+    `stderr`: where the child's log goes (default: ours); `new_session`: out of our
+    process group, so a Ctrl-C meant for the parent does not reach the stub.
+    """
     if gcs is None and listen is None:
         raise ValueError("give gcs='udpout:HOST:PORT' or listen='tcp:HOST:PORT'")
     args = stub_args(
@@ -152,7 +158,8 @@ async def open_stub(
     env["PYTHONPATH"] = os.pathsep.join(p for p in (_ROOT, env.get("PYTHONPATH")) if p)
     process = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "sitl_stub", *args, "--exit-on-stdin-eof",
-        stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE, env=env,
+        stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE, stderr=stderr, env=env,
+        start_new_session=new_session,
     )  # fmt: skip
     reader: asyncio.Task[None] | None = None
     try:

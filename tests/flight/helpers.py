@@ -2,17 +2,37 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import socket
+from collections.abc import Awaitable, Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from bee_gcs.mission import Hotspot, Mission
 from bee_gcs.mission_file import load_mission
 
+T = TypeVar("T")
+
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "missions" / "paper-20-hotspots.yaml"
+
+
+async def until(
+    probe: Callable[[], Awaitable[T]],
+    done: Callable[[T], bool],
+    *,
+    timeout_s: float = 60.0,
+    every_s: float = 0.05,
+) -> T:
+    """Ask `probe` every `every_s` until `done(answer)`; the answer, or TimeoutError."""
+    async with asyncio.timeout(timeout_s):
+        while True:
+            answer = await probe()
+            if done(answer):
+                return answer
+            await asyncio.sleep(every_s)
 
 
 def free_udp_port() -> int:

@@ -21,6 +21,7 @@ from tests.flight.helpers import (
     read_metrics,
     small_mission,
     tlog_types,
+    until,
 )
 
 pytestmark = pytest.mark.slow
@@ -71,12 +72,7 @@ async def fly_with_stub(
 
 async def wait_surveying(stub: Stub, sysid: int) -> None:
     """Until the vehicle is at survey altitude and has moved off its launch point (truth)."""
-    async with asyncio.timeout(60):
-        while True:
-            truth = await stub.query(sysid)
-            if truth["alt_m"] > 29.0 and abs(truth["north_m"]) > 20.0:
-                return
-            await asyncio.sleep(0.1)
+    await until(lambda: stub.query(sysid), lambda t: t["alt_m"] > 29.0 and abs(t["north_m"]) > 20.0)
 
 
 def assert_all_down(truth: list[dict[str, Any]]) -> None:
@@ -193,11 +189,8 @@ async def test_px4_out_of_offboard_is_brought_back(tmp_path: Path) -> None:
     async def deafen(stub: Stub) -> None:
         await wait_surveying(stub, 1)
         await stub.fault(1, "loss", in_pct=100.0)  # our setpoints stop reaching it
-        async with asyncio.timeout(30):
-            while True:  # the stub is another process: ask it
-                if (await stub.query(1))["mode"] != "OFFBOARD":
-                    break
-                await asyncio.sleep(0.05)
+        # The stub is another process: ask it.
+        await until(lambda: stub.query(1), lambda t: t["mode"] != "OFFBOARD", timeout_s=30)
         await stub.fault(1, "loss", in_pct=0.0)
 
     outcome, truth = await fly_with_stub(mission, tmp_path, autopilot="px4", during=deafen)

@@ -22,7 +22,7 @@ from bee_gcs.errors import AbortedError
 from bee_gcs.flight import FlightOutcome, FlyOptions, fly
 from bee_gcs.mission import Mission
 from sitl_stub.process import Stub, open_stub
-from tests.flight.helpers import free_udp_port, read_metrics, small_mission
+from tests.flight.helpers import free_udp_port, read_metrics, small_mission, until
 from tests.flight.test_fly import assert_all_down, fly_with_stub, home_of, wait_surveying
 from tests.mqtt.broker import Broker, Listener, listening
 
@@ -55,11 +55,11 @@ async def ack_of(ears: Listener, base: str, command_id: Any) -> dict[str, Any]:
 async def sim_seconds_pass(stub: Stub, seconds: float) -> None:
     """Until the stub's simulated clock has advanced by `seconds` (mission time)."""
     start_s = (await stub.query(stub.sysids[0]))["sim_time_s"]
-    async with asyncio.timeout(_WAIT_S):
-        while True:
-            if (await stub.query(stub.sysids[0]))["sim_time_s"] - start_s >= seconds:
-                return
-            await asyncio.sleep(0.05)
+    await until(
+        lambda: stub.query(stub.sysids[0]),
+        lambda t: t["sim_time_s"] - start_s >= seconds,
+        timeout_s=_WAIT_S,
+    )
 
 
 async def positions(stub: Stub) -> dict[int, tuple[float, float]]:

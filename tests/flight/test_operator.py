@@ -20,7 +20,7 @@ from bee_gcs.mission import LinkSettings
 from bee_gcs.mission_file import load_mission
 from bee_gcs.model import MissionClock
 from sitl_stub.process import Stub, open_stub
-from tests.flight.helpers import ROOT, free_udp_port, read_metrics, small_mission
+from tests.flight.helpers import ROOT, free_udp_port, read_metrics, small_mission, until
 from tests.flight.test_fly import home_of, wait_surveying
 
 pytestmark = pytest.mark.slow
@@ -55,7 +55,6 @@ async def test_sigint_brings_everyone_down_and_exits_130(signals: int, tmp_path:
         str(SMALL), "--sitl", "--speedup", "10", "--out", str(tmp_path), "--quiet"
     )
     await wait_for_line(gcs, "phase survey")
-    await asyncio.sleep(0.5)
     gcs.send_signal(signal.SIGINT)
     if signals == 2:
         await wait_for_line(gcs, "every vehicle comes home")
@@ -85,12 +84,11 @@ async def test_gcs_killed_vehicles_fail_safe_home(tmp_path: Path) -> None:
         await wait_surveying(stub, 1)
         gcs.kill()
         await gcs.wait()
-        async with asyncio.timeout(60):
-            while True:
-                truth = [await stub.query(s) for s in stub.sysids]
-                if all(t["landed"] and not t["armed"] for t in truth):
-                    break
-                await asyncio.sleep(0.2)
+        truth = await until(
+            lambda: asyncio.gather(*(stub.query(s) for s in stub.sysids)),
+            lambda truths: all(t["landed"] and not t["armed"] for t in truths),
+            every_s=0.2,
+        )
     assert all(t["mode"] in ("RTL", "LAND") for t in truth), truth
     # They came home: back at their launch points.
     assert all(abs(t["north_m"]) < 3.0 for t in truth), truth

@@ -1,0 +1,143 @@
+"""The state one flight shares between its phases, failsafes, operator and outputs.
+
+`Flight` is mutable and owned by the flight's one TaskGroup: the phases, the
+failsafes and the operator's commands change it, the display, MQTT and the
+outputs read it. It is given its router and clock when it is made.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bee_gcs import coverage as cov
+from bee_gcs import metrics
+from bee_gcs.geo import wgs84_to_cell
+from bee_gcs.link.router import Router
+from bee_gcs.link.vehicle import VehicleLink
+from bee_gcs.mission import Mission
+from bee_gcs.model import Autopilot, MissionClock, VehicleState
+from bee_gcs.mqtt import EventKind, MqttBridge
+
+log = logging.getLogger(__name__)
+
+# Telemetry ages kept for the metrics' p99 (a bounded sample of the latest).
+_AGES_KEPT = 100_000
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlyOptions:
+    """How to fly: where the vehicles are, or start the SITL stub; where the outputs go."""
+
+    connect: tuple[str, ...] = ()  # empty: mission.vehicles.connect
+    sitl: bool = False
+    speedup: float = 1.0
+    sitl_autopilot: str = "ardupilot"
+    out_dir: Path
+    quiet: bool = False
+    sitl_args: tuple[str, ...] = ()
+
+
+@dataclass
+class Member:
+    """One vehicle's place in this flight (mutable, owned by the flight)."""
+
+    index: int
+    link: VehicleLink
+    role: str = "ground"  # ground | takeoff | plan | lost | home | down
+    failsafes: list[str] = field(default_factory=list)
+    home_commanded: bool = False
+    flight_time_s: float = 0.0  # mission seconds armed
+    covered_xy: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
+    action: asyncio.Task[None] | None = None
+    bridge: MqttBridge | None = None
+
+    @property
+    def sysid(self) -> int:
+        return self.link.sysid
+
+    @property
+    def busy(self) -> bool:
+        """An action (rejoin, home) of its own is under way."""
+        return self.action is not None and not self.action.done()
+
+    def cancel_action(self) -> None:
+        if self.action is not None and not self.action.done():
+            self.action.cancel()
+
+    def note(self, t_s: float, what: str, *, kind: EventKind = "failsafe") -> None:
+        """Record a failsafe (metrics.json), log it and tell MQTT."""
+        self.failsafes.append(f"{t_s:.1f}s {what}")
+        log.warning("vehicle %d: %s", self.sysid, what, extra={"vehicle_id": self.sysid})
+        if self.bridge is not None:
+            self.bridge.event(kind, t_s=t_s, sysid=self.sysid, message=what)
+
+
+class Flight:
+    """Everything one flight knows; see the module docstring for who changes what."""
+
+    def __init__(
+        self,
+        mission: Mission,
+        options: FlyOptions,
+        *,
+        router: Router,
+        clock: MissionClock,
+        bridge: MqttBridge | None = None,
+    ) -> None:
+        self.mission = mission
+        self.options = options
+        self.router = router
+        self.clock = clock
+        self.bridge = bridge
+        self.phase = "connect"
+        self.members: list[Member] = []
+        n = mission.vehicles.count
+        self.coverage = cov.for_mission(mission, n_vehicles=n)
+        self.tracks = metrics.initial_tracks(n)
+        self.step = 0
+        self.paused = False
+        self.status = "completed"
+        self.reason = ""
+        self.end_phase = ""
+        self.hard_abort = False
+        self.airborne_t_s: float | None = None
+        self.survey_start_s: float | None = None
+        self.first_survey_sample_s: float | None = None
+        self.survey_span_s: tuple[float, float] | None = None
+        self.setpoints_at_start: dict[int, int] = {}
+        self.telemetry_age_s: deque[float] = deque(maxlen=_AGES_KEPT)
+        self.abort = asyncio.Event()
+        # Set when the operator sends every vehicle home over MQTT: (mode, what they said).
+        self.operator_stop: tuple[str, str] | None = None
+
+    def finish(self, status: str, reason: str, *, phase: str | None = None) -> None:
+        self.status = status
+        self.reason = reason
+        self.end_phase = phase or self.phase
+
+    def known(self) -> list[VehicleLink]:
+        """The vehicles heard well enough to know their autopilot."""
+        return [v for v in self.router.vehicles.values() if v.autopilot is not Autopilot.UNKNOWN]
+
+    def silent(self, state: VehicleState, now_s: float | None = None) -> bool:
+        """Not heard for longer than the mission's link-lost time."""
+        t_s = self.clock.now_s() if now_s is None else now_s
+        return state.age_s(t_s) > self.mission.safety.link_lost_s
+
+    def positions(self) -> np.ndarray:
+        """Every member's last measured position in the grid, (n, 2) cells (nan before any)."""
+        n = len(self.members)
+        lat = np.full(n, np.nan)
+        lon = np.full(n, np.nan)
+        for m in self.members:
+            s = m.link.state
+            if s.lat_deg is not None and s.lon_deg is not None:
+                lat[m.index], lon[m.index] = s.lat_deg, s.lon_deg
+        xy = wgs84_to_cell(self.mission, lat, lon) if n else np.zeros((0, 2))
+        return np.asarray(xy, dtype=np.float64).reshape(n, 2)

@@ -1,0 +1,116 @@
+"""The operator's commands applied to the running flight (parsing is the bridge's job).
+
+`obey` takes a parsed command and returns '' (done) or the reason it is
+refused; the bridge acknowledges it either way.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+
+import numpy as np
+
+from bee_gcs import coverage as cov
+from bee_gcs.commands import (
+    AddHotspotCommand,
+    Command,
+    LandCommand,
+    PauseCommand,
+    RemoveHotspotCommand,
+    ResumeCommand,
+    RtlCommand,
+)
+from bee_gcs.flight import actions
+from bee_gcs.flight.context import Flight
+from bee_gcs.model import GlobalSetpoint
+from bee_gcs.mqtt import MqttBridge
+
+log = logging.getLogger(__name__)
+
+# Phases in which the survey is still to come or going on.
+_BEFORE_RETURN = frozenset({"connect", "preflight", "takeoff", "survey"})
+
+
+async def serve(f: Flight, bridge: MqttBridge) -> None:
+    """Obey the bridge's commands for as long as the flight runs."""
+    async with asyncio.TaskGroup() as tg:
+        async for command in bridge.commands():
+            reason = obey(f, command, tg)
+            bridge.ack(command, accepted=not reason, reason=reason)
+
+
+def obey(f: Flight, command: Command, tg: asyncio.TaskGroup) -> str:
+    """Carry out an operator's command; the reason it is refused, or ''."""
+    if isinstance(command, PauseCommand | ResumeCommand):
+        return _pause(f, command)
+    if isinstance(command, RtlCommand | LandCommand):
+        return _home(f, command, tg)
+    if isinstance(command, AddHotspotCommand | RemoveHotspotCommand):
+        if f.phase not in _BEFORE_RETURN:
+            return f"the survey is over (phase {f.phase})"
+        if isinstance(command, AddHotspotCommand):
+            f.coverage = cov.with_hotspot(f.coverage, command.x, command.y, command.weight)
+            log.info("hotspot added at (%g, %g), weight %g", command.x, command.y, command.weight)
+            return ""
+        return _remove_hotspot(f, command)
+    return f"unknown command {command.name}"
+
+
+def _pause(f: Flight, command: PauseCommand | ResumeCommand) -> str:
+    if f.phase != "survey":
+        return f"only during the survey (phase {f.phase})"
+    if isinstance(command, ResumeCommand):
+        if not f.paused:
+            return "not paused"
+        f.paused = False
+        return ""
+    f.paused = True
+    for m in f.members:  # hold where they are
+        s = m.link.state
+        if m.role == "plan" and s.lat_deg is not None and s.lon_deg is not None:
+            m.link.setpoint = GlobalSetpoint(s.lat_deg, s.lon_deg, f.mission.survey_altitude_m)
+    return ""
+
+
+def _home(f: Flight, command: RtlCommand | LandCommand, tg: asyncio.TaskGroup) -> str:
+    mode = "rtl" if isinstance(command, RtlCommand) else "land"
+    if command.sysid is None and f.phase in _BEFORE_RETURN:
+        # Everyone home is the operator ending the flight, as Ctrl-C does: the
+        # phases stop (a take-off too) and the flight ends "aborted".
+        if not f.abort.is_set():
+            f.operator_stop = (mode, f"{mode}, command {command.id!r}")
+            f.abort.set()
+        return ""
+    targets = [m for m in f.members if command.sysid in (None, m.sysid)]
+    if not targets:
+        return f"vehicle {command.sysid} is not in this flight"
+    now_s = f.clock.now_s()
+    for m in targets:
+        if m.link.state.on_ground:
+            continue
+        m.cancel_action()
+        m.role = "home"
+        m.note(now_s, f"operator: {mode}")
+        m.action = tg.create_task(
+            actions.send_home(m, mode=mode), name=f"vehicle[{m.sysid}].{mode}"
+        )
+    return ""
+
+
+def _remove_hotspot(f: Flight, command: RemoveHotspotCommand) -> str:
+    n = f.coverage.n_hotspots
+    if command.index is not None:
+        index = command.index
+    elif command.x is not None and command.y is not None and n:
+        d = np.linalg.norm(f.coverage.hotspots_xy - [command.x, command.y], axis=1)
+        index = int(np.argmin(d))
+        if d[index] > f.mission.cover_radius:
+            return f"no hotspot within {f.mission.cover_radius:g} cells of that point"
+    else:
+        return "give index, or x and y"
+    if not 0 <= index < n:
+        return f"no hotspot {index} (there are {n})"
+    f.coverage = cov.without_hotspot(f.coverage, index)
+    log.info("hotspot %d removed", index)
+    return ""

@@ -1,0 +1,186 @@
+"""What a flight leaves behind: the tlog's clock marker and flushing, the outcome,
+metrics.json, the heat map and the GeoJSON placements, and how well the GCS kept up.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bee_gcs import metrics, report
+from bee_gcs.flight.context import Flight
+from bee_gcs.link.tlog import TlogWriter, clock_marker_frame
+from bee_gcs.model import LandedState, MissionClock
+
+log = logging.getLogger(__name__)
+
+_FLIGHT_TIME_PERIOD_S = 0.25  # mission seconds between flight-time samples
+
+
+@dataclass(frozen=True)
+class VehicleOutcome:
+    sysid: int
+    autopilot: str
+    flight_time_s: float
+    landed: str  # on_ground | in_air | takeoff | landing | unknown
+    armed: bool
+    failsafes: tuple[str, ...]
+    link_quality_pct: float
+    battery_pct: float | None
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "sysid": self.sysid,
+            "autopilot": self.autopilot,
+            "flight_time_s": round(self.flight_time_s, 3),
+            "landed_state": self.landed,
+            "armed": self.armed,
+            "failsafes": list(self.failsafes),
+            "link_quality_pct": round(self.link_quality_pct, 2),
+            "battery_pct": self.battery_pct,
+        }
+
+
+@dataclass(frozen=True)
+class FlightOutcome:
+    """How a flight ended."""
+
+    mission: str
+    status: str  # completed | failed | aborted
+    phase: str
+    reason: str
+    covered: int
+    n_hotspots: int
+    duration_s: float
+    vehicles: tuple[VehicleOutcome, ...]
+    out_dir: Path
+
+    def __str__(self) -> str:
+        down = sum(v.landed == "on_ground" and not v.armed for v in self.vehicles)
+        return (
+            f"{self.reason}: {self.covered}/{self.n_hotspots} hotspots covered in "
+            f"{self.duration_s:.0f} s (mission time); {down}/{len(self.vehicles)} vehicles down"
+        )
+
+
+def write_clock_marker(tlog: TlogWriter, clock: MissionClock, *, gcs_sysid: int) -> None:
+    """The first record: when the mission clock read 0, and its speedup, so a replay
+    of a sped-up flight lands on the same mission times as the flight."""
+    zero_unix_s = time.time() - (time.monotonic() - clock.start_monotonic_s)
+    tlog.write(clock_marker_frame(gcs_sysid=gcs_sysid, speedup=clock.speedup), t_unix_s=zero_unix_s)
+
+
+async def flush_every(tlog: TlogWriter, period_s: float) -> None:
+    """Flush the tlog every `period_s` wall seconds: a crash loses at most that much."""
+    while True:
+        await asyncio.sleep(period_s)
+        tlog.flush()
+
+
+async def time_flights(f: Flight) -> None:
+    """Mission seconds each vehicle spends armed."""
+    last_s = f.clock.now_s()
+    while True:
+        await asyncio.sleep(f.clock.wall_s(_FLIGHT_TIME_PERIOD_S))
+        now_s = f.clock.now_s()
+        for m in f.members:
+            if m.link.state.armed:
+                m.flight_time_s += now_s - last_s
+        last_s = now_s
+
+
+def outcome(f: Flight) -> FlightOutcome:
+    vehicles = []
+    for m in f.members:
+        s = m.link.state
+        landed = s.landed
+        if not s.armed and s.last_heard_s is not None:
+            # A disarmed multirotor is on the ground, whatever the last (1 Hz)
+            # EXTENDED_SYS_STATE still said.
+            landed = LandedState.ON_GROUND
+        if f.silent(s):
+            landed = LandedState.UNKNOWN
+        vehicles.append(
+            VehicleOutcome(
+                sysid=m.sysid,
+                autopilot=s.autopilot.value,
+                flight_time_s=m.flight_time_s,
+                landed=landed.name.lower(),
+                armed=s.armed,
+                failsafes=tuple(m.failsafes),
+                link_quality_pct=s.link.quality_pct,
+                battery_pct=s.battery_pct,
+            )
+        )
+    return FlightOutcome(
+        mission=f.mission.name,
+        status=f.status,
+        phase=f.end_phase or f.phase,
+        reason=f.reason or f.status,
+        covered=f.coverage.n_covered,
+        n_hotspots=f.coverage.n_hotspots,
+        duration_s=f.clock.now_s(),
+        vehicles=tuple(vehicles),
+        out_dir=f.options.out_dir,
+    )
+
+
+def write_outputs(f: Flight) -> FlightOutcome:
+    """metrics.json first (it must exist whatever happens), then the pictures."""
+    result = outcome(f)
+    out = f.options.out_dir
+    extra = {
+        "status": result.status,
+        "phase": result.phase,
+        "reason": result.reason,
+        "duration_s": round(result.duration_s, 3),
+        "planning_steps": f.step,
+        "vehicles": [v.to_json() for v in result.vehicles],
+        "ignored_sysids": {str(k): v for k, v in f.router.ignored_sysids.items()},
+        "gcs": _gcs_stats(f),
+    }
+    if f.bridge is not None:
+        extra["mqtt"] = dataclasses.asdict(f.bridge.stats)
+    run = metrics.run_metrics(
+        f.coverage, f.tracks, seed=f.mission.seed, cell_m=f.mission.grid.cell_m, extra=extra
+    )
+    doc = metrics.document(f.mission.name, f.mission.algorithm.name, [run])
+    (out / "metrics.json").write_text(metrics.dumps(doc), encoding="utf-8")
+    sysids = [m.sysid for m in f.members] or None
+    try:
+        report.write_heatmap(out / "heatmap.png", f.coverage, title=f.mission.name)
+        report.write_placements(
+            out / "placements.geojson", f.coverage, f.mission, vehicle_ids=sysids
+        )
+    except (OSError, ValueError) as exc:
+        log.error("could not write the reports: %s", exc)
+    log.info("outputs in %s", out)
+    return result
+
+
+def _gcs_stats(f: Flight) -> dict[str, float | None]:
+    """How well the GCS kept up: setpoint rate, control-tick lateness, telemetry age."""
+
+    def pct(values: Any, q: float, scale: float = 1.0) -> float | None:
+        return round(float(np.percentile(list(values), q)) * scale, 3) if values else None
+
+    rate = None
+    if f.survey_span_s is not None and f.members:
+        span_s = f.survey_span_s[1] - f.survey_span_s[0]
+        sent = [m.link.setpoints_sent - f.setpoints_at_start.get(m.sysid, 0) for m in f.members]
+        rate = round(float(np.mean(sent)) / span_s, 3) if span_s > 0 else None
+    lateness = f.router.tick_lateness_s
+    return {
+        "time_to_airborne_s": None if f.airborne_t_s is None else round(f.airborne_t_s, 3),
+        "setpoint_rate_hz": rate,  # per vehicle, mission time, during the survey
+        "tick_lateness_ms_p50": pct(lateness, 50, 1000.0),  # wall time
+        "tick_lateness_ms_p99": pct(lateness, 99, 1000.0),
+        "telemetry_age_s_p99": pct(f.telemetry_age_s, 99),  # mission time
+    }

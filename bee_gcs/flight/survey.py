@@ -1,0 +1,144 @@
+"""The survey: plan from measured positions until the hotspots are covered or a limit is hit.
+
+Each tick takes in the positions that arrived, advances coverage and tracks,
+judges the failsafes (failsafes.py) and, once a step period is up or every
+vehicle in the plan has reached its setpoint, plans the next step.
+"""
+
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+
+from bee_gcs import coverage as cov
+from bee_gcs import metrics
+from bee_gcs.flight import actions
+from bee_gcs.flight.context import Flight
+from bee_gcs.flight.failsafes import judge
+from bee_gcs.flight.phases import AT_ALTITUDE
+from bee_gcs.geo import cell_to_wgs84
+from bee_gcs.model import GlobalSetpoint
+from bee_gcs.optimiser import Planner
+
+# A vehicle within this many cells of its setpoint has reached it: plan the next step now.
+_REACHED_CELLS = 1.0
+
+
+async def survey(f: Flight, planner: Planner) -> str:
+    """Why the survey ended; the return phase takes over from whatever it leaves."""
+    async with asyncio.TaskGroup() as actions_tg:
+        try:
+            return await _loop(f, planner, actions_tg)
+        finally:
+            for m in f.members:
+                m.cancel_action()
+
+
+async def _loop(f: Flight, planner: Planner, actions_tg: asyncio.TaskGroup) -> str:
+    mission, limits = f.mission, f.mission.limits
+    tick_s = 1.0 / mission.rates.telemetry_hz
+    start_s = f.clock.now_s()
+    next_plan_s = start_s
+    setpoints = f.positions()
+    for m in f.members:
+        m.covered_xy = setpoints[m.index].copy()
+    f.setpoints_at_start = {m.sysid: m.link.setpoints_sent for m in f.members}
+    f.survey_start_s = start_s
+    while True:
+        # Sleep first: take in what arrived while we computed before judging ages.
+        await asyncio.sleep(f.clock.wall_s(tick_s))
+        now_s = f.clock.now_s()
+        f.survey_span_s = (start_s, now_s)
+        positions = f.positions()
+        _account(f, positions, now_s)
+        f.telemetry_age_s.extend(
+            now_s - m.link.state.position_t_s
+            for m in f.members
+            if m.role == "plan" and m.link.state.position_t_s is not None
+        )
+        for m in f.members:
+            verdict = judge(m.role, m.link.state, now_s, mission.safety, busy=m.busy)
+            if verdict is not None:
+                actions.apply(f, m, verdict, now_s, actions_tg)
+        active = np.array([m.role == "plan" for m in f.members])
+        if f.coverage.all_covered:
+            return "all hotspots covered"
+        if now_s - start_s >= limits.max_flight_time_s:
+            return f"flight time limit ({limits.max_flight_time_s:g} s) reached"
+        if f.step >= limits.max_steps:
+            return f"step limit ({limits.max_steps}) reached"
+        if not active.any() and not any(m.role == "lost" for m in f.members):
+            return "no vehicle left in the plan"
+        reached = np.linalg.norm(positions - setpoints, axis=1) <= _REACHED_CELLS
+        if f.paused:
+            continue  # holding where the pause found them
+        if active.any() and (now_s >= next_plan_s or bool(reached[active].all())):
+            setpoints = await _plan(f, planner, positions, active)
+            next_plan_s = now_s + mission.step_period_s
+
+
+async def _plan(
+    f: Flight, planner: Planner, positions: np.ndarray, active: np.ndarray
+) -> np.ndarray:
+    mission = f.mission
+    rows = np.where(np.isfinite(positions), positions, np.asarray(mission.start))
+    # A step of a large swarm takes tens of ms: in a worker thread, so the setpoint
+    # stream and the telemetry keep their pace meanwhile. Nothing else plans or
+    # touches the coverage while we wait.
+    step = await asyncio.to_thread(planner.step, rows, f.coverage, active)
+    planned = np.asarray(step, dtype=np.float64)
+    margin = mission.safety.geofence_margin_cells
+    planned[:, 0] = np.clip(planned[:, 0], margin, mission.grid.size_x - 1 - margin)
+    planned[:, 1] = np.clip(planned[:, 1], margin, mission.grid.size_y - 1 - margin)
+    lat, lon = cell_to_wgs84(mission, planned)
+    for m in f.members:
+        # Not sent home, and no pause, while we planned: a pause's hold point stands.
+        if active[m.index] and m.role == "plan" and not f.paused:
+            m.link.setpoint = GlobalSetpoint(
+                float(lat[m.index]), float(lon[m.index]), mission.survey_altitude_m
+            )
+    f.step += 1
+    return planned
+
+
+def _account(f: Flight, positions: np.ndarray, now_s: float) -> None:
+    """Coverage and tracks from the measured segments since the last tick."""
+    alt_min = AT_ALTITUDE * f.mission.survey_altitude_m
+    starts = np.array([m.covered_xy for m in f.members]).reshape(-1, 2)
+    surveying = np.array(
+        [
+            m.role == "plan"
+            and (m.link.state.rel_alt_m or 0.0) >= alt_min
+            and np.all(np.isfinite(positions[m.index]))
+            and np.all(np.isfinite(starts[m.index]))
+            for m in f.members
+        ]
+    )
+    if surveying.any():
+        if f.first_survey_sample_s is None:
+            f.first_survey_sample_s = now_s
+        # Steps in the metrics are nominal step periods since the first survey sample,
+        # as in replay (and as the unit of time in simulate); re-plans are `planning_steps`.
+        step = 1 + int((now_s - f.first_survey_sample_s) // f.mission.step_period_s)
+        before = f.coverage.covered
+        f.coverage = cov.advance(
+            f.coverage, starts, positions, t_s=now_s, step=step, active=surveying
+        )
+        if f.bridge is not None:
+            for k in np.flatnonzero(f.coverage.covered & ~before):
+                x, y = (float(v) for v in f.coverage.hotspots_xy[k])
+                by = f.members[int(f.coverage.covered_by[k])].sysid
+                f.bridge.event(
+                    "hotspot_covered",
+                    t_s=now_s,
+                    sysid=by,
+                    message=f"hotspot {k} covered",
+                    data={"index": int(k), "x": x, "y": y},
+                )
+    airborne = np.array([not m.link.state.on_ground for m in f.members])
+    finite = np.all(np.isfinite(positions), axis=1)
+    f.tracks = metrics.advance_tracks(f.tracks, positions, active=airborne & finite)
+    for m in f.members:
+        if finite[m.index]:
+            m.covered_xy = positions[m.index].copy()

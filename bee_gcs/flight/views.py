@@ -1,0 +1,66 @@
+"""What observers see of a flight: the live table's rows and the MQTT state snapshots."""
+
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+
+from bee_gcs.display import VehicleRow
+from bee_gcs.flight.context import Flight
+from bee_gcs.geo import wgs84_to_cell
+from bee_gcs.mqtt import CoverageSnapshot, MqttBridge, SwarmSnapshot, VehicleSnapshot
+
+
+def rows(f: Flight) -> tuple[str, float, list[VehicleRow]]:
+    """What the display shows: phase, coverage fraction, one row per vehicle."""
+    out = []
+    now_s = f.clock.now_s()
+    links = [m.link for m in f.members] or list(f.router.vehicles.values())
+    roles = {m.sysid: m.role for m in f.members}
+    for link in links:
+        s = link.state
+        sp = link.setpoint
+        distance_m = None
+        if sp is not None and s.lat_deg is not None and s.lon_deg is not None:
+            here = wgs84_to_cell(f.mission, s.lat_deg, s.lon_deg)
+            there = wgs84_to_cell(f.mission, sp.lat_deg, sp.lon_deg)
+            distance_m = float(np.linalg.norm(here - there)) * f.mission.grid.cell_m
+        out.append(
+            VehicleRow(
+                sysid=s.sysid,
+                role=roles.get(s.sysid, "-"),
+                mode=s.mode,
+                armed=s.armed,
+                rel_alt_m=s.rel_alt_m,
+                battery_pct=s.battery_pct,
+                link_pct=s.link.quality_pct,
+                age_s=s.age_s(now_s),
+                to_setpoint_m=distance_m,
+            )
+        )
+    n = max(f.coverage.n_hotspots, 1)
+    return f.phase, f.coverage.n_covered / n, out
+
+
+def snapshot(f: Flight) -> SwarmSnapshot:
+    """The swarm as MQTT publishes it."""
+    now_s = f.clock.now_s()
+    positions = f.positions()
+    since = now_s if f.survey_start_s is None else f.survey_start_s
+    return SwarmSnapshot(
+        t_s=now_s,
+        phase=f.phase,
+        vehicles=tuple(
+            VehicleSnapshot.of(m.link.state, xy=positions[m.index], role=m.role) for m in f.members
+        ),
+        coverage=CoverageSnapshot.of(f.coverage, elapsed_s=now_s - since),
+    )
+
+
+async def publish(f: Flight, bridge: MqttBridge) -> None:
+    """Hand the bridge a fresh snapshot at the mission's MQTT state rate."""
+    period_s = 1.0 / f.mission.mqtt.state_rate_hz
+    while True:
+        bridge.update(snapshot(f))
+        await asyncio.sleep(f.clock.wall_s(period_s))
