@@ -127,9 +127,40 @@ class CommandRejectedError(CommandError):
 class CommandTimeoutError(CommandError):
     """No COMMAND_ACK (or no confirming HEARTBEAT) within the retries."""
 
-    def __init__(self, vehicle_id: int, command: str, timeout_s: float) -> None:
+    def __init__(
+        self, vehicle_id: int, command: str, timeout_s: float, *, tries: int | None = None
+    ) -> None:
         self.timeout_s = timeout_s
-        super().__init__(vehicle_id, command, f"no answer within {timeout_s:g} s")
+        self.tries = tries
+        sent = "" if tries is None else f" (sent {tries} times)"
+        super().__init__(vehicle_id, command, f"no answer within {timeout_s:.3g} s{sent}")
+
+
+class SigningError(LinkError):
+    """Signing is on, and a vehicle speaks only MAVLink 1 (signing needs MAVLink 2)."""
+
+    def __init__(self, sysid: int, source: str) -> None:
+        self.sysid = sysid
+        self.source = source
+        super().__init__(
+            f"sysid {sysid} on {source} speaks only MAVLink 1, and signing needs MAVLink 2: "
+            "refused (set the vehicle to MAVLink 2, e.g. ArduPilot SERIALn_PROTOCOL 2, "
+            "or fly that link unsigned)"
+        )
+
+
+class SysidConflictError(LinkError):
+    """Two sources claim one sysid on one connection (two vehicles flashed alike)."""
+
+    def __init__(self, sysid: int, connection: str, first: str, second: str) -> None:
+        self.sysid = sysid
+        self.connection = connection
+        self.first = first
+        self.second = second
+        super().__init__(
+            f"sysid {sysid} on {connection} is claimed by two sources: {first} and {second}"
+            " (give every vehicle its own sysid)"
+        )
 
 
 class CommandRejected(InputError):

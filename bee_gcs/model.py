@@ -62,6 +62,7 @@ class LinkQuality:
     sequence_gaps: int = 0  # frames missing from the vehicle's sequence numbers
     crc_errors: int = 0
     bad_signatures: int = 0
+    replayed: int = 0  # signed frames not newer than their stream's last: rejected
 
     @property
     def quality_pct(self) -> float:

@@ -1,15 +1,25 @@
-"""MAVLink 2 framing: the only module of bee-gcs that imports pymavlink.
+"""MAVLink framing: the only module of bee-gcs that imports pymavlink.
 
 pymavlink's generated `MAVLink` class is used as a codec only: one instance per
 peer (its own parse state, sequence numbers and signing streams), fed bytes by
 our transports and asked to pack messages. `time_boot_ms` and the other wire
 details stay here; the rest of the link speaks keyword-named functions.
+
+Versions: a codec speaks MAVLink 1 to its peer until it hears a MAVLink 2 frame
+from it, then MAVLink 2 (the MAVLink guide's "automatic switching", as ArduPilot
+and MAVProxy do); with signing it speaks signed MAVLink 2 from the start.
+Signatures are checked here, not by pymavlink (which records a stream's
+timestamp before checking the signature, so one forged frame could make every
+genuine one look old): a frame with a good signature but a timestamp not newer
+than its stream's last (a replay) is rejected as REPLAYED and counted apart.
 """
 
 from __future__ import annotations
 
 import binascii
 import enum
+import hashlib
+import hmac
 import operator
 import struct
 import time
@@ -56,6 +66,10 @@ _POSITION_ONLY_MASK = (
 _SIGNING_EPOCH_UNIX_S = 1420070400
 _V2_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sysid, compid, msgid
 _V2_MAGIC = 0xFD
+_V1_MAGIC = 0xFE
+_SIGNED = 0x01  # MAVLINK_IFLAG_SIGNED
+_SIGNATURE_LEN = 13  # link id (1), timestamp (6), signature (6)
+_NEW_STREAM_MAX_AGE = 60 * 100_000  # a new signing stream may start a minute in the past
 _V2_OVERHEAD = 12  # header (10) and CRC (2) of an unsigned MAVLink 2 frame
 
 # Bytes with their bits reversed: the MAVLink CRC (CRC-16/MCRF4XX) is the reflected
@@ -68,6 +82,7 @@ class FrameKind(enum.Enum):
     MESSAGE = "message"
     CRC_ERROR = "crc_error"
     BAD_SIGNATURE = "bad_signature"
+    REPLAYED = "replayed"  # signed correctly, but not newer than its stream's last frame
     UNKNOWN_MESSAGE = "unknown_message"
     GARBAGE = "garbage"
 
@@ -121,7 +136,7 @@ class _Capture:
 
 
 class Codec:
-    """MAVLink 2 encoder and decoder for one peer. Not thread-safe; one per peer."""
+    """MAVLink encoder and decoder for one peer. Not thread-safe; one per peer."""
 
     def __init__(
         self,
@@ -135,19 +150,48 @@ class Codec:
         self._mav = mavlink.MAVLink(self._out, srcSystem=sysid, srcComponent=compid)
         self._mav.robust_parsing = True
         self._boot_monotonic_s = time.monotonic()
+        self.mavlink2 = signing_key is not None  # what we send; switched on by the peer's
+        self.heard_mavlink1 = False
+        self._replays: set[bytes] = set()
         if signing_key is not None:
             if len(signing_key) != 32:
                 raise ValueError("a MAVLink signing key is 32 bytes")
             signing = self._mav.signing
             signing.secret_key = signing_key
             signing.sign_outgoing = True
-            signing.link_id = link_id
+            signing.link_id = link_id & 0xFF
             signing.timestamp = int((time.time() - _SIGNING_EPOCH_UNIX_S) * 1e5)
             signing.allow_unsigned_callback = None  # unsigned frames are rejected
+            # pymavlink calls self.check_signature: ours checks the signature first.
+            self._mav.check_signature = self._check_signature
+
+    def __repr__(self) -> str:
+        # Never the key (pymavlink's objects would show it).
+        return (
+            f"Codec(sysid={self._mav.srcSystem}, compid={self._mav.srcComponent}, "
+            f"signing={self.signing}, mavlink2={self.mavlink2})"
+        )
 
     @property
     def signing(self) -> bool:
         return self._mav.signing.secret_key is not None
+
+    def _check_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        """The signature, then the timestamp against its stream (link id, sysid, compid)."""
+        signing = self._mav.signing
+        frame = bytes(msgbuf)
+        digest = hashlib.sha256(signing.secret_key + frame[:-6]).digest()[:6]
+        if not hmac.compare_digest(digest, frame[-6:]):
+            return False
+        timestamp = int.from_bytes(frame[-12:-6], "little")
+        stream = (frame[-13], src_system, src_component)
+        last = signing.stream_timestamps.get(stream)
+        if timestamp <= (signing.timestamp - _NEW_STREAM_MAX_AGE if last is None else last):
+            self._replays.add(frame)
+            return False
+        signing.stream_timestamps[stream] = timestamp
+        signing.timestamp = max(signing.timestamp, timestamp)
+        return True
 
     def decode(self, data: bytes) -> list[Frame]:
         """Every complete frame in `data` (partial frames wait for the next call).
@@ -182,6 +226,7 @@ class Codec:
             frames.append(fast.frame(bytes(data[pos:end])))
             pos = end
         if pos:  # leave pymavlink as its own parse of these frames would have
+            self.mavlink2 = True
             mav.total_packets_received += len(frames)
             mav.total_bytes_received += pos
             mav.expected_length = _V2_OVERHEAD
@@ -191,10 +236,21 @@ class Codec:
 
     def _parse(self, data: bytes) -> list[Frame]:
         parsed = self._mav.parse_buffer(data)
-        return [] if parsed is None else [_frame(m) for m in parsed]
+        if parsed is None:
+            return []
+        frames = [_frame(m) for m in parsed]
+        for f in frames:
+            if f.kind is FrameKind.MESSAGE and f.raw[0] == _V2_MAGIC:
+                self.mavlink2 = True
+            elif f.raw[:1] == bytes([_V1_MAGIC]) and f.kind is not FrameKind.GARBAGE:
+                self.heard_mavlink1 = True  # with signing on, refused as unsigned
+        if self._replays:
+            frames = [_replayed(f) if f.raw in self._replays else f for f in frames]
+            self._replays.clear()
+        return frames
 
     def _pack(self, message: Any) -> bytes:
-        self._mav.send(message)
+        self._mav.send(message, force_mavlink1=not self.mavlink2)
         return self._out.frame
 
     def _time_boot_ms(self) -> int:
@@ -276,12 +332,13 @@ class Codec:
     ) -> bytes:
         """SET_POSITION_TARGET_GLOBAL_INT, position only, altitude relative to home.
 
-        Unsigned frames are packed here, byte for byte as pymavlink would (it is
-        the one message sent at the setpoint rate to every vehicle); signed ones
-        by pymavlink, which owns the signing timestamp.
+        Unsigned MAVLink 2 frames are packed here, byte for byte as pymavlink
+        would (it is the one message sent at the setpoint rate to every
+        vehicle); signed and MAVLink 1 ones by pymavlink, which owns the signing
+        timestamp.
         """
         mav = self._mav
-        if not mav.signing.sign_outgoing:
+        if self.mavlink2 and not mav.signing.sign_outgoing:
             payload = _SETPOINT.unpacker.pack(
                 self._time_boot_ms(),
                 round(lat_deg * 1e7),
@@ -452,6 +509,10 @@ _FAST_DECODERS = {
 }
 
 
+def _replayed(f: Frame) -> Frame:
+    return Frame(FrameKind.REPLAYED, f.raw, f.sysid, f.compid, f.seq)
+
+
 def _frame(m: Any) -> Frame:
     raw = bytes(m.get_msgbuf())
     if m.get_type() != "BAD_DATA":
@@ -467,7 +528,9 @@ def _frame(m: Any) -> Frame:
         kind = FrameKind.UNKNOWN_MESSAGE
     else:
         kind = FrameKind.GARBAGE
-    if kind is not FrameKind.GARBAGE and len(raw) >= _V2_HEADER.size and raw[0] == 0xFD:
+    if kind is not FrameKind.GARBAGE and len(raw) >= _V2_HEADER.size and raw[0] == _V2_MAGIC:
         _, _, _, _, seq, sysid, compid, _, _ = _V2_HEADER.unpack_from(raw)
         return Frame(kind, raw, sysid, compid, seq)
+    if kind is not FrameKind.GARBAGE and len(raw) >= 6 and raw[0] == _V1_MAGIC:
+        return Frame(kind, raw, raw[3], raw[4], raw[2])  # magic, len, seq, sysid, compid
     return Frame(kind, raw, 0, 0, 0)

@@ -1,11 +1,15 @@
-"""Routes MAVLink between transports and vehicle links by (sysid, compid).
+"""Routes MAVLink between transports and vehicle links by (connection, sysid).
 
 The router is given its transports (`link/transport.py`: sockets and serial
 lines; `link/memory.py` in tests) and opens none itself. Each (transport,
-address) a frame came from is a peer with its own codec; a vehicle
-is answered unicast at the peer its packets last came from. Frames from sysids
-that are not ours are counted and ignored. The router also owns the two
-fixed-rate loops of the link: GCS HEARTBEAT and the setpoint stream.
+address) a frame came from is a peer with its own codec (and its own link id
+when signing); a vehicle is answered unicast at the peer its packets come
+from. Frames from sysids that are not ours are counted and ignored. A second
+source claiming a sysid on one connection is an `IdentityConflict`
+(`link/identity.py`): recorded, announced through `conflict_heard`, and its
+frames kept out of the vehicle's state. The router also owns the two
+fixed-rate loops of the link: GCS HEARTBEAT and the setpoint stream (which
+also carries each vehicle's spaced resends).
 """
 
 from __future__ import annotations
@@ -18,8 +22,10 @@ from collections import Counter, deque
 from collections.abc import AsyncIterator, Iterable, Sequence
 from dataclasses import dataclass, field
 
+from bee_gcs.errors import SigningError
 from bee_gcs.link import codec as mav
 from bee_gcs.link.codec import Codec, Frame, FrameKind
+from bee_gcs.link.identity import CONFLICT_WINDOW_S, IdentityConflict, vehicle_id
 from bee_gcs.link.tlog import TlogWriter
 from bee_gcs.link.transport import Address, Transport, open_transports
 from bee_gcs.link.vehicle import CommandParams, Peer, VehicleLink
@@ -38,12 +44,16 @@ class RouterParams:
     max_vehicles: int | None = None
     heartbeat_hz: float = 1.0
     setpoint_hz: float = 10.0
-    signing_key: bytes | None = None
+    signing_key: bytes | None = field(default=None, repr=False)  # never shown
     command: CommandParams = field(default_factory=CommandParams)
 
 
 class Router:
-    """Every transport of the GCS, every peer behind them and one VehicleLink per sysid."""
+    """Every transport of the GCS, every peer behind them, one VehicleLink per (connection, sysid).
+
+    `vehicles` is keyed by vehicle id (`identity.vehicle_id`): the sysid on the
+    first connection, so a one-connection flight knows its vehicles by sysid.
+    """
 
     def __init__(
         self,
@@ -57,18 +67,24 @@ class Router:
         self._clock = clock
         self._tlog = tlog
         self.transports: list[Transport] = []
-        for transport in transports:
-            self.add_transport(transport)
         self.vehicles: dict[int, VehicleLink] = {}
         self._peers: dict[tuple[int, Address], Peer] = {}
+        self._connection: dict[int, int] = {}  # id(transport) -> its index
+        self.conflicts: list[IdentityConflict] = []
+        self.conflict_heard = asyncio.Event()  # set whenever a conflict is recorded
+        self.frames_from_conflicts = 0  # frames of a second source, kept out of the state
+        self.signing_refused: dict[str, int] = {}  # MAVLink 1 peer label -> sysid, with signing
         self.ignored_sysids: Counter[int] = Counter()
         self.ignored_components = 0
         self.new_vehicle = asyncio.Event()  # set whenever a vehicle joins
         self.tick_lateness_s: deque[float] = deque(maxlen=_LATENESS_KEPT)  # wall seconds
+        for transport in transports:
+            self.add_transport(transport)
 
     def add_transport(self, transport: Transport) -> None:
         """Route what `transport` receives from now on, and talk through it."""
         transport.attach(self._receive)
+        self._connection[id(transport)] = len(self.transports)
         self.transports.append(transport)
 
     @property
@@ -98,10 +114,12 @@ class Router:
         key = (id(port), address)
         peer = self._peers.get(key)
         if peer is None:
+            connection = self._connection[id(port)]
             codec = Codec(
                 sysid=self.params.gcs_sysid,
                 compid=self.params.gcs_compid,
                 signing_key=self.params.signing_key,
+                link_id=connection,  # a distinct signing stream per connection
             )
 
             def send(frame: bytes, port: Transport = port, address: Address = address) -> None:
@@ -109,7 +127,13 @@ class Router:
                     self._tlog.write(frame)
                 port.send(frame, address)
 
-            peer = Peer(send=send, codec=codec, label=f"{port.url} {address}")
+            peer = Peer(
+                send=send,
+                codec=codec,
+                label=f"{port.url} {_address(address)}",
+                connection=connection,
+                address=_address(address),
+            )
             self._peers[key] = peer
         return peer
 
@@ -121,30 +145,81 @@ class Router:
             self._route(frame, peer)
 
     def _route(self, frame: Frame, peer: Peer) -> None:
-        link = self.vehicles.get(frame.sysid)
+        vid = vehicle_id(peer.connection, frame.sysid)
+        link = self.vehicles.get(vid)
         if link is None:
             if frame.kind is not FrameKind.MESSAGE or not self._admit(frame):
                 if not self._may_join(frame.sysid):
                     self._ignore(frame)
+                elif (
+                    peer.codec.heard_mavlink1
+                    and peer.codec.signing
+                    and frame.compid == mav.MAV_COMP_ID_AUTOPILOT1
+                ):
+                    self._refuse_unsigned(peer, frame.sysid)
                 return
             link = VehicleLink(
                 frame.sysid,
                 clock=self._clock,
                 gcs_sysid=self.params.gcs_sysid,
                 command_params=self.params.command,
+                vehicle_id=vid,
+                connection=self.transports[peer.connection].url,
             )
-            self.vehicles[frame.sysid] = link
-            log.info("vehicle %d heard on %s", frame.sysid, peer.label)
+            link.peer = peer
+            self.vehicles[vid] = link
+            log.info("vehicle %d heard on %s", vid, peer.label)
             self.new_vehicle.set()
         if frame.kind is FrameKind.MESSAGE and frame.compid != link.compid:
             self.ignored_components += 1
             return
-        if frame.kind is FrameKind.MESSAGE:
-            link.peer = peer  # answer where the vehicle's packets come from
+        if peer is not link.peer and not self._moved(link, peer, frame):
+            self.frames_from_conflicts += 1
+            return
         link.handle(frame)
+        if link.sequence_interleaved and link.conflict is None:
+            self._conflict(link, peer, f"{peer.address} (a second sequence stream)")
+
+    def _moved(self, link: VehicleLink, peer: Peer, frame: Frame) -> bool:
+        """Has the vehicle moved to `peer` (True), or does a second source claim it (False)?"""
+        quiet_s = self._clock.now_s() - (link.state.last_heard_s or 0.0)
+        if (
+            link.conflict is None
+            and quiet_s > CONFLICT_WINDOW_S
+            and frame.kind is FrameKind.MESSAGE
+        ):
+            log.info("vehicle %d moved to %s", link.vehicle_id, peer.label)
+            link.peer = peer  # answer where the vehicle's packets come from now
+            return True
+        if link.conflict is None and self._admit(frame):
+            self._conflict(link, peer, peer.address)
+        return False
+
+    def _conflict(self, link: VehicleLink, peer: Peer, second: str) -> None:
+        first = link.peer.address if link.peer is not None else "?"
+        conflict = IdentityConflict(
+            vehicle_id=link.vehicle_id,
+            sysid=link.sysid,
+            connection=link.connection,
+            first=first,
+            second=second,
+            t_s=self._clock.now_s(),
+        )
+        link.conflict = conflict
+        self.conflicts.append(conflict)
+        log.error("%s", conflict, extra={"vehicle_id": link.vehicle_id})
+        self.conflict_heard.set()
+
+    def _refuse_unsigned(self, peer: Peer, sysid: int) -> None:
+        if peer.label not in self.signing_refused:
+            self.signing_refused[peer.label] = sysid
+            log.error("%s", SigningError(sysid, peer.label))
 
     def _may_join(self, sysid: int) -> bool:
-        """Could this sysid still become one of our vehicles (once its HEARTBEAT comes)?"""
+        """Could this sysid still become one of our vehicles (once its HEARTBEAT comes)?
+
+        `sysids` are allowed on every connection; `max_vehicles` counts them all.
+        """
         p = self.params
         if sysid == p.gcs_sysid:
             return False
@@ -164,6 +239,11 @@ class Router:
         if self.ignored_sysids[frame.sysid] == 0 and frame.kind is FrameKind.MESSAGE:
             log.warning("ignoring sysid %d (not one of the mission's vehicles)", frame.sysid)
         self.ignored_sysids[frame.sysid] += 1
+
+    def check_signing(self) -> None:
+        """SigningError if a MAVLink 1-only peer was heard while signing is on."""
+        for label, sysid in self.signing_refused.items():
+            raise SigningError(sysid, label)
 
     # -- fixed-rate loops ------------------------------------------------------------------
 
@@ -192,9 +272,19 @@ class Router:
         next_s = time.monotonic()
         while True:
             self.tick_lateness_s.append(max(0.0, time.monotonic() - next_s))
+            now_s = self._clock.now_s()
             for link in self.vehicles.values():
                 link.send_setpoint()
+                if link.resends:
+                    link.send_resends(now_s)
             next_s += period_s
             if next_s < time.monotonic():  # fell behind by a whole tick: skip, do not burst
                 next_s = time.monotonic() + period_s
             await asyncio.sleep(max(0.0, next_s - time.monotonic()))
+
+
+def _address(address: Address) -> str:
+    """('127.0.0.1', 14550) -> '127.0.0.1:14550'; a stream's or memory address as it is."""
+    if isinstance(address, tuple) and len(address) >= 2:
+        return f"{address[0]}:{address[1]}"
+    return str(address)

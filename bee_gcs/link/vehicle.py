@@ -18,6 +18,16 @@ from typing import Any
 from bee_gcs.errors import CommandRejectedError, CommandTimeoutError
 from bee_gcs.link import codec as mav
 from bee_gcs.link.codec import Codec, Frame, FrameKind
+from bee_gcs.link.identity import IdentityConflict, SequenceWatch
+from bee_gcs.link.modes import (
+    LAND_MODE,
+    PLAN_MODE,
+    PX4_MODES,
+    RTL_MODE,
+    custom_mode_of,
+    mode_name,
+)
+from bee_gcs.link.statustext import StatustextChunks
 from bee_gcs.model import (
     Autopilot,
     GlobalSetpoint,
@@ -27,45 +37,21 @@ from bee_gcs.model import (
     VehicleState,
 )
 
-log = logging.getLogger(__name__)
+__all__ = [  # with the mode tables the flight and replay take from here
+    "ESTIMATOR_MESSAGE",
+    "LAND_MODE",
+    "PLAN_MODE",
+    "RTL_MODE",
+    "TELEMETRY_MESSAGES",
+    "UNUSED_MESSAGES",
+    "CommandParams",
+    "Peer",
+    "VehicleLink",
+    "custom_mode_of",
+    "mode_name",
+]
 
-# ArduCopter custom_mode numbers (ArduCopter/mode.h).
-ARDUCOPTER_MODES = {
-    "STABILIZE": 0,
-    "ACRO": 1,
-    "ALT_HOLD": 2,
-    "AUTO": 3,
-    "GUIDED": 4,
-    "LOITER": 5,
-    "RTL": 6,
-    "CIRCLE": 7,
-    "LAND": 9,
-    "DRIFT": 11,
-    "SPORT": 13,
-    "POSHOLD": 16,
-    "BRAKE": 17,
-    "SMART_RTL": 21,
-}
-# PX4 (main_mode, sub_mode) (px4_custom_mode.h); custom_mode = main << 16 | sub << 24.
-PX4_MODES = {
-    "MANUAL": (1, 0),
-    "ALTCTL": (2, 0),
-    "POSCTL": (3, 0),
-    "AUTO.READY": (4, 1),
-    "AUTO.TAKEOFF": (4, 2),
-    "AUTO.LOITER": (4, 3),
-    "AUTO.MISSION": (4, 4),
-    "AUTO.RTL": (4, 5),
-    "AUTO.LAND": (4, 6),
-    "AUTO.PRECLAND": (4, 9),
-    "ACRO": (5, 0),
-    "OFFBOARD": (6, 0),
-    "STABILIZED": (7, 0),
-}
-# The modes the flight asks for, by purpose, per dialect.
-PLAN_MODE = {Autopilot.ARDUPILOT: "GUIDED", Autopilot.PX4: "OFFBOARD"}
-RTL_MODE = {Autopilot.ARDUPILOT: "RTL", Autopilot.PX4: "AUTO.RTL"}
-LAND_MODE = {Autopilot.ARDUPILOT: "LAND", Autopilot.PX4: "AUTO.LAND"}
+log = logging.getLogger(__name__)
 
 # What the flight needs streamed (ArduPilot sends nothing but HEARTBEAT unasked):
 # the position at the telemetry rate, the rest slowly (hundreds of vehicles share
@@ -82,29 +68,13 @@ ESTIMATOR_MESSAGE = {Autopilot.ARDUPILOT: "EKF_STATUS_REPORT"}
 # Streams PX4 sends by default that the flight does not use: switched off.
 UNUSED_MESSAGES = {Autopilot.PX4: ("ATTITUDE", "LOCAL_POSITION_NED", "VFR_HUD")}
 
-_ARDUPILOT_NAMES = {v: k for k, v in ARDUCOPTER_MODES.items()}
-_PX4_NAMES = {(main << 16) | (sub << 24): k for k, (main, sub) in PX4_MODES.items()}
 _STATUSTEXT_KEPT = 8
-
-
-def mode_name(autopilot: Autopilot, custom_mode: int) -> str:
-    """A HEARTBEAT custom_mode as the autopilot's own mode name."""
-    if autopilot is Autopilot.ARDUPILOT:
-        return _ARDUPILOT_NAMES.get(custom_mode, f"MODE({custom_mode})")
-    if autopilot is Autopilot.PX4:
-        # PX4 modes without a sub mode may still carry one: match the main mode first.
-        return _PX4_NAMES.get(custom_mode) or _PX4_NAMES.get(
-            custom_mode & 0x00FF0000, f"MODE({custom_mode})"
-        )
-    return "?"
-
-
-def custom_mode_of(autopilot: Autopilot, name: str) -> int:
-    """The HEARTBEAT custom_mode a vehicle shows in mode `name`."""
-    if autopilot is Autopilot.ARDUPILOT:
-        return ARDUCOPTER_MODES[name]
-    main, sub = PX4_MODES[name]
-    return (main << 16) | (sub << 24)
+# A mode change nobody will confirm (a silent vehicle, the second Ctrl-C) is said
+# again this often, one a setpoint tick at most: a fading link may pass one of them.
+_RESEND_SPACING_S = 0.5
+# After an ACCEPTED, the state must show the change within the ACK timeout plus two
+# HEARTBEAT periods (1 Hz).
+_CONFIRM_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -127,7 +97,9 @@ class Peer:
 
     send: Callable[[bytes], None]
     codec: Codec
-    label: str
+    label: str  # "URL ADDRESS"
+    connection: int = 0  # the transport's index
+    address: str = ""
 
 
 class VehicleLink:
@@ -141,8 +113,13 @@ class VehicleLink:
         gcs_sysid: int = 255,
         compid: int = mav.MAV_COMP_ID_AUTOPILOT1,
         command_params: CommandParams | None = None,
+        vehicle_id: int | None = None,
+        connection: str = "",
     ) -> None:
         self.sysid = sysid
+        self.vehicle_id = sysid if vehicle_id is None else vehicle_id  # (connection, sysid)
+        self.connection = connection
+        self.conflict: IdentityConflict | None = None  # a second source claims our sysid
         self.compid = compid
         self._clock = clock
         self._gcs_sysid = gcs_sysid
@@ -150,14 +127,17 @@ class VehicleLink:
         self._state = VehicleState(sysid=sysid)
         self._dirty: dict[str, Any] = {}
         self._quality = LinkQuality()
-        self._last_seq: int | None = None
+        self._sequence = SequenceWatch()
+        self.resends: list[tuple[Callable[[Codec], bytes], int]] = []  # (encode, times left)
+        self._next_resend_s = 0.0
         self._acks: dict[int, asyncio.Queue[int]] = {}
         self._locks: dict[int, asyncio.Lock] = {}
         self._waiters: list[_Waiter] = []
         self.peer: Peer | None = None
         self.setpoint: GlobalSetpoint | None = None  # latest-value slot, streamed by the router
         self.setpoints_sent = 0
-        self.statustexts: deque[str] = deque(maxlen=_STATUSTEXT_KEPT)
+        self.statustexts: deque[str] = deque(maxlen=_STATUSTEXT_KEPT)  # whole messages
+        self._chunks = StatustextChunks()
         self._dispatch: dict[str, Callable[[Any], None]] = {
             "HEARTBEAT": self._on_heartbeat,
             "GLOBAL_POSITION_INT": self._on_global_position,
@@ -215,21 +195,28 @@ class VehicleLink:
             self._quality = replace(q, crc_errors=q.crc_errors + 1)
         elif kind is FrameKind.BAD_SIGNATURE:
             self._quality = replace(q, bad_signatures=q.bad_signatures + 1)
+        elif kind is FrameKind.REPLAYED:
+            self._quality = replace(q, replayed=q.replayed + 1)
         else:
             return
         self._dirty["link"] = self._quality
 
     def _count_sequence(self, seq: int) -> None:
-        gap = 0 if self._last_seq is None else (seq - self._last_seq - 1) % 256
-        self._last_seq = seq
+        gap = self._sequence.step(seq)
         q = self._quality
         self._quality = LinkQuality(
             received=q.received + 1,
-            sequence_gaps=q.sequence_gaps + (gap if gap < 128 else 0),  # >= 128: reordered
+            sequence_gaps=q.sequence_gaps + gap,
             crc_errors=q.crc_errors,
             bad_signatures=q.bad_signatures,
+            replayed=q.replayed,
         )
         self._dirty["link"] = self._quality
+
+    @property
+    def sequence_interleaved(self) -> bool:
+        """Do this vehicle's frames look like two sequence streams (two vehicles, one sysid)?"""
+        return self._sequence.interleaved
 
     def _wake(self) -> None:
         if not self._waiters:
@@ -334,10 +321,24 @@ class VehicleLink:
 
     def _on_statustext(self, m: Any) -> None:
         text = m.text if isinstance(m.text, str) else bytes(m.text).decode(errors="replace")
-        text = text.rstrip("\x00")
-        self.statustexts.append(text)
-        level = logging.WARNING if m.severity <= 4 else logging.INFO
-        log.log(level, "vehicle %d says: %s", self.sysid, text, extra={"vehicle_id": self.sysid})
+        text = text.split("\x00", 1)[0]
+        whole = self._chunks.add(
+            text,
+            severity=int(m.severity),
+            msg_id=int(getattr(m, "id", 0) or 0),  # MAVLink 1 has no chunks
+            chunk_seq=int(getattr(m, "chunk_seq", 0) or 0),
+            now_s=self._clock.now_s(),
+        )
+        for severity, message in whole:
+            self.statustexts.append(message)
+            level = logging.WARNING if severity <= 4 else logging.INFO
+            log.log(
+                level,
+                "vehicle %d says: %s",
+                self.vehicle_id,
+                message,
+                extra={"vehicle_id": self.vehicle_id},
+            )
 
     # -- sending ---------------------------------------------------------------------------
 
@@ -378,16 +379,24 @@ class VehicleLink:
         param6: float = 0.0,
         param7: float = 0.0,
         params: CommandParams | None = None,
+        confirm: Callable[[VehicleState], bool] | None = None,
+        what: str | None = None,
     ) -> None:
-        """COMMAND_LONG until ACCEPTED; CommandRejectedError or CommandTimeoutError otherwise.
+        """COMMAND_LONG until ACCEPTED and, with `confirm`, until the telemetry shows it.
 
-        The ACK queue is registered before the first send; each retry increments
-        `confirmation`; IN_PROGRESS restarts the wait for the final answer.
+        One retry loop, at most `retries + 1` sends: a try ends when no ACK came
+        within `timeout_s` of the send or of the last IN_PROGRESS, or when an
+        ACCEPTED one is not confirmed within `timeout_s` plus two HEARTBEAT
+        periods (PX4 can accept a mode it will not fly). The ACK queue is
+        registered before the first send; each retry increments `confirmation`.
+        CommandRejectedError on a refusal; CommandTimeoutError naming the tries
+        and the mission seconds they took.
         """
         p = params or self._params
-        name = mav.command_name(command)
+        name = what or mav.command_name(command)
         lock = self._locks.setdefault(command, asyncio.Lock())
         async with lock:
+            started_s = self._clock.now_s()
             queue: asyncio.Queue[int] = asyncio.Queue(maxsize=4)
             self._acks[command] = queue
             try:
@@ -412,15 +421,32 @@ class VehicleLink:
                     result = await self._await_result(queue, p.timeout_s)
                     if result is None:
                         log.debug(
-                            "vehicle %d: %s: no ACK (try %d)", self.sysid, name, confirmation + 1
+                            "vehicle %d: %s: no ACK (try %d)",
+                            self.vehicle_id,
+                            name,
+                            confirmation + 1,
                         )
                         continue
-                    if result == mav.MAV_RESULT_ACCEPTED:
+                    if result != mav.MAV_RESULT_ACCEPTED:
+                        raise CommandRejectedError(self.vehicle_id, name, mav.result_name(result))
+                    if confirm is None:
                         return
-                    raise CommandRejectedError(self.sysid, name, mav.result_name(result))
+                    try:
+                        await self.wait_for(confirm, timeout_s=p.timeout_s + _CONFIRM_S)
+                        return
+                    except TimeoutError:
+                        log.warning(
+                            "vehicle %d: %s accepted but not shown (try %d; %s)",
+                            self.vehicle_id,
+                            name,
+                            confirmation + 1,
+                            self.state.mode,
+                        )
             finally:
                 del self._acks[command]
-        raise CommandTimeoutError(self.sysid, name, p.timeout_s * (p.retries + 1))
+        raise CommandTimeoutError(
+            self.vehicle_id, name, self._clock.now_s() - started_s, tries=p.retries + 1
+        )
 
     async def _await_result(self, queue: asyncio.Queue[int], timeout_s: float) -> int | None:
         """The final result within `timeout_s` of the last sign of life; None on silence."""
@@ -435,51 +461,47 @@ class VehicleLink:
 
     # -- high-level commands (each confirmed from HEARTBEAT) --------------------------------
 
+    def _mode_args(self, name: str) -> tuple[float, float]:
+        """DO_SET_MODE's param2 and param3 for mode `name` of this vehicle's autopilot."""
+        autopilot = self.autopilot
+        if autopilot is Autopilot.ARDUPILOT:
+            return float(custom_mode_of(autopilot, name)), 0.0
+        main, sub = PX4_MODES[name]
+        return float(main), float(sub)
+
     async def set_mode(self, name: str, *, params: CommandParams | None = None) -> None:
         """Switch mode and wait until HEARTBEAT shows it."""
-        p = params or self._params
-        autopilot = self.autopilot
-        wanted = custom_mode_of(autopilot, name)
-        if autopilot is Autopilot.ARDUPILOT:
-            args = {"param2": float(wanted)}
-        else:
-            main, sub = PX4_MODES[name]
-            args = {"param2": float(main), "param3": float(sub)}
-        for _ in range(p.retries + 1):
-            await self.command(
-                mav.MAV_CMD_DO_SET_MODE,
-                param1=float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                params=p,
-                **args,
-            )
-            try:
-                # HEARTBEAT is 1 Hz: allow two of them on top of the ACK timeout.
-                await self.wait_for(lambda s: s.custom_mode == wanted, timeout_s=p.timeout_s + 2.0)
-                return
-            except TimeoutError:
-                # PX4 can accept a mode it will not fly (e.g. OFFBOARD without setpoints).
-                log.warning(
-                    "vehicle %d: accepted %s but still in %s", self.sysid, name, self.state.mode
-                )
-        raise CommandTimeoutError(self.sysid, f"set mode {name}", p.timeout_s * (p.retries + 1))
+        wanted = custom_mode_of(self.autopilot, name)
+        param2, param3 = self._mode_args(name)
+        await self.command(
+            mav.MAV_CMD_DO_SET_MODE,
+            param1=float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+            param2=param2,
+            param3=param3,
+            params=params,
+            confirm=lambda s: s.custom_mode == wanted,
+            what=f"set mode {name}",
+        )
 
     async def arm(self, *, params: CommandParams | None = None) -> None:
         """Arm and wait until HEARTBEAT says armed."""
-        p = params or self._params
-        await self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, param1=1.0, params=p)
-        try:
-            await self.wait_for(lambda s: s.armed, timeout_s=p.timeout_s + 2.0)
-        except TimeoutError:
-            raise CommandTimeoutError(self.sysid, "arm (HEARTBEAT)", p.timeout_s + 2.0) from None
+        await self.command(
+            mav.MAV_CMD_COMPONENT_ARM_DISARM,
+            param1=1.0,
+            params=params,
+            confirm=lambda s: s.armed,
+            what="arm",
+        )
 
     async def disarm(self, *, params: CommandParams | None = None) -> None:
         """Disarm (refused by both autopilots in the air) and wait until HEARTBEAT says so."""
-        p = params or self._params
-        await self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, param1=0.0, params=p)
-        try:
-            await self.wait_for(lambda s: not s.armed, timeout_s=p.timeout_s + 2.0)
-        except TimeoutError:
-            raise CommandTimeoutError(self.sysid, "disarm (HEARTBEAT)", p.timeout_s + 2.0) from None
+        await self.command(
+            mav.MAV_CMD_COMPONENT_ARM_DISARM,
+            param1=0.0,
+            params=params,
+            confirm=lambda s: not s.armed,
+            what="disarm",
+        )
 
     async def takeoff(self, rel_alt_m: float, *, params: CommandParams | None = None) -> None:
         """MAV_CMD_NAV_TAKEOFF to `rel_alt_m` above home (ArduPilot GUIDED)."""
@@ -505,23 +527,38 @@ class VehicleLink:
             params=params,
         )
 
-    def send_mode_unconfirmed(self, name: str) -> None:
-        """Send a mode change once without waiting (the second Ctrl-C: no time to wait)."""
-        autopilot = self.autopilot
-        if autopilot is Autopilot.UNKNOWN:
+    def send_mode_unconfirmed(self, name: str, *, times: int = 1) -> None:
+        """Send a mode change without waiting, `times` times: now, then spaced across ticks.
+
+        For when nobody would confirm it (a silent vehicle, the second Ctrl-C).
+        """
+        if self.autopilot is Autopilot.UNKNOWN:
             return
-        if autopilot is Autopilot.ARDUPILOT:
-            p2, p3 = float(custom_mode_of(autopilot, name)), 0.0
-        else:
-            main, sub = PX4_MODES[name]
-            p2, p3 = float(main), float(sub)
-        self.transmit(
-            lambda c: c.command_long(
+        param2, param3 = self._mode_args(name)
+
+        def encode(c: Codec) -> bytes:
+            return c.command_long(
                 target_system=self.sysid,
                 target_component=self.compid,
                 command=mav.MAV_CMD_DO_SET_MODE,
                 param1=float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                param2=p2,
-                param3=p3,
+                param2=param2,
+                param3=param3,
             )
-        )
+
+        self.transmit(encode)
+        if times > 1:
+            self.resends.append((encode, times - 1))
+            self._next_resend_s = self._clock.now_s() + _RESEND_SPACING_S
+
+    def send_resends(self, now_s: float) -> None:
+        """The next spaced resend, if its time has come (the router calls this each tick)."""
+        if not self.resends or now_s < self._next_resend_s:
+            return
+        encode, left = self.resends[0]
+        self.transmit(encode)
+        if left > 1:
+            self.resends[0] = (encode, left - 1)
+        else:
+            self.resends.pop(0)
+        self._next_resend_s = now_s + _RESEND_SPACING_S

@@ -126,24 +126,28 @@ class Wire:
         self.gcs: Transport
 
     async def open_gcs(self) -> Transport:
+        """A GCS-side transport (the first one is `gcs`): one more connection each call."""
         if self.kind == "memory":
-            self.gcs = self._network.endpoint("memory:gcs")
+            gcs: Transport = self._network.endpoint(f"memory:gcs{next(_names)}")
         else:
-            self.gcs = await self._stack.enter_async_context(open_transport("udpin:127.0.0.1:0"))
-        return self.gcs
+            gcs = await self._stack.enter_async_context(open_transport("udpin:127.0.0.1:0"))
+        if not hasattr(self, "gcs"):
+            self.gcs = gcs
+        return gcs
 
-    async def source(self) -> Transport:
-        """A new vehicle-side transport that talks to the GCS (a new address each time)."""
+    async def source(self, gcs: Transport | None = None) -> Transport:
+        """A new vehicle-side transport that talks to `gcs` (a new address each time)."""
+        gcs = gcs or self.gcs
         if self.kind == "memory":
-            return self._network.endpoint(f"memory:vehicle{next(_names)}", initial=(self.gcs.url,))
-        local = self.gcs.local_address
+            return self._network.endpoint(f"memory:vehicle{next(_names)}", initial=(gcs.url,))
+        local = gcs.local_address
         assert local is not None
         return await self._stack.enter_async_context(
             open_transport(f"udpout:{local[0]}:{local[1]}")
         )
 
-    async def vehicle(self, sysid: int, **kw: Any) -> FakeVehicle:
-        return FakeVehicle(sysid, await self.source(), **kw)
+    async def vehicle(self, sysid: int, *, gcs: Transport | None = None, **kw: Any) -> FakeVehicle:
+        return FakeVehicle(sysid, await self.source(gcs), **kw)
 
 
 _names = itertools.count(1)

@@ -73,8 +73,8 @@ def _sender(sysid: int, compid: int, seq: int) -> Any:
     return mav
 
 
-def _packed(mav: Any, message: Any) -> bytes:
-    mav.send(message)
+def _packed(mav: Any, message: Any, *, mavlink1: bool = False) -> bytes:
+    mav.send(message, force_mavlink1=mavlink1)
     return bytes(mav.file.frame)
 
 
@@ -210,7 +210,14 @@ def test_signed_link_decodes_as_pymavlink() -> None:
 
 
 def _pymavlink_setpoint(
-    mav: Any, t_ms: int, target: tuple[int, int], lat_deg: float, lon_deg: float, alt_m: float
+    mav: Any,
+    t_ms: int,
+    target: tuple[int, int],
+    lat_deg: float,
+    lon_deg: float,
+    alt_m: float,
+    *,
+    mavlink1: bool,
 ) -> bytes:
     return _packed(
         mav,
@@ -232,6 +239,7 @@ def _pymavlink_setpoint(
             yaw=0.0,
             yaw_rate=0.0,
         ),
+        mavlink1=mavlink1,
     )
 
 
@@ -255,6 +263,7 @@ _setpoints = st.lists(
     compid=st.integers(0, 255),
     seq=st.integers(0, 255),
     signed=st.booleans(),
+    heard_mavlink2=st.booleans(),
 )
 def test_setpoint_bytes_match_pymavlink(
     setpoints: list[tuple[int, tuple[int, int], float, float, float]],
@@ -262,9 +271,12 @@ def test_setpoint_bytes_match_pymavlink(
     compid: int,
     seq: int,
     signed: bool,
+    heard_mavlink2: bool,
 ) -> None:
     key = bytes(range(32)) if signed else None
     ours = Codec(sysid=sysid, compid=compid, signing_key=key, link_id=3)
+    ours.mavlink2 = ours.mavlink2 or heard_mavlink2
+    mavlink1 = not ours.mavlink2
     reference = _sender(sysid, compid, seq)
     ours._mav.seq = seq
     if key is not None:
@@ -281,6 +293,9 @@ def test_setpoint_bytes_match_pymavlink(
             lon_deg=lon_deg,
             rel_alt_m=alt_m,
         )
-        assert got == _pymavlink_setpoint(reference, t_ms, target, lat_deg, lon_deg, alt_m)
+        expected = _pymavlink_setpoint(
+            reference, t_ms, target, lat_deg, lon_deg, alt_m, mavlink1=mavlink1
+        )
+        assert got == expected
     assert ours._mav.seq == reference.seq
     assert ours._mav.total_bytes_sent == reference.total_bytes_sent

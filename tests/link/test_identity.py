@@ -1,0 +1,142 @@
+"""Vehicles keyed by (connection, sysid); a second source claiming a sysid is a conflict."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import AsyncIterator
+
+import pytest
+
+from bee_gcs.errors import SysidConflictError
+from bee_gcs.link.identity import CONFLICT_WINDOW_S, SequenceWatch
+from bee_gcs.link.router import Router, RouterParams
+from bee_gcs.link.transport import Transport
+from bee_gcs.model import GlobalSetpoint, MissionClock
+from tests.link.fakes import DEADLINE_S, FakeVehicle, Wire, open_wire
+
+_SETPOINT = "SET_POSITION_TARGET_GLOBAL_INT"
+
+
+@pytest.fixture(params=["memory", "udp"])
+async def wire(request: pytest.FixtureRequest) -> AsyncIterator[Wire]:
+    async with open_wire(request.param) as w:
+        yield w
+
+
+@contextlib.asynccontextmanager
+async def _running(router: Router) -> AsyncIterator[Router]:
+    task = asyncio.create_task(router.run(), name="test.router")
+    try:
+        yield router
+    finally:
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await task
+
+
+async def _heard(router: Router, *vehicle_ids: int) -> None:
+    async with asyncio.timeout(DEADLINE_S):
+        while not set(vehicle_ids) <= set(router.vehicles):
+            router.new_vehicle.clear()
+            await router.new_vehicle.wait()
+
+
+async def _conflict(router: Router) -> None:
+    async with asyncio.timeout(DEADLINE_S):
+        await router.conflict_heard.wait()
+
+
+def _router(transports: list[Transport], clock: MissionClock | None = None) -> Router:
+    params = RouterParams(max_vehicles=8, setpoint_hz=50.0, heartbeat_hz=20.0)
+    return Router(params, transports, clock=clock or MissionClock())
+
+
+async def test_one_sysid_on_two_connections_is_two_vehicles(wire: Wire) -> None:
+    second = await wire.open_gcs()
+    a = await wire.vehicle(1)
+    b = await wire.vehicle(1, gcs=second)
+    async with _running(_router([wire.gcs, second])) as router:
+        a.heartbeat()
+        b.heartbeat()
+        await _heard(router, 1, 1001)
+        router.vehicles[1].setpoint = GlobalSetpoint(1.0, 2.0, 30.0)
+        router.vehicles[1001].setpoint = GlobalSetpoint(3.0, 4.0, 30.0)
+        await a.until(lambda r: any(m.get_type() == _SETPOINT for m in r))
+        await b.until(lambda r: any(m.get_type() == _SETPOINT for m in r))
+    assert {m.lat_int for m in a.of_type(_SETPOINT)} == {10_000_000}
+    assert {m.lat_int for m in b.of_type(_SETPOINT)} == {30_000_000}
+    assert not router.conflicts
+    assert router.vehicles[1001].sysid == 1 and router.vehicles[1001].connection == second.url
+
+
+async def test_second_address_claiming_a_sysid_is_a_conflict_not_a_merge(wire: Wire) -> None:
+    first, second = await wire.vehicle(1), await wire.vehicle(1)
+    async with _running(_router([wire.gcs])) as router:
+        first.heartbeat()
+        await _heard(router, 1)
+        first.custom_mode = 4
+        second.custom_mode = 9
+        second.heartbeat()
+        await _conflict(router)
+        first.heartbeat()
+        router.vehicles[1].setpoint = GlobalSetpoint(1.0, 2.0, 30.0)
+        await first.until(lambda r: any(m.get_type() == _SETPOINT for m in r))
+    (conflict,) = router.conflicts
+    link = router.vehicles[1]
+    assert link.conflict == conflict and conflict.sysid == 1
+    assert conflict.connection == wire.gcs.url
+    assert conflict.first != conflict.second
+    assert link.peer is not None and conflict.first == link.peer.address
+    # The second vehicle's frames stay out of the state, and nothing is sent to it but HEARTBEAT.
+    assert link.state.mode == "GUIDED" and router.frames_from_conflicts >= 1
+    assert not second.of_type(_SETPOINT)
+    error = conflict.error()
+    assert isinstance(error, SysidConflictError)
+    assert str(error).startswith(f"sysid 1 on {wire.gcs.url} is claimed by two sources: ")
+    assert conflict.first in str(error) and conflict.second in str(error)
+
+
+async def test_two_sequence_streams_on_one_address_are_a_conflict(wire: Wire) -> None:
+    source = await wire.source()
+    one, two = FakeVehicle(1, source), FakeVehicle(1, source)
+    two.mav.seq = 100  # another vehicle, booted at another time
+    async with _running(_router([wire.gcs])) as router:
+        one.heartbeat()
+        await _heard(router, 1)
+        for _ in range(40):
+            one.heartbeat()
+            two.heartbeat()
+        await _conflict(router)
+    (conflict,) = router.conflicts
+    assert "second sequence stream" in conflict.second
+
+
+async def test_a_vehicle_quiet_then_back_from_a_new_address_has_moved(wire: Wire) -> None:
+    clock = MissionClock(speedup=20.0)
+    before, after = await wire.vehicle(1), await wire.vehicle(1)
+    async with _running(_router([wire.gcs], clock)) as router:
+        before.heartbeat()
+        await _heard(router, 1)
+        # The stimulus is silence itself: longer than the conflict window.
+        await asyncio.sleep(clock.wall_s(CONFLICT_WINDOW_S * 1.5))
+        after.heartbeat()
+        await after.until(lambda r: any(m.get_type() == "HEARTBEAT" for m in r))
+        router.vehicles[1].setpoint = GlobalSetpoint(1.0, 2.0, 30.0)
+        await after.until(lambda r: any(m.get_type() == _SETPOINT for m in r))
+    assert not router.conflicts
+
+
+def test_sequence_watch_tells_loss_and_a_reboot_from_interleaving() -> None:
+    lossy = SequenceWatch()
+    gaps = [lossy.step(seq % 256) for seq in range(0, 2000, 3)]  # two of three lost
+    assert set(gaps[1:]) == {2} and not lossy.interleaved
+    rebooted = SequenceWatch()
+    for seq in [*range(200, 256), *range(0, 60)]:
+        rebooted.step(seq)
+    assert not rebooted.interleaved
+    two = SequenceWatch()
+    for k in range(40):
+        two.step(k)
+        two.step((k + 100) % 256)
+    assert two.interleaved
