@@ -15,6 +15,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bee_gcs.link.memory import MemoryNetwork
+from bee_gcs.link.router import Router
 from bee_gcs.link.transport import Address, Transport, open_transport
 
 DEADLINE_S = 5.0
@@ -160,3 +161,28 @@ async def open_wire(kind: str) -> AsyncIterator[Wire]:
         wire = Wire(kind, stack)
         await wire.open_gcs()
         yield wire
+
+
+@contextlib.asynccontextmanager
+async def running(router: Router) -> AsyncIterator[Router]:
+    """`router.run()` as a task for the block, cancelled after it."""
+    task = asyncio.create_task(router.run(), name="test.router")
+    try:
+        yield router
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+
+
+async def heard(router: Router, *vehicle_ids: int) -> None:
+    """Until every one of `vehicle_ids` has joined the router, within the deadline."""
+    async with asyncio.timeout(DEADLINE_S):
+        while not set(vehicle_ids) <= set(router.vehicles):
+            router.new_vehicle.clear()
+            await router.new_vehicle.wait()
+
+
+async def joined(router: Router, fake: FakeVehicle) -> None:
+    fake.heartbeat()
+    await heard(router, fake.sysid)

@@ -3,43 +3,15 @@
 from __future__ import annotations
 
 import asyncio
-import contextlib
-from collections.abc import AsyncIterator
-
-import pytest
 
 from bee_gcs.errors import SysidConflictError
 from bee_gcs.link.identity import CONFLICT_WINDOW_S, SequenceWatch
 from bee_gcs.link.router import Router, RouterParams
 from bee_gcs.link.transport import Transport
 from bee_gcs.model import GlobalSetpoint, MissionClock
-from tests.link.fakes import DEADLINE_S, FakeVehicle, Wire, open_wire
+from tests.link.fakes import DEADLINE_S, FakeVehicle, Wire, heard, running
 
 _SETPOINT = "SET_POSITION_TARGET_GLOBAL_INT"
-
-
-@pytest.fixture(params=["memory", "udp"])
-async def wire(request: pytest.FixtureRequest) -> AsyncIterator[Wire]:
-    async with open_wire(request.param) as w:
-        yield w
-
-
-@contextlib.asynccontextmanager
-async def _running(router: Router) -> AsyncIterator[Router]:
-    task = asyncio.create_task(router.run(), name="test.router")
-    try:
-        yield router
-    finally:
-        task.cancel()
-        with pytest.raises(asyncio.CancelledError):
-            await task
-
-
-async def _heard(router: Router, *vehicle_ids: int) -> None:
-    async with asyncio.timeout(DEADLINE_S):
-        while not set(vehicle_ids) <= set(router.vehicles):
-            router.new_vehicle.clear()
-            await router.new_vehicle.wait()
 
 
 async def _conflict(router: Router) -> None:
@@ -56,10 +28,10 @@ async def test_one_sysid_on_two_connections_is_two_vehicles(wire: Wire) -> None:
     second = await wire.open_gcs()
     a = await wire.vehicle(1)
     b = await wire.vehicle(1, gcs=second)
-    async with _running(_router([wire.gcs, second])) as router:
+    async with running(_router([wire.gcs, second])) as router:
         a.heartbeat()
         b.heartbeat()
-        await _heard(router, 1, 1001)
+        await heard(router, 1, 1001)
         router.vehicles[1].setpoint = GlobalSetpoint(1.0, 2.0, 30.0)
         router.vehicles[1001].setpoint = GlobalSetpoint(3.0, 4.0, 30.0)
         await a.until(lambda r: any(m.get_type() == _SETPOINT for m in r))
@@ -72,9 +44,9 @@ async def test_one_sysid_on_two_connections_is_two_vehicles(wire: Wire) -> None:
 
 async def test_second_address_claiming_a_sysid_is_a_conflict_not_a_merge(wire: Wire) -> None:
     first, second = await wire.vehicle(1), await wire.vehicle(1)
-    async with _running(_router([wire.gcs])) as router:
+    async with running(_router([wire.gcs])) as router:
         first.heartbeat()
-        await _heard(router, 1)
+        await heard(router, 1)
         first.custom_mode = 4
         second.custom_mode = 9
         second.heartbeat()
@@ -101,9 +73,9 @@ async def test_two_sequence_streams_on_one_address_are_a_conflict(wire: Wire) ->
     source = await wire.source()
     one, two = FakeVehicle(1, source), FakeVehicle(1, source)
     two.mav.seq = 100  # another vehicle, booted at another time
-    async with _running(_router([wire.gcs])) as router:
+    async with running(_router([wire.gcs])) as router:
         one.heartbeat()
-        await _heard(router, 1)
+        await heard(router, 1)
         for _ in range(40):
             one.heartbeat()
             two.heartbeat()
@@ -115,9 +87,9 @@ async def test_two_sequence_streams_on_one_address_are_a_conflict(wire: Wire) ->
 async def test_a_vehicle_quiet_then_back_from_a_new_address_has_moved(wire: Wire) -> None:
     clock = MissionClock(speedup=20.0)
     before, after = await wire.vehicle(1), await wire.vehicle(1)
-    async with _running(_router([wire.gcs], clock)) as router:
+    async with running(_router([wire.gcs], clock)) as router:
         before.heartbeat()
-        await _heard(router, 1)
+        await heard(router, 1)
         # The stimulus is silence itself: longer than the conflict window.
         await asyncio.sleep(clock.wall_s(CONFLICT_WINDOW_S * 1.5))
         after.heartbeat()

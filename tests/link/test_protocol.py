@@ -7,6 +7,7 @@ import contextlib
 import itertools
 import logging
 from collections.abc import AsyncIterator
+from typing import Any
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -17,31 +18,17 @@ from bee_gcs.link.router import Router, RouterParams
 from bee_gcs.link.statustext import StatustextChunks
 from bee_gcs.link.vehicle import CommandParams
 from bee_gcs.model import MissionClock
-from tests.link.fakes import DEADLINE_S, FakeVehicle, Wire, open_wire
+from tests.link.fakes import DEADLINE_S, Wire, joined, open_wire, running
 
 KEY = bytes(range(32))
 _COPTER = {"mav_type": mavlink.MAV_TYPE_QUADROTOR, "autopilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA}
 
 
 @contextlib.asynccontextmanager
-async def _router(wire: Wire, **kw: object) -> AsyncIterator[Router]:
-    params = RouterParams(max_vehicles=4, setpoint_hz=50.0, heartbeat_hz=20.0, **kw)  # type: ignore[arg-type]
-    router = Router(params, [wire.gcs], clock=MissionClock())
-    task = asyncio.create_task(router.run(), name="test.router")
-    try:
+async def _router(wire: Wire, **kw: Any) -> AsyncIterator[Router]:
+    params = RouterParams(max_vehicles=4, setpoint_hz=50.0, heartbeat_hz=20.0, **kw)
+    async with running(Router(params, [wire.gcs], clock=MissionClock())) as router:
         yield router
-    finally:
-        task.cancel()
-        with pytest.raises(asyncio.CancelledError):
-            await task
-
-
-async def _joined(router: Router, fake: FakeVehicle) -> None:
-    fake.heartbeat()
-    async with asyncio.timeout(DEADLINE_S):
-        while fake.sysid not in router.vehicles:
-            router.new_vehicle.clear()
-            await router.new_vehicle.wait()
 
 
 def _magic(msgs: list[object]) -> set[int]:
@@ -51,7 +38,7 @@ def _magic(msgs: list[object]) -> set[int]:
 async def test_mavlink1_spoken_until_the_vehicle_is_heard_speaking_mavlink2() -> None:
     async with open_wire("udp") as wire, _router(wire) as router:
         fake = await wire.vehicle(1, mavlink1=True)
-        await _joined(router, fake)
+        await joined(router, fake)
         await router.vehicles[1].set_mode("GUIDED")
         await fake.until(lambda r: len([m for m in r if m.get_type() == "HEARTBEAT"]) >= 2)
         assert _magic(fake.received) == {0xFE}  # heartbeats, the command: all MAVLink 1
@@ -135,7 +122,7 @@ async def test_link_ids_differ_per_connection() -> None:
 async def test_set_mode_is_one_retry_loop_and_says_how_long_it_tried() -> None:
     async with open_wire("memory") as wire, _router(wire) as router:
         fake = await wire.vehicle(1)
-        await _joined(router, fake)
+        await joined(router, fake)
         fake.show_mode = lambda m: False  # ACCEPTED, never shown
         params = CommandParams(timeout_s=0.1, retries=2)
         with pytest.raises(CommandTimeoutError) as timeout:
@@ -149,22 +136,18 @@ async def test_set_mode_is_one_retry_loop_and_says_how_long_it_tried() -> None:
 
 async def test_unconfirmed_mode_resends_are_spaced_across_ticks() -> None:
     clock = MissionClock(speedup=10.0)
+    sent_at: list[float] = []
     async with open_wire("memory") as wire:
         router = Router(RouterParams(setpoint_hz=50.0), [wire.gcs], clock=clock)
-        task = asyncio.create_task(router.run(), name="test.router")
-        fake = await wire.vehicle(1)
-        await _joined(router, fake)
-        router.vehicles[1].send_mode_unconfirmed("RTL", times=3)
-        sent_at: list[float] = []
-        async with asyncio.timeout(DEADLINE_S):
+        async with running(router):
+            fake = await wire.vehicle(1)
+            await joined(router, fake)
+            router.vehicles[1].send_mode_unconfirmed("RTL", times=3)
             for count in (1, 2, 3):
                 await fake.until(
                     lambda r, n=count: len(fake.commands(mavlink.MAV_CMD_DO_SET_MODE)) >= n
                 )
                 sent_at.append(clock.now_s())
-        task.cancel()
-        with pytest.raises(asyncio.CancelledError):
-            await task
     gaps = [b - a for a, b in itertools.pairwise(sent_at)]
     assert all(g >= 0.45 for g in gaps), gaps  # 0.5 mission seconds apart, not one burst
     assert not router.vehicles[1].resends
@@ -188,7 +171,7 @@ def test_statustext_chunks_reassembled() -> None:
 async def test_px4_long_statustext_logged_whole(caplog: pytest.LogCaptureFixture) -> None:
     async with open_wire("udp") as wire, _router(wire) as router:
         fake = await wire.vehicle(1, autopilot=mavlink.MAV_AUTOPILOT_PX4)
-        await _joined(router, fake)
+        await joined(router, fake)
         long = "Arming denied: Resolve system health failures first, then arm again (ok)"
         with caplog.at_level(logging.INFO, logger="bee_gcs.link.vehicle"):
             for seq, start in enumerate(range(0, len(long), 50)):

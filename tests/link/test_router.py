@@ -20,37 +20,16 @@ from bee_gcs.link.router import Router, RouterParams
 from bee_gcs.link.transport import open_transport, parse_url
 from bee_gcs.link.vehicle import CommandParams
 from bee_gcs.model import Autopilot, GlobalSetpoint, MissionClock
-from tests.link.fakes import DEADLINE_S, FakeVehicle, Wire, heartbeat_bytes, open_wire
+from tests.link.fakes import DEADLINE_S, Wire, heartbeat_bytes, joined, running
 
 FAST = CommandParams(timeout_s=0.2, retries=2)
 
 
-@pytest.fixture(params=["memory", "udp"])
-async def wire(request: pytest.FixtureRequest) -> AsyncIterator[Wire]:
-    async with open_wire(request.param) as w:
-        yield w
-
-
 @pytest.fixture
 async def router(wire: Wire) -> AsyncIterator[Router]:
-    r = Router(
-        RouterParams(sysids=(1, 2), command=FAST, setpoint_hz=50.0, heartbeat_hz=20.0),
-        [wire.gcs],
-        clock=MissionClock(),
-    )
-    task = asyncio.create_task(r.run(), name="test.router")
-    yield r
-    task.cancel()
-    with pytest.raises(asyncio.CancelledError):
-        await task
-
-
-async def _joined(router: Router, fake: FakeVehicle) -> None:
-    fake.heartbeat()
-    async with asyncio.timeout(DEADLINE_S):
-        while fake.sysid not in router.vehicles:
-            router.new_vehicle.clear()
-            await router.new_vehicle.wait()
+    params = RouterParams(sysids=(1, 2), command=FAST, setpoint_hz=50.0, heartbeat_hz=20.0)
+    async with running(Router(params, [wire.gcs], clock=MissionClock())) as r:
+        yield r
 
 
 async def test_vehicles_routed_answered_unicast_and_strangers_ignored(
@@ -58,8 +37,8 @@ async def test_vehicles_routed_answered_unicast_and_strangers_ignored(
 ) -> None:
     one, two, stranger = [await wire.vehicle(s) for s in (1, 2, 9)]
     stranger.heartbeat()  # arrives before vehicle 1's: one socket queues in order
-    await _joined(router, one)
-    await _joined(router, two)
+    await joined(router, one)
+    await joined(router, two)
     router.vehicles[1].setpoint = GlobalSetpoint(-3.0, -62.0, 30.0)
     await one.until(lambda r: any(m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT" for m in r))
     await two.until(lambda r: any(m.get_type() == "HEARTBEAT" for m in r))
@@ -72,7 +51,7 @@ async def test_vehicles_routed_answered_unicast_and_strangers_ignored(
 
 async def test_command_retries_with_confirmation_then_accepted(router: Router, wire: Wire) -> None:
     fake = await wire.vehicle(1)
-    await _joined(router, fake)
+    await joined(router, fake)
     answers = iter([[], [mavlink.MAV_RESULT_IN_PROGRESS], [mavlink.MAV_RESULT_ACCEPTED]])
     fake.on_command = lambda m: next(answers)
     link = router.vehicles[1]
@@ -84,7 +63,7 @@ async def test_command_retries_with_confirmation_then_accepted(router: Router, w
 
 async def test_in_progress_extends_the_wait(router: Router, wire: Wire) -> None:
     fake = await wire.vehicle(1)
-    await _joined(router, fake)
+    await joined(router, fake)
     link = router.vehicles[1]
     loop = asyncio.get_running_loop()
 
@@ -104,7 +83,7 @@ async def test_in_progress_extends_the_wait(router: Router, wire: Wire) -> None:
 
 async def test_rejection_and_timeout_are_specific_errors(router: Router, wire: Wire) -> None:
     fake = await wire.vehicle(1)
-    await _joined(router, fake)
+    await joined(router, fake)
     link = router.vehicles[1]
     fake.on_command = lambda m: [mavlink.MAV_RESULT_TEMPORARILY_REJECTED]
     with pytest.raises(CommandRejectedError) as rejected:
@@ -118,7 +97,7 @@ async def test_rejection_and_timeout_are_specific_errors(router: Router, wire: W
 
 async def test_mode_and_arming_confirmed_from_heartbeat(router: Router, wire: Wire) -> None:
     fake = await wire.vehicle(1)
-    await _joined(router, fake)
+    await joined(router, fake)
     link = router.vehicles[1]
     await link.set_mode("GUIDED")
     assert link.state.mode == "GUIDED"
@@ -132,7 +111,7 @@ async def test_mode_and_arming_confirmed_from_heartbeat(router: Router, wire: Wi
 
 async def test_px4_mode_numbers(router: Router, wire: Wire) -> None:
     fake = await wire.vehicle(2, autopilot=mavlink.MAV_AUTOPILOT_PX4)
-    await _joined(router, fake)
+    await joined(router, fake)
     link = router.vehicles[2]
     assert link.state.autopilot is Autopilot.PX4
     fake.on_command = lambda m: []
@@ -144,15 +123,11 @@ async def test_px4_mode_numbers(router: Router, wire: Wire) -> None:
 
 @contextlib.asynccontextmanager
 async def _running(url: str, params: RouterParams, clock: MissionClock) -> AsyncIterator[Router]:
-    async with open_transport(url) as transport:
-        r = Router(params, [transport], clock=clock)
-        task = asyncio.create_task(r.run(), name="test.router")
-        try:
-            yield r
-        finally:
-            task.cancel()
-            with pytest.raises(asyncio.CancelledError):
-                await task
+    async with (
+        open_transport(url) as transport,
+        running(Router(params, [transport], clock=clock)) as r,
+    ):
+        yield r
 
 
 async def test_tcp_client_reconnects() -> None:
