@@ -1,16 +1,19 @@
 """Benchmark `fly` against N stub vehicles on loopback: can one GCS core keep up?
 
 For each N: setpoint rate achieved per vehicle, control-tick lateness p50/p99,
-telemetry age p99, GCS CPU % (this process: the stub is another one) and the
+telemetry age p99, GCS CPU % (this process: the stubs are others) and the
 time from start to all airborne. Prints a Markdown table (and writes it with --md).
+Vehicles come in networks of at most `--per-network` (one stub process and one
+`--connect` UDP port each, sysids 1.. on every network, as with several radios).
 
-    PYTHONPATH=. python tools/bench_fly.py --vehicles 5 50 200 500 --md docs/BENCHMARKS_FLY.md
+    PYTHONPATH=. python tools/bench_fly.py --vehicles 250 500 1000 --per-network 250
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import logging
 import math
@@ -39,10 +42,10 @@ log = logging.getLogger("bench_fly")
 _SPACING_M = 6.0
 
 
-def bench_mission(n: int, survey_s: float) -> Mission:
-    """The paper mission with n vehicles, the grid widened so their launch line fits."""
+def bench_mission(n: int, survey_s: float, *, networks: int = 1) -> Mission:
+    """The paper mission with n vehicles, the grid widened so their launch lines fit."""
     m = load_mission(ROOT / "missions" / "paper-20-hotspots.yaml")
-    line_cells = math.ceil(_SPACING_M * n / m.grid.cell_m)
+    line_cells = math.ceil(_SPACING_M * math.ceil(n / networks) / m.grid.cell_m)
     size_x = max(m.grid.size_x, line_cells + 20)
     return replace(
         m,
@@ -55,25 +58,35 @@ def bench_mission(n: int, survey_s: float) -> Mission:
     )
 
 
-async def run_one(n: int, *, survey_s: float, autopilot: str, speedup: float) -> dict[str, Any]:
-    mission = bench_mission(n, survey_s)
+async def run_one(
+    n: int, *, per_network: int, survey_s: float, autopilot: str, speedup: float
+) -> dict[str, Any]:
+    mission = bench_mission(n, survey_s, networks=math.ceil(n / per_network))
     lat, lon = cell_to_wgs84(mission, np.asarray(mission.start, dtype=np.float64))
+    sizes = [min(per_network, n - k) for k in range(0, n, per_network)]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        port = _free_udp_port()
-        async with open_stub(
-            vehicles=n,
-            autopilot=autopilot,
-            gcs=f"udpout:127.0.0.1:{port}",
-            speedup=speedup,
-            fast_boot=True,
-            home=(float(lat), float(lon), mission.origin.alt_m),
-            spacing_m=_SPACING_M,
-            ready_timeout_s=120.0,
-        ) as stub:
-            options = FlyOptions(
-                connect=(f"udpin:127.0.0.1:{port}",), speedup=speedup, out_dir=out, quiet=True
-            )
+        ports = [_free_udp_port() for _ in sizes]
+        async with contextlib.AsyncExitStack() as stack:
+            stubs = []
+            for k, (size, port) in enumerate(zip(sizes, ports, strict=True)):
+                # Each network's launch line one spacing north of the last: none overlap.
+                north_deg = k * _SPACING_M / 111_320.0
+                home = (float(lat) + north_deg, float(lon), mission.origin.alt_m)
+                stub = open_stub(
+                    vehicles=size,
+                    autopilot=autopilot,
+                    gcs=f"udpout:127.0.0.1:{port}",
+                    speedup=speedup,
+                    fast_boot=True,
+                    home=home,
+                    spacing_m=_SPACING_M,
+                    seed=k,
+                    ready_timeout_s=240.0,
+                )
+                stubs.append(await stack.enter_async_context(stub))
+            connect = tuple(f"udpin:127.0.0.1:{port}" for port in ports)
+            options = FlyOptions(connect=connect, speedup=speedup, out_dir=out, quiet=True)
             cpu0, wall0 = time.process_time(), time.monotonic()
             status = "completed"
             try:
@@ -81,11 +94,12 @@ async def run_one(n: int, *, survey_s: float, autopilot: str, speedup: float) ->
             except BeeGcsError as exc:
                 status = f"{type(exc).__name__}: {exc}"
             cpu_s, wall_s = time.process_time() - cpu0, time.monotonic() - wall0
-            stub_stats = await stub.stats()
+            stub_speeds = [float((await s.stats()).get("speedup_achieved", 0.0)) for s in stubs]
         run = json.loads((out / "metrics.json").read_text())["runs"][0]
     gcs = run["gcs"]
     return {
         "vehicles": n,
+        "networks": len(sizes),
         "status": status,
         "setpoint_rate_hz": gcs["setpoint_rate_hz"],
         "tick_lateness_ms_p50": gcs["tick_lateness_ms_p50"],
@@ -95,7 +109,7 @@ async def run_one(n: int, *, survey_s: float, autopilot: str, speedup: float) ->
         "time_to_airborne_s": gcs["time_to_airborne_s"],
         "covered": f"{run['covered']}/{run['n_hotspots']}",
         "failsafes": sum(len(v["failsafes"]) for v in run["vehicles"]),
-        "stub_speedup_achieved": round(float(stub_stats.get("speedup_achieved", 0.0)), 2),
+        "stub_speedup_achieved": round(min(stub_speeds), 2),
     }
 
 
@@ -108,6 +122,7 @@ def _free_udp_port() -> int:
 
 COLUMNS = (
     ("vehicles", "N"),
+    ("networks", "networks"),
     ("setpoint_rate_hz", "setpoints/s per vehicle"),
     ("tick_lateness_ms_p50", "tick lateness p50 ms"),
     ("tick_lateness_ms_p99", "tick lateness p99 ms"),
@@ -148,7 +163,8 @@ def markdown(rows: list[dict[str, Any]], command: str) -> str:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--vehicles", type=int, nargs="+", default=[5, 50, 200, 500])
+    p.add_argument("--vehicles", type=int, nargs="+", default=[250, 500, 1000])
+    p.add_argument("--per-network", type=int, default=250, help="vehicles per stub and port")
     p.add_argument("--survey-s", type=float, default=30.0, help="survey length, mission s")
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
     p.add_argument("--speedup", type=float, default=1.0)
@@ -158,7 +174,13 @@ def main() -> int:
     rows = []
     for n in args.vehicles:
         row = asyncio.run(
-            run_one(n, survey_s=args.survey_s, autopilot=args.autopilot, speedup=args.speedup)
+            run_one(
+                n,
+                per_network=args.per_network,
+                survey_s=args.survey_s,
+                autopilot=args.autopilot,
+                speedup=args.speedup,
+            )
         )
         print(json.dumps(row), flush=True)
         rows.append(row)

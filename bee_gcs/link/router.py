@@ -173,7 +173,13 @@ class Router:
         if frame.kind is FrameKind.MESSAGE and frame.compid != link.compid:
             self.ignored_components += 1
             return
-        if peer is not link.peer and not self._moved(link, peer, frame):
+        # Rejected frames (bad signature, CRC) count against the sysid from any source:
+        # a spoofer's are a warning sign. Only a decoded message can claim the sysid.
+        if (
+            frame.kind is FrameKind.MESSAGE
+            and peer is not link.peer
+            and not self._moved(link, peer, frame)
+        ):
             self.frames_from_conflicts += 1
             return
         link.handle(frame)
