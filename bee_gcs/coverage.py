@@ -4,6 +4,14 @@ A hotspot is covered when the segment a vehicle flies (one planning step in
 `simulate`, one telemetry interval in `fly` and `replay`) passes within
 `cover_radius` cells of it. `simulate`, `fly` and `replay` all go through
 `advance`, so their numbers are comparable.
+
+Searching (a mission with uncertain estimates, or a truth given): the rows
+are the listed estimates, "covered" keeping its meaning (a pass within the
+cover radius of the listed position), followed by one row per detection, at
+the detected position, covered once a sensor is placed there. `search` holds
+what the planners may know beyond the rows: the estimates' priors, the
+posterior of each (`bee_gcs.posterior`), the passes over every cell and the
+detections. The truth itself is never here: it is tracked by `bee_gcs.found`.
 """
 
 from __future__ import annotations
@@ -13,6 +21,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
+
+from bee_gcs.search_state import (
+    SearchState,
+    attribute,
+    initial_search,
+    is_uncertain,
+    look,
+)
 
 if TYPE_CHECKING:
     from bee_gcs.mission import Mission
@@ -40,6 +56,7 @@ class CoverageState:
     visits: IntArray  # (size_y, size_x) entries of any vehicle into each cell
     last_cell: IntArray  # (n, 2) cell (ix, iy) each vehicle was last in, -1 before its first sample
     cover_radius: float
+    search: SearchState | None = None  # None: exact estimates, the rows are the hotspots
 
     @property
     def n_hotspots(self) -> int:
@@ -61,6 +78,14 @@ class CoverageState:
     @property
     def weighted_covered(self) -> float:
         return float(self.weights[self.covered].sum())
+
+    @property
+    def listed(self) -> BoolArray:
+        """Rows that are hotspots of the list (every row unless searching)."""
+        if self.search is None:
+            return np.ones(self.n_hotspots, dtype=np.bool_)
+        listed: BoolArray = ~self.search.row_detection
+        return listed
 
 
 def initial(
@@ -88,15 +113,25 @@ def initial(
     )
 
 
-def for_mission(mission: Mission, *, n_vehicles: int | None = None) -> CoverageState:
-    """Nothing covered yet, for the mission's hotspots (and its vehicle count by default)."""
-    return initial(
+def for_mission(
+    mission: Mission, *, n_vehicles: int | None = None, searching: bool | None = None
+) -> CoverageState:
+    """Nothing covered yet, for the mission's hotspots (and its vehicle count by default).
+
+    `searching` (default: whether the mission's estimates are uncertain) adds
+    the search state; pass True when a truth is given for an exact mission.
+    """
+    n = mission.vehicles.count if n_vehicles is None else n_vehicles
+    state = initial(
         np.array([[h.x, h.y] for h in mission.hotspots], dtype=np.float64).reshape(-1, 2),
         np.array([h.weight for h in mission.hotspots], dtype=np.float64),
         grid_size=(mission.grid.size_x, mission.grid.size_y),
         cover_radius=mission.cover_radius,
-        n_vehicles=mission.vehicles.count if n_vehicles is None else n_vehicles,
+        n_vehicles=n,
     )
+    if not (is_uncertain(mission) if searching is None else searching):
+        return state
+    return replace(state, search=initial_search(mission, n))
 
 
 def closest_points(starts: FloatArray, ends: FloatArray, points: FloatArray) -> FloatArray:
@@ -148,6 +183,7 @@ def advance(
         closest_xy[idx] = near[best[hit], np.flatnonzero(hit)]
 
     visits, last_cell = _count_visits(state, starts, ends, mask)
+    search = None if state.search is None else look(state.search, starts, ends, mask)
     return replace(
         state,
         covered=covered,
@@ -157,6 +193,38 @@ def advance(
         closest_xy=closest_xy,
         visits=visits,
         last_cell=last_cell,
+        search=search,
+    )
+
+
+def with_detection(state: CoverageState, x: float, y: float) -> CoverageState:
+    """A hotspot detected at (x, y): attributed to an estimate, and a row to place a sensor at.
+
+    It is attributed to the unresolved estimate that most probably holds it
+    (posterior still-unfound times its Gaussian density at the point), unless
+    an unlisted hotspot is likelier: one spread uniformly over the area. The
+    row takes the estimate's weight, 1 for an unlisted hotspot.
+    """
+    search = state.search
+    if search is None:
+        return with_hotspot(state, x, y, 1.0)
+    est = attribute(search, np.array([x, y], dtype=np.float64))
+    resolved = search.est_resolved.copy()
+    weight = 1.0
+    if est >= 0:
+        resolved[est] = True
+        weight = float(search.est_weight[est])
+    grown = with_hotspot(state, x, y, weight)
+    assert grown.search is not None
+    return replace(
+        grown,
+        search=replace(
+            grown.search,
+            est_resolved=resolved,
+            detections_xy=np.vstack([search.detections_xy, [[x, y]]]),
+            detections_estimate=np.append(search.detections_estimate, est),
+            row_detection=np.append(search.row_detection, True)[: grown.n_hotspots],
+        ),
     )
 
 
@@ -202,12 +270,27 @@ def with_hotspot(state: CoverageState, x: float, y: float, weight: float) -> Cov
         covered_step=np.append(state.covered_step, -1),
         covered_t_s=np.append(state.covered_t_s, np.nan),
         closest_xy=np.vstack([state.closest_xy, [[np.nan, np.nan]]]),
+        search=(
+            None
+            if state.search is None
+            else replace(state.search, row_detection=np.append(state.search.row_detection, False))
+        ),
     )
+
+
+def listed_only(state: CoverageState) -> CoverageState:
+    """The same coverage without the detection rows (the state itself when not searching)."""
+    if state.search is None or not np.any(state.search.row_detection):
+        return state
+    return _keep_rows(state, state.listed)
 
 
 def without_hotspot(state: CoverageState, index: int) -> CoverageState:
     """The same coverage with hotspot `index` removed."""
-    keep = np.arange(state.n_hotspots) != index
+    return _keep_rows(state, np.arange(state.n_hotspots) != index)
+
+
+def _keep_rows(state: CoverageState, keep: BoolArray) -> CoverageState:
     return replace(
         state,
         hotspots_xy=state.hotspots_xy[keep],
@@ -217,4 +300,9 @@ def without_hotspot(state: CoverageState, index: int) -> CoverageState:
         covered_step=state.covered_step[keep],
         covered_t_s=state.covered_t_s[keep],
         closest_xy=state.closest_xy[keep],
+        search=(
+            None
+            if state.search is None
+            else replace(state.search, row_detection=state.search.row_detection[keep])
+        ),
     )

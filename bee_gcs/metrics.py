@@ -18,6 +18,8 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from bee_gcs.coverage import BoolArray, CoverageState, FloatArray
+from bee_gcs.found import FoundState
+from bee_gcs.search_state import ABANDON_BELOW
 
 # Rounding of floats in the JSON: far below any physical meaning, and it keeps
 # the output byte-identical across numpy builds whose last bits differ.
@@ -153,3 +155,32 @@ def covered_hotspots(coverage: CoverageState) -> NDArray[np.int64]:
     order = np.lexsort((idx, coverage.covered_t_s[idx]))
     result: NDArray[np.int64] = idx[order]
     return result
+
+
+# Search fields (issue 10): only in a run that searched (uncertain estimates or a truth given),
+# so the JSON of an exact mission is byte for byte what it was.
+# ---------------------------------------------------------------------------
+
+
+def search_fields(found: FoundState, coverage: CoverageState) -> dict[str, Any]:
+    """n_true, found, placed, unlisted_found, false_estimates_abandoned, time to place all..."""
+    truth = found.truth
+    search = coverage.search
+    assert search is not None
+    real = np.zeros(search.est_xy.shape[0], dtype=np.bool_)
+    real[truth.estimate[truth.estimate >= 0]] = True
+    done = found.all_placed
+    return {
+        "n_true": truth.count,
+        "found": int(np.count_nonzero(found.found)),
+        "placed": int(np.count_nonzero(found.placed)),
+        "unlisted_found": int(np.count_nonzero(found.found & (truth.estimate < 0))),
+        "false_estimates_abandoned": int(
+            np.count_nonzero(~real & (search.unfound < ABANDON_BELOW))
+        ),
+        "steps_to_place_all": (int(found.placed_step.max(initial=0)) if done else None),
+        "time_to_place_all_s": (
+            _round(float(np.nanmax(found.placed_t_s, initial=0.0))) if done else None
+        ),
+        "area_swept_fraction": _round(search.swept_fraction),
+    }

@@ -8,9 +8,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from bee_gcs import coverage as cov
-from bee_gcs.metrics import RunMetrics, advance_tracks, initial_tracks, run_metrics
+from bee_gcs import found as fnd
+from bee_gcs.metrics import RunMetrics, advance_tracks, initial_tracks, run_metrics, search_fields
 from bee_gcs.mission import Mission
-from bee_gcs.optimiser import make_planner
+from bee_gcs.optimiser import Planner, make_planner
+from bee_gcs.search_state import is_uncertain
+from bee_gcs.truth import Truth, draw_truth, truth_rng
 
 
 @dataclass(frozen=True)
@@ -18,6 +21,8 @@ class SimulatedRun:
     metrics: RunMetrics
     coverage: cov.CoverageState
     tracks_xy: np.ndarray  # (steps + 1, n, 2) cells, the start included
+    found: fnd.FoundState | None = None  # when searching: the truth and what was found of it
+    posterior_xy: tuple[np.ndarray, ...] = ()  # when searching: the posterior grid every step
 
 
 def run_once(
@@ -28,32 +33,78 @@ def run_once(
     levy_weight: float | None = None,
     params: Mapping[str, float] | None = None,
     max_steps: int | None = None,
+    truth: Truth | None = None,
+    planner: Planner | None = None,
+    keep_posterior: bool = False,
 ) -> SimulatedRun:
-    """Fly one seeded run until every hotspot is covered or the step cap is hit."""
+    """Fly one seeded run until every hotspot is covered (searching: every true one has a
+    sensor) or the step cap is hit.
+
+    The run searches when the mission is uncertain or `truth` is given; without
+    `truth` one is drawn from the estimates (`bee_gcs.truth`). The planner
+    (`planner`, else `make_planner(algorithm)`) sees the coverage only, never
+    the truth.
+    """
     rng = np.random.default_rng(seed)
-    planner = make_planner(
-        algorithm or mission.algorithm.name, mission, rng, levy_weight=levy_weight, params=params
-    )
+    if planner is None:
+        planner = make_planner(
+            algorithm or mission.algorithm.name,
+            mission,
+            rng,
+            levy_weight=levy_weight,
+            params=params,
+        )
     n = mission.vehicles.count
     positions = np.tile(np.asarray(mission.start, dtype=np.float64), (n, 1))
     active = np.ones(n, dtype=np.bool_)
-    coverage = cov.for_mission(mission)
+    searching = truth is not None or is_uncertain(mission)
+    coverage = cov.for_mission(mission, searching=searching)
+    found: fnd.FoundState | None = None
+    detector = fnd.detector_rng(seed)
+    if searching:
+        found = fnd.initial(draw_truth(mission, truth_rng(seed)) if truth is None else truth, n)
+    posteriors = []
     # The launch point is shared in simulate, so separation is measured from the first step on.
     tracks = initial_tracks(n, positions)
     history = [positions]
     cap = max_steps if max_steps is not None else mission.limits.max_steps
     for step in range(1, cap + 1):
         setpoints = planner.step(positions, coverage, active)
-        coverage = cov.advance(
-            coverage, positions, setpoints, t_s=step * mission.step_period_s, step=step
-        )
+        t_s = step * mission.step_period_s
+        if found is not None:
+            assert coverage.search is not None
+            found, new = fnd.advance(
+                found,
+                positions,
+                setpoints,
+                rng=detector,
+                detect_radius=coverage.search.detect_radius,
+                p_detect=coverage.search.p_detect,
+                cover_radius=coverage.cover_radius,
+                t_s=t_s,
+                step=step,
+            )
+            for i in new.tolist():
+                coverage = cov.with_detection(coverage, *found.truth.xy[i].tolist())
+        coverage = cov.advance(coverage, positions, setpoints, t_s=t_s, step=step)
         tracks = advance_tracks(tracks, setpoints)
         positions = setpoints
         history.append(positions)
-        if coverage.all_covered:
+        if keep_posterior and coverage.search is not None:
+            posteriors.append(coverage.search.posterior_grid())
+        if coverage.all_covered if found is None else found.all_placed:
             break
-    metrics = run_metrics(coverage, tracks, seed=seed, cell_m=mission.grid.cell_m)
-    return SimulatedRun(metrics=metrics, coverage=coverage, tracks_xy=np.stack(history))
+    extra = None if found is None else search_fields(found, coverage)
+    metrics = run_metrics(
+        cov.listed_only(coverage), tracks, seed=seed, cell_m=mission.grid.cell_m, extra=extra
+    )
+    return SimulatedRun(
+        metrics=metrics,
+        coverage=coverage,
+        tracks_xy=np.stack(history),
+        found=found,
+        posterior_xy=tuple(posteriors),
+    )
 
 
 def run_many(

@@ -20,6 +20,7 @@ from bee_gcs.optimiser.planner import Planner
 
 # Name -> (module, factory); the first is the default.
 _FACTORIES = {
+    "abc-search": ("bee_gcs.optimiser.search", "make"),
     "abc-levy-assign": ("bee_gcs.optimiser.assign", "make"),
     "abc-levy": ("bee_gcs.optimiser.abc_levy", "make"),
     "abc": ("bee_gcs.optimiser.abc", "make"),

@@ -1,0 +1,145 @@
+"""The search area in grid cells: point-in-polygon and projection into it. Pure numpy.
+
+The loader validates the polygon (shapely) and hands over a `SearchArea` of
+plain coordinates; the optimiser, the coverage and the truth only need these
+two questions answered fast for many points, which numpy does without a
+geometry library in the planning loop. Without a search area the area is the
+grid rectangle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bee_gcs.mission import Mission, SearchArea
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+# Projected points are moved this far (cells) inside the boundary, so that the
+# containment test of a projected point is not decided by rounding.
+_INSET = 1e-6
+
+
+@dataclass(frozen=True)
+class Area:
+    """The grid rectangle intersected with the optional polygon (exterior minus holes)."""
+
+    grid_max: tuple[float, float]  # (size_x - 1, size_y - 1)
+    rings: tuple[FloatArray, ...] = ()  # exterior first, then holes; each (m, 2), open
+
+    @classmethod
+    def for_mission(cls, mission: Mission) -> Area:
+        grid_max = (float(mission.grid.size_x - 1), float(mission.grid.size_y - 1))
+        return cls.of(grid_max, mission.search_area)
+
+    @classmethod
+    def of(cls, grid_max: tuple[float, float], polygon: SearchArea | None) -> Area:
+        if polygon is None:
+            return cls(grid_max)
+        rings = (polygon.exterior, *polygon.holes)
+        return cls(grid_max, tuple(_open_ring(r) for r in rings))
+
+    def contains(self, points: FloatArray) -> BoolArray:
+        """Whether each point (n, 2) is inside the grid and the polygon (boundary included)."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        gx, gy = self.grid_max
+        ok = (p[:, 0] >= 0.0) & (p[:, 0] <= gx) & (p[:, 1] >= 0.0) & (p[:, 1] <= gy)
+        if self.rings:
+            ok &= _inside_ring(p, self.rings[0])
+            for hole in self.rings[1:]:
+                ok &= ~_inside_ring(p, hole)
+        return ok
+
+    def project(self, points: FloatArray) -> FloatArray:
+        """Each point, or the nearest point of the area for one outside it."""
+        p = np.array(points, dtype=np.float64).reshape(-1, 2)
+        gx, gy = self.grid_max
+        p[:, 0] = np.clip(p[:, 0], 0.0, gx)
+        p[:, 1] = np.clip(p[:, 1], 0.0, gy)
+        if not self.rings:
+            return p
+        out = ~self.contains(p)
+        if np.any(out):
+            p[out] = self._to_boundary(p[out])
+        return p
+
+    def _to_boundary(self, p: FloatArray) -> FloatArray:
+        """Nearest point of any ring's edges, nudged into the area (points outside it)."""
+        best = np.full(p.shape[0], np.inf)
+        result = p.copy()
+        for ring in self.rings:
+            a, b = ring, np.roll(ring, -1, axis=0)
+            d = b - a
+            length_sq = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+            t = np.clip(np.einsum("nmj,mj->nm", p[:, None, :] - a[None], d) / length_sq, 0.0, 1.0)
+            near = a[None] + t[:, :, None] * d[None]  # (n, m, 2)
+            dist = np.linalg.norm(near - p[:, None, :], axis=2)
+            edge = np.argmin(dist, axis=1)
+            rows = np.arange(p.shape[0])
+            closer = dist[rows, edge] < best
+            best = np.where(closer, dist[rows, edge], best)
+            result[closer] = near[rows, edge][closer]
+        # Step inward: toward the area's side of the boundary, found by trying both normals.
+        for scale in (_INSET, 1e-3, 1e-2):
+            bad = ~self.contains(result)
+            if not np.any(bad):
+                break
+            nudge = result[bad] - p[bad]
+            norm = np.linalg.norm(nudge, axis=1, keepdims=True)
+            result[bad] = result[bad] + scale * nudge / np.maximum(norm, 1e-300)
+        return result
+
+    def clamp_moves(self, positions: FloatArray, setpoints: FloatArray) -> FloatArray:
+        """Setpoints outside the area pulled back along the move to the last point inside.
+
+        A position outside the area (a vehicle flown there by hand) keeps its
+        setpoint: the planner's setpoint is then the way back in.
+        """
+        pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        out = np.array(setpoints, dtype=np.float64).reshape(-1, 2)
+        bad = ~self.contains(out) & self.contains(pos)
+        if not np.any(bad):
+            return out
+        lo = np.zeros(int(bad.sum()))
+        hi = np.ones_like(lo)
+        start, move = pos[bad], out[bad] - pos[bad]
+        # Bisection of the first exit along the move: 30 halvings are below 1e-8 of a step.
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            inside = self.contains(start + mid[:, None] * move)
+            lo = np.where(inside, mid, lo)
+            hi = np.where(inside, hi, mid)
+        out[bad] = start + lo[:, None] * move
+        return out
+
+
+def _open_ring(ring: tuple[tuple[float, float], ...]) -> FloatArray:
+    r = np.asarray(ring, dtype=np.float64).reshape(-1, 2)
+    if r.shape[0] > 1 and np.allclose(r[0], r[-1]):
+        r = r[:-1]
+    return r
+
+
+def _inside_ring(p: FloatArray, ring: FloatArray) -> BoolArray:
+    """Even-odd rule (crossing number), with points on an edge counted inside."""
+    a, b = ring, np.roll(ring, -1, axis=0)
+    px, py = p[:, 0:1], p[:, 1:2]
+    ax, ay, bx, by = a[None, :, 0], a[None, :, 1], b[None, :, 0], b[None, :, 1]
+    straddles = (ay > py) != (by > py)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x_cross = ax + (py - ay) * (bx - ax) / (by - ay)
+    crossings = np.count_nonzero(straddles & (px < x_cross), axis=1)
+    inside: BoolArray = (crossings % 2) == 1
+    # On an edge: the distance to the segment is (numerically) zero.
+    d = b - a
+    length_sq = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+    t = np.clip(((px - ax) * d[None, :, 0] + (py - ay) * d[None, :, 1]) / length_sq, 0.0, 1.0)
+    gap_x = px - (ax + t * d[None, :, 0])
+    gap_y = py - (ay + t * d[None, :, 1])
+    on_edge = np.any(gap_x * gap_x + gap_y * gap_y <= 1e-18, axis=1)
+    result: BoolArray = inside | on_edge
+    return result

@@ -1,0 +1,357 @@
+"""`abc-search`, the default planner: a bee colony searching for hotspots roughly estimated.
+
+With exact estimates (every sigma 0, p_exists 1, a perfect camera, no truth)
+there is nothing to search: it is `abc-levy-assign`, step for step and byte
+for byte. Otherwise (`coverage.search` is set) the colony forages:
+
+- *Food sources* are the listed estimates not yet resolved by a detection.
+  A source's nectar is weight x P(real and still unfound | where we looked),
+  the posterior of `bee_gcs.posterior`; a source is *abandoned* when that
+  posterior drops below `abandon_p`. Detections not yet given a sensor are
+  sources of certain nectar.
+- Vehicles not at a source are routed over the unworked sources by the
+  `abc-levy-assign` colony (food sources there are whole visiting orders).
+- *Employed bees*: a vehicle that reaches an unworked source works it: every
+  step it flies to the support point of the source's posterior that promises
+  the most mass under its footprint per step of flight, until the source is
+  resolved or abandoned.
+- *Onlookers*: a vehicle the routing leaves idle joins a source with
+  probability proportional to its nectar times (1 + recent finds nearby:
+  detections within `cluster_radius`, discounted by age with half-life
+  `recent_steps`) over (1 + the steps to get there). Bees on one source pick
+  their points in turn, each discounting the mass the earlier ones will see.
+- *Scouts*: with no source left, idle vehicles search the rest of the area for
+  hotspots nobody listed: each draws `scout_draws` Levy flights from where it is
+  and flies to the end whose footprint holds the most never-seen cells per
+  step of flight.
+
+`colony = 0` is the ablation: the routing colony runs no cycles (its
+constructed plan is flown), idle vehicles join the nearest source, and scouts
+fly to the nearest never-seen cell.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bee_gcs.coverage import CoverageState
+from bee_gcs.mission import Mission
+from bee_gcs.optimiser.assign import AssignParams, AssignPlanner
+from bee_gcs.optimiser.avoidance import FinalStage
+from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
+from bee_gcs.optimiser.params import build_params, knob
+from bee_gcs.optimiser.spatial import limit_step
+from bee_gcs.search_state import ABANDON_BELOW, SearchState
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+NAME = "abc-search"
+
+_ROUTE, _WORK, _SCOUT = 0, 1, 2
+_IDLE_MOVE = 1e-9
+
+
+@dataclass(frozen=True)
+class SearchParams:
+    """Knobs of `abc-search` itself; the others go to its routing colony (`abc-levy-assign`)."""
+
+    colony: float = knob(1, lo=0, hi=1, integer=True, doc="0: the colony-off ablation")
+    abandon_p: float = knob(
+        ABANDON_BELOW, lo=0, hi=1, lo_open=True, doc="abandon a source below this posterior"
+    )
+    cluster_radius: float = knob(
+        10.0, lo=0, doc="finds within this many cells of a source recruit onlookers to it"
+    )
+    recent_steps: float = knob(50, lo=0, lo_open=True, doc="half-life (steps) of a find's pull")
+    scout_draws: float = knob(8, lo=1, integer=True, doc="Levy flights a scout chooses among")
+    scout_levy_beta: float = knob(1.5, lo=BETA_MIN, hi=BETA_MAX, doc="Levy index of scouts")
+
+
+class SearchPlanner:
+    """The default planner (see the module docstring)."""
+
+    name = NAME
+
+    def __init__(
+        self,
+        mission: Mission,
+        rng: np.random.Generator,
+        *,
+        levy_weight: float,
+        p: SearchParams,
+        inner: AssignParams,
+    ) -> None:
+        self._p = p
+        off = {"initial_cycles": 0.0, "event_cycles": 0.0, "step_cycles": 0.0}
+        routing = inner if p.colony else replace(inner, **off)
+        self._router = AssignPlanner(mission, rng, levy_weight=levy_weight, p=routing)
+        # Drawn on the first search step only, so an exact mission's stream is untouched.
+        self._parent_rng = rng
+        self._rng: np.random.Generator | None = None
+        self._levy_weight = float(levy_weight)
+        self._final = FinalStage.for_mission(mission)
+        self._r = float(mission.cover_radius)
+        self._mode = np.zeros(0, dtype=np.int64)
+        self._source = np.zeros(0, dtype=np.int64)  # worked estimate (-1: a detection row)
+        self._goal = np.zeros((0, 2))
+        self._adjacent: list[BoolArray] = []  # per estimate: support points within footprint
+        self._points: list[IntArray] = []  # per estimate: its support point indices
+        self._seen_rows = 0
+        self._finds: list[tuple[float, float, int]] = []  # detection x, y and the step seen
+        self._step = 0
+
+    def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
+        search = coverage.search
+        if search is None:
+            return self._router.step(positions, coverage, active)
+        positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        active = np.asarray(active, dtype=np.bool_).reshape(-1)
+        self._prepare(positions.shape[0], coverage, search)
+        self._step += 1
+        mass = search.support_mass()
+        live = (search.unfound >= self._p.abandon_p) & ~search.est_resolved
+        self._release(live, active)
+        self._employ(positions, live, active, search)
+        desired = positions.copy()
+        routed = active & (self._mode == _ROUTE)
+        if np.any(routed):
+            virtual = self._virtual(coverage, live)
+            plan = self._router.step(positions, virtual, routed)
+            desired[routed] = plan[routed]
+            idle = routed & (np.linalg.norm(plan - positions, axis=1) <= _IDLE_MOVE)
+            self._recruit(np.flatnonzero(idle), positions, live, search)
+        self._work(desired, positions, active, mass, search)
+        self._scout(desired, positions, active, mass, search)
+        return self._final(limit_step(desired, positions, self._final.max_step), positions, active)
+
+    # -- memory --------------------------------------------------------------------------
+
+    def _prepare(self, n: int, coverage: CoverageState, search: SearchState) -> None:
+        if self._mode.size != n:
+            self._mode = np.full(n, _ROUTE, dtype=np.int64)
+            self._source = np.full(n, -1, dtype=np.int64)
+            self._goal = np.full((n, 2), np.nan)
+        if self._rng is None:
+            self._rng = np.random.default_rng(int(self._parent_rng.integers(2**62)))
+            k = search.est_xy.shape[0]
+            r = search.detect_radius
+            for j in range(k):
+                idx = np.flatnonzero(search.support_owner == j)
+                pts = search.support_xy[idx]
+                d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+                self._points.append(idx)
+                self._adjacent.append(d <= r)
+        rows = coverage.n_hotspots
+        if rows > self._seen_rows:
+            new = np.flatnonzero(search.row_detection[self._seen_rows :]) + self._seen_rows
+            for row in new.tolist():
+                x, y = coverage.hotspots_xy[row].tolist()
+                self._finds.append((x, y, self._step))
+            self._seen_rows = rows
+
+    def _release(self, live: BoolArray, active: BoolArray) -> None:
+        """Bees whose source was resolved or abandoned, or who left the plan, are routed again."""
+        working = self._mode == _WORK
+        lapsed = working & ~live[np.maximum(self._source, 0)]
+        # Scouts are routed again every step: a detection to place takes them off scouting.
+        back = lapsed | ~active | (self._mode == _SCOUT)
+        self._mode[back] = _ROUTE
+        self._source[back] = -1
+
+    def _virtual(self, coverage: CoverageState, live: BoolArray) -> CoverageState:
+        """The rows the routing colony sees: unworked live sources and unplaced detections."""
+        search = coverage.search
+        assert search is not None
+        covered = coverage.covered.copy()
+        # The estimates are the first rows; hotspots an operator added later are routed as they are.
+        estimates = np.flatnonzero(~search.row_detection)[: live.size]
+        worked = np.zeros(live.size, dtype=np.bool_)
+        worked[self._source[(self._mode == _WORK) & (self._source >= 0)]] = True
+        covered[estimates] = ~live[: estimates.size] | worked[: estimates.size]
+        return replace(coverage, covered=covered, search=None)
+
+    # -- employed bees ---------------------------------------------------------------------
+
+    def _employ(
+        self, positions: FloatArray, live: BoolArray, active: BoolArray, search: SearchState
+    ) -> None:
+        """A routed vehicle within the cover radius of an unworked live source starts working it."""
+        worked = set(self._source[self._mode == _WORK].tolist())
+        for i in np.flatnonzero(active & (self._mode == _ROUTE)).tolist():
+            d = np.linalg.norm(search.est_xy - positions[i], axis=1)
+            d[~live] = np.inf
+            if worked:
+                d[list(worked)] = np.inf
+            j = int(np.argmin(d)) if d.size else -1
+            if j >= 0 and d[j] <= self._r:
+                self._mode[i] = _WORK
+                self._source[i] = j
+                worked.add(j)
+
+    def _work(
+        self,
+        desired: FloatArray,
+        positions: FloatArray,
+        active: BoolArray,
+        mass: FloatArray,
+        search: SearchState,
+    ) -> None:
+        """Every working bee flies to the best point of its source, in turn (see the docstring)."""
+        mass = mass.copy()
+        step = self._final.max_step
+        for i in np.flatnonzero(active & (self._mode == _WORK)).tolist():
+            j = int(self._source[i])
+            idx = self._points[j]
+            gain = self._adjacent[j] @ mass[idx]
+            d = np.linalg.norm(search.support_xy[idx] - positions[i], axis=1)
+            best = int(np.argmax(gain / (1.0 + d / step)))
+            desired[i] = search.support_xy[idx[best]]
+            mass[idx[self._adjacent[j][best]]] *= 1.0 - search.p_detect
+
+    # -- onlookers -------------------------------------------------------------------------
+
+    def _recruit(
+        self, idle: IntArray, positions: FloatArray, live: BoolArray, search: SearchState
+    ) -> None:
+        """Idle vehicles join a live source, chosen by nectar and nearby finds (see above)."""
+        sources = np.flatnonzero(live)
+        if idle.size == 0:
+            return
+        if sources.size == 0:
+            self._mode[idle] = _SCOUT
+            return
+        nectar = (
+            search.est_weight[sources]
+            * search.unfound[sources]
+            * self._finds_bonus(search.est_xy[sources])
+        )
+        assert self._rng is not None
+        for i in idle.tolist():
+            d = np.linalg.norm(search.est_xy[sources] - positions[i], axis=1)
+            if self._p.colony:
+                w = nectar / (1.0 + d / self._final.max_step)
+                j = int(sources[np.searchsorted(np.cumsum(w), self._rng.random() * w.sum())])
+            else:
+                j = int(sources[np.argmin(d)])
+            self._mode[i] = _WORK
+            self._source[i] = j
+
+    def _finds_bonus(self, xy: FloatArray) -> FloatArray:
+        bonus = np.ones(xy.shape[0])
+        if not self._finds or not self._p.colony:
+            return bonus
+        finds = np.asarray(self._finds, dtype=np.float64)
+        age = self._step - finds[:, 2]
+        pull = 0.5 ** (age / self._p.recent_steps)
+        near = np.linalg.norm(xy[:, None, :] - finds[None, :, :2], axis=2) <= self._p.cluster_radius
+        bonus += near @ pull
+        return bonus
+
+    # -- scouts ----------------------------------------------------------------------------
+
+    def _scout(
+        self,
+        desired: FloatArray,
+        positions: FloatArray,
+        active: BoolArray,
+        mass: FloatArray,
+        search: SearchState,
+    ) -> None:
+        """Scouts fly where a hotspot is likeliest per step of flight (see the module docstring)."""
+        scouts = np.flatnonzero(active & (self._mode == _SCOUT))
+        if scouts.size == 0:
+            return
+        unseen = search.in_area & (search.passes == 0)
+        uy, ux = np.nonzero(unseen)
+        cells = np.column_stack((ux, uy)).astype(np.float64)
+        # Prior of one unlisted hotspot spread over the area, as for attributing detections.
+        per_cell = 1.0 / max(1, int(np.count_nonzero(search.in_area)))
+        gain = np.zeros(search.support_xy.shape[0])
+        for idx, adjacent in zip(self._points, self._adjacent, strict=True):
+            gain[idx] = adjacent @ mass[idx]
+        step = self._final.max_step
+        for i in scouts.tolist():
+            goal = self._goal[i]
+            here = positions[i]
+            if np.isnan(goal[0]) or np.linalg.norm(goal - here) <= step:
+                self._goal[i] = self._scout_goal(here, cells, per_cell, gain, mass, search)
+            desired[i] = self._goal[i]
+            # The next scout goes elsewhere: what this one will see is no longer to be had.
+            seen = np.linalg.norm(search.support_xy - self._goal[i], axis=1) <= search.detect_radius
+            mass = np.where(seen, mass * (1.0 - search.p_detect), mass)
+            gain = np.where(seen, gain * (1.0 - search.p_detect), gain)
+            if cells.shape[0]:
+                cells = cells[np.linalg.norm(cells - self._goal[i], axis=1) > search.detect_radius]
+
+    def _scout_goal(
+        self,
+        here: FloatArray,
+        cells: FloatArray,
+        per_cell: float,
+        gain: FloatArray,
+        mass: FloatArray,
+        search: SearchState,
+    ) -> FloatArray:
+        """The candidate with the most expected finds per step of flight.
+
+        Candidates: the richest support point of the posterior's remainder and the
+        nearest unseen cell; with the colony, also the ends of `scout_draws` Levy
+        flights from here, each scored by the remainder and the unseen cells under it.
+        """
+        step = self._final.max_step
+        r = search.detect_radius
+        cands: list[tuple[FloatArray, float]] = []
+        if gain.size and np.any(gain > 0.0):
+            d = np.linalg.norm(search.support_xy - here, axis=1)
+            best = int(np.argmax(gain / (1.0 + d / step)))
+            cands.append((search.support_xy[best], float(gain[best])))
+        if cells.shape[0]:
+            d = np.linalg.norm(cells - here, axis=1)
+            near = cells[int(np.argmin(d))]
+            count = np.count_nonzero(np.linalg.norm(cells - near, axis=1) <= r)
+            cands.append((near, per_cell * count))
+        if self._p.colony and cells.shape[0]:
+            assert self._rng is not None
+            jumps = (
+                levy_steps(
+                    self._rng,
+                    int(self._p.scout_draws),
+                    weight=self._levy_weight,
+                    beta=self._p.scout_levy_beta,
+                )
+                * step
+            )
+            for end in here + jumps:
+                under = np.linalg.norm(cells - end, axis=1) <= r
+                listed = float(mass[np.linalg.norm(search.support_xy - end, axis=1) <= r].sum())
+                cands.append((end, per_cell * int(np.count_nonzero(under)) + listed))
+        if not cands:
+            return here.copy()
+        scores = [v / (1.0 + float(np.linalg.norm(c - here)) / step) for c, v in cands]
+        return np.asarray(cands[int(np.argmax(scores))][0], dtype=np.float64).copy()
+
+
+def make(
+    mission: Mission,
+    rng: np.random.Generator,
+    *,
+    levy_weight: float,
+    params: Mapping[str, float],
+) -> SearchPlanner:
+    """The `abc-search` planner; knobs of `SearchParams` and of `AssignParams` (its routing)."""
+    own = set(SearchParams.__dataclass_fields__)
+    mine = {k: v for k, v in params.items() if k in own}
+    rest = {k: v for k, v in params.items() if k not in own}
+    return SearchPlanner(
+        mission,
+        rng,
+        levy_weight=levy_weight,
+        p=build_params(SearchParams, mine),
+        inner=build_params(AssignParams, rest),
+    )

@@ -1,0 +1,113 @@
+"""Where the listed hotspots may still be: Bayes over the passes that saw nothing. Pure numpy.
+
+Each estimate j is a prior: it exists with probability `p_j` (the mission's
+`p_exists`) and, if it does, lies at N(mu_j, sigma_j^2 I) (cells, truncated to
+the search area). The density is carried by a lattice of weighted support
+points (`support_points`), or by mu_j alone when sigma_j is 0.
+
+A *pass* over a point is a vehicle's footprint (`detect_radius` about its
+flown segment) coming over it: the segment is within the radius and that
+vehicle's previous segment was not. Counting entries, not segments, makes the
+number of passes the same whether a track is sampled at 5 Hz (fly, replay) or
+once a step (simulate). One pass detects a hotspot at the point with
+probability `p_detect`, so after n passes that saw nothing, by Bayes,
+
+    P(j exists and is unfound | nothing seen) = p_j S_j / (1 - p_j + p_j S_j),
+    S_j = sum_i pi_i (1 - p_detect)^(n_i),
+
+over j's support points i with prior masses pi_i (summing to 1).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+# The lattice reaches this many sigma: beyond 4 sigma lies 0.03 % of a 2-D Gaussian.
+_REACH_SIGMAS = 4.0
+_SPACING_MIN = 0.5
+# A sigma below this (cells) is an exact position.
+_EXACT_SIGMA = 1e-9
+
+
+def support_points(
+    mu: FloatArray,
+    sigma: FloatArray,
+    inside: Callable[[FloatArray], BoolArray],
+    spacing_max: float,
+) -> tuple[FloatArray, IntArray, FloatArray]:
+    """Support points (P, 2), the estimate each belongs to (P,), prior masses (P,) per estimate 1.
+
+    A square lattice about mu_j out to `_REACH_SIGMAS` sigma_j, spaced
+    sigma_j / 1.5 (at most `spacing_max`, at least half a cell), each point
+    weighted by the Gaussian density; points outside the area (`inside` is
+    False) are dropped and the rest renormalised (the prior truncated to the
+    area). An exact estimate, or one whose every point is outside, is its centre.
+    """
+    mu = np.asarray(mu, dtype=np.float64).reshape(-1, 2)
+    sigma = np.asarray(sigma, dtype=np.float64).reshape(-1)
+    xy_parts, owner_parts, mass_parts = [], [], []
+    for j in range(mu.shape[0]):
+        pts, w = mu[j : j + 1], np.ones(1)
+        if sigma[j] > _EXACT_SIGMA:
+            h = float(np.clip(sigma[j] / 1.5, _SPACING_MIN, max(spacing_max, _SPACING_MIN)))
+            half = int(np.ceil(_REACH_SIGMAS * sigma[j] / h))
+            g = np.arange(-half, half + 1, dtype=np.float64) * h
+            off = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+            d_sq = np.einsum("ij,ij->i", off, off)
+            keep = d_sq <= (_REACH_SIGMAS * sigma[j]) ** 2
+            cand = mu[j] + off[keep]
+            ok = inside(cand)
+            if np.any(ok):
+                pts, w = cand[ok], np.exp(-0.5 * d_sq[keep][ok] / sigma[j] ** 2)
+        xy_parts.append(pts)
+        owner_parts.append(np.full(pts.shape[0], j, dtype=np.int64))
+        mass_parts.append(w / w.sum())
+    if not xy_parts:
+        return np.zeros((0, 2)), np.zeros(0, dtype=np.int64), np.zeros(0)
+    return np.vstack(xy_parts), np.concatenate(owner_parts), np.concatenate(mass_parts)
+
+
+def segment_distances(starts: FloatArray, ends: FloatArray, points: FloatArray) -> FloatArray:
+    """Distance (n, P) from every segment i to every point."""
+    d = ends - starts
+    length_sq = np.einsum("ij,ij->i", d, d)
+    rel = points[None, :, :] - starts[:, None, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.einsum("nkj,nj->nk", rel, d) / length_sq[:, None]
+    t = np.where(length_sq[:, None] > 0.0, np.clip(t, 0.0, 1.0), 0.0)
+    gap = rel - t[:, :, None] * d[:, None, :]
+    result: FloatArray = np.sqrt(np.einsum("nkj,nkj->nk", gap, gap))
+    return result
+
+
+def new_passes(
+    in_view: BoolArray,
+    starts: FloatArray,
+    ends: FloatArray,
+    points: FloatArray,
+    radius: float,
+    active: BoolArray,
+) -> tuple[BoolArray, BoolArray]:
+    """(passes (n, P): vehicle i's footprint came over point k this segment, the new in-view)."""
+    seen = np.zeros((starts.shape[0], points.shape[0]), dtype=np.bool_)
+    if points.shape[0] and np.any(active):
+        idx = np.flatnonzero(active)
+        seen[idx] = segment_distances(starts[idx], ends[idx], points) <= radius
+    previous = in_view if in_view.shape == seen.shape else np.zeros_like(seen)
+    return seen & ~previous, seen
+
+
+def unfound_probability(p_exists: FloatArray, left: FloatArray) -> FloatArray:
+    """P(exists and unfound | nothing seen) from the prior and S, the mass not yet ruled out."""
+    num = p_exists * left
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = num / (1.0 - p_exists + num)
+    result: FloatArray = np.where(num > 0.0, out, 0.0)
+    return result

@@ -1,0 +1,197 @@
+"""The search part of the coverage: priors, posterior, passes, detections. Pure numpy.
+
+`bee_gcs.coverage` holds one `SearchState` when a run searches; this module
+builds it from the mission and updates it with every flown segment (Bayes on
+the passes that saw nothing, `bee_gcs.posterior`) and attributes detections to
+estimates. It holds nothing of the truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bee_gcs import posterior
+from bee_gcs.area import Area
+
+if TYPE_CHECKING:
+    from bee_gcs.mission import Mission
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+# An estimate this unlikely to be real and unfound is given up: the default planner abandons
+# it, and a false estimate counts as abandoned in the metrics.
+ABANDON_BELOW = 0.1
+
+
+@dataclass(frozen=True)
+class SearchState:
+    """What a search knows besides the rows: priors, posterior, passes, detections (cells)."""
+
+    est_xy: FloatArray  # (k, 2) the listed estimates
+    est_weight: FloatArray  # (k,)
+    est_sigma: FloatArray  # (k,) cells
+    est_p_exists: FloatArray  # (k,)
+    est_resolved: BoolArray  # (k,) a detection was attributed to it
+    support_xy: FloatArray  # (P, 2) posterior support points (bee_gcs.posterior)
+    support_owner: IntArray  # (P,) estimate of each
+    support_prior: FloatArray  # (P,) prior mass, 1 per estimate
+    support_left: FloatArray  # (P,) prior mass times (1 - p_detect)^passes
+    support_in_view: BoolArray  # (n, P) in a vehicle's footprint on its last segment
+    passes: IntArray  # (size_y, size_x) passes over each cell centre
+    cell_in_view: BoolArray  # (n, size_y, size_x)
+    in_area: BoolArray  # (size_y, size_x) cell centres inside the search area
+    detect_radius: float  # cells
+    p_detect: float
+    detections_xy: FloatArray  # (d, 2) where hotspots were detected
+    detections_estimate: IntArray  # (d,) estimate each was attributed to, -1 for none
+    row_detection: BoolArray  # (rows,) which coverage rows are detections
+
+    @property
+    def unfound(self) -> FloatArray:
+        """P(estimate j is real and still unfound | everything seen), 0 once resolved."""
+        p = posterior.unfound_probability(self.est_p_exists, self._left())
+        result: FloatArray = np.where(self.est_resolved, 0.0, p)
+        return result
+
+    def _left(self) -> FloatArray:
+        """S_j: each estimate's prior mass not yet ruled out."""
+        k = self.est_xy.shape[0]
+        left: FloatArray = np.bincount(self.support_owner, self.support_left, k).astype(float)
+        return left
+
+    def support_mass(self) -> FloatArray:
+        """Posterior mass of each support point: P(its estimate is real, unfound and there)."""
+        left = self._left()
+        p = self.est_p_exists
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale = np.where(left > 0.0, p / (1.0 - p + p * left), 0.0)
+        scale = np.where(self.est_resolved, 0.0, scale)
+        result: FloatArray = self.support_left * scale[self.support_owner]
+        return result
+
+    def posterior_grid(self) -> FloatArray:
+        """(size_y, size_x): probability a listed hotspot is in the cell and still unfound."""
+        grid = np.zeros(self.passes.shape)
+        size_y, size_x = self.passes.shape
+        ix = np.clip(np.rint(self.support_xy[:, 0]).astype(np.int64), 0, size_x - 1)
+        iy = np.clip(np.rint(self.support_xy[:, 1]).astype(np.int64), 0, size_y - 1)
+        np.add.at(grid, (iy, ix), self.support_mass())
+        return grid
+
+    @property
+    def swept_fraction(self) -> float:
+        """Share of the search area's cells some footprint has passed over."""
+        area = int(np.count_nonzero(self.in_area))
+        return float(np.count_nonzero((self.passes > 0) & self.in_area)) / area if area else 0.0
+
+
+def is_uncertain(mission: Mission) -> bool:
+    """Whether the list may differ from the truth or the camera may miss: a search."""
+    s = mission.sensing
+    return (
+        any(h.sigma_m > 0.0 or h.p_exists < 1.0 for h in mission.hotspots)
+        or s.p_detect < 1.0
+        or (s.detect_radius_m is not None and s.detect_radius_m != detect_radius_m(mission))
+    )
+
+
+def detect_radius_m(mission: Mission) -> float:
+    """The camera footprint radius in metres (default: the cover radius)."""
+    r = mission.sensing.detect_radius_m
+    return mission.cover_radius * mission.grid.cell_m if r is None else r
+
+
+def initial_search(mission: Mission, n: int) -> SearchState:
+    area = Area.for_mission(mission)
+    cell_m = mission.grid.cell_m
+    mu = np.array([[h.x, h.y] for h in mission.hotspots], dtype=np.float64).reshape(-1, 2)
+    sigma = np.array([h.sigma_m / cell_m for h in mission.hotspots], dtype=np.float64)
+    radius = detect_radius_m(mission) / cell_m
+    xy, owner, prior = posterior.support_points(mu, sigma, area.contains, radius / 1.5)
+    size_x, size_y = mission.grid.size_x, mission.grid.size_y
+    gy, gx = np.mgrid[0:size_y, 0:size_x]
+    centres = np.column_stack((gx.ravel(), gy.ravel())).astype(np.float64)
+    return SearchState(
+        est_xy=mu,
+        est_weight=np.array([h.weight for h in mission.hotspots], dtype=np.float64),
+        est_sigma=sigma,
+        est_p_exists=np.array([h.p_exists for h in mission.hotspots], dtype=np.float64),
+        est_resolved=np.zeros(mu.shape[0], dtype=np.bool_),
+        support_xy=xy,
+        support_owner=owner,
+        support_prior=prior,
+        support_left=prior.copy(),
+        support_in_view=np.zeros((n, xy.shape[0]), dtype=np.bool_),
+        passes=np.zeros((size_y, size_x), dtype=np.int64),
+        cell_in_view=np.zeros((n, size_y, size_x), dtype=np.bool_),
+        in_area=area.contains(centres).reshape(size_y, size_x),
+        detect_radius=radius,
+        p_detect=float(mission.sensing.p_detect),
+        detections_xy=np.zeros((0, 2)),
+        detections_estimate=np.zeros(0, dtype=np.int64),
+        row_detection=np.zeros(mu.shape[0], dtype=np.bool_),
+    )
+
+
+def look(search: SearchState, starts: FloatArray, ends: FloatArray, mask: BoolArray) -> SearchState:
+    """Bayes on every pass: each that saw nothing scales the mass under it by 1 - p_detect.
+
+    A pass that did detect a hotspot resolved its estimate first (`with_detection`),
+    so the factor here only lowers the estimates it did not see.
+    """
+    hit, in_view = posterior.new_passes(
+        search.support_in_view, starts, ends, search.support_xy, search.detect_radius, mask
+    )
+    n_hits = np.count_nonzero(hit, axis=0)
+    left = search.support_left * (1.0 - search.p_detect) ** n_hits
+    passes, cell_in_view = cell_passes(search, starts, ends, mask)
+    return replace(
+        search, support_left=left, support_in_view=in_view, passes=passes, cell_in_view=cell_in_view
+    )
+
+
+def cell_passes(
+    search: SearchState, starts: FloatArray, ends: FloatArray, mask: BoolArray
+) -> tuple[IntArray, BoolArray]:
+    """Passes over cell centres, computed in each segment's bounding box only."""
+    passes = search.passes.copy()
+    in_view = search.cell_in_view
+    if in_view.shape[0] != starts.shape[0]:
+        in_view = np.zeros((starts.shape[0], *passes.shape), dtype=np.bool_)
+    seen_all = np.zeros_like(in_view)
+    size_y, size_x = passes.shape
+    r = search.detect_radius
+    for i in np.flatnonzero(mask).tolist():
+        s, e = starts[i : i + 1], ends[i : i + 1]
+        x0 = max(0, int(np.floor(min(s[0, 0], e[0, 0]) - r)))
+        x1 = min(size_x - 1, int(np.ceil(max(s[0, 0], e[0, 0]) + r)))
+        y0 = max(0, int(np.floor(min(s[0, 1], e[0, 1]) - r)))
+        y1 = min(size_y - 1, int(np.ceil(max(s[0, 1], e[0, 1]) + r)))
+        if x1 < x0 or y1 < y0:
+            continue
+        gy, gx = np.mgrid[y0 : y1 + 1, x0 : x1 + 1]
+        pts = np.column_stack((gx.ravel(), gy.ravel())).astype(np.float64)
+        seen = (posterior.segment_distances(s, e, pts)[0] <= r).reshape(gy.shape)
+        seen_all[i, y0 : y1 + 1, x0 : x1 + 1] = seen
+        passes[y0 : y1 + 1, x0 : x1 + 1] += seen & ~in_view[i, y0 : y1 + 1, x0 : x1 + 1]
+    return passes, seen_all
+
+
+def attribute(search: SearchState, z: FloatArray) -> int:
+    open_est = np.flatnonzero(~search.est_resolved)
+    if open_est.size == 0:
+        return -1
+    # Exact estimates are densities of a cell's width, so a detection at one attributes to it.
+    sigma = np.maximum(search.est_sigma[open_est], 0.5)
+    d_sq = np.sum((search.est_xy[open_est] - z) ** 2, axis=1)
+    density = np.exp(-0.5 * d_sq / sigma**2) / (2.0 * np.pi * sigma**2)
+    score = search.unfound[open_est] * density
+    unlisted = 1.0 / max(1, int(np.count_nonzero(search.in_area)))
+    best = int(np.argmax(score))
+    return int(open_est[best]) if score[best] > unlisted else -1
