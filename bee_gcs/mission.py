@@ -66,7 +66,7 @@ class Vehicles:
 
 @dataclass(frozen=True)
 class Algorithm:
-    name: str = "abc-levy-assign"
+    name: str = "abc-search"
     levy_weight: Positive = 3.0
     params: tuple[
         tuple[str, float], ...

@@ -208,7 +208,8 @@ class SearchPlanner:
         for i in np.flatnonzero(active & (self._mode == _WORK)).tolist():
             j = int(self._source[i])
             idx = self._points[j]
-            gain = self._adjacent[j] @ mass[idx]
+            # What is in view now is not passed again by staying: only a fresh pass can see it.
+            gain = self._adjacent[j] @ np.where(search.support_in_view[i, idx], 0.0, mass[idx])
             d = np.linalg.norm(search.support_xy[idx] - positions[i], axis=1)
             best = int(np.argmax(gain / (1.0 + d / step)))
             desired[i] = search.support_xy[idx[best]]
@@ -272,20 +273,20 @@ class SearchPlanner:
         cells = np.column_stack((ux, uy)).astype(np.float64)
         # Prior of one unlisted hotspot spread over the area, as for attributing detections.
         per_cell = 1.0 / max(1, int(np.count_nonzero(search.in_area)))
-        gain = np.zeros(search.support_xy.shape[0])
-        for idx, adjacent in zip(self._points, self._adjacent, strict=True):
-            gain[idx] = adjacent @ mass[idx]
         step = self._final.max_step
         for i in scouts.tolist():
             goal = self._goal[i]
             here = positions[i]
             if np.isnan(goal[0]) or np.linalg.norm(goal - here) <= step:
-                self._goal[i] = self._scout_goal(here, cells, per_cell, gain, mass, search)
+                fresh = np.where(search.support_in_view[i], 0.0, mass)
+                gain = np.zeros(search.support_xy.shape[0])
+                for idx, adjacent in zip(self._points, self._adjacent, strict=True):
+                    gain[idx] = adjacent @ fresh[idx]
+                self._goal[i] = self._scout_goal(here, cells, per_cell, gain, fresh, search)
             desired[i] = self._goal[i]
             # The next scout goes elsewhere: what this one will see is no longer to be had.
             seen = np.linalg.norm(search.support_xy - self._goal[i], axis=1) <= search.detect_radius
             mass = np.where(seen, mass * (1.0 - search.p_detect), mass)
-            gain = np.where(seen, gain * (1.0 - search.p_detect), gain)
             if cells.shape[0]:
                 cells = cells[np.linalg.norm(cells - self._goal[i], axis=1) > search.detect_radius]
 
