@@ -22,6 +22,9 @@ BoolArray = NDArray[np.bool_]
 # Projected points are moved this far (cells) inside the boundary, so that the
 # containment test of a projected point is not decided by rounding.
 _INSET = 1e-6
+# Points a move is checked at for leaving the area: a hole or notch narrower than
+# max_step / 16 could be crossed between two of them.
+_MOVE_SAMPLES = 16
 
 
 @dataclass(frozen=True)
@@ -49,9 +52,11 @@ class Area:
         gx, gy = self.grid_max
         ok = (p[:, 0] >= 0.0) & (p[:, 0] <= gx) & (p[:, 1] >= 0.0) & (p[:, 1] <= gy)
         if self.rings:
-            ok &= _inside_ring(p, self.rings[0])
+            inside, edge = _inside_ring(p, self.rings[0])
+            ok &= inside | edge
             for hole in self.rings[1:]:
-                ok &= ~_inside_ring(p, hole)
+                inside, edge = _inside_ring(p, hole)
+                ok &= ~inside | edge  # a hole's edge belongs to the area
         return ok
 
     def project(self, points: FloatArray) -> FloatArray:
@@ -94,26 +99,35 @@ class Area:
         return result
 
     def clamp_moves(self, positions: FloatArray, setpoints: FloatArray) -> FloatArray:
-        """Setpoints outside the area pulled back along the move to the last point inside.
+        """Each move cut where it would first leave the area (a hole crossed, a notch cut).
 
-        A position outside the area (a vehicle flown there by hand) keeps its
+        The move is sampled at `_MOVE_SAMPLES` points and the first exit found by
+        bisection between the last sample inside and the first outside. A
+        position outside the area (a vehicle flown there by hand) keeps its
         setpoint: the planner's setpoint is then the way back in.
         """
         pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
         out = np.array(setpoints, dtype=np.float64).reshape(-1, 2)
-        bad = ~self.contains(out) & self.contains(pos)
+        if not self.rings:
+            return out
+        frac = np.linspace(0.0, 1.0, _MOVE_SAMPLES + 1)[1:]
+        move = out - pos
+        samples = pos[:, None, :] + frac[None, :, None] * move[:, None, :]
+        inside = self.contains(samples.reshape(-1, 2)).reshape(samples.shape[:2])
+        bad = ~inside.all(axis=1) & self.contains(pos)
         if not np.any(bad):
             return out
-        lo = np.zeros(int(bad.sum()))
-        hi = np.ones_like(lo)
-        start, move = pos[bad], out[bad] - pos[bad]
-        # Bisection of the first exit along the move: 30 halvings are below 1e-8 of a step.
+        first = np.argmin(inside[bad], axis=1)
+        hi = frac[first]
+        lo = np.where(first > 0, frac[np.maximum(first - 1, 0)], 0.0)
+        start, step = pos[bad], move[bad]
+        # 30 halvings of one sample interval are far below a millimetre.
         for _ in range(30):
             mid = 0.5 * (lo + hi)
-            inside = self.contains(start + mid[:, None] * move)
-            lo = np.where(inside, mid, lo)
-            hi = np.where(inside, hi, mid)
-        out[bad] = start + lo[:, None] * move
+            ok = self.contains(start + mid[:, None] * step)
+            lo = np.where(ok, mid, lo)
+            hi = np.where(ok, hi, mid)
+        out[bad] = start + lo[:, None] * step
         return out
 
 
@@ -124,8 +138,8 @@ def _open_ring(ring: tuple[tuple[float, float], ...]) -> FloatArray:
     return r
 
 
-def _inside_ring(p: FloatArray, ring: FloatArray) -> BoolArray:
-    """Even-odd rule (crossing number), with points on an edge counted inside."""
+def _inside_ring(p: FloatArray, ring: FloatArray) -> tuple[BoolArray, BoolArray]:
+    """(inside by the even-odd rule (crossing number), on an edge)."""
     a, b = ring, np.roll(ring, -1, axis=0)
     px, py = p[:, 0:1], p[:, 1:2]
     ax, ay, bx, by = a[None, :, 0], a[None, :, 1], b[None, :, 0], b[None, :, 1]
@@ -140,6 +154,5 @@ def _inside_ring(p: FloatArray, ring: FloatArray) -> BoolArray:
     t = np.clip(((px - ax) * d[None, :, 0] + (py - ay) * d[None, :, 1]) / length_sq, 0.0, 1.0)
     gap_x = px - (ax + t * d[None, :, 0])
     gap_y = py - (ay + t * d[None, :, 1])
-    on_edge = np.any(gap_x * gap_x + gap_y * gap_y <= 1e-18, axis=1)
-    result: BoolArray = inside | on_edge
-    return result
+    on_edge: BoolArray = np.any(gap_x * gap_x + gap_y * gap_y <= 1e-18, axis=1)
+    return inside, on_edge

@@ -27,7 +27,7 @@ _FACTORIES = {
     "pso": ("bee_gcs.optimiser.pso", "make"),
     "pso-levy": ("bee_gcs.optimiser.pso", "make_levy"),
     "lawnmower": ("bee_gcs.optimiser.lawnmower", "make"),
-    "greedy": ("bee_gcs.optimiser.greedy", "make"),
+    "greedy": ("bee_gcs.optimiser.spiral", "make"),
 }
 ALGORITHMS: tuple[str, ...] = tuple(_FACTORIES)
 DEFAULT_ALGORITHM = ALGORITHMS[0]

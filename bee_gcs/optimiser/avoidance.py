@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from bee_gcs.area import Area
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.spatial import clip_grid, limit_step, nearest, pairs_within, unit
 
@@ -62,6 +63,7 @@ class FinalStage:
     max_step: float
     grid_shape: tuple[int, int]
     min_separation: float
+    area: Area | None = None  # the search area's polygon, None: the grid alone
 
     @classmethod
     def for_mission(cls, mission: Mission) -> FinalStage:
@@ -69,10 +71,15 @@ class FinalStage:
             max_step=float(mission.max_step),
             grid_shape=(mission.grid.size_x, mission.grid.size_y),
             min_separation=mission.safety.min_separation_m / mission.grid.cell_m,
+            area=None if mission.search_area is None else Area.for_mission(mission),
         )
 
     def __call__(self, desired: FloatArray, positions: FloatArray, active: BoolArray) -> FloatArray:
-        return finalise(
+        if self.area is not None:
+            # Desired points into the polygon first, so the field works on reachable points; a
+            # move that still leaves it (across a hole or a notch) stops where it would exit.
+            desired = self.area.project(desired)
+        out = finalise(
             desired,
             positions,
             active,
@@ -80,6 +87,7 @@ class FinalStage:
             grid_shape=self.grid_shape,
             min_separation=self.min_separation,
         )
+        return out if self.area is None else self.area.clamp_moves(positions, out)
 
 
 def finalise(

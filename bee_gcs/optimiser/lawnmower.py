@@ -98,7 +98,8 @@ class LawnmowerPlanner:
     def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
         positions = np.asarray(positions, dtype=np.float64)
         active = np.asarray(active, dtype=np.bool_)
-        if coverage.all_covered:
+        if coverage.all_covered and coverage.search is None:
+            # Searching, hotspots nobody listed may remain: the sweep goes on.
             return positions.copy()
         if active.shape != self._active.shape or np.count_nonzero(active != self._active):
             self._split(positions, active)

@@ -68,7 +68,7 @@ def test_a_dozen_lines_mission_gets_documented_defaults(tmp_path: Path) -> None:
     mission = load_mission(path)
     assert mission.grid.cell_m == 10.0
     assert mission.cover_radius == 3.0
-    assert mission.algorithm.name == "abc-levy-assign"
+    assert mission.algorithm.name == "abc-search"
     assert mission.vehicles.connect == ("udpin:0.0.0.0:14550",)
     assert mission.hotspots[0].weight == 1.0
 

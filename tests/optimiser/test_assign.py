@@ -16,7 +16,7 @@ from bee_gcs.coverage import for_mission
 from bee_gcs.errors import ParamsError
 from bee_gcs.mission import Grid, Hotspot, Mission, Vehicles
 from bee_gcs.mission_file import load_mission
-from bee_gcs.optimiser import DEFAULT_ALGORITHM, make_planner
+from bee_gcs.optimiser import make_planner
 from bee_gcs.optimiser.assign import adaptive_factor, fly_plan
 from bee_gcs.optimiser.planner import Planner
 from bee_gcs.simulate import run_once
@@ -88,10 +88,6 @@ def _fly(
 
 def _default(mission: Mission, seed: int) -> Planner:
     return make_planner("abc-levy-assign", mission, np.random.default_rng(seed))
-
-
-def test_is_the_default() -> None:
-    assert DEFAULT_ALGORITHM == "abc-levy-assign"
 
 
 @pytest.mark.parametrize("family", ["uniform", "clusters", "adversarial", "far", "line"])

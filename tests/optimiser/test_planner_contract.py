@@ -132,6 +132,7 @@ def paper_mission() -> Mission:
 
 def test_the_registry_lists_every_algorithm_with_the_default_first() -> None:
     assert ALGORITHMS == (
+        "abc-search",
         "abc-levy-assign",
         "abc-levy",
         "abc",

@@ -14,7 +14,7 @@ import bee_gcs.optimiser
 from bee_gcs.coverage import CoverageState
 from bee_gcs.found import FoundState
 from bee_gcs.mission import Grid, Hotspot, Mission, Sensing, Vehicles
-from bee_gcs.optimiser import ALGORITHMS, Planner, make_planner
+from bee_gcs.optimiser import ALGORITHMS, DEFAULT_ALGORITHM, Planner, make_planner
 from bee_gcs.simulate import run_once
 from bee_gcs.truth import Truth
 
@@ -123,3 +123,12 @@ def test_the_default_places_every_true_hotspot(sigma_m: float) -> None:
     for seed in range(3):
         run = run_once(_mission(sigma_m, p_detect=0.8), seed=seed, max_steps=400)
         assert run.found is not None and run.found.all_placed, seed
+
+
+def test_abc_search_is_the_default_and_is_abc_levy_assign_on_exact_missions() -> None:
+    assert DEFAULT_ALGORITHM == "abc-search"
+    mission = _mission(sigma_m=0.0)
+    a = run_once(mission, seed=2, algorithm="abc-search")
+    b = run_once(mission, seed=2, algorithm="abc-levy-assign")
+    assert a.found is None and a.metrics == b.metrics
+    np.testing.assert_array_equal(a.tracks_xy, b.tracks_xy)
