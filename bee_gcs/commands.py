@@ -20,6 +20,7 @@ from bee_gcs.mission import Grid
 
 CommandId = str | int
 MAX_ID_CHARS = 64
+MAX_SOURCE_CHARS = 64
 
 
 @dataclass(frozen=True)
@@ -75,6 +76,21 @@ class AddHotspotCommand:
 
 
 @dataclass(frozen=True)
+class DetectionCommand:
+    """A hotspot someone or something detected (a person, a camera pipeline), in grid cells.
+
+    `confidence` in (0, 1] is the detector's own; `source` names who saw it.
+    """
+
+    name: ClassVar[str] = "detection"
+    id: CommandId
+    x: float
+    y: float
+    source: str
+    confidence: float = 1.0
+
+
+@dataclass(frozen=True)
 class RemoveHotspotCommand:
     """Remove hotspot `index` (the mission's order, additions appended), or the one at x, y."""
 
@@ -93,6 +109,7 @@ Command = (
     | RejoinCommand
     | AddHotspotCommand
     | RemoveHotspotCommand
+    | DetectionCommand
 )
 
 _ARGUMENTS: dict[str, frozenset[str]] = {
@@ -103,6 +120,7 @@ _ARGUMENTS: dict[str, frozenset[str]] = {
     "rejoin": frozenset({"sysid"}),
     "add_hotspot": frozenset({"x", "y", "lat", "lon", "weight"}),
     "remove_hotspot": frozenset({"index", "x", "y"}),
+    "detection": frozenset({"x", "y", "lat", "lon", "confidence", "source"}),
 }
 COMMAND_NAMES = tuple(sorted(_ARGUMENTS))
 
@@ -116,12 +134,20 @@ class _Invalid(Exception):
         super().__init__(field, message)
 
 
-def parse_command(doc: object, *, grid: Grid, origin: Origin) -> Command:
-    """Validate one decoded JSON command; CommandRejected names the field and the reason."""
+def parse_command(
+    doc: object, *, grid: Grid, origin: Origin, implied: str | None = None
+) -> Command:
+    """Validate one decoded JSON command; CommandRejected names the field and the reason.
+
+    `implied`: the command a channel carries (the MQTT detections topic: "detection"),
+    for objects without a `command` key; any other command there is refused.
+    """
     if not isinstance(doc, dict):
         raise CommandRejected(
             None, None, "payload", f"a command is a JSON object (got {_kind(doc)})"
         )
+    if implied is not None:
+        doc = {"command": implied, **doc}
     raw_id, name = doc.get("id"), doc.get("command")
     command_id = raw_id if _valid_id(raw_id) else None
     known_name = name if isinstance(name, str) and name in _ARGUMENTS else None
@@ -136,6 +162,8 @@ def parse_command(doc: object, *, grid: Grid, origin: Origin) -> Command:
             )
         if "command" not in doc:
             raise _Invalid("command", "required field is missing")
+        if implied is not None and name != implied:
+            raise _Invalid("command", f"only {implied} here (got {_show(name)})")
         if known_name is None:
             raise _Invalid(
                 "command", f"unknown command {_show(name)} (known: {', '.join(COMMAND_NAMES)})"
@@ -176,6 +204,21 @@ def _build(
         if not weight > 0:
             raise _Invalid(f"{name}.weight", f"must be greater than 0 (got {weight:g})")
         return AddHotspotCommand(command_id, x, y, weight)
+    if name == "detection":
+        x, y = _where(name, args, grid, origin)
+        confidence = _number(name, "confidence", args.get("confidence", 1.0))
+        if not 0 < confidence <= 1:
+            raise _Invalid(f"{name}.confidence", f"a probability in (0, 1] (got {confidence:g})")
+        source = args.get("source")
+        if source is None:
+            raise _Invalid(f"{name}.source", "required field is missing (who detected it)")
+        if not (isinstance(source, str) and 0 < len(source.strip()) <= MAX_SOURCE_CHARS):
+            raise _Invalid(
+                f"{name}.source",
+                f"a non-empty string of at most {MAX_SOURCE_CHARS} characters "
+                f"(got {_show(source)})",
+            )
+        return DetectionCommand(command_id, x, y, source.strip(), confidence)
     # remove_hotspot
     has_index = "index" in args
     if has_index == ("x" in args or "y" in args):

@@ -336,12 +336,11 @@ class MqttBridge:
                 raise
 
     async def _subscribe(self, client: aiomqtt.Client) -> None:
-        granted = await client.subscribe(self.topics.cmd, qos=1)
-        codes = [getattr(g, "value", g) for g in granted]
-        if any(not isinstance(c, int) or c >= 0x80 for c in codes):
-            log.error(
-                "mqtt: the broker refused the subscription to %s: no commands", self.topics.cmd
-            )
+        for topic, what in ((self.topics.cmd, "commands"), (self.topics.detections, "detections")):
+            granted = await client.subscribe(topic, qos=1)
+            codes = [getattr(g, "value", g) for g in granted]
+            if any(not isinstance(c, int) or c >= 0x80 for c in codes):
+                log.error("mqtt: the broker refused the subscription to %s: no %s", topic, what)
 
     async def _goodbye(self, client: aiomqtt.Client) -> None:
         """On a clean exit: what is left in the outbox, then the retained offline status."""
@@ -385,7 +384,10 @@ class MqttBridge:
         async for message in client.messages:
             raw = message.payload
             payload = bytes(raw) if isinstance(raw, bytes | bytearray) else str(raw).encode()
-            self._inbox.handle(payload, retained=message.retain)
+            detection = message.topic.matches(self.topics.detections)
+            self._inbox.handle(
+                payload, retained=message.retain, implied="detection" if detection else None
+            )
 
     def _publish_rejection(
         self, command_id: CommandId | None, command: str | None, reason: str

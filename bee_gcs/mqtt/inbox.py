@@ -54,11 +54,15 @@ class CommandInbox:
     async def get(self) -> Command:
         return await self._queue.get()
 
-    def handle(self, payload: bytes, *, retained: bool) -> None:
-        """One message from the cmd topic: queued for the flight, or rejected."""
+    def handle(self, payload: bytes, *, retained: bool, implied: str | None = None) -> None:
+        """One message from the cmd topic (`implied`: a one-command topic): queued, or rejected."""
         try:
             command = read_command(
-                payload, grid=self._grid, origin=self._origin, max_bytes=self._max_payload_bytes
+                payload,
+                grid=self._grid,
+                origin=self._origin,
+                max_bytes=self._max_payload_bytes,
+                implied=implied,
             )
         except CommandRejected as exc:
             self._reject(exc.id, exc.command, str(exc))

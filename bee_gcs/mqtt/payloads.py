@@ -54,6 +54,10 @@ class Topics:
     def ack(self) -> str:
         return f"{self.base}/cmd/ack"
 
+    @property
+    def detections(self) -> str:
+        return f"{self.base}/detections"
+
 
 def topic_level(name: str) -> str:
     """`name` as one topic level: '/', '+', '#', NUL and whitespace become '_'."""
@@ -136,6 +140,7 @@ class SwarmSnapshot:
 
 EventKind = Literal[
     "hotspot_covered",
+    "hotspot_detected",  # a detection fed to the flight: the camera's, or from the topic
     "vehicle_lost",
     "vehicle_rejoined",  # back in the plan: its link returned, or the operator's rejoin
     "vehicle_left_plan",  # a pilot or the autopilot took it (its role says which)
@@ -148,8 +153,15 @@ JsonScalar = str | int | float | bool | None
 # -- commands in ---------------------------------------------------------------------------------
 
 
-def read_command(payload: bytes, *, grid: Grid, origin: Origin, max_bytes: int = 4096) -> Command:
-    """One message from the cmd topic as a Command; CommandRejected names the field."""
+def read_command(
+    payload: bytes,
+    *,
+    grid: Grid,
+    origin: Origin,
+    max_bytes: int = 4096,
+    implied: str | None = None,
+) -> Command:
+    """One message from the cmd (or detections) topic as a Command; CommandRejected names why."""
     if len(payload) > max_bytes:
         raise CommandRejected(
             None, None, "payload", f"larger than {max_bytes} bytes ({len(payload)})"
@@ -160,7 +172,7 @@ def read_command(payload: bytes, *, grid: Grid, origin: Origin, max_bytes: int =
         raise CommandRejected(None, None, "payload", "not UTF-8 text") from None
     except ValueError as exc:
         raise CommandRejected(None, None, "payload", f"not JSON ({exc})") from None
-    return parse_command(doc, grid=grid, origin=origin)
+    return parse_command(doc, grid=grid, origin=origin, implied=implied)
 
 
 def _no_constant(name: str) -> Any:

@@ -14,7 +14,7 @@ from pathlib import Path
 import aiomqtt
 import pytest
 
-from bee_gcs.commands import RejoinCommand, RtlCommand
+from bee_gcs.commands import DetectionCommand, RejoinCommand, RtlCommand
 from bee_gcs.mqtt import CoverageSnapshot, MqttParams, SwarmSnapshot, VehicleSnapshot
 from tests.mqtt.broker import (
     MISSION,
@@ -162,9 +162,11 @@ async def test_last_will_marks_offline_when_the_process_dies(broker: Broker) -> 
             await proc.wait()
 
 
-async def publish(broker: Broker, payload: bytes | str, *, retain: bool = False) -> None:
+async def publish(
+    broker: Broker, payload: bytes | str, *, retain: bool = False, topic: str = f"{BASE}/cmd"
+) -> None:
     async with aiomqtt.Client(broker.host, broker.port) as client:
-        await client.publish(f"{BASE}/cmd", payload, qos=1, retain=retain)
+        await client.publish(topic, payload, qos=1, retain=retain)
 
 
 async def test_malformed_and_unknown_commands_are_rejected_on_the_ack_topic(
@@ -220,6 +222,29 @@ async def test_a_valid_command_reaches_the_flight_and_its_ack_is_published(broke
         await publish(broker, '{"id": "c3", "command": "rejoin", "sysid": 3}')
         async with asyncio.timeout(10):
             assert await anext(aiter(bridge.commands())) == RejoinCommand("c3", sysid=3)
+
+
+async def test_detections_topic_feeds_detections_through_the_same_path(broker: Broker) -> None:
+    bridge = make_bridge(broker)
+    topic = f"{BASE}/detections"
+    async with listening(broker, f"{BASE}/cmd/ack") as sub, running(bridge):
+        await eventually(lambda: bridge.stats.connected)
+        await publish(broker, '{"id": "d1", "x": 12, "y": 40, "source": "team-2"}', topic=topic)
+        async with asyncio.timeout(10):
+            got = await anext(aiter(bridge.commands()))
+        assert got == DetectionCommand("d1", 12.0, 40.0, "team-2", 1.0)
+        await publish(broker, '{"id": "d2", "x": 12, "y": 40, "confidence": 2}', topic=topic)
+        bad = await sub.wait_for(f"{BASE}/cmd/ack", lambda d: d["id"] == "d2")
+        assert bad.doc["command"] == "detection" and bad.doc["accepted"] is False
+        assert bad.doc["reason"] == "detection.confidence: a probability in (0, 1] (got 2)"
+        await publish(broker, '{"id": "d3", "command": "land"}', topic=topic)
+        land = await sub.wait_for(f"{BASE}/cmd/ack", lambda d: d["id"] == "d3")
+        assert land.doc["reason"] == 'command: only detection here (got "land")'
+        # QoS 1 may deliver twice: the same id is a duplicate, never fed twice.
+        await publish(broker, '{"id": "d1", "x": 12, "y": 40, "source": "team-2"}', topic=topic)
+        dup = await sub.wait_for(f"{BASE}/cmd/ack", lambda d: d["reason"].startswith("duplicate"))
+        assert dup.doc["id"] == "d1"
+        assert bridge.command_nowait() is None
 
 
 async def test_a_full_command_queue_rejects_instead_of_growing(broker: Broker) -> None:

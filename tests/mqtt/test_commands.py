@@ -15,6 +15,7 @@ from bee_gcs.commands import (
     Command,
     CommandId,
     LandCommand,
+    DetectionCommand,
     PauseCommand,
     RejoinCommand,
     RemoveHotspotCommand,
@@ -90,6 +91,56 @@ def read(payload: bytes, **kwargs: Any) -> Command | Rejection:
 def test_valid_commands(doc: dict[str, Any], expected: Command) -> None:
     assert parse(doc) == expected
     assert read(json.dumps(doc).encode()) == expected
+
+
+def test_a_detection_on_the_detections_topic_needs_no_command_key() -> None:
+    lat, lon = cells_to_wgs84([30.0, 20.0], origin=ORIGIN, cell_m=GRID.cell_m)
+    doc = {"id": "d1", "lat": float(lat), "lon": float(lon), "confidence": 0.8, "source": " cam "}
+    got = read(json.dumps(doc).encode(), implied="detection")
+    assert isinstance(got, DetectionCommand)
+    assert (got.id, got.source, got.confidence) == ("d1", "cam", 0.8)
+    assert got.x == pytest.approx(30.0, abs=1e-6) and got.y == pytest.approx(20.0, abs=1e-6)
+    # The same object with its command named goes through the one path from anywhere.
+    assert parse({**doc, "command": "detection"}) == got
+    # Only detections on that topic.
+    assert read(b'{"id": "d2", "command": "rtl"}', implied="detection") == Rejection(
+        "d2", "rtl", 'command: only detection here (got "rtl")'
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "reason"),
+    [
+        ({"x": 1, "y": 2}, "detection.source: required field is missing (who detected it)"),
+        (
+            {"x": 1, "y": 2, "source": ""},
+            'detection.source: a non-empty string of at most 64 characters (got "")',
+        ),
+        (
+            {"x": 1, "y": 2, "source": 3},
+            "detection.source: a non-empty string of at most 64 characters (got 3)",
+        ),
+        (
+            {"x": 1, "y": 2, "source": "c", "confidence": 0},
+            "detection.confidence: a probability in (0, 1] (got 0)",
+        ),
+        (
+            {"x": 1, "y": 2, "source": "c", "confidence": 1.5},
+            "detection.confidence: a probability in (0, 1] (got 1.5)",
+        ),
+        (
+            {"x": 1, "y": 2, "source": "c", "confidence": "high"},
+            'detection.confidence: must be a number (got "high")',
+        ),
+        ({"x": 100, "y": 2, "source": "c"}, "detection.x: 100 is outside the grid (0..99)"),
+        ({"source": "c"}, "detection: give x and y, or lat and lon (got source)"),
+        ({"x": 1, "y": 2, "source": "c", "weight": 2}, "detection: unknown key 'weight'"),
+    ],
+)
+def test_bad_detections_are_rejected_naming_the_field(args: dict[str, Any], reason: str) -> None:
+    assert read(json.dumps({"id": "d", **args}).encode(), implied="detection") == Rejection(
+        "d", "detection", reason
+    )
 
 
 def test_add_hotspot_in_wgs84_is_converted_to_cells() -> None:
@@ -171,7 +222,7 @@ def test_unreadable_payloads_are_rejected_without_an_id(payload: bytes, reason: 
             Rejection(
                 "a",
                 None,
-                'command: unknown command "fly_away" (known: add_hotspot, '
+                'command: unknown command "fly_away" (known: add_hotspot, detection, '
                 "land, pause, rejoin, remove_hotspot, resume, rtl)",
             ),
         ),
@@ -180,7 +231,7 @@ def test_unreadable_payloads_are_rejected_without_an_id(payload: bytes, reason: 
             Rejection(
                 "a",
                 None,
-                "command: unknown command 3 (known: add_hotspot, land, "
+                "command: unknown command 3 (known: add_hotspot, detection, land, "
                 "pause, rejoin, remove_hotspot, resume, rtl)",
             ),
         ),
@@ -189,7 +240,7 @@ def test_unreadable_payloads_are_rejected_without_an_id(payload: bytes, reason: 
             Rejection(
                 "a",
                 None,
-                'command: unknown command "RTL" (known: add_hotspot, land, '
+                'command: unknown command "RTL" (known: add_hotspot, detection, land, '
                 "pause, rejoin, remove_hotspot, resume, rtl)",
             ),
         ),
@@ -380,10 +431,23 @@ def test_any_bytes_give_a_command_or_a_rejection(payload: bytes) -> None:
 
 @given(
     st.sampled_from(
-        ["pause", "resume", "rtl", "land", "rejoin", "add_hotspot", "remove_hotspot", "x"]
+        [
+            "pause",
+            "resume",
+            "rtl",
+            "land",
+            "rejoin",
+            "add_hotspot",
+            "remove_hotspot",
+            "detection",
+            "x",
+        ]
     ),
     st.dictionaries(
-        st.sampled_from(["sysid", "x", "y", "lat", "lon", "weight", "index", "other"]), _json
+        st.sampled_from(
+            ["sysid", "x", "y", "lat", "lon", "weight", "index", "confidence", "source", "other"]
+        ),
+        _json,
     ),
 )
 def test_any_object_gives_a_command_or_a_rejection_naming_the_field(
