@@ -15,6 +15,7 @@ from bee_gcs import coverage as cov
 from bee_gcs.commands import (
     AddHotspotCommand,
     Command,
+    DetectionCommand,
     LandCommand,
     PauseCommand,
     RemoveHotspotCommand,
@@ -46,15 +47,38 @@ def obey(f: Flight, command: Command, tg: asyncio.TaskGroup) -> str:
         return _pause(f, command)
     if isinstance(command, RtlCommand | LandCommand):
         return _home(f, command, tg)
-    if isinstance(command, AddHotspotCommand | RemoveHotspotCommand):
+    if isinstance(command, AddHotspotCommand | RemoveHotspotCommand | DetectionCommand):
         if f.phase not in _BEFORE_RETURN:
             return f"the survey is over (phase {f.phase})"
+        if isinstance(command, DetectionCommand):
+            return _detection(f, command)
         if isinstance(command, AddHotspotCommand):
             f.coverage = cov.with_hotspot(f.coverage, command.x, command.y, command.weight)
             log.info("hotspot added at (%g, %g), weight %g", command.x, command.y, command.weight)
             return ""
         return _remove_hotspot(f, command)
     return f"unknown command {command.name}"
+
+
+def _detection(f: Flight, command: DetectionCommand) -> str:
+    """A hotspot seen by someone else: one more to place a sensor at, as add_hotspot does."""
+    f.coverage = cov.with_hotspot(f.coverage, command.x, command.y, 1.0)
+    message = f"detection at ({command.x:g}, {command.y:g}) by {command.source}"
+    log.info("%s, confidence %g", message, command.confidence)
+    if f.bridge is not None:
+        f.bridge.event(
+            "hotspot_detected",
+            t_s=f.clock.now_s(),
+            message=message,
+            data={
+                "index": f.coverage.n_hotspots - 1,
+                "x": command.x,
+                "y": command.y,
+                "confidence": command.confidence,
+                "source": command.source,
+            },
+        )
+    return ""
 
 
 def _pause(f: Flight, command: PauseCommand | ResumeCommand) -> str:

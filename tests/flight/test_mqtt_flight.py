@@ -16,10 +16,12 @@ from pathlib import Path
 from typing import Any
 
 import aiomqtt
+import numpy as np
 import pytest
 
 from bee_gcs.errors import AbortedError
 from bee_gcs.flight import FlightOutcome, FlyOptions, fly
+from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.mission import Mission
 from sitl_stub.process import Stub, open_stub
 from tests.flight.helpers import free_udp_port, read_metrics, small_mission, until
@@ -199,6 +201,41 @@ async def test_added_hotspot_gets_covered(broker: Broker, tmp_path: Path) -> Non
     placements = json.loads((tmp_path / "placements.geojson").read_text())
     covered_at = [f["properties"]["hotspot_xy"] for f in placements["features"]]
     assert list(new_xy) in covered_at, covered_at
+
+
+async def test_a_detection_from_the_detections_topic_gets_a_sensor(
+    broker: Broker, tmp_path: Path
+) -> None:
+    mission = with_mqtt(small_mission(vehicles=2), broker.url(prefix="bee"))
+    base = base_of(mission)
+    lat, lon = cell_to_wgs84(mission, np.array([34.0, 34.0]))  # far from the four hotspots
+    seen: list[dict[str, Any]] = []
+
+    async def camera_pipeline(stub: Stub) -> None:
+        async with listening(broker, f"{base}/cmd/ack") as ears:
+            await ears.client.subscribe(f"{base}/events", qos=1)
+            await ears.client.subscribe(f"{base}/status", qos=1)
+            await ears.wait_for(
+                f"{base}/status", lambda d: d["phase"] == "survey", timeout_s=_WAIT_S
+            )
+            detection = {"id": "cam-1", "lat": float(lat), "lon": float(lon), "source": "uav-9"}
+            await ears.client.publish(f"{base}/detections", json.dumps(detection), qos=1)
+            seen.append(await ack_of(ears, base, "cam-1"))
+            event = await ears.wait_for(
+                f"{base}/events", lambda d: d["event"] == "hotspot_detected", timeout_s=_WAIT_S
+            )
+            seen.append(event.doc)
+
+    outcome, truth = await fly_with_stub(mission, tmp_path, during=camera_pipeline)
+    ack, event = seen
+    assert ack["accepted"] and ack["command"] == "detection", ack
+    assert event["data"]["source"] == "uav-9" and event["data"]["index"] == 4
+    assert outcome.status == "completed"
+    assert outcome.covered == outcome.n_hotspots == 5
+    assert_all_down(truth)
+    placements = json.loads((tmp_path / "placements.geojson").read_text())
+    covered_at = [f["properties"]["hotspot_xy"] for f in placements["features"]]
+    assert [34.0, 34.0] in [[round(c, 6) for c in xy] for xy in covered_at], covered_at
 
 
 async def test_malformed_and_unknown_commands_are_rejected(broker: Broker, tmp_path: Path) -> None:
