@@ -7,7 +7,7 @@ import asyncio
 import logging
 import sys
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -26,6 +26,7 @@ from bee_gcs.errors import (
     MissionFailedError,
     ParamsError,
 )
+from bee_gcs.map.settings import MapSettings, make_settings
 from bee_gcs.metrics import document, dumps
 from bee_gcs.mission import Mission
 from bee_gcs.mission_file import load_mission
@@ -139,11 +140,39 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="a log that does not fit the mission (vehicles, grid, origin) is an error (exit 2)",
     )
+    _add_map_arguments(rep, what="the replay on a map with a timeline, until Ctrl-C")
 
     from bee_gcs.sweep.command import add_parser as add_sweep
 
     add_sweep(sub)
     return parser
+
+
+def _add_map_arguments(parser: argparse.ArgumentParser, *, what: str) -> None:
+    parser.add_argument(
+        "--map",
+        metavar="[HOST:]PORT",
+        help=f"serve {what} (docs/MAP.md); beyond 127.0.0.1 it needs a token",
+    )
+    parser.add_argument(
+        "--map-viewers", action="store_true", help="with --map: pages without the token may watch"
+    )
+    parser.add_argument("--map-tiles", metavar="URL", help="with --map: a {z}/{x}/{y} tile URL")
+    parser.add_argument(
+        "--map-mbtiles", type=Path, metavar="FILE", help="with --map: base map from an .mbtiles"
+    )
+
+
+def _map_settings(args: argparse.Namespace) -> MapSettings | None:
+    """The map's settings from the flags, checked before any work (MapConfigError: exit 2)."""
+    if args.map is None:
+        for flag in ("map_viewers", "map_tiles", "map_mbtiles"):
+            if getattr(args, flag):
+                raise InputError(f"--{flag.replace('_', '-')}: needs --map [HOST:]PORT")
+        return None
+    return make_settings(
+        args.map, viewers=args.map_viewers, tiles_url=args.map_tiles, mbtiles=args.map_mbtiles
+    )
 
 
 def _configure_logging(verbosity: int) -> None:
@@ -320,6 +349,7 @@ def _replay(args: argparse.Namespace) -> int:
         check_output_file("--json", args.json)
     if args.report is not None:
         check_output_dir("--report", args.report)
+    map_settings = _map_settings(args)
     mission = load_mission(args.mission)
     options = ReplayOptions(
         json_path=args.json,
@@ -328,9 +358,19 @@ def _replay(args: argparse.Namespace) -> int:
         forward=args.forward,
         mqtt=args.mqtt,
         strict=args.strict,
+        timeline=map_settings is not None,
     )
     summary = asyncio.run(replay(args.tlog, mission, options))
     print(summary)
+    if map_settings is not None and summary.timeline is not None:
+        from bee_gcs.replay.timeline import serve_timeline
+
+        def ready(url: str) -> None:
+            print(f"map: {url} (Ctrl-C to stop)", flush=True)
+
+        # Ctrl-C closes the map; the replay itself is complete, so that is a normal end.
+        with suppress(KeyboardInterrupt):
+            asyncio.run(serve_timeline(map_settings, mission, summary.timeline, ready=ready))
     return EXIT_OK
 
 

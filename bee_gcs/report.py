@@ -385,7 +385,13 @@ def write_index(
         if name in missing:
             continue
         href = esc(name, quote=True)
-        if os.path.splitext(name)[1].lower() in (".png", ".svg", ".jpg"):
+        if os.path.splitext(name)[1].lower() == ".html":
+            parts.append(
+                f'<figure><iframe src="{href}" title="{esc(caption, quote=True)}" '
+                'style="width:100%;height:640px;border:1px solid #ccc"></iframe>'
+                f"<figcaption>{esc(caption)}</figcaption></figure>"
+            )
+        elif os.path.splitext(name)[1].lower() in (".png", ".svg", ".jpg"):
             parts.append(
                 f'<figure><img src="{href}" alt="{esc(caption, quote=True)}">'
                 f"<figcaption>{esc(caption)}</figcaption></figure>"

@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import base64
 import math
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -18,29 +17,11 @@ from numpy.typing import NDArray
 from bee_gcs.coverage import CoverageState
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.mission import Mission
+from bee_gcs.mqtt.payloads import SwarmSnapshot, VehicleSnapshot
 
 Json = dict[str, Any]
 _MAX_HEAT_SIDE = 128  # heat layers are downsampled to at most this many cells a side
 _MAX_GRID_LINES = 50  # per axis; a 1,000-cell grid draws every 20th line
-
-
-@dataclass(frozen=True)
-class VehicleView:
-    """One vehicle on the map at one instant (None: not known yet)."""
-
-    key: str  # unique on the page: the sysid, or "link/sysid" when several links share one
-    sysid: int
-    lat_deg: float | None
-    lon_deg: float | None
-    heading_deg: float | None
-    rel_alt_m: float | None
-    battery_pct: float | None
-    mode: str
-    armed: bool
-    role: str
-    link_age_s: float
-    setpoint_lat_deg: float | None = None
-    setpoint_lon_deg: float | None = None
 
 
 def mission_doc(mission: Mission) -> Json:
@@ -81,19 +62,26 @@ def mission_doc(mission: Mission) -> Json:
 
 def frame(
     mission: Mission,
+    swarm: SwarmSnapshot,
     *,
-    t_s: float,
-    phase: str,
-    vehicles: Iterable[VehicleView],
     coverage: CoverageState | None,
+    heat: bool = True,
     posterior: NDArray[np.float64] | None = None,
     detections: Sequence[tuple[float, float]] = (),
 ) -> Json:
-    """One update: vehicles, hotspots as they stand, the coverage (and posterior) layers."""
+    """One update: vehicles, hotspots as they stand, the coverage (and posterior) layers.
+
+    `heat=False` leaves the heat layer out (a replay timeline carries it in some frames only).
+    """
+    setpoints = [v.setpoint_xy for v in swarm.vehicles if v.setpoint_xy is not None]
+    setpoint_ll = iter(_latlon(mission, setpoints))
     doc: Json = {
-        "t_s": round(t_s, 2),
-        "phase": phase,
-        "vehicles": [_vehicle(v) for v in vehicles],
+        "t_s": round(swarm.t_s, 2),
+        "phase": swarm.phase,
+        "vehicles": [
+            _vehicle(v, next(setpoint_ll) if v.setpoint_xy is not None else None)
+            for v in swarm.vehicles
+        ],
         "detections": [[_round(lat, 7), _round(lon, 7)] for lat, lon in detections],
     }
     if coverage is not None:
@@ -103,7 +91,8 @@ def frame(
             for ll, w, c in zip(hotspots, coverage.weights, coverage.covered, strict=True)
         ]
         doc["coverage"] = {"covered": coverage.n_covered, "total": coverage.n_hotspots}
-        doc["heat"] = heat_layer(coverage.visits)
+        if heat:
+            doc["heat"] = heat_layer(coverage.visits)
     if posterior is not None:
         doc["posterior"] = heat_layer(posterior, scale_max=1.0)
     return doc
@@ -130,12 +119,9 @@ def heat_layer(grid: NDArray[Any], *, scale_max: float | None = None) -> Json:
     }
 
 
-def _vehicle(v: VehicleView) -> Json:
-    setpoint = None
-    if v.setpoint_lat_deg is not None and v.setpoint_lon_deg is not None:
-        setpoint = [_round(v.setpoint_lat_deg, 7), _round(v.setpoint_lon_deg, 7)]
+def _vehicle(v: VehicleSnapshot, setpoint: list[float] | None) -> Json:
     return {
-        "key": v.key,
+        "key": str(v.sysid),
         "sysid": v.sysid,
         "lat": _round(v.lat_deg, 7),
         "lon": _round(v.lon_deg, 7),
@@ -145,7 +131,7 @@ def _vehicle(v: VehicleView) -> Json:
         "mode": v.mode,
         "armed": v.armed,
         "role": v.role,
-        "link_age_s": _round(v.link_age_s if math.isfinite(v.link_age_s) else None, 1),
+        "link_age_s": _round(v.age_s, 1),
         "setpoint": setpoint,
     }
 

@@ -54,6 +54,5 @@ def static_map_html(mission: dict[str, Any], frame: dict[str, Any]) -> str:
     return page
 
 
-def write_static_map(path: Path, mission: dict[str, Any], frame: dict[str, Any]) -> Path:
+def write_static_map(path: Path, mission: dict[str, Any], frame: dict[str, Any]) -> None:
     path.write_text(static_map_html(mission, frame), encoding="utf-8")
-    return path

@@ -85,14 +85,31 @@ class VehicleSnapshot:
     # The vehicle's part in the flight, passed through as the flight names it (plan,
     # returning, lost, pilot, "autopilot failsafe: MODE", quarantined, down, home, ...).
     role: str = "-"
+    heading_deg: float | None = None
+    age_s: float | None = None  # mission seconds since the vehicle was last heard
+    setpoint_xy: tuple[float, float] | None = None  # the plan's current setpoint, grid cells
 
     @classmethod
-    def of(cls, state: VehicleState, *, xy: Iterable[float] | None, role: str) -> VehicleSnapshot:
+    def of(
+        cls,
+        state: VehicleState,
+        *,
+        xy: Iterable[float] | None,
+        role: str,
+        now_s: float | None = None,
+        setpoint_xy: Iterable[float] | None = None,
+    ) -> VehicleSnapshot:
         """From a link's telemetry and the vehicle's grid position (nan or None: unknown)."""
         x: float | None = None
         y: float | None = None
         if xy is not None:
             x, y = (float(v) for v in xy)
+        setpoint: tuple[float, float] | None = None
+        if setpoint_xy is not None:
+            sx, sy = (float(v) for v in setpoint_xy)
+            if math.isfinite(sx) and math.isfinite(sy):
+                setpoint = (sx, sy)
+        age = None if now_s is None else _finite(state.age_s(now_s))
         return cls(
             sysid=state.sysid,
             x=_finite(x),
@@ -106,6 +123,9 @@ class VehicleSnapshot:
             armed=state.armed,
             link_pct=state.link.quality_pct,
             role=role,
+            heading_deg=state.heading_deg,
+            age_s=age,
+            setpoint_xy=setpoint,
         )
 
 

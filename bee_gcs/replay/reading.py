@@ -20,6 +20,7 @@ from bee_gcs.link.tlog import TlogFrame, decoder, parse_clock_marker
 from bee_gcs.link.vehicle import LAND_MODE, RTL_MODE, mode_name
 from bee_gcs.mission import Mission
 from bee_gcs.model import Autopilot, LandedState
+from bee_gcs.mqtt.payloads import CoverageSnapshot, SwarmSnapshot, VehicleSnapshot
 from bee_gcs.replay.reconstruction import Reconstruction
 
 # A sample counts for coverage and tracks at >= this fraction of survey_altitude_m: the
@@ -27,6 +28,7 @@ from bee_gcs.replay.reconstruction import Reconstruction
 AT_ALTITUDE = 0.9
 # Modes in which a vehicle is going home, not surveying (fly stops accounting when it
 # sends them home; a return flight over uncovered hotspots does not place sensors).
+_UNKNOWN_HEADING = 65535  # GLOBAL_POSITION_INT.hdg when the vehicle does not know
 _RETURN_MODES = frozenset({*RTL_MODE.values(), *LAND_MODE.values(), "SMART_RTL", "AUTO.PRECLAND"})
 # Failsafes named by the autopilots' STATUSTEXT; CRITICAL and worse count whatever they say.
 _FAILSAFE_WORDS = ("failsafe", "fail-safe")
@@ -71,6 +73,7 @@ class VehicleRecord:
         self.lat_deg = math.nan
         self.lon_deg = math.nan
         self.rel_alt_m = math.nan
+        self.heading_deg: float | None = None
         self.fresh = False  # a position sample since the last tick
         self.mode_changes: list[tuple[float, str]] = []
         self.failsafes: list[str] = []
@@ -85,6 +88,14 @@ class VehicleRecord:
 
     def surveying(self, alt_min_m: float) -> bool:
         return self.armed and self.rel_alt_m >= alt_min_m and self.mode not in _RETURN_MODES
+
+    def role(self, alt_min_m: float) -> str:
+        """The part the log shows the vehicle playing (a log cannot tell the plan's intent)."""
+        if not self.armed:
+            return "down"
+        if self.mode in _RETURN_MODES:
+            return "returning"
+        return "plan" if self.surveying(alt_min_m) else "-"
 
     def note(self, events: list[Any], event: Any) -> None:
         if len(events) < _EVENTS_KEPT:
@@ -204,9 +215,10 @@ class LogReplay:
         v.armed = armed
 
     def _on_position(self, v: VehicleRecord, m: tuple[Any, ...]) -> None:
-        _, lat, lon, _, rel_alt, *_ = m
+        _, lat, lon, _, rel_alt, _, _, _, hdg, *_ = m
         if lat == 0 and lon == 0:  # no position yet (ArduPilot before its first fix)
             return
+        v.heading_deg = None if hdg == _UNKNOWN_HEADING else hdg * 0.01
         v.lat_deg = lat * 1e-7
         v.lon_deg = lon * 1e-7
         v.rel_alt_m = rel_alt * 1e-3
@@ -273,6 +285,31 @@ class LogReplay:
                 v.armed_since_s = None
 
     # -- results ---------------------------------------------------------------------------------
+
+    def snapshot(self) -> SwarmSnapshot:
+        """The swarm as the log has shown it so far, as the flight hands it to MQTT and the map."""
+        vehicles = tuple(
+            VehicleSnapshot(
+                sysid=v.sysid,
+                x=float(self.swarm.positions[v.index, 0]),
+                y=float(self.swarm.positions[v.index, 1]),
+                lat_deg=None if math.isnan(v.lat_deg) else v.lat_deg,
+                lon_deg=None if math.isnan(v.lon_deg) else v.lon_deg,
+                rel_alt_m=None if math.isnan(v.rel_alt_m) else v.rel_alt_m,
+                battery_pct=v.battery_pct,
+                mode=v.mode,
+                armed=v.armed,
+                role=v.role(self.alt_min_m),
+                heading_deg=v.heading_deg,
+            )
+            for v in self.order
+        )
+        return SwarmSnapshot(
+            t_s=self.t_s,
+            phase="replay",
+            vehicles=vehicles,
+            coverage=CoverageSnapshot.of(self.swarm.coverage, elapsed_s=self.t_s),
+        )
 
     def by_sysid(self) -> list[VehicleRecord]:
         return sorted(self.order, key=lambda v: v.sysid)

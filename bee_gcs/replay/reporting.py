@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -12,8 +12,11 @@ import numpy as np
 
 from bee_gcs import metrics, report
 from bee_gcs.geo import wgs84_to_cell
+from bee_gcs.map.frames import mission_doc
+from bee_gcs.map.static_page import write_static_map
 from bee_gcs.mission import Mission
 from bee_gcs.replay.reading import LogReplay
+from bee_gcs.replay.timeline import final_frame
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +34,7 @@ class ReplaySummary:
     time_to_cover_all_s: float | None
     duration_s: float
     mismatches: int = 0  # ways the log does not fit the mission (logged as warnings)
+    timeline: tuple[dict[str, Any], ...] | None = field(default=None, repr=False, compare=False)
 
     def __str__(self) -> str:
         ids = ", ".join(str(v) for v in self.vehicles) or "none"
@@ -152,6 +156,11 @@ def write_report(folder: Path, state: LogReplay, doc: dict[str, Any]) -> None:
             lambda p: report.write_placements(p, c, mission, vehicle_ids=ids),
         ),
         ("tracks.csv", "every position sample", lambda p: report.write_tracks_csv(p, tracks)),
+        (
+            "map.html",
+            "the final map (opens from disk, no internet needed)",
+            lambda p: write_static_map(p, mission_doc(mission), final_frame(state)),
+        ),
     ]
     files = []
     for name, caption, write in writers:

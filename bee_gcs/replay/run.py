@@ -22,6 +22,7 @@ from bee_gcs.replay.matching import mismatches
 from bee_gcs.replay.reading import WANTED, LogReplay
 from bee_gcs.replay.reporting import ReplaySummary, run_metrics, write_report
 from bee_gcs.replay.streaming import stream
+from bee_gcs.replay.timeline import Timeline
 
 log = logging.getLogger(__name__)
 
@@ -36,6 +37,7 @@ class ReplayOptions:
     forward: str | None = None  # with speed: raw frames to this MAVLink URL
     mqtt: str | None = None  # with speed: swarm state through the MQTT bridge
     strict: bool = False  # a log that does not fit the mission is an error, not a warning
+    timeline: bool = False  # keep map frames for `replay --map`
 
 
 async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> ReplaySummary:
@@ -50,17 +52,24 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
     streaming = options.speed is not None
     reader = TlogReader(tlog_path, wanted=None if options.forward else WANTED)
     state = LogReplay(mission, batch_ticks=1 if streaming else 256)
+    timeline = Timeline(mission) if options.timeline else None
     try:
         if options.speed is not None:
             await stream(
                 reader, state, speed=options.speed, forward=options.forward, mqtt=options.mqtt
             )
+        elif timeline is not None:
+            for fr in reader:
+                state.feed(fr)
+                timeline.sample(state)
         else:
             for fr in reader:
                 state.feed(fr)
     except OSError as exc:
         raise LogError(str(tlog_path), f"cannot read: {exc.strerror or exc}") from exc
     state.finish()
+    if timeline is not None and state.order:
+        timeline.finish(state)
     if reader.records == 0:
         raise LogError(
             str(tlog_path),
@@ -127,6 +136,7 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
         time_to_cover_all_s=run.time_to_cover_all_s,
         duration_s=state.t_s,
         mismatches=len(problems),
+        timeline=None if timeline is None else tuple(timeline.frames),
     )
 
 

@@ -5,18 +5,13 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import math
 import time
 from collections.abc import AsyncIterator, Callable
-from typing import TYPE_CHECKING
 
 from bee_gcs.errors import InputError
 from bee_gcs.link.tlog import TlogReader
 from bee_gcs.link.transport import open_transport
 from bee_gcs.replay.reading import LogReplay
-
-if TYPE_CHECKING:
-    from bee_gcs.mqtt import SwarmSnapshot
 
 log = logging.getLogger(__name__)
 
@@ -74,39 +69,13 @@ async def stream(
                         )
                     published = len(state.swarm.covered_events)
                 if bridge is not None and time.monotonic() >= next_update_s:
-                    bridge.update(_snapshot(state))  # the bridge samples the latest anyway
+                    bridge.update(state.snapshot())  # the bridge samples the latest anyway
                     next_update_s = time.monotonic() + _SNAPSHOT_PERIOD_S
             if bridge is not None:
-                bridge.update(_snapshot(state))
+                bridge.update(state.snapshot())
         finally:
             for task in background:
                 task.cancel()
-
-
-def _snapshot(state: LogReplay) -> SwarmSnapshot:
-    from bee_gcs.mqtt import CoverageSnapshot, SwarmSnapshot, VehicleSnapshot
-
-    vehicles = tuple(
-        VehicleSnapshot(
-            sysid=v.sysid,
-            x=float(state.swarm.positions[v.index, 0]),
-            y=float(state.swarm.positions[v.index, 1]),
-            lat_deg=None if math.isnan(v.lat_deg) else v.lat_deg,
-            lon_deg=None if math.isnan(v.lon_deg) else v.lon_deg,
-            rel_alt_m=None if math.isnan(v.rel_alt_m) else v.rel_alt_m,
-            battery_pct=v.battery_pct,
-            mode=v.mode,
-            armed=v.armed,
-            role="plan" if v.surveying(state.alt_min_m) else "-",
-        )
-        for v in state.order
-    )
-    return SwarmSnapshot(
-        t_s=state.t_s,
-        phase="replay",
-        vehicles=vehicles,
-        coverage=CoverageSnapshot.of(state.swarm.coverage, elapsed_s=state.t_s),
-    )
 
 
 @contextlib.asynccontextmanager

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
 
 from bee_gcs import coverage
 from bee_gcs.geo import cell_to_wgs84
-from bee_gcs.map.frames import VehicleView, frame, mission_doc
+from bee_gcs.map.frames import frame, mission_doc
 from bee_gcs.map.static_page import write_static_map
 from bee_gcs.mission_file import load_mission
+from bee_gcs.mqtt.payloads import SwarmSnapshot, VehicleSnapshot
 from tests.map.browser import js, open_browser, screenshot, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -20,12 +22,11 @@ ROLES = ("plan", "returning", "lost", "pilot", "autopilot failsafe: SMART_RTL")
 def test_report_map_opens_from_disk_with_every_vehicle_and_no_commands(tmp_path: Path) -> None:
     mission = load_mission(ROOT / "missions" / "paper-20-hotspots.yaml")
     cov = coverage.for_mission(mission)
-    vehicles = []
+    vehicles: list[VehicleSnapshot] = []
     for i, role in enumerate(ROLES):
         lat, lon = cell_to_wgs84(mission, np.array([[20.0 + 15 * i, 30.0 + 5 * i]]))
         vehicles.append(
-            VehicleView(
-                key=str(i + 1),
+            VehicleSnapshot(
                 sysid=i + 1,
                 lat_deg=float(lat[0]),
                 lon_deg=float(lon[0]),
@@ -35,15 +36,21 @@ def test_report_map_opens_from_disk_with_every_vehicle_and_no_commands(tmp_path:
                 mode="GUIDED",
                 armed=True,
                 role=role,
-                link_age_s=0.2,
+                age_s=0.2,
+                setpoint_xy=(25.0 + 15 * i, 35.0 + 5 * i),
             )
         )
-    page = write_static_map(
-        tmp_path / "map.html",
+    page = tmp_path / "map.html"
+    write_static_map(
+        page,
         mission_doc(mission),
-        frame(mission, t_s=123.4, phase="done", vehicles=vehicles, coverage=cov),
+        frame(mission, SwarmSnapshot(123.4, "done", tuple(vehicles)), coverage=cov),
     )
-    assert "http://" not in page.read_text().split("window.BEE_STATIC", 1)[0]
+    # Nothing is fetched from anywhere: a field laptop has no internet.
+    text = page.read_text()
+    assert "<script src=" not in text
+    assert '<link rel="stylesheet"' not in text
+    assert not re.search(r"url\((https?:)?//", text)
     with open_browser() as page_view:
         page_view.get(page.as_uri())
         wait_until(lambda: js(page_view, "return window.beeMap.frames"), what="the frame drawn")
@@ -59,4 +66,8 @@ def test_report_map_opens_from_disk_with_every_vehicle_and_no_commands(tmp_path:
             js(page_view, "return getComputedStyle(document.getElementById('commands')).display")
             == "none"
         )
+        setpoints = js(
+            page_view, "return [...window.beeMap.vehicles.values()].filter(e => e.setpoint).length"
+        )
+        assert setpoints == len(ROLES)
         screenshot(page_view, "report-static-map")

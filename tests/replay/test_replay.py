@@ -110,6 +110,7 @@ async def test_every_report_file_exists_and_opens(tmp_path: Path, hand_mission: 
         "placements.geojson",
         "tracks.csv",
         "metrics.json",
+        "map.html",
     }
     for ref in refs:
         assert (folder / ref).is_file(), ref

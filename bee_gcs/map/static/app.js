@@ -430,7 +430,10 @@
     const end = timeline.length ? timeline[timeline.length - 1].t_s : 0;
     const scrub = el("tl-scrub");
     scrub.max = String(end);
-    let t = 0, playing = false, lastWall = null, shown = -1;
+    let t = 0, playing = false, lastWall = null, shown = -1, heatShown = -1;
+    // Only some frames carry the heat layer: each frame shows the latest one before it.
+    const heatAt = [];
+    timeline.forEach((f, i) => heatAt.push(f.heat ? i : i ? heatAt[i - 1] : -1));
     function frameAt(time) {
       let lo = 0, hi = timeline.length - 1;
       while (lo < hi) {
@@ -444,7 +447,15 @@
       scrub.value = String(t);
       el("tl-time").textContent = `${fmtClock(t)} / ${fmtClock(end)}`;
       const i = frameAt(t);
-      if (i !== shown && timeline.length) { shown = i; applyFrame(timeline[i]); }
+      if (i !== shown && timeline.length) {
+        shown = i;
+        applyFrame(timeline[i]);
+        const h = heatAt[i];
+        if (h >= 0 && h !== heatShown) {
+          heatShown = h;
+          if (h !== i) heatOverlay = drawHeat(heatOverlay, timeline[h].heat, "coverage (entries per cell)", [255, 80, 0]);
+        }
+      }
     }
     function tick(now) {
       if (playing) {
