@@ -10,7 +10,7 @@ missions:
   - {family: adversarial, layouts: 10, first_layout: 1000}
   - {family: far, layouts: 10, first_layout: 1000}
   - {family: line, layouts: 10, first_layout: 1000}
-algorithms: [abc-levy-assign, abc-levy, abc, pso, pso-levy, lawnmower, greedy]
+algorithms: [abc-search, abc-levy-assign, abc-levy, abc, pso, pso-levy, lawnmower, greedy]
 set:
   limits.max_steps: 600
 seeds: layout

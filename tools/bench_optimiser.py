@@ -36,7 +36,7 @@ from bench_speed import Timing, _large_cells
 
 from bee_gcs import coverage as cov
 from bee_gcs.mission import Mission
-from bee_gcs.optimiser import ALGORITHMS
+from bee_gcs.optimiser import ALGORITHMS, DEFAULT_ALGORITHM
 from bee_gcs.optimiser.planner import Planner
 from bee_gcs.sweep.claims import baseline_claims, levy_claims
 from bee_gcs.sweep.families import FAMILIES, family_mission
@@ -47,6 +47,8 @@ from bee_gcs.sweep.table import ResultsTable
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ROOT / "studies"
 FIXED_LAMBDA = "abc-levy-assign, fixed LevyWeight"
+# The planners held to the quality targets: the assignment planner and the default.
+TARGETED = tuple(dict.fromkeys(("abc-levy-assign", DEFAULT_ALGORITHM)))
 
 
 def sweep(study: str, out: Path, *, workers: int) -> list[dict[str, Any]]:
@@ -133,7 +135,7 @@ def family_sections(
         (str(r["source"]), int(r["layout"])): r["steps_to_cover_all"] for r in fixed
     }
     layouts = sorted({int(r["layout"]) for r in rows})
-    verdicts = ["## The default planner against its targets", ""]
+    verdicts = ["## The default planner and abc-levy-assign against their targets", ""]
     table = [
         "## Families",
         "",
@@ -159,25 +161,26 @@ def family_sections(
             done = [v for v in mine.values() if v is not None]
             lb = [v / bound[s] for s, v in mine.items() if v is not None]
             orc = [v / flown[(family, s)] for s, v in mine.items() if v and flown.get((family, s))]
-            name = f"**{algorithm}**" if algorithm == ALGORITHMS[0] else algorithm
+            name = f"**{algorithm}**" if algorithm in TARGETED else algorithm
             table.append(
                 f"| {family} | {name} | {len(done)}/{len(mine)} | {_fmt(_median(done))} |"
                 f" {_fmt(_median(lb), 2)} | {_fmt(_median(orc), 2)} |"
             )
         model = [m for f, _, _, m in oracle if f == family]
         table.append(f"| {family} | oracle (model) | — | {_fmt(_median(model))} | | |")
-        mine = [v for (f, _), v in results[ALGORITHMS[0]].items() if f == family]
-        med = _median([v for v in mine if v is not None])
         med_oracle = _median([v for (f, _), v in flown.items() if f == family and v is not None])
         greedy = _median([v for (f, _), v in results["greedy"].items() if f == family and v])
-        done_all = all(v is not None for v in mine)
-        ratio = med / med_oracle
-        verdicts.append(
-            f"- {family}: {sum(v is not None for v in mine)}/{len(mine)} covered all; median"
-            f" {med:g} steps against the oracle's {med_oracle:g} (x{ratio:.2f}, target <= 1.25:"
-            f" {'met' if ratio <= 1.25 and done_all else 'MISSED'}); greedy {greedy:g}"
-            f" ({'ahead' if med < greedy else 'NOT ahead'})."
-        )
+        for algorithm in TARGETED:
+            mine = [v for (f, _), v in results[algorithm].items() if f == family]
+            med = _median([v for v in mine if v is not None])
+            done_all = all(v is not None for v in mine)
+            ratio = med / med_oracle
+            verdicts.append(
+                f"- {family}, {algorithm}: {sum(v is not None for v in mine)}/{len(mine)} covered"
+                f" all; median {med:g} steps against the oracle's {med_oracle:g} (x{ratio:.2f},"
+                f" target <= 1.25: {'met' if ratio <= 1.25 and done_all else 'MISSED'}); greedy"
+                f" {greedy:g} ({'ahead' if med < greedy else 'NOT ahead'})."
+            )
     return [*verdicts, "", *table]
 
 
@@ -267,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
         " Every planner run below is a row of a `bee-gcs sweep` of a study in `studies/`.",
         "",
         "Held out: the family layouts come from bee_gcs/sweep/families.py with seeds 1000"
-        f" and up. The default planner's knobs (`{ALGORITHMS[0]}`, `AssignParams`) were chosen"
+        " and up. `abc-levy-assign`'s knobs (`AssignParams`) were chosen"
         " on development layouts from other generators: seeds 0-9 of uniform, clusters and"
         " adversarial, 3, 5 and 8 vehicles, paper-size grid. `far` and `line` were never used"
         " for a choice. docs/ALGORITHM.md describes the default planner.",

@@ -16,15 +16,6 @@ from bee_gcs.metrics import dumps
 from bee_gcs.mission import Mission
 from bee_gcs.simulate import run_once
 
-# The metrics JSON keys of a run that get a column of their own (the rest go in `extra`).
-METRIC_COLUMNS = (
-    "covered",
-    "n_hotspots",
-    "steps_to_cover_all",
-    "time_to_cover_all_s",
-    "path_length_m",
-    "min_separation_m",
-)
 PARAM_PREFIX = "param."
 
 
@@ -95,8 +86,9 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     }
     for path, value in spec.parameters:
         row[PARAM_PREFIX + path] = _column_value(value)
-    for name in METRIC_COLUMNS:
-        row[name] = metrics[name]
+    for name, value in metrics.items():  # the contract's keys, then what a run adds
+        if name != "seed":
+            row[name] = json.dumps(value) if isinstance(value, dict) else value
     row["metrics_json"] = dumps(metrics)
     if spec.keep_visits:
         row["grid_x"], row["grid_y"] = run.coverage.grid_shape

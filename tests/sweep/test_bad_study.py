@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from bee_gcs.cli import main
+from bee_gcs.optimiser import ALGORITHMS
 from bee_gcs.sweep import engine
 
 from .conftest import PAPER, ROOT
@@ -49,8 +50,8 @@ seeds: 0
     assert _sweep(study, tmp_path / "out", capsys) == [
         f"{study}:4:13: missions[1].family: unknown family, expected one of uniform,"
         " clusters, adversarial, far, line (got 'spiral')",
-        f"{study}:5:24: algorithms[1]: unknown algorithm, expected one of abc-levy-assign,"
-        " abc-levy, abc, pso, pso-levy, lawnmower, greedy (got 'abc-levi')",
+        f"{study}:5:24: algorithms[1]: unknown algorithm, expected one of"
+        f" {', '.join(ALGORITHMS)} (got 'abc-levi')",
         f"{study}:7:3: grid.algorithm.levy_wieght: unknown parameter: algorithm has no key"
         " 'levy_wieght', expected one of name, levy_weight, params",
         f"{study}:8:3: grid.hotspots.sigma: unknown parameter: hotspots has no key 'sigma',"
