@@ -141,6 +141,12 @@ def _parser() -> argparse.ArgumentParser:
         help="a log that does not fit the mission (vehicles, grid, origin) is an error (exit 2)",
     )
     _add_map_arguments(rep, what="the replay on a map with a timeline, until Ctrl-C")
+    rep.add_argument(
+        "--truth",
+        type=Path,
+        metavar="FILE",
+        help="true hotspots (GeoJSON Points): recompute found and placed from the tracks",
+    )
 
     from bee_gcs.sweep.command import add_parser as add_sweep
 
@@ -359,6 +365,7 @@ def _replay(args: argparse.Namespace) -> int:
         mqtt=args.mqtt,
         strict=args.strict,
         timeline=map_settings is not None,
+        truth=args.truth,
     )
     summary = asyncio.run(replay(args.tlog, mission, options))
     print(summary)

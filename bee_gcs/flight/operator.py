@@ -61,8 +61,9 @@ def obey(f: Flight, command: Command, tg: asyncio.TaskGroup) -> str:
 
 
 def _detection(f: Flight, command: DetectionCommand) -> str:
-    """A hotspot seen by someone else: one more to place a sensor at, as add_hotspot does."""
-    f.coverage = cov.with_hotspot(f.coverage, command.x, command.y, 1.0)
+    """A hotspot seen by someone else: one more to place a sensor at, attributed to an
+    estimate when the flight searches (`coverage.with_detection`, as the camera's)."""
+    f.coverage = cov.with_detection(f.coverage, command.x, command.y)
     message = f"detection at ({command.x:g}, {command.y:g}) by {command.source}"
     log.info("%s, confidence %g", message, command.confidence)
     if f.bridge is not None:

@@ -22,6 +22,7 @@ from bee_gcs.mission import Mission
 from bee_gcs.model import Autopilot, LandedState
 from bee_gcs.mqtt.payloads import CoverageSnapshot, SwarmSnapshot, VehicleSnapshot
 from bee_gcs.replay.reconstruction import Reconstruction
+from bee_gcs.truth import Truth
 
 # A sample counts for coverage and tracks at >= this fraction of survey_altitude_m: the
 # threshold `fly` uses for "at survey altitude" (flight._AT_ALTITUDE).
@@ -105,9 +106,11 @@ class VehicleRecord:
 class LogReplay:
     """Frames in: per-vehicle facts kept here, telemetry ticks handed to `swarm`. No I/O."""
 
-    def __init__(self, mission: Mission, *, batch_ticks: int = 256) -> None:
+    def __init__(
+        self, mission: Mission, *, batch_ticks: int = 256, truth: Truth | None = None
+    ) -> None:
         self.mission = mission
-        self.swarm = Reconstruction(mission, batch_ticks=batch_ticks)
+        self.swarm = Reconstruction(mission, batch_ticks=batch_ticks, truth=truth)
         self.gcs_sysid = mission.link.gcs_sysid
         self.alt_min_m = AT_ALTITUDE * mission.survey_altitude_m
         self.tick_s = 1.0 / mission.rates.telemetry_hz

@@ -3,6 +3,11 @@
 Pure accounting through `coverage.advance` and `metrics.advance_tracks`: ticks
 in (time, fresh positions, who is surveying); coverage, tracks and the
 covered events out. docs/REPLAY.md states which samples count and why.
+
+Given a truth (`replay --truth`), the same tracks also find and place the true
+hotspots through `found.advance`, exactly as `simulate` does: a detection
+becomes a row of the coverage (`coverage.with_detection`), and the accounting
+ends when every true hotspot has its sensor.
 """
 
 from __future__ import annotations
@@ -10,9 +15,11 @@ from __future__ import annotations
 import numpy as np
 
 from bee_gcs import coverage as cov
+from bee_gcs import found as fnd
 from bee_gcs import metrics
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.mission import Mission
+from bee_gcs.truth import Truth
 
 _Tick = tuple[float, list[int], list[float], list[float], list[bool]]
 
@@ -20,13 +27,22 @@ _Tick = tuple[float, list[int], list[float], list[float], list[bool]]
 class Reconstruction:
     """Coverage, tracks and positions of the vehicles heard so far (mutable, owned by a replay)."""
 
-    def __init__(self, mission: Mission, *, batch_ticks: int = 256) -> None:
+    def __init__(
+        self, mission: Mission, *, batch_ticks: int = 256, truth: Truth | None = None
+    ) -> None:
         self.mission = mission
         # Ticks wait in `_pending` until this many, so that their positions are converted
         # to cells in one vectorised call (1 when streaming: positions are live).
         self._batch_ticks = batch_ticks
         self._pending: list[_Tick] = []
-        self.coverage = cov.for_mission(mission, n_vehicles=0)
+        self.coverage = cov.for_mission(
+            mission, n_vehicles=0, searching=True if truth is not None else None
+        )
+        # With a truth: what the tracks found and placed of it. The detector's draws (only
+        # when p_detect < 1) come from the mission seed's detector stream, as in simulate.
+        self.found = None if truth is None else fnd.initial(truth, 0)
+        self._detector = fnd.detector_rng(mission.seed)
+        self.found_events: list[tuple[float, int, int]] = []  # (t_s, true hotspot, sysid)
         self.tracks = metrics.initial_tracks(0)
         self.sysids: list[int] = []  # by coverage index (order of appearance)
         self.positions = np.zeros((0, 2))  # (n, 2) cells at the last tick, nan before any
@@ -80,10 +96,11 @@ class Reconstruction:
     def _account(self, t_s: float, ends: np.ndarray, surveying: np.ndarray) -> None:
         """One tick of fly's `_account`: each vehicle's segment since the last tick.
 
-        Once every hotspot is covered nothing more is accounted: there fly's survey ends.
+        Once every hotspot is covered (with a truth: every true one has its sensor)
+        nothing more is accounted: there fly's survey ends.
         """
         finite = np.all(np.isfinite(ends), axis=1)
-        if self.coverage.all_covered and self.coverage.n_hotspots:
+        if self._done():
             self.positions = np.where(finite[:, None], ends, self.positions)
             return
         start_ok = np.all(np.isfinite(self.positions), axis=1)
@@ -91,22 +108,47 @@ class Reconstruction:
         if surveying.any():
             if self.survey_start_s is None:
                 self.survey_start_s = t_s
-            before = self.coverage.covered
             active = surveying & start_ok
             if active.any():
+                starts = np.where(start_ok[:, None], self.positions, ends)
+                if self.found is not None:
+                    self._find(starts, ends, t_s=t_s, active=active)
+                before = self.coverage.covered  # detection rows included
                 self.coverage = cov.advance(
-                    self.coverage,
-                    np.where(start_ok[:, None], self.positions, ends),
-                    ends,
-                    t_s=t_s,
-                    step=self._step(t_s),
-                    active=active,
+                    self.coverage, starts, ends, t_s=t_s, step=self._step(t_s), active=active
                 )
                 for k in np.flatnonzero(self.coverage.covered & ~before):
                     sysid = self.sysids[int(self.coverage.covered_by[k])]
                     self.covered_events.append((t_s, int(k), sysid))
             self.tracks = metrics.advance_tracks(self.tracks, ends, active=surveying)
         self.positions = np.where(finite[:, None], ends, self.positions)
+
+    def _done(self) -> bool:
+        if self.found is not None:
+            return self.found.truth.count > 0 and self.found.all_placed
+        return self.coverage.all_covered and self.coverage.n_hotspots > 0
+
+    def _find(
+        self, starts: np.ndarray, ends: np.ndarray, *, t_s: float, active: np.ndarray
+    ) -> None:
+        """The true hotspots this tick's segments find (each a detection row) and place."""
+        assert self.found is not None and self.coverage.search is not None
+        self.found, new = fnd.advance(
+            self.found,
+            starts,
+            ends,
+            rng=self._detector,
+            detect_radius=self.coverage.search.detect_radius,
+            p_detect=self.coverage.search.p_detect,
+            cover_radius=self.coverage.cover_radius,
+            t_s=t_s,
+            step=self._step(t_s),
+            active=active,
+        )
+        for i in new.tolist():
+            self.coverage = cov.with_detection(self.coverage, *self.found.truth.xy[i].tolist())
+            sysid = self.sysids[int(self.found.found_by[i])]
+            self.found_events.append((t_s, i, sysid))
 
     def _step(self, t_s: float) -> int:
         """Planning steps of the mission's nominal period since the survey began."""

@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from bee_gcs import coverage as cov
+from bee_gcs import found as fnd
 from bee_gcs import metrics, report
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.map.frames import mission_doc
@@ -85,7 +87,8 @@ def run_metrics(state: LogReplay, source: dict[str, Any]) -> metrics.RunMetrics:
         path_length_cells=state.swarm.tracks.path_length_cells[perm],
         min_separation_cells=state.swarm.tracks.min_separation_cells,
     )
-    c = state.swarm.coverage
+    full = state.swarm.coverage
+    c = cov.listed_only(full)  # the listed hotspots: detection rows are the truth's
     hotspots = [
         {
             "hotspot": k,
@@ -118,9 +121,41 @@ def run_metrics(state: LogReplay, source: dict[str, Any]) -> metrics.RunMetrics:
         "hotspots": hotspots,
         "ignored_sysids": {str(k): n for k, n in sorted(state.ignored_sysids.items())},
     }
+    found = state.swarm.found
+    if found is not None:
+        extra |= metrics.search_fields(found, full)
+        extra["true_hotspots"] = _true_hotspots(state, found)
     return metrics.run_metrics(
         c, tracks, seed=state.mission.seed, cell_m=state.mission.grid.cell_m, extra=extra
     )
+
+
+def _true_hotspots(state: LogReplay, found: fnd.FoundState) -> list[dict[str, Any]]:
+    """Per true hotspot: where, the estimate it is (None: unlisted), found and placed."""
+    sysids = state.swarm.sysids
+
+    def when(done: bool, t_s: float, by: int) -> tuple[float | None, int | None]:
+        return (round(float(t_s), 3), sysids[int(by)]) if done else (None, None)
+
+    out = []
+    truth = found.truth
+    for i in range(truth.count):
+        found_t_s, found_by = when(found.found[i], found.found_t_s[i], found.found_by[i])
+        placed_t_s, placed_by = when(found.placed[i], found.placed_t_s[i], found.placed_by[i])
+        out.append(
+            {
+                "index": i,
+                "x": round(float(truth.xy[i, 0]), 3),
+                "y": round(float(truth.xy[i, 1]), 3),
+                "weight": float(truth.weight[i]),
+                "estimate": int(truth.estimate[i]) if truth.estimate[i] >= 0 else None,
+                "found_t_s": found_t_s,
+                "found_by": found_by,
+                "placed_t_s": placed_t_s,
+                "placed_by": placed_by,
+            }
+        )
+    return out
 
 
 def write_report(folder: Path, state: LogReplay, doc: dict[str, Any]) -> None:

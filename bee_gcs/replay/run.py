@@ -23,6 +23,7 @@ from bee_gcs.replay.reading import WANTED, LogReplay
 from bee_gcs.replay.reporting import ReplaySummary, run_metrics, write_report
 from bee_gcs.replay.streaming import stream
 from bee_gcs.replay.timeline import Timeline
+from bee_gcs.truth import load_truth
 
 log = logging.getLogger(__name__)
 
@@ -38,6 +39,7 @@ class ReplayOptions:
     mqtt: str | None = None  # with speed: swarm state through the MQTT bridge
     strict: bool = False  # a log that does not fit the mission is an error, not a warning
     timeline: bool = False  # keep map frames for `replay --map`
+    truth: Path | None = None  # true hotspots (GeoJSON): found and placed from the tracks
 
 
 async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> ReplaySummary:
@@ -49,9 +51,11 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
     """
     _check(options)
     _check_file(tlog_path)
+    # A bad truth file is refused (MissionError, every problem at once) before the log is read.
+    truth = None if options.truth is None else load_truth(options.truth, mission)
     streaming = options.speed is not None
     reader = TlogReader(tlog_path, wanted=None if options.forward else WANTED)
-    state = LogReplay(mission, batch_ticks=1 if streaming else 256)
+    state = LogReplay(mission, batch_ticks=1 if streaming else 256, truth=truth)
     timeline = Timeline(mission) if options.timeline else None
     try:
         if options.speed is not None:
@@ -94,6 +98,8 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
     if not streaming:
         for t_s, k, sysid in state.swarm.covered_events:
             log.info("hotspot %d covered by vehicle %d at %.1f s", k, sysid, t_s)
+        for t_s, k, sysid in state.swarm.found_events:
+            log.info("true hotspot %d found by vehicle %d at %.1f s", k, sysid, t_s)
     if reader.bad_records:
         log.warning(
             "%s: %d bad records (%d bytes) skipped",
@@ -118,6 +124,7 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
         "clock": state.clock,
         "speedup": state.speedup,
         "mission_mismatches": [str(p) for p in problems],
+        "truth": None if options.truth is None else str(options.truth),
     }
     run = run_metrics(state, source)
     doc = metrics.document(mission.name, mission.algorithm.name, [run])
