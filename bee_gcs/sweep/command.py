@@ -83,14 +83,15 @@ def run(args: argparse.Namespace) -> int:
         f" on {where}",
         file=sys.stderr,
     )
-    started = time.perf_counter()
     with _progress(len(todo.todo)) as advance:
-        written = run_sweep(
+        result = run_sweep(
             todo.todo, table, workers=args.workers, scheduler=args.scheduler, on_row=advance
         )
-    elapsed = time.perf_counter() - started
-    rate = written / elapsed if elapsed > 0 else 0.0
-    print(f"ran {written} runs in {elapsed:.1f} s ({rate:.2f} runs/s); results in {table.runs_dir}")
+    rate = result.written / result.running_s if result.running_s > 0 else 0.0
+    print(
+        f"ran {result.written} runs in {result.running_s:.1f} s ({rate:.2f} runs/s, the"
+        f" cluster's start-up not counted); results in {table.runs_dir}"
+    )
     print(f"report: {write_report(table.read(), out)}")
     return 0
 

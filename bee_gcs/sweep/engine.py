@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -45,6 +46,12 @@ def plan(study: Study, table: ResultsTable, *, resume: bool) -> SweepPlan:
         )
     todo = tuple(spec for spec in study.runs if spec.key not in written)
     return SweepPlan(total=len(study.runs), done=len(study.runs) - len(todo), todo=todo)
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    written: int  # rows written
+    running_s: float  # from the cluster being ready to the last row
 
 
 @contextmanager
@@ -82,14 +89,15 @@ def run_sweep(
     workers: int | None = None,
     scheduler: str | None = None,
     on_row: Callable[[], None] = lambda: None,
-) -> int:
-    """Run `todo` and write each row as it finishes; returns the number of runs written."""
+) -> SweepResult:
+    """Run `todo` and write each row as it finishes."""
     if not todo:
-        return 0
+        return SweepResult(0, 0.0)
     from distributed import as_completed
 
     written = 0
     with open_client(workers=workers, scheduler=scheduler) as client:
+        started = time.perf_counter()
         futures = client.map(  # type: ignore[attr-defined]
             execute, list(todo), key=[f"bee-gcs-run-{spec.key}" for spec in todo]
         )
@@ -98,4 +106,4 @@ def run_sweep(
             future.release()
             written += 1
             on_row()
-    return written
+        return SweepResult(written, time.perf_counter() - started)

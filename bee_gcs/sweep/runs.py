@@ -92,7 +92,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     row["metrics_json"] = dumps(metrics)
     if spec.keep_visits:
         row["grid_x"], row["grid_y"] = run.coverage.grid_shape
-        row["visits"] = np.asarray(run.coverage.visits, dtype=np.int32).ravel().tolist()
+        row["visits"] = np.asarray(run.coverage.visits, dtype=np.int32).ravel()
     row["run_s"] = time.perf_counter() - started
     return row
 

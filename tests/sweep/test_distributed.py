@@ -20,7 +20,7 @@ def test_two_workers_give_the_serial_rows(
     study = load_study(write_study(SMALL))
     assert len(study.runs) == 2 * 2 * 2 * 2  # missions x algorithms x levy weights x seeds
     table = ResultsTable(tmp_path / "out")
-    assert run_sweep(study.runs, table, workers=2) == len(study.runs)
+    assert run_sweep(study.runs, table, workers=2).written == len(study.runs)
     distributed = {row["key"]: row for row in table.read().to_pylist()}
     serial = {spec.key: execute(spec) for spec in study.runs}
     assert distributed.keys() == serial.keys()

@@ -94,10 +94,10 @@ def test_a_killed_worker_loses_no_run(tmp_path: Path, write_study: Callable[[str
                 os.kill(pids[0], signal.SIGKILL)
                 killed.append(pids[0])
 
-        written = run_sweep(
+        result = run_sweep(
             study.runs, table, scheduler=cluster.scheduler_address, on_row=kill_one_worker
         )
     assert killed
-    assert written == 16
+    assert result.written == 16
     keys = [row["key"] for row in table.read().to_pylist()]
     assert len(keys) == 16 == len(set(keys))
