@@ -82,8 +82,7 @@ def send_home_unconfirmed(m: Member, *, mode: str = "rtl") -> None:
     """Say RTL (or LAND) a few times without waiting: nobody would confirm it."""
     table = LAND_MODE if mode == "land" else RTL_MODE
     m.link.setpoint = None
-    for _ in range(_UNCONFIRMED_REPEATS):
-        m.link.send_mode_unconfirmed(table[m.link.autopilot])
+    m.link.send_mode_unconfirmed(table[m.link.autopilot], times=_UNCONFIRMED_REPEATS)
     m.home_commanded = True
 
 
@@ -101,8 +100,8 @@ async def come_home(f: Flight, *, mode: str) -> None:
     """Every vehicle not on the ground (or not known to be) goes home, all at once."""
     async with asyncio.TaskGroup() as tg:
         for m in f.members:
-            if m.role == "home" and m.home_commanded:
-                continue  # already on its way (battery, the operator, its own failsafe)
+            if m.home_commanded and m.role in ("home", "quarantined"):
+                continue  # on its way (battery, the operator, its failsafe), or not ours
             m.cancel_action()
             s = m.link.state
             silent = f.silent(s)

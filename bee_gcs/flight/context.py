@@ -49,7 +49,7 @@ class Member:
 
     index: int
     link: VehicleLink
-    role: str = "ground"  # ground | takeoff | plan | lost | home | down
+    role: str = "ground"  # ground | takeoff | plan | lost | home | down | quarantined
     failsafes: list[str] = field(default_factory=list)
     home_commanded: bool = False
     flight_time_s: float = 0.0  # mission seconds armed
@@ -59,7 +59,8 @@ class Member:
 
     @property
     def sysid(self) -> int:
-        return self.link.sysid
+        """The vehicle id: its sysid on the first connection (link/identity.py)."""
+        return self.link.vehicle_id
 
     @property
     def busy(self) -> bool:

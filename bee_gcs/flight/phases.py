@@ -57,7 +57,7 @@ async def connect(f: Flight) -> str:
     while len(f.known()) < count:
         f.router.new_vehicle.clear()
         await f.router.new_vehicle.wait()
-    links = sorted(f.known(), key=lambda link: link.sysid)[:count]
+    links = sorted(f.known(), key=lambda link: link.vehicle_id)[:count]
     f.members = [Member(i, link, bridge=f.bridge) for i, link in enumerate(links)]
     for m in f.members:
         log.info("vehicle %d: %s", m.sysid, m.link.state.autopilot.value)
@@ -177,6 +177,8 @@ async def wait_down(f: Flight, *, timeout_s: float, phase: str) -> None:
     try:
         async with asyncio.timeout(f.clock.wall_s(timeout_s)):
             for m in f.members:
+                if m.role == "quarantined":
+                    continue  # never commanded home: not waited for
                 await m.link.wait_for(lambda s: not s.armed or f.silent(s), timeout_s=None)
                 if not m.link.state.armed:
                     m.role = "down"

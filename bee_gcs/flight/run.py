@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import hashlib
 import logging
 import os
 import signal
@@ -23,15 +22,16 @@ import numpy as np
 
 from bee_gcs.display import Display
 from bee_gcs.errors import AbortedError, ConnectionUrlError, InputError, MissionFailedError
-from bee_gcs.flight import actions, outputs, phases, views
+from bee_gcs.flight import actions, identity, outputs, phases, views
 from bee_gcs.flight.context import Flight, FlyOptions
 from bee_gcs.flight.operator import serve
 from bee_gcs.flight.outputs import FlightOutcome
 from bee_gcs.flight.sitl import SITL_URL, open_sitl
 from bee_gcs.flight.survey import survey
 from bee_gcs.link.router import Router, RouterParams
+from bee_gcs.link.signing import signing_key_from
 from bee_gcs.link.tlog import TlogWriter
-from bee_gcs.link.transport import parse_url
+from bee_gcs.link.transport import open_transports, parse_url
 from bee_gcs.link.vehicle import RTL_MODE, CommandParams
 from bee_gcs.mission import Mission
 from bee_gcs.model import MissionClock
@@ -116,18 +116,14 @@ def _leaf(group: BaseExceptionGroup[BaseException]) -> BaseException:
 
 
 def _signing_key(mission: Mission) -> bytes | None:
-    """The 32-byte key from the environment variable the mission names (MAVProxy: sha256 of it)."""
+    """The 32-byte key from the environment variable the mission names (link/signing.py)."""
     name = mission.link.signing_key_env
     if name is None:
         return None
     value = os.environ.get(name)
     if not value:
         raise InputError(f"link.signing_key_env: environment variable {name} is not set")
-    try:
-        key = bytes.fromhex(value)
-    except ValueError:
-        key = b""
-    return key if len(key) == 32 else hashlib.sha256(value.encode()).digest()
+    return signing_key_from(value, source=f"link.signing_key_env: {name}")
 
 
 def _router_params(mission: Mission, signing_key: bytes | None) -> RouterParams:
@@ -148,7 +144,9 @@ async def _run(f: Flight, planner: Planner, tlog: TlogWriter) -> None:
     """The flight's one TaskGroup: the background tasks and the supervised phases."""
     urls = (SITL_URL,) if f.options.sitl else f.options.connect or f.mission.vehicles.connect
     display = Display(quiet=f.options.quiet, interactive=sys.stderr.isatty())
-    async with f.router.open(urls), contextlib.AsyncExitStack() as stack:
+    async with open_transports(urls) as transports, contextlib.AsyncExitStack() as stack:
+        for transport in transports:
+            f.router.add_transport(transport)
         if f.options.sitl:
             await stack.enter_async_context(open_sitl(f))
         with _signal_handlers(f):
@@ -156,6 +154,7 @@ async def _run(f: Flight, planner: Planner, tlog: TlogWriter) -> None:
                 async with asyncio.TaskGroup() as tg:
                     background = [
                         tg.create_task(f.router.run(), name="link.router"),
+                        tg.create_task(identity.watch(f), name="link.identity"),
                         tg.create_task(outputs.flush_every(tlog, _TLOG_FLUSH_S), name="tlog.flush"),
                         tg.create_task(display.run(lambda: views.rows(f)), name="display"),
                         tg.create_task(outputs.time_flights(f), name="flight.times"),

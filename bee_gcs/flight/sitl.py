@@ -31,7 +31,7 @@ SITL_URL = "udpin:127.0.0.1:0"
 @contextlib.asynccontextmanager
 async def open_sitl(f: Flight) -> AsyncIterator[None]:
     """The stub, ready, for as long as the flight runs."""
-    local = f.router.ports[0].local_address
+    local = f.router.transports[0].local_address
     if local is None:
         raise MissionFailedError("connect", "the GCS's UDP port for the SITL stub is not open")
     mission = f.mission

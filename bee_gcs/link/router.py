@@ -15,11 +15,10 @@ also carries each vehicle's spaced resends).
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import time
 from collections import Counter, deque
-from collections.abc import AsyncIterator, Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from bee_gcs.errors import SigningError
@@ -27,7 +26,7 @@ from bee_gcs.link import codec as mav
 from bee_gcs.link.codec import Codec, Frame, FrameKind
 from bee_gcs.link.identity import CONFLICT_WINDOW_S, IdentityConflict, vehicle_id
 from bee_gcs.link.tlog import TlogWriter
-from bee_gcs.link.transport import Address, Transport, open_transports
+from bee_gcs.link.transport import Address, Transport
 from bee_gcs.link.vehicle import CommandParams, Peer, VehicleLink
 from bee_gcs.model import MissionClock
 
@@ -71,7 +70,7 @@ class Router:
         self._peers: dict[tuple[int, Address], Peer] = {}
         self._connection: dict[int, int] = {}  # id(transport) -> its index
         self.conflicts: list[IdentityConflict] = []
-        self.conflict_heard = asyncio.Event()  # set whenever a conflict is recorded
+        self.conflict_heard = asyncio.Event()  # set on each conflict or signing refusal
         self.frames_from_conflicts = 0  # frames of a second source, kept out of the state
         self.signing_refused: dict[str, int] = {}  # MAVLink 1 peer label -> sysid, with signing
         self.ignored_sysids: Counter[int] = Counter()
@@ -86,19 +85,6 @@ class Router:
         transport.attach(self._receive)
         self._connection[id(transport)] = len(self.transports)
         self.transports.append(transport)
-
-    @property
-    def ports(self) -> list[Transport]:
-        """The transports (the flight's name for them until it opens them itself)."""
-        return self.transports
-
-    @contextlib.asynccontextmanager
-    async def open(self, urls: Iterable[str]) -> AsyncIterator[Router]:
-        """Open every URL's transport (all or none) and add it; close them on exit."""
-        async with open_transports(urls) as transports:
-            for transport in transports:
-                self.add_transport(transport)
-            yield self
 
     async def run(self) -> None:
         """Keep transports alive and stream HEARTBEAT and setpoints until cancelled."""
@@ -197,7 +183,7 @@ class Router:
             log.info("vehicle %d moved to %s", link.vehicle_id, peer.label)
             link.peer = peer  # answer where the vehicle's packets come from now
             return True
-        if link.conflict is None and self._admit(frame):
+        if link.conflict is None and _autopilot_heartbeat(frame):
             self._conflict(link, peer, peer.address)
         return False
 
@@ -220,6 +206,7 @@ class Router:
         if peer.label not in self.signing_refused:
             self.signing_refused[peer.label] = sysid
             log.error("%s", SigningError(sysid, peer.label))
+            self.conflict_heard.set()
 
     def _may_join(self, sysid: int) -> bool:
         """Could this sysid still become one of our vehicles (once its HEARTBEAT comes)?
@@ -235,11 +222,7 @@ class Router:
 
     def _admit(self, frame: Frame) -> bool:
         """A new vehicle: an autopilot's HEARTBEAT from a sysid we expect."""
-        if frame.type != "HEARTBEAT" or frame.compid != mav.MAV_COMP_ID_AUTOPILOT1:
-            return False
-        if frame.msg.type == mav.MAV_TYPE_GCS or frame.msg.autopilot == mav.MAV_AUTOPILOT_INVALID:
-            return False
-        return self._may_join(frame.sysid)
+        return _autopilot_heartbeat(frame) and self._may_join(frame.sysid)
 
     def _ignore(self, frame: Frame) -> None:
         if self.ignored_sysids[frame.sysid] == 0 and frame.kind is FrameKind.MESSAGE:
@@ -294,3 +277,12 @@ def _address(address: Address) -> str:
     if isinstance(address, tuple) and len(address) >= 2:
         return f"{address[0]}:{address[1]}"
     return str(address)
+
+
+def _autopilot_heartbeat(frame: Frame) -> bool:
+    """A vehicle's HEARTBEAT: from an autopilot component, not a GCS's, not a peripheral's."""
+    if frame.type != "HEARTBEAT" or frame.compid != mav.MAV_COMP_ID_AUTOPILOT1:
+        return False
+    return bool(
+        frame.msg.type != mav.MAV_TYPE_GCS and frame.msg.autopilot != mav.MAV_AUTOPILOT_INVALID
+    )

@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from bee_gcs.flight import FlyOptions, fly
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link.router import Router, RouterParams
+from bee_gcs.link.transport import open_transport
 from bee_gcs.mission import LinkSettings
 from bee_gcs.mission_file import load_mission
 from bee_gcs.model import MissionClock
@@ -151,11 +152,11 @@ class _Capture:
 async def test_vehicles_with_their_own_local_origins_are_placed_in_the_grid() -> None:
     mission = small_mission(vehicles=3)
     port = free_udp_port()
-    router = Router(RouterParams(max_vehicles=3), clock=MissionClock(speedup=10.0))
     async with open_stub(
         vehicles=3, gcs=f"udpout:127.0.0.1:{port}", speedup=10.0, fast_boot=True,
         home=home_of(mission), spacing_m=40.0,
-    ) as stub, router.open([f"udpin:127.0.0.1:{port}"]):  # fmt: skip
+    ) as stub, open_transport(f"udpin:127.0.0.1:{port}") as transport:  # fmt: skip
+        router = Router(RouterParams(max_vehicles=3), [transport], clock=MissionClock(speedup=10.0))
         task = asyncio.create_task(router.run(), name="test.router")
         async with asyncio.timeout(30):
             while len(router.vehicles) < 3:

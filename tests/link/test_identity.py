@@ -19,8 +19,10 @@ async def _conflict(router: Router) -> None:
         await router.conflict_heard.wait()
 
 
-def _router(transports: list[Transport], clock: MissionClock | None = None) -> Router:
-    params = RouterParams(max_vehicles=8, setpoint_hz=50.0, heartbeat_hz=20.0)
+def _router(
+    transports: list[Transport], clock: MissionClock | None = None, *, max_vehicles: int = 8
+) -> Router:
+    params = RouterParams(max_vehicles=max_vehicles, setpoint_hz=50.0, heartbeat_hz=20.0)
     return Router(params, transports, clock=clock or MissionClock())
 
 
@@ -44,7 +46,8 @@ async def test_one_sysid_on_two_connections_is_two_vehicles(wire: Wire) -> None:
 
 async def test_second_address_claiming_a_sysid_is_a_conflict_not_a_merge(wire: Wire) -> None:
     first, second = await wire.vehicle(1), await wire.vehicle(1)
-    async with running(_router([wire.gcs])) as router:
+    # A full router too: the second source is no new vehicle, it is a conflict.
+    async with running(_router([wire.gcs], max_vehicles=1)) as router:
         first.heartbeat()
         await heard(router, 1)
         first.custom_mode = 4

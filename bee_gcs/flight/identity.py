@@ -1,0 +1,47 @@
+"""Two sources claiming one sysid on one connection (link/identity.py finds them).
+
+Before take-off the flight stops (MissionFailedError, exit 1) with one line
+naming the sysid and both sources: nothing has flown, and which of the two
+would obey is a coin toss. In flight that vehicle is quarantined: role
+"quarantined", its setpoint slot emptied, no command sent to it again (not even
+RTL at the end: a command could reach either vehicle), the operator told, and
+its share re-planned to the others like any vehicle out of the plan. A signing
+flight that hears a MAVLink 1-only vehicle stops before take-off the same way.
+"""
+
+from __future__ import annotations
+
+from bee_gcs.errors import MissionFailedError, SigningError
+from bee_gcs.flight.context import Flight
+from bee_gcs.link.identity import IdentityConflict
+
+QUARANTINED = "quarantined"
+_BEFORE_TAKEOFF = ("connect", "preflight")
+
+
+async def watch(f: Flight) -> None:
+    """Act on every conflict the router records, as it is recorded (a background task)."""
+    done = 0
+    while True:
+        f.router.conflict_heard.clear()
+        for conflict in f.router.conflicts[done:]:
+            act(f, conflict)
+        done = len(f.router.conflicts)
+        if f.phase in _BEFORE_TAKEOFF:
+            try:
+                f.router.check_signing()
+            except SigningError as exc:
+                raise MissionFailedError(f.phase, str(exc)) from None
+        await f.router.conflict_heard.wait()
+
+
+def act(f: Flight, conflict: IdentityConflict) -> None:
+    if f.phase in _BEFORE_TAKEOFF:
+        raise MissionFailedError(f.phase, str(conflict))
+    for m in f.members:
+        if m.link.vehicle_id == conflict.vehicle_id and m.role != QUARANTINED:
+            m.cancel_action()
+            m.link.setpoint = None
+            m.role = QUARANTINED
+            m.home_commanded = True  # never commanded again, not even at the end
+            m.note(f.clock.now_s(), f"quarantined: {conflict}", kind="vehicle_quarantined")
