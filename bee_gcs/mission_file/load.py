@@ -12,6 +12,7 @@ from pydantic import ValidationError
 from bee_gcs.errors import MissionError, Problem
 from bee_gcs.geo import Origin
 from bee_gcs.mission import Grid, Hotspot, Mission
+from bee_gcs.mission_file.area import CheckedArea, checked_area
 from bee_gcs.mission_file.document import Document, describe, read_document
 from bee_gcs.mission_file.hotspots import (
     GridCheck,
@@ -61,11 +62,16 @@ def _checked(m: Any, p: Path, shown: str, doc: Document, problems: Problems) -> 
         if n < 2:
             problems.add(f"grid.size[{i}]", f"a grid needs at least 2 cells a side (got {n})")
     in_grid = grid_check(grid.size_x, grid.size_y)
+    start_ok = True
     for i, v in enumerate(m.start):
         why = in_grid(i, v)
         if why:
             problems.add(f"start[{i}]", why)
+            start_ok = False
     hotspots = _hotspots(m, p, origin, grid, problems, in_grid)
+    area = checked_area(m.search_area, p, shown, origin, grid, in_grid, problems)
+    if area is not None:
+        _check_inside(area, m.start if start_ok else None, hotspots, problems)
     _check_links(m, problems)
     hotspots_field = "hotspots" if m.hotspots is not None else "hotspots_file"
     oversized = too_big(
@@ -79,7 +85,8 @@ def _checked(m: Any, p: Path, shown: str, doc: Document, problems: Problems) -> 
         Mission,
         m,
         path=shown,
-        hotspots=tuple(hotspots),
+        hotspots=tuple(h for _, h in hotspots),
+        search_area=None if area is None else area.value,
         locations=MappingProxyType(dict(doc.locations)),
     )
     return mission
@@ -87,7 +94,8 @@ def _checked(m: Any, p: Path, shown: str, doc: Document, problems: Problems) -> 
 
 def _hotspots(
     m: Any, p: Path, origin: Origin, grid: Grid, problems: Problems, in_grid: GridCheck
-) -> list[Hotspot]:
+) -> list[tuple[str, Hotspot]]:
+    """The valid hotspots with their field paths."""
     if (m.hotspots is None) == (m.hotspots_file is None):
         problems.add("hotspots", "give exactly one of hotspots or hotspots_file")
         return []
@@ -99,6 +107,23 @@ def _hotspots(
     if not entries and not problems.found:
         problems.add("hotspots", "a mission needs at least one hotspot (got none)")
     return hotspots
+
+
+def _check_inside(
+    area: CheckedArea,
+    start: tuple[float, float] | None,
+    hotspots: list[tuple[str, Hotspot]],
+    problems: Problems,
+) -> None:
+    """The start and every hotspot estimate lie in the search area."""
+    if start is not None:
+        why = area.why_not_inside(*start)
+        if why:
+            problems.add("start", f"({start[0]:g}, {start[1]:g}) {why}")
+    for field_path, h in hotspots:
+        why = area.why_not_inside(h.x, h.y)
+        if why:
+            problems.add(field_path, f"{why} (x={h.x:g}, y={h.y:g})")
 
 
 def _check_links(m: Any, problems: Problems) -> None:

@@ -21,6 +21,22 @@ from bee_gcs.mission import Algorithm, Grid, Hotspot, Mission
 # Strict: "5" is not a number and 5.5 not a count; unknown keys are errors.
 _CONFIG = ConfigDict(strict=True, extra="forbid", frozen=True)
 
+LatLon = tuple[Latitude, Longitude]
+Ring = tuple[LatLon, ...]
+
+
+class AreaFile(BaseModel):
+    """`search_area`: a polygon the file gives inline or names, and no-fly zones.
+
+    Not a section of the Mission: the Mission holds the checked result in cells
+    (mission.SearchArea), which bee_gcs.mission_file.area computes from this.
+    """
+
+    model_config = _CONFIG
+    polygon: Ring | None = None  # [[lat, lon], ...]
+    file: str | None = None  # GeoJSON or KML, relative to the mission file
+    no_fly: tuple[Ring, ...] = ()
+
 
 @dataclass(frozen=True)
 class FileForm:
@@ -52,6 +68,7 @@ _FORMS: dict[type, FileForm] = {
         extra_keys={
             "hotspots": (tuple[Any, ...] | None, None),
             "hotspots_file": (str | None, None),
+            "search_area": (AreaFile | None, None),
         },
     ),
 }
@@ -97,6 +114,7 @@ def build(cls: type, model: BaseModel, **given: Any) -> Any:
 
 MISSION_FILE = derive(Mission)
 CELL_HOTSPOT = derive(Hotspot)
+HOTSPOT_PROPERTIES = derive(Hotspot, FileForm(not_in_file=("x", "y")))  # of a GeoJSON Point
 WGS84_HOTSPOT = derive(
     Hotspot,
     FileForm(

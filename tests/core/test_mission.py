@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from bee_gcs.errors import MissionError
+from bee_gcs.mission import Sensing
 from bee_gcs.mission_file import load_mission, sizes
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -91,7 +92,8 @@ def test_wgs84_hotspots_are_placed_through_the_origin(tmp_path: Path) -> None:
 def test_hotspots_file_geojson_is_read_relative_to_the_mission(tmp_path: Path) -> None:
     (tmp_path / "h.geojson").write_text(
         '{"type": "FeatureCollection", "features": [{"type": "Feature", '
-        '"geometry": {"type": "Point", "coordinates": [0.0, 0.0]}, "properties": {"weight": 3}}]}',
+        '"geometry": {"type": "Point", "coordinates": [0.0, 0.0]}, '
+        '"properties": {"weight": 3, "sigma_m": 25, "p_exists": 0.7, "name": "nest"}}]}',
         encoding="utf-8",
     )
     path = tmp_path / "m.yaml"
@@ -102,6 +104,7 @@ def test_hotspots_file_geojson_is_read_relative_to_the_mission(tmp_path: Path) -
     )
     (hotspot,) = load_mission(path).hotspots
     assert (hotspot.x, hotspot.y, hotspot.weight) == (0.0, 0.0, 3.0)
+    assert (hotspot.sigma_m, hotspot.p_exists) == (25.0, 0.7)  # other properties ignored
 
 
 def test_a_missing_file_is_one_clear_line(tmp_path: Path) -> None:
@@ -157,3 +160,79 @@ def test_a_large_mission_the_machine_holds_loads(tmp_path: Path) -> None:
         encoding="utf-8",
     )
     assert load_mission(path).vehicles.count == 1000
+
+
+def _write_area_mission(tmp_path: Path, search_area: str) -> Path:
+    path = tmp_path / "m.yaml"
+    path.write_text(
+        "name: a\ngrid: {size: [100, 100], cell_m: 111.32}\n"
+        "origin: {lat: 0.0, lon: 0.0, alt_m: 0}\n"
+        f"start: [50, 20]\nsearch_area: {search_area}\nhotspots:\n  - {{x: 20, y: 20}}\n"
+        "vehicles: {count: 1}\n",
+        encoding="utf-8",
+    )
+    return path
+
+
+OUTER = [(0.01, 0.01), (0.01, 0.09), (0.09, 0.09), (0.09, 0.01)]  # (lat, lon)
+HOLE = [(0.04, 0.04), (0.06, 0.04), (0.06, 0.06), (0.04, 0.06)]
+
+
+def test_inline_search_area_becomes_open_rings_in_cells(tmp_path: Path) -> None:
+    path = _write_area_mission(
+        tmp_path, f"{{polygon: {[list(p) for p in OUTER]}, no_fly: [{[list(p) for p in HOLE]}]}}"
+    )
+    area = load_mission(path).search_area
+    assert area is not None
+    assert len(area.exterior) == 4 and len(area.holes) == 1 and len(area.holes[0]) == 4
+    xs, ys = zip(*area.exterior, strict=True)
+    # 0.01 deg of longitude at the equator is 10 cells of 111.32 m; of latitude, 9.93.
+    assert min(xs) == pytest.approx(10, abs=0.01) and max(ys) == pytest.approx(89.4, abs=0.01)
+    # Counter-clockwise exterior (positive shoelace area), as shapely's orient() leaves it.
+    twice_area = sum(
+        x0 * y1 - x1 * y0
+        for (x0, y0), (x1, y1) in zip(
+            area.exterior, area.exterior[1:] + area.exterior[:1], strict=True
+        )
+    )
+    assert twice_area > 0
+
+
+def test_kml_and_geojson_areas_read_alike(tmp_path: Path) -> None:
+    def lon_lat(ring: list[tuple[float, float]]) -> list[list[float]]:
+        return [[lon, lat] for lat, lon in [*ring, ring[0]]]
+
+    (tmp_path / "a.geojson").write_text(
+        '{"type": "Feature", "properties": {}, "geometry": {"type": "Polygon", '
+        f'"coordinates": [{lon_lat(OUTER)}, {lon_lat(HOLE)}]}}}}',
+        encoding="utf-8",
+    )
+
+    def kml_ring(ring: list[tuple[float, float]]) -> str:
+        points = " ".join(f"{lon},{lat},0" for lon, lat in lon_lat(ring))
+        return f"<LinearRing><coordinates>{points}</coordinates></LinearRing>"
+
+    (tmp_path / "a.kml").write_text(
+        '<?xml version="1.0" encoding="UTF-8"?>\n<kml xmlns="http://www.opengis.net/kml/2.2">'
+        "<Document><Folder><Placemark><Polygon>"
+        f"<outerBoundaryIs>{kml_ring(OUTER)}</outerBoundaryIs>"
+        f"<innerBoundaryIs>{kml_ring(HOLE)}</innerBoundaryIs>"
+        "</Polygon></Placemark></Folder></Document></kml>\n",
+        encoding="utf-8",
+    )
+    from_geojson = load_mission(_write_area_mission(tmp_path, "{file: a.geojson}"))
+    from_kml = load_mission(_write_area_mission(tmp_path, "{file: a.kml}"))
+    assert from_geojson.search_area is not None
+    assert from_geojson.search_area == from_kml.search_area
+    assert len(from_geojson.search_area.holes) == 1
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
+def test_a_mission_without_the_new_keys_means_what_it_meant(path: Path) -> None:
+    mission = load_mission(path)
+    if path.stem == "search-uncertain":
+        assert mission.search_area is not None and mission.sensing.p_detect < 1
+        return
+    assert mission.search_area is None
+    assert mission.sensing == Sensing()
+    assert all(h.sigma_m == 0 and h.p_exists == 1 for h in mission.hotspots)
