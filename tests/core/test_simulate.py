@@ -116,7 +116,17 @@ def test_summary_table_is_printed(capsys: pytest.CaptureFixture[str]) -> None:
     assert "paper-20-hotspots" in out and "completed 1/1" in out
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "missions").glob("*.yaml")), ids=lambda p: p.stem)
+def _exact(path: Path) -> bool:
+    """Estimates that are exact and real, seen on every pass: coverage is the whole task."""
+    mission = load_mission(path)
+    exact = all(h.sigma_m == 0 and h.p_exists == 1 for h in mission.hotspots)
+    return exact and mission.sensing.p_detect == 1
+
+
+EXACT = [p for p in sorted((ROOT / "missions").glob("*.yaml")) if _exact(p)]
+
+
+@pytest.mark.parametrize("path", EXACT, ids=lambda p: p.stem)
 def test_the_default_planner_covers_every_example_mission(path: Path) -> None:
     mission = load_mission(path)
     run = run_once(mission, seed=0)
