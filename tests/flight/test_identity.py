@@ -1,4 +1,4 @@
-"""Vehicle identity in a real flight: the stub as processes, over real UDP.
+"""Vehicle identity (and the signing key) in a real flight: the stub as processes, real UDP.
 
 Two stub processes sending to one UDP port, each with a vehicle of sysid 1, are
 the field's commonest set-up mistake (every vehicle flashed alike); two stubs on
@@ -15,9 +15,9 @@ from typing import Any
 
 import pytest
 
-from bee_gcs.errors import MissionFailedError
+from bee_gcs.errors import InputError, MissionFailedError
 from bee_gcs.flight import FlightOutcome, FlyOptions, fly
-from bee_gcs.mission import Mission
+from bee_gcs.mission import LinkSettings, Mission
 from sitl_stub.process import Stub, open_stub
 from tests.flight.helpers import free_udp_port, read_metrics, small_mission
 from tests.flight.test_fly import home_of, wait_surveying
@@ -106,3 +106,16 @@ async def test_a_sysid_claimed_again_in_flight_is_quarantined(tmp_path: Path) ->
     assert truth["armed"]  # never commanded home: the operator decides (the flight did not wait)
     others = [v for v in outcome.vehicles if v.sysid != 2]
     assert all(v.landed == "on_ground" and not v.armed for v in others)
+
+
+async def test_a_malformed_hex_signing_key_is_refused_before_anything(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    key = bytes(range(32)).hex()
+    monkeypatch.setenv("BEE_TEST_KEY", key[:-2])  # truncated: must not become a passphrase
+    mission = replace(small_mission(), link=LinkSettings(signing_key_env="BEE_TEST_KEY"))
+    options = FlyOptions(connect=("udpin:127.0.0.1:0",), out_dir=tmp_path / "out", quiet=True)
+    with pytest.raises(InputError, match=r"link\.signing_key_env: BEE_TEST_KEY: looks like") as bad:
+        await fly(mission, options)
+    assert key[:-2] not in str(bad.value)
+    assert not (tmp_path / "out").exists()  # refused before anything was written
