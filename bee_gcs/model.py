@@ -75,7 +75,7 @@ class LinkQuality:
 class VehicleState:
     """Everything known about one vehicle from its telemetry, at one instant."""
 
-    sysid: int
+    sysid: int  # the vehicle id: its sysid, + 1000 per connection after the first
     autopilot: Autopilot = Autopilot.UNKNOWN
     mode: str = "?"
     custom_mode: int = -1

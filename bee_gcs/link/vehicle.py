@@ -109,7 +109,7 @@ class VehicleLink(VehicleCommands):
         self._clock = clock
         self._gcs_sysid = gcs_sysid
         self._params = command_params or CommandParams()
-        self._state = VehicleState(sysid=sysid)
+        self._state = VehicleState(sysid=self.vehicle_id)  # shown and published by it
         self._dirty: dict[str, Any] = {}
         self._quality = LinkQuality()
         self._sequence = SequenceWatch()

@@ -42,6 +42,7 @@ async def test_one_sysid_on_two_connections_is_two_vehicles(wire: Wire) -> None:
     assert {m.lat_int for m in b.of_type(_SETPOINT)} == {30_000_000}
     assert not router.conflicts
     assert router.vehicles[1001].sysid == 1 and router.vehicles[1001].connection == second.url
+    assert router.vehicles[1001].state.sysid == 1001  # what the table and MQTT show
 
 
 async def test_second_address_claiming_a_sysid_is_a_conflict_not_a_merge(wire: Wire) -> None:
