@@ -11,6 +11,7 @@ translated where they enter, chained with `from exc`. What each layer raises:
 | cli flags, output paths | InputError, OutputPathError | 2 |
 | link (URLs, transports) | ConnectionUrlError (bad URL), LinkError (cannot open) | 2 / 1 |
 | link (commands) | CommandRejectedError, CommandTimeoutError (both CommandError) | 1 |
+| link (waits, signing, identity) | LinkTimeoutError, SigningError, SysidConflictError | 1 |
 | link/tlog, replay | LogError: a log with nothing usable in it | 2 |
 | replay --strict | MissionMismatchError: the log does not fit the mission | 2 |
 | mqtt, map settings | MqttConfigError, MapConfigError: rejected before take-off | 2 |
@@ -134,6 +135,15 @@ class CommandTimeoutError(CommandError):
         self.tries = tries
         sent = "" if tries is None else f" (sent {tries} times)"
         super().__init__(vehicle_id, command, f"no answer within {timeout_s:.3g} s{sent}")
+
+
+class LinkTimeoutError(LinkError, TimeoutError):
+    """A vehicle's state did not become what was awaited in time (also a TimeoutError)."""
+
+    def __init__(self, vehicle_id: int, timeout_s: float) -> None:
+        self.vehicle_id = vehicle_id
+        self.timeout_s = timeout_s
+        super().__init__(f"vehicle {vehicle_id}: not as awaited within {timeout_s:.3g} s")
 
 
 class SigningError(LinkError):

@@ -29,6 +29,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from bee_gcs.errors import LinkError
+
 # Re-exported wire constants the link needs (names as in the MAVLink spec).
 MAV_AUTOPILOT_ARDUPILOTMEGA = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
 MAV_AUTOPILOT_PX4 = mavlink.MAV_AUTOPILOT_PX4
@@ -155,7 +157,7 @@ class Codec:
         self._replays: set[bytes] = set()
         if signing_key is not None:
             if len(signing_key) != 32:
-                raise ValueError("a MAVLink signing key is 32 bytes")
+                raise LinkError(f"a MAVLink signing key is 32 bytes (got {len(signing_key)})")
             signing = self._mav.signing
             signing.secret_key = signing_key
             signing.sign_outgoing = True

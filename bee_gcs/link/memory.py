@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Hashable
 
+from bee_gcs.errors import LinkError
 from bee_gcs.link.transport import Address, OnReceive, discard
 
 _MAX_PENDING = 4096
@@ -33,7 +34,7 @@ class MemoryNetwork:
     ) -> MemoryTransport:
         """A new endpoint called `name`; `initial`: where it talks before it hears anyone."""
         if name in self._endpoints:
-            raise ValueError(f"endpoint {name!r} exists")
+            raise LinkError(f"endpoint {name!r} exists")
         transport = MemoryTransport(self, name, initial=initial, max_pending=max_pending)
         self._endpoints[name] = transport
         return transport

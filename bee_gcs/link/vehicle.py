@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
+from bee_gcs.errors import LinkTimeoutError
 from bee_gcs.link import codec as mav
 from bee_gcs.link.codec import Codec, Frame, FrameKind
 from bee_gcs.link.commands import CommandParams, VehicleCommands
@@ -226,8 +227,13 @@ class VehicleLink(VehicleCommands):
             return state
         future: asyncio.Future[VehicleState] = asyncio.get_running_loop().create_future()
         self._waiters.append(_Waiter(predicate, future))
-        async with asyncio.timeout(None if timeout_s is None else self._clock.wall_s(timeout_s)):
+        if timeout_s is None:
             return await future
+        try:
+            async with asyncio.timeout(self._clock.wall_s(timeout_s)):
+                return await future
+        except TimeoutError as exc:
+            raise LinkTimeoutError(self.vehicle_id, timeout_s) from exc
 
     # -- dispatch --------------------------------------------------------------------------
 

@@ -15,7 +15,13 @@ from collections.abc import AsyncIterator
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from bee_gcs.errors import CommandRejectedError, CommandTimeoutError, ConnectionUrlError
+from bee_gcs.errors import (
+    CommandRejectedError,
+    CommandTimeoutError,
+    ConnectionUrlError,
+    LinkError,
+    LinkTimeoutError,
+)
 from bee_gcs.link.router import Router, RouterParams
 from bee_gcs.link.transport import open_transport, parse_url
 from bee_gcs.link.vehicle import CommandParams
@@ -93,6 +99,15 @@ async def test_rejection_and_timeout_are_specific_errors(router: Router, wire: W
     with pytest.raises(CommandTimeoutError):
         await link.command(mavlink.MAV_CMD_NAV_LAND)
     assert len(fake.commands(mavlink.MAV_CMD_NAV_LAND)) == FAST.retries + 1
+
+
+async def test_a_wait_that_times_out_is_a_link_error(router: Router, wire: Wire) -> None:
+    fake = await wire.vehicle(1)
+    await joined(router, fake)
+    with pytest.raises(LinkTimeoutError) as caught:
+        await router.vehicles[1].wait_for(lambda s: s.armed, timeout_s=0.05)
+    assert isinstance(caught.value, LinkError) and isinstance(caught.value, TimeoutError)
+    assert caught.value.vehicle_id == 1
 
 
 async def test_mode_and_arming_confirmed_from_heartbeat(router: Router, wire: Wire) -> None:
