@@ -182,18 +182,37 @@ def _message(name: str) -> Any:
     raise ValueError(name)
 
 
-def bench_replay(path: Path, *, cover_radius: float | None = None) -> tuple[float, dict[str, Any]]:
-    """Seconds to replay into the metrics JSON, and the run; optionally another cover radius."""
+def bench_replay(
+    path: Path, *, cover_radius: float | None = None, truth: bool = False
+) -> tuple[float, dict[str, Any]]:
+    """Seconds to replay into the metrics JSON, and the run; optionally another cover radius,
+    and `truth`: against the listed hotspots as the truth (`--truth`: found and placed too)."""
     mission = load_mission(MISSION)
     if cover_radius is not None:
         mission = replace(mission, cover_radius=cover_radius)
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "metrics.json"
+        truth_path = _write_listed_truth(Path(folder) / "truth.geojson", mission) if truth else None
         start = time.perf_counter()
-        asyncio.run(replay(path, mission, ReplayOptions(json_path=out)))
+        asyncio.run(replay(path, mission, ReplayOptions(json_path=out, truth=truth_path)))
         elapsed = time.perf_counter() - start
         run = json.loads(out.read_text())["runs"][0]
     return elapsed, run
+
+
+def _write_listed_truth(path: Path, mission: Any) -> Path:
+    xy = np.array([[h.x, h.y] for h in mission.hotspots], dtype=np.float64)
+    lat, lon = cell_to_wgs84(mission, xy)
+    features = [
+        {
+            "type": "Feature",
+            "geometry": {"type": "Point", "coordinates": [float(lon[k]), float(lat[k])]},
+            "properties": {"weight": h.weight, "estimate": k},
+        }
+        for k, h in enumerate(mission.hotspots)
+    ]
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": features}))
+    return path
 
 
 def bench_mavlogdump(path: Path) -> float:
@@ -235,6 +254,9 @@ def main() -> int:
         # accounting: the worst case accounts every tick to the end of the log.
         worst_s, worst = bench_replay(path, cover_radius=0.01)
         print(f"replay, accounting to the end: {worst_s:.2f} s", flush=True)
+        # With --truth the search state (posterior, passes) and found/placed are accounted too.
+        truth_s, truth_run = bench_replay(path, cover_radius=0.01, truth=True)
+        print(f"replay --truth, accounting to the end: {truth_s:.2f} s", flush=True)
         dump_s = bench_mavlogdump(path)
         print(f"mavlogdump.py: {dump_s:.2f} s", flush=True)
         loop_s, loop_n = bench_mavutil(path)
@@ -242,6 +264,7 @@ def main() -> int:
     rows = [
         ("bee-gcs replay into metrics", ours_s),
         ("bee-gcs replay, accounting every tick (cover_radius 0.01)", worst_s),
+        ("bee-gcs replay --truth, accounting every tick (cover_radius 0.01)", truth_s),
         ("mavlogdump.py > /dev/null", dump_s),
         ("mavutil recv_match() loop", loop_s),
     ]
@@ -277,7 +300,10 @@ def main() -> int:
         "ends there) and then only reads the log; the second row is the worst case, a cover "
         f"radius so small that {worst['n_hotspots'] - worst['covered']} hotspots stay "
         "uncovered and coverage and tracks are accounted at every tick "
-        f"({1 / load_mission(MISSION).rates.telemetry_hz:g} s) to the end.",
+        f"({1 / load_mission(MISSION).rates.telemetry_hz:g} s) to the end. The third row "
+        "replays that worst case against a truth (the listed hotspots, `--truth`): the "
+        "search state (posterior, passes over every cell) and found/placed are accounted "
+        f"at every tick too (found {truth_run['found']}/{truth_run['n_true']}).",
         "",
         f"Targets, on the worst case: >= 3x mavlogdump ({dump_s / worst_s:.1f}x: "
         f"{'met' if dump_s / worst_s >= 3 else 'NOT met'}), faster than the mavutil loop "

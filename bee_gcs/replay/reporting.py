@@ -220,7 +220,7 @@ def write_report(folder: Path, state: LogReplay, doc: dict[str, Any]) -> None:
         "path length (m)": [round(v, 1) for v in run["path_length_m"]],
         "minimum separation (m)": run["min_separation_m"],
     }
-    tables = {
+    tables: dict[str, tuple[tuple[str, ...], list[tuple[Any, ...]]]] = {
         "Vehicles": (
             ("sysid", "autopilot", "flight time (s)", "samples", "modes", "failsafes"),
             [
@@ -243,6 +243,25 @@ def write_report(folder: Path, state: LogReplay, doc: dict[str, Any]) -> None:
             ],
         ),
     }
+    if "true_hotspots" in run:
+        summary["found / placed (truth)"] = f"{run['found']} / {run['placed']} of {run['n_true']}"
+        summary["time to place all (s)"] = run["time_to_place_all_s"]
+        tables["True hotspots"] = (
+            ("true", "x", "y", "estimate", "found at (s)", "by", "placed at (s)", "by"),
+            [
+                (
+                    h["index"],
+                    h["x"],
+                    h["y"],
+                    "unlisted" if h["estimate"] is None else h["estimate"],
+                    h["found_t_s"],
+                    h["found_by"],
+                    h["placed_t_s"],
+                    h["placed_by"],
+                )
+                for h in run["true_hotspots"]
+            ],
+        )
     report.write_index(
         folder / "index.html", title=title, summary=summary, tables=tables, files=files
     )

@@ -37,7 +37,10 @@ def write_truth(path: Path, mission: Mission, points: list[dict[str, Any]]) -> P
 async def _run(tmp_path: Path, mission: Mission, truth: Path) -> dict[str, Any]:
     tlog = two_vehicle_flight(mission).write(tmp_path / "hand.tlog")
     out = tmp_path / "m.json"
-    await replay(tlog, mission, ReplayOptions(json_path=out, truth=truth))
+    report = tmp_path / "report"
+    await replay(tlog, mission, ReplayOptions(json_path=out, truth=truth, report_dir=report))
+    page = (report / "index.html").read_text()
+    assert "True hotspots" in page and "found / placed (truth)" in page
     run: dict[str, Any] = json.loads(out.read_text())["runs"][0]
     return run
 
