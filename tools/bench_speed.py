@@ -56,9 +56,9 @@ def _timed_final_stage(final_s: list[float], calls: list[int]) -> Callable[[], N
         raise RuntimeError("avoidance.FinalStage.__call__ not found: nothing to time")
 
     def timed(self: avoidance.FinalStage, *a: Any, **k: Any) -> Any:
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         out = original(self, *a, **k)
-        final_s[0] += time.perf_counter() - t0
+        final_s[0] += time.process_time() - t0
         calls[0] += 1
         return out
 
@@ -89,9 +89,9 @@ def throughput(
             active = np.ones(n, dtype=np.bool_)
             coverage = for_mission(mission)
             for step in range(1, steps + 1):
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 setpoints = planner.step(positions, coverage, active)
-                step_s.append(time.perf_counter() - t0)
+                step_s.append(time.process_time() - t0)
                 coverage = cov.advance(coverage, positions, setpoints, t_s=0.0, step=step)
                 positions = setpoints
                 if coverage.all_covered or sum(step_s) > budget_s:
