@@ -41,7 +41,7 @@ from bee_gcs.optimiser.planner import Planner
 from bee_gcs.sweep.claims import baseline_claims, levy_claims
 from bee_gcs.sweep.families import FAMILIES, family_mission
 from bee_gcs.sweep.report import group_table, heatmaps
-from bee_gcs.sweep.stats import groups
+from bee_gcs.sweep.stats import groups, metric_of
 from bee_gcs.sweep.table import ResultsTable
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -185,7 +185,9 @@ def family_sections(
 
 
 def study_section(title: str, command: str, rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    return [f"## {title}", "", f"`{command}`: {len(rows)} runs.", "", *group_table(groups(rows))]
+    metric = metric_of(rows)
+    head = f"`{command}`: {len(rows)} runs; *steps* are `{metric}`."
+    return [f"## {title}", "", head, "", *group_table(groups(rows, metric))]
 
 
 def throughput_section(
@@ -252,9 +254,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2, help="sweep workers (default 2)")
     parser.add_argument("--results", type=Path, help="keep the sweeps' results here (resumed)")
     parser.add_argument("--baseline", type=Path, help="another tree's code for the throughput")
+    parser.add_argument(
+        "--algorithms", default=",".join(ALGORITHMS), help="throughput of these (default: all)"
+    )
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "BENCHMARKS_OPTIMISER.md")
     parser.add_argument(
-        "--sections", default="families,levy,zone,throughput", help="comma-separated subset"
+        "--sections",
+        default="families,levy,zone,uncertainty,throughput",
+        help="comma-separated subset",
     )
     args = parser.parse_args(argv)
     sections = set(args.sections.split(","))
@@ -311,9 +318,15 @@ def main(argv: list[str] | None = None) -> int:
         zone = sweep("zone-radius", results, workers=args.workers)
         title = "The no-hotspot-zone radius (`abc-levy`)"
         lines += [*study_section(title, "bee-gcs sweep studies/zone-radius.yaml", zone), ""]
+    if "uncertainty" in sections:
+        found = sweep("uncertainty", results, workers=args.workers)
+        title = "Hotspot position uncertainty (`hotspots.sigma_m`)"
+        lines += [*study_section(title, "bee-gcs sweep studies/uncertainty.yaml", found), ""]
     if "throughput" in sections:
         lines += [
-            *throughput_section(args.baseline, quick=args.quick, algorithms=ALGORITHMS),
+            *throughput_section(
+                args.baseline, quick=args.quick, algorithms=args.algorithms.split(",")
+            ),
             "",
         ]
     lines.append(f"Wall time of this run: {time.perf_counter() - started:.0f} s.")

@@ -51,6 +51,8 @@ _SPREAD_ABOVE = 64
 # Seating vehicles one by one costs O(n) each; past this many crowded vehicles
 # the swarm is too dense to seat in one step and the field's result stands.
 _SEAT_AT_MOST = 64
+# Lattice points tried at a time when seating one vehicle, nearest first.
+_SEAT_BLOCK = 32
 # Resolve each pair to 1 % beyond d: against a wall the field converges
 # geometrically, and it stops as soon as no pair is inside d.
 _MARGIN = 1.01
@@ -235,13 +237,30 @@ def _place_one_by_one(
         cand = np.vstack([cmd[i], cand])
         off = seated - pos[i]
         near = seated[np.einsum("pj,pj->p", off, off) <= reach_sq]
-        d2 = ((cand[:, None, :] - near[None, :, :]) ** 2).sum(axis=2)
-        ok = np.flatnonzero(np.all(d2 >= limit, axis=1))
-        if ok.size:
-            cost = ((cand[ok] - cmd[i]) ** 2).sum(axis=1)
-            cmd[i] = cand[ok[int(np.argmin(cost))]]
+        cmd[i] = _nearest_clear(cand, cmd[i], near, limit)
         seated = np.vstack([seated, cmd[i]])
     return cmd
+
+
+def _nearest_clear(
+    cand: FloatArray, want: FloatArray, near: FloatArray, limit: float
+) -> FloatArray:
+    """The candidate nearest `want` (the first such) with every `near` point >= sqrt(limit) away.
+
+    `want` itself when none is. Candidates are tried nearest first, a block at a
+    time: the first clear one is almost always in the first block, so the
+    distances to the other ~1,600 lattice points are never computed.
+    """
+    cost = ((cand - want) ** 2).sum(axis=1)
+    order = np.argsort(cost, kind="stable")  # equal costs keep their order, as argmin would
+    for start in range(0, order.size, _SEAT_BLOCK):
+        block = order[start : start + _SEAT_BLOCK]
+        d2 = ((cand[block][:, None, :] - near[None, :, :]) ** 2).sum(axis=2)
+        ok = np.all(d2 >= limit, axis=1)
+        if ok.any():
+            clear: FloatArray = cand[block[int(ok.argmax())]]
+            return clear
+    return want
 
 
 def _sunflower(spacing: float, radius: float) -> FloatArray:

@@ -16,9 +16,18 @@ import pyarrow as pa
 
 from bee_gcs.sweep.claims import LEVY, baseline_claims, levy_claims
 from bee_gcs.sweep.runs import PARAM_PREFIX
-from bee_gcs.sweep.stats import Group, groups, parameter_paths, source_of
+from bee_gcs.sweep.stats import (
+    COVER,
+    PLACE,
+    Group,
+    groups,
+    metric_of,
+    parameter_paths,
+    source_of,
+)
 
 REPORT_DIR = "report"
+_GOALS = {COVER: "covered every hotspot", PLACE: "placed a sensor at every real hotspot"}
 # The paper's Figure: coverage heat maps at these LevyWeights.
 HEATMAP_WEIGHTS = (1.5, 2.0, 2.5, 3.0)
 _PNG_METADATA = {"Software": None}  # no matplotlib version in the file: same table, same bytes
@@ -29,33 +38,37 @@ def write_report(table: pa.Table, out_dir: Path) -> Path:
     rows = table.to_pylist()
     report = out_dir / REPORT_DIR
     report.mkdir(parents=True, exist_ok=True)
-    found = groups(rows)
+    metric = metric_of(rows)
+    found = groups(rows, metric)
     figures = [*box_plots(rows, found, report)]
     heat = heatmaps(rows, report / "levy_weight_heatmaps.png")
     if heat is not None:
         figures.append(heat)
-    lines = summary(rows, found)
+    lines = summary(rows, found, metric)
     lines += ["", "## Figures", "", *(f"![{p.stem}]({p.name})" for p in figures)]
     path = report / "summary.md"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
 
-def summary(rows: Sequence[Mapping[str, Any]], found: Sequence[Group]) -> list[str]:
+def summary(
+    rows: Sequence[Mapping[str, Any]], found: Sequence[Group], metric: str = COVER
+) -> list[str]:
     """The Markdown summary: what was run, one line per group, the claims the runs can test."""
     studies = sorted({str(r["study"]) for r in rows})
     versions = sorted({str(r["bee_gcs_version"]) for r in rows})
     lines = [
         f"# Sweep {', '.join(studies)}",
         "",
-        f"{len(rows)} runs (bee-gcs {', '.join(versions)}). *completed*: runs that covered"
-        " every hotspot; *steps*: over the completed runs, the median, its inter-quartile"
+        f"{len(rows)} runs (bee-gcs {', '.join(versions)}). *completed*: runs that"
+        f" {_GOALS[metric]}; *steps* (`{metric}`): over the completed runs, the median, its"
+        " inter-quartile"
         " range and a 95 % percentile-bootstrap confidence interval of the median"
         " (2,000 resamples, seed 0).",
         "",
         *group_table(found),
     ]
-    claims = levy_claims(found) + baseline_claims(found)
+    claims = levy_claims(found) + baseline_claims(found) if metric == COVER else []
     if claims:
         lines += ["", "## The paper's claims", "", *claims]
     return lines
@@ -118,7 +131,7 @@ def box_plots(rows: Sequence[Mapping[str, Any]], found: Sequence[Group], out: Pa
             ax.set_xticks(range(1, len(labels) + 1), labels, rotation=0 if path else 60)
             ax.set_title(f"{source}: {algorithm}" if path else source, fontsize=9)
             ax.set_xlabel(path or "algorithm")
-            ax.set_ylabel("steps to cover all (completed runs)")
+            ax.set_ylabel("steps (completed runs)")
         fig.tight_layout()
         name = f"box_{path or 'algorithms'}.png".replace("/", "_")
         fig.savefig(out / name, metadata=_PNG_METADATA)

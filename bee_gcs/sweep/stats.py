@@ -33,7 +33,7 @@ class Spread:
 
 @dataclass(frozen=True)
 class Group:
-    """The runs of one (missions, algorithm, parameter values)."""
+    """The runs of one (missions, algorithm, parameter values); *completed*: reached the metric."""
 
     source: str  # the family, or the mission's name
     algorithm: str
@@ -80,8 +80,23 @@ def parameter_paths(rows: Sequence[Mapping[str, Any]]) -> list[str]:
     return [p for p, seen in paths.items() if len(seen) > 1]
 
 
-def groups(rows: Sequence[Mapping[str, Any]]) -> list[Group]:
-    """One group per (source, algorithm, values of the varied parameters), in first-seen order."""
+COVER = "steps_to_cover_all"
+# When hotspots are uncertain, covering the estimates is not the goal: placing a
+# sensor at every real hotspot is (bee_gcs.found).
+PLACE = "steps_to_place_all"
+
+
+def metric_of(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The steps metric a table is summarised by: placing all, if any run searched."""
+    return PLACE if any(r.get(PLACE) is not None for r in rows) else COVER
+
+
+def groups(rows: Sequence[Mapping[str, Any]], metric: str = COVER) -> list[Group]:
+    """One group per (source, algorithm, values of the varied parameters), in sorted order.
+
+    `metric` is a `steps_to_X` column; its time is `time_to_X_s`.
+    """
+    time_column = "time" + metric[len("steps") :] + "_s"
     varied = parameter_paths(rows)
     buckets: dict[tuple[Any, ...], list[Mapping[str, Any]]] = {}
     for row in rows:
@@ -90,8 +105,8 @@ def groups(rows: Sequence[Mapping[str, Any]]) -> list[Group]:
     ordered = sorted(buckets.items(), key=lambda item: _order(item[0]))
     out = []
     for (source, algorithm, values), members in ordered:
-        done = [r for r in members if r["steps_to_cover_all"] is not None]
-        steps = tuple(sorted(int(r["steps_to_cover_all"]) for r in done))
+        done = [r for r in members if r.get(metric) is not None]
+        steps = tuple(sorted(int(r[metric]) for r in done))
         out.append(
             Group(
                 source=source,
@@ -99,7 +114,7 @@ def groups(rows: Sequence[Mapping[str, Any]]) -> list[Group]:
                 values=values,
                 runs=len(members),
                 steps=steps,
-                times_s=tuple(float(r["time_to_cover_all_s"]) for r in done),
+                times_s=tuple(float(r[time_column]) for r in done),
                 spread=spread(steps),
             )
         )

@@ -41,7 +41,8 @@ STEPS = {3.0: [40, 50, 60, None], 5.0: [70, 80, 90, 100], 1.5: [55, 65, 75, 85]}
 EXPECTED = """\
 # Sweep fixed
 
-12 runs (bee-gcs 0.1.0). *completed*: runs that covered every hotspot; *steps*: over the\
+12 runs (bee-gcs 0.1.0). *completed*: runs that covered every hotspot; *steps*\
+ (`steps_to_cover_all`): over the\
  completed runs, the median, its inter-quartile range and a 95 % percentile-bootstrap\
  confidence interval of the median (2,000 resamples, seed 0).
 
