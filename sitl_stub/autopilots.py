@@ -31,6 +31,17 @@ class ModeSpec:
     behaviour: Behaviour
     armable: bool
     needs_position: bool
+    needs_rc: bool = False  # PX4's manual modes: only with an RC link
+    title: str = ""  # what the autopilot calls it in STATUSTEXT (default: name)
+
+    @property
+    def said(self) -> str:
+        return self.title or self.name
+
+
+# A failsafe action: the modes to try in turn (the first the vehicle accepts wins; LAND
+# is the last resort). Empty: no action, a warning only.
+Action = tuple[str, ...]
 
 
 @dataclass(frozen=True)
@@ -45,16 +56,16 @@ class Tunables:
     """The dialect's parameters translated into one vocabulary (SI units, actions)."""
 
     gcs_timeout_s: float
-    gcs_action: Behaviour | None
+    gcs_action: Action
     battery_low_pct: float
-    battery_low_action: Behaviour | None
+    battery_low_action: Action
     battery_critical_pct: float
-    battery_critical_action: Behaviour | None
+    battery_critical_action: Action
     battery_capacity_mah: float
     fence_enabled: bool
     fence_radius_m: float
     fence_alt_max_m: float
-    fence_action: Behaviour | None
+    fence_action: Action
     rtl_alt_m: float
     rtl_descend_alt_m: float  # PX4 descends to this before landing; ArduPilot loiters
     rtl_loiter_s: float
@@ -70,7 +81,7 @@ class Tunables:
     disarm_after_land_s: float
     disarm_when_land_mode_completes: bool
     offboard_loss_s: float
-    offboard_loss_action: Behaviour | None
+    offboard_loss_action: Action
     velocity_setpoint_timeout_s: float
 
 
@@ -87,6 +98,7 @@ class Dialect:
     modes: tuple[ModeSpec, ...]
     boot_mode: str
     hold_mode: str
+    pilot_mode: str  # what an RC pilot who takes over switches to
     rtl_mode: str
     land_mode: str
     takeoff_mode: str | None  # None: NAV_TAKEOFF climbs in the current mode (ArduCopter)
@@ -110,6 +122,8 @@ class Dialect:
     capabilities: int
     prearm_prefix: str
     text: Mapping[str, str]  # event -> STATUSTEXT
+    failsafe_suffix: str  # appended to a failsafe's text, with the mode it chose
+    # (STATUSTEXT holds 50 characters: every text with its suffix fits)
 
 
 def _px4_mode(main: int, sub: int = 0) -> int:
@@ -117,6 +131,7 @@ def _px4_mode(main: int, sub: int = 0) -> int:
 
 
 _H = Behaviour.HOLD
+# The manual modes hold position, as if the sticks were centred.
 _ARDU_MODES = (
     ModeSpec("STABILIZE", 0, _H, armable=True, needs_position=False),
     ModeSpec("ALT_HOLD", 2, _H, armable=True, needs_position=False),
@@ -130,16 +145,17 @@ _ARDU_MODES = (
 )
 
 _PX4_MODES = (
-    # Without an RC link PX4 refuses to arm in the manual modes.
-    ModeSpec("MANUAL", _px4_mode(1), _H, armable=False, needs_position=False),
-    ModeSpec("ALTCTL", _px4_mode(2), _H, armable=False, needs_position=False),
-    ModeSpec("POSCTL", _px4_mode(3), _H, armable=False, needs_position=True),
-    ModeSpec("STABILIZED", _px4_mode(7), _H, armable=False, needs_position=False),
-    ModeSpec("AUTO.TAKEOFF", _px4_mode(4, 2), Behaviour.TAKEOFF, armable=True, needs_position=True),
-    ModeSpec("AUTO.LOITER", _px4_mode(4, 3), _H, armable=True, needs_position=True),
-    ModeSpec("AUTO.RTL", _px4_mode(4, 5), Behaviour.RTL, armable=False, needs_position=True),
-    ModeSpec("AUTO.LAND", _px4_mode(4, 6), Behaviour.LAND, armable=False, needs_position=False),
-    ModeSpec("OFFBOARD", _px4_mode(6), Behaviour.GUIDED, armable=True, needs_position=True),
+    # The manual modes need an RC link (an RC pilot, see faults.py); without one PX4
+    # refuses to arm in them. With centred sticks they hold position.
+    ModeSpec("MANUAL", _px4_mode(1), _H, False, False, needs_rc=True, title="Manual"),
+    ModeSpec("ALTCTL", _px4_mode(2), _H, False, False, needs_rc=True, title="Altitude"),
+    ModeSpec("POSCTL", _px4_mode(3), _H, False, True, needs_rc=True, title="Position"),
+    ModeSpec("STABILIZED", _px4_mode(7), _H, False, False, needs_rc=True, title="Stabilized"),
+    ModeSpec("AUTO.TAKEOFF", _px4_mode(4, 2), Behaviour.TAKEOFF, True, True, title="Takeoff"),
+    ModeSpec("AUTO.LOITER", _px4_mode(4, 3), _H, True, True, title="Hold"),
+    ModeSpec("AUTO.RTL", _px4_mode(4, 5), Behaviour.RTL, False, True, title="Return"),
+    ModeSpec("AUTO.LAND", _px4_mode(4, 6), Behaviour.LAND, False, False, title="Land"),
+    ModeSpec("OFFBOARD", _px4_mode(6), Behaviour.GUIDED, True, True, title="Offboard"),
 )
 
 M = mavlink2
@@ -160,19 +176,20 @@ _PX4_STREAMS = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 0.5,
 }
 
-# Real ArduCopter defaults, except FS_GCS_ENABLE, BATT_LOW_MAH and BATT_CRT_MAH, which
-# default to 0 (off) on a real vehicle: the stub has them on so CI exercises them.
+# Real ArduCopter defaults, except BATT_LOW_MAH and BATT_CRT_MAH (0, off, on a real
+# vehicle, whose low-voltage trigger the stub's battery lacks): the levels at which the
+# stub's battery failsafes trigger. Their actions default to none, as on a real one.
 _ARDU_PARAMS = (
     ParamSpec("SYSID_THISMAV", 1, _INT16),
     ParamSpec("SYSID_MYGCS", 255, _INT16),
     ParamSpec("ARMING_CHECK", 1, _INT32),
-    ParamSpec("FS_GCS_ENABLE", 1, _INT8),
+    ParamSpec("FS_GCS_ENABLE", 0, _INT8),
     ParamSpec("FS_GCS_TIMEOUT", 5, _REAL32),
     ParamSpec("BATT_CAPACITY", 5000, _INT32),
     ParamSpec("BATT_LOW_MAH", 1000, _REAL32),
     ParamSpec("BATT_CRT_MAH", 500, _REAL32),
-    ParamSpec("BATT_FS_LOW_ACT", 2, _INT8),
-    ParamSpec("BATT_FS_CRT_ACT", 1, _INT8),
+    ParamSpec("BATT_FS_LOW_ACT", 0, _INT8),
+    ParamSpec("BATT_FS_CRT_ACT", 0, _INT8),
     ParamSpec("RTL_ALT", 1500, _INT32),
     ParamSpec("RTL_SPEED", 0, _INT16),
     ParamSpec("RTL_LOIT_TIME", 5000, _INT32),
@@ -190,17 +207,17 @@ _ARDU_PARAMS = (
     ParamSpec("GUID_TIMEOUT", 3, _REAL32),
 )
 
-# Real PX4 defaults, except NAV_DLL_ACT (0, off, on a real vehicle): on, Return.
+# Real PX4 defaults.
 _PX4_PARAMS = (
     ParamSpec("MAV_SYS_ID", 1, _INT32),
     ParamSpec("MIS_TAKEOFF_ALT", 2.5, _REAL32),
-    ParamSpec("NAV_DLL_ACT", 2, _INT32),
+    ParamSpec("NAV_DLL_ACT", 0, _INT32),
     ParamSpec("COM_DL_LOSS_T", 10, _INT32),
     ParamSpec("COM_OF_LOSS_T", 1.0, _REAL32),
     ParamSpec("COM_OBL_RC_ACT", 0, _INT32),
     ParamSpec("COM_DISARM_LAND", 2.0, _REAL32),
     ParamSpec("COM_DISARM_PRFLT", 10.0, _REAL32),
-    ParamSpec("COM_LOW_BAT_ACT", 3, _INT32),
+    ParamSpec("COM_LOW_BAT_ACT", 0, _INT32),
     ParamSpec("BAT_LOW_THR", 0.15, _REAL32),
     ParamSpec("BAT_CRIT_THR", 0.07, _REAL32),
     ParamSpec("BAT_EMERGEN_THR", 0.05, _REAL32),
@@ -218,14 +235,62 @@ _PX4_PARAMS = (
     ParamSpec("GF_MAX_VER_DIST", 0, _REAL32),
 )
 
-_R = Behaviour.RTL
-_L = Behaviour.LAND
-_ARDU_FS_GCS = {0: None, 1: _R, 2: _R, 3: _R, 4: _R, 5: _L}
-_ARDU_FS_BATT = {0: None, 1: _L, 2: _R, 3: _R, 4: _R}
-_ARDU_FENCE = {0: None, 1: _R, 2: _H, 3: _R, 4: _H, 5: _R}
-_PX4_DLL = {0: None, 1: _H, 2: _R, 3: _L}
-_PX4_OBL = {0: _H, 1: _H, 2: _H, 3: _R, 4: _L, 5: _H}
-_PX4_GF = {0: None, 1: None, 2: _H, 3: _R, 4: None, 5: _L}
+# ArduCopter's FS_GCS_ENABLE, BATT_FS_LOW_ACT and BATT_FS_CRT_ACT, FENCE_ACTION values
+# (ArduCopter/Parameters.cpp, AP_BattMonitor_Params.cpp, AC_Fence.cpp). There are no
+# missions, so "Auto DO_LAND_START or RTL" is RTL; Terminate is not simulated: it lands.
+_RTL: Action = ("RTL",)
+_LAND: Action = ("LAND",)
+_SMART_RTL: Action = ("SMART_RTL", "RTL")
+_SMART_LAND: Action = ("SMART_RTL", "LAND")
+_BRAKE: Action = ("BRAKE", "LAND")
+_ARDU_FS_GCS: dict[int, Action] = {
+    0: (),
+    1: _RTL,
+    2: _RTL,
+    3: _SMART_RTL,
+    4: _SMART_LAND,
+    5: _LAND,
+    6: _RTL,
+    7: _BRAKE,
+}
+# The battery values are the GCS ones but for 1, which is LAND.
+_ARDU_FS_BATT: dict[int, Action] = {**_ARDU_FS_GCS, 1: _LAND}
+_ARDU_FENCE: dict[int, Action] = {
+    0: (),
+    1: _RTL,
+    2: _LAND,
+    3: _SMART_RTL,
+    4: _BRAKE,
+    5: _SMART_LAND,
+}
+# PX4's NAV_DLL_ACT, COM_OBL_RC_ACT, GF_ACTION and COM_LOW_BAT_ACT values
+# (commander/failsafe/failsafe.cpp). The manual modes need RC; without it the vehicle
+# takes Hold instead. Terminate and Disarm are not simulated: they land.
+_HOLD: Action = ("AUTO.LOITER",)
+_RETURN: Action = ("AUTO.RTL",)
+_PX4_LAND: Action = ("AUTO.LAND",)
+_PX4_DLL: dict[int, Action] = {
+    0: (),
+    1: _HOLD,
+    2: _RETURN,
+    3: _PX4_LAND,
+    5: _PX4_LAND,
+    6: _PX4_LAND,
+}
+_PX4_OBL: dict[int, Action] = {
+    0: ("POSCTL", "AUTO.LOITER"),
+    1: ("ALTCTL", "AUTO.LOITER"),
+    2: ("STABILIZED", "AUTO.LOITER"),
+    3: _RETURN,
+    4: _PX4_LAND,
+    5: _HOLD,
+    6: _PX4_LAND,
+    7: _PX4_LAND,
+}
+_PX4_GF: dict[int, Action] = {0: (), 1: (), 2: _HOLD, 3: _RETURN, 4: _PX4_LAND, 5: _PX4_LAND}
+# COM_LOW_BAT_ACT: the action at the critical level, and at the emergency level.
+_PX4_BATT_CRITICAL: dict[int, Action] = {0: (), 1: _RETURN, 2: _PX4_LAND, 3: _RETURN}
+_PX4_BATT_EMERGENCY: dict[int, Action] = {0: (), 1: _RETURN, 2: _PX4_LAND, 3: _PX4_LAND}
 
 
 def _ardupilot_tunables(p: Mapping[str, float]) -> Tunables:
@@ -233,16 +298,16 @@ def _ardupilot_tunables(p: Mapping[str, float]) -> Tunables:
     wpnav = p["WPNAV_SPEED"] / 100.0
     return Tunables(
         gcs_timeout_s=p["FS_GCS_TIMEOUT"],
-        gcs_action=_ARDU_FS_GCS.get(int(p["FS_GCS_ENABLE"]), _R),
+        gcs_action=_ARDU_FS_GCS.get(int(p["FS_GCS_ENABLE"]), _LAND),
         battery_low_pct=100.0 * p["BATT_LOW_MAH"] / capacity,
-        battery_low_action=_ARDU_FS_BATT.get(int(p["BATT_FS_LOW_ACT"]), _R),
+        battery_low_action=_ARDU_FS_BATT.get(int(p["BATT_FS_LOW_ACT"]), ()),
         battery_critical_pct=100.0 * p["BATT_CRT_MAH"] / capacity,
-        battery_critical_action=_ARDU_FS_BATT.get(int(p["BATT_FS_CRT_ACT"]), _L),
+        battery_critical_action=_ARDU_FS_BATT.get(int(p["BATT_FS_CRT_ACT"]), ()),
         battery_capacity_mah=capacity,
         fence_enabled=p["FENCE_ENABLE"] != 0,
         fence_radius_m=p["FENCE_RADIUS"],
         fence_alt_max_m=p["FENCE_ALT_MAX"],
-        fence_action=_ARDU_FENCE.get(int(p["FENCE_ACTION"]), _R),
+        fence_action=_ARDU_FENCE.get(int(p["FENCE_ACTION"]), _RTL),
         rtl_alt_m=p["RTL_ALT"] / 100.0,
         rtl_descend_alt_m=0.0,
         rtl_loiter_s=p["RTL_LOIT_TIME"] / 1000.0,
@@ -258,7 +323,7 @@ def _ardupilot_tunables(p: Mapping[str, float]) -> Tunables:
         disarm_after_land_s=p["DISARM_DELAY"] or math.inf,
         disarm_when_land_mode_completes=True,
         offboard_loss_s=math.inf,
-        offboard_loss_action=None,
+        offboard_loss_action=(),
         velocity_setpoint_timeout_s=p["GUID_TIMEOUT"],
     )
 
@@ -267,17 +332,17 @@ def _px4_tunables(p: Mapping[str, float]) -> Tunables:
     low_act = int(p["COM_LOW_BAT_ACT"])
     return Tunables(
         gcs_timeout_s=p["COM_DL_LOSS_T"],
-        gcs_action=_PX4_DLL.get(int(p["NAV_DLL_ACT"]), _R),
-        # COM_LOW_BAT_ACT 3: Return at the critical level, Land at the emergency level.
+        gcs_action=_PX4_DLL.get(int(p["NAV_DLL_ACT"]), ()),
+        # PX4 only warns at BAT_LOW_THR; its actions start at the critical level.
         battery_low_pct=100.0 * p["BAT_CRIT_THR"],
-        battery_low_action={0: None, 1: _R, 2: _L, 3: _R}.get(low_act, _R),
+        battery_low_action=_PX4_BATT_CRITICAL.get(low_act, ()),
         battery_critical_pct=100.0 * p["BAT_EMERGEN_THR"],
-        battery_critical_action=None if low_act == 0 else _L,
+        battery_critical_action=_PX4_BATT_EMERGENCY.get(low_act, ()),
         battery_capacity_mah=max(p["BAT1_CAPACITY"], 1.0),
         fence_enabled=p["GF_MAX_HOR_DIST"] > 0 or p["GF_MAX_VER_DIST"] > 0,
         fence_radius_m=p["GF_MAX_HOR_DIST"] or math.inf,
         fence_alt_max_m=p["GF_MAX_VER_DIST"] or math.inf,
-        fence_action=_PX4_GF.get(int(p["GF_ACTION"]), _R),
+        fence_action=_PX4_GF.get(int(p["GF_ACTION"]), ()),
         rtl_alt_m=p["RTL_RETURN_ALT"],
         rtl_descend_alt_m=p["RTL_DESCEND_ALT"],
         rtl_loiter_s=0.0,
@@ -293,7 +358,7 @@ def _px4_tunables(p: Mapping[str, float]) -> Tunables:
         disarm_after_land_s=p["COM_DISARM_LAND"] if p["COM_DISARM_LAND"] > 0 else math.inf,
         disarm_when_land_mode_completes=False,
         offboard_loss_s=p["COM_OF_LOSS_T"],
-        offboard_loss_action=_PX4_OBL.get(int(p["COM_OBL_RC_ACT"]), _H),
+        offboard_loss_action=_PX4_OBL.get(int(p["COM_OBL_RC_ACT"]), _PX4_OBL[0]),
         velocity_setpoint_timeout_s=math.inf,
     )
 
@@ -317,6 +382,7 @@ ARDUPILOT = Dialect(
     modes=_ARDU_MODES,
     boot_mode="STABILIZE",
     hold_mode="LOITER",
+    pilot_mode="LOITER",
     rtl_mode="RTL",
     land_mode="LAND",
     takeoff_mode=None,
@@ -339,6 +405,7 @@ ARDUPILOT = Dialect(
     flight_sw_version=_version(4, 5, 7),
     capabilities=_COMMON_CAPS | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
     prearm_prefix="PreArm: ",
+    failsafe_suffix="",
     text={
         "no_fix": "Need 3D Fix",
         "no_ekf": "EKF3 waiting for GPS config data",
@@ -350,7 +417,7 @@ ARDUPILOT = Dialect(
         "disarmed": "Disarming motors",
         "ekf_ok": "EKF3 IMU0 is using GPS",
         "gps_ok": "GPS 1: detected as u-blox at 230400 baud",
-        "gcs_lost": "GCS Failsafe",
+        "gcs": "GCS Failsafe",
         "battery_low": "Battery 1 is low",
         "battery_critical": "Battery 1 is critical",
         "fence": "Fence breached",
@@ -367,6 +434,7 @@ PX4 = Dialect(
     modes=_PX4_MODES,
     boot_mode="AUTO.LOITER",
     hold_mode="AUTO.LOITER",
+    pilot_mode="POSCTL",
     rtl_mode="AUTO.RTL",
     land_mode="AUTO.LAND",
     takeoff_mode="AUTO.TAKEOFF",
@@ -389,6 +457,7 @@ PX4 = Dialect(
     flight_sw_version=_version(1, 14, 3),
     capabilities=_COMMON_CAPS | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
     prearm_prefix="PreArm: ",
+    failsafe_suffix=", switching to {mode}",
     text={
         "no_fix": "GPS fix too low",
         "no_ekf": "Global position required",
@@ -400,11 +469,11 @@ PX4 = Dialect(
         "disarmed": "Disarmed by external command",
         "ekf_ok": "Global position valid",
         "gps_ok": "GPS fix 3D",
-        "gcs_lost": "Failsafe: no connection to ground station",
-        "battery_low": "Failsafe: battery critical, returning",
-        "battery_critical": "Failsafe: battery emergency, landing",
+        "gcs": "Failsafe: no GCS connection",
+        "battery_low": "Failsafe: battery critical",
+        "battery_critical": "Failsafe: battery emergency",
         "fence": "Failsafe: geofence breached",
-        "offboard_lost": "Failsafe: no offboard signal, switching to Hold",
+        "offboard_lost": "Failsafe: offboard lost",
         "landed": "Landing detected",
         "takeoff": "Takeoff complete",
         "crash": "Failure detector: crash",

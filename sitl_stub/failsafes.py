@@ -12,7 +12,7 @@ import math
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub import modes
-from sitl_stub.autopilots import Behaviour
+from sitl_stub.autopilots import Action, Behaviour, mode_by_name
 from sitl_stub.state import VehicleState
 
 M = mavlink2
@@ -33,38 +33,33 @@ def drain_battery(v: VehicleState, dt_s: float) -> None:
 def check(v: VehicleState, now_s: float) -> None:
     """Fire whichever failsafe's trigger is met now."""
     tun = v.tun
-    text = v.dialect.text
     flying = v.armed and v.in_air
-    if (
-        flying
-        and v.gcs_seen
-        and not v.gcs_lost
-        and now_s - v.gcs_heartbeat_at_s > tun.gcs_timeout_s
-    ):
+    # PX4 ignores a lost data link while it lands (failsafe.cpp: dll_loss_ignored_land).
+    landing = v.mode.behaviour is Behaviour.LAND
+    lost = flying and v.gcs_seen and now_s - v.gcs_heartbeat_at_s > tun.gcs_timeout_s
+    if lost and not v.gcs_lost and not (landing and v.dialect.guided_needs_stream):
         v.gcs_lost = True
-        if tun.gcs_action is not None:
-            v.statustext(M.MAV_SEVERITY_CRITICAL, text["gcs_lost"])
-            _failsafe_to(v, tun.gcs_action, "gcs")
+        if tun.gcs_action:
+            _failsafe_to(v, tun.gcs_action, "gcs", M.MAV_SEVERITY_CRITICAL)
     if v.battery_stage < 2 and v.battery_pct <= tun.battery_critical_pct:
         v.battery_stage = 2
-        if flying and tun.battery_critical_action is not None:
-            v.statustext(M.MAV_SEVERITY_CRITICAL, text["battery_critical"])
-            _failsafe_to(v, tun.battery_critical_action, "battery_critical")
+        if flying:
+            _failsafe_to(
+                v, tun.battery_critical_action, "battery_critical", M.MAV_SEVERITY_CRITICAL
+            )
     elif v.battery_stage < 1 and v.battery_pct <= tun.battery_low_pct:
         v.battery_stage = 1
-        if flying and tun.battery_low_action is not None:
-            v.statustext(M.MAV_SEVERITY_WARNING, text["battery_low"])
-            _failsafe_to(v, tun.battery_low_action, "battery_low")
+        if flying:
+            _failsafe_to(v, tun.battery_low_action, "battery_low", M.MAV_SEVERITY_WARNING)
     if flying and tun.fence_enabled:
         _check_fence(v)
     if (
         v.mode.behaviour is Behaviour.GUIDED
         and v.dialect.guided_needs_stream
         and now_s - v.setpoint_at_s > tun.offboard_loss_s
-        and tun.offboard_loss_action is not None
+        and tun.offboard_loss_action
     ):
-        v.statustext(M.MAV_SEVERITY_CRITICAL, text["offboard_lost"])
-        _failsafe_to(v, tun.offboard_loss_action, "offboard_lost")
+        _failsafe_to(v, tun.offboard_loss_action, "offboard_lost", M.MAV_SEVERITY_CRITICAL)
     if v.guided_vel is not None and now_s - v.guided_at_s > tun.velocity_setpoint_timeout_s:
         v.guided_vel = None
         modes.apply_behaviour(v)
@@ -78,17 +73,26 @@ def _check_fence(v: VehicleState) -> None:
     outside = outside or -d > tun.fence_alt_max_m
     if outside and not v.fence_breached:
         v.fence_breached = True
-        if tun.fence_action is not None:
-            v.statustext(M.MAV_SEVERITY_CRITICAL, v.dialect.text["fence"])
-            _failsafe_to(v, tun.fence_action, "fence")
+        if tun.fence_action:
+            _failsafe_to(v, tun.fence_action, "fence", M.MAV_SEVERITY_CRITICAL)
     elif not outside:
         v.fence_breached = False
 
 
-def _failsafe_to(v: VehicleState, behaviour: Behaviour, reason: str) -> None:
+def _failsafe_to(v: VehicleState, action: Action, reason: str, severity: int) -> None:
+    """Take the first mode of `action` the vehicle accepts (LAND as the last resort) and
+    say so; with no action, only say what happened (as a warning)."""
     d = v.dialect
-    mode = {Behaviour.RTL: d.rtl_mode, Behaviour.LAND: d.land_mode}.get(behaviour, d.hold_mode)
-    if v.mode.behaviour is Behaviour.LAND and behaviour is not Behaviour.LAND:
+    text = d.text[reason]
+    if not action:
+        v.statustext(severity, text)
+        return
+    if (
+        v.mode.behaviour is Behaviour.LAND
+        and mode_by_name(d, action[0]).behaviour is not Behaviour.LAND
+    ):
         return  # already landing: a failsafe never makes things worse
-    if modes.set_mode(v, mode, reason=reason) != modes.ACCEPTED and mode != d.land_mode:
-        modes.set_mode(v, d.land_mode, reason=reason)
+    for name in (*action, d.land_mode):
+        if modes.set_mode(v, name, reason=reason) == modes.ACCEPTED:
+            v.statustext(severity, text + d.failsafe_suffix.format(mode=mode_by_name(d, name).said))
+            return

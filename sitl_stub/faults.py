@@ -1,5 +1,7 @@
 """Faults a test can inject: radio loss, latency, corruption, silence, crashes, GPS
-glitches and fast battery drain. Seeded, so a run with the same seed fails the same way.
+glitches, fast battery drain; an RC pilot taking over, silence on the way home, a
+MAVLink 1-only radio and a second vehicle claiming the same sysid. Seeded, so a run with
+the same seed fails the same way.
 
 Faults are given on the command line (schedule) or at run time through the control
 channel; both end up as `Fault` values applied to one vehicle's `FaultState`.
@@ -8,11 +10,23 @@ channel; both end up as `Fault` values applied to one vehicle's `FaultState`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-KINDS = ("loss", "latency", "corrupt", "silence", "crash", "gps_glitch", "battery_drain")
+KINDS = (
+    "loss",
+    "latency",
+    "corrupt",
+    "silence",
+    "crash",
+    "gps_glitch",
+    "battery_drain",
+    "pilot",
+    "silence_on_return",
+    "mavlink1",
+    "duplicate",
+)
 
 
 @dataclass(frozen=True)
@@ -30,6 +44,7 @@ class Fault:
     pct: float = 0.0  # corrupt: share of outgoing packets with a flipped byte
     offset_m: float = 0.0  # gps_glitch: how far the reported position jumps (north)
     factor: float = 1.0  # battery_drain: multiplier on the drain rate
+    mode: str = ""  # pilot: the mode the pilot selects ("": LOITER or POSCTL)
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -52,6 +67,11 @@ class FaultState:
     gps_offset_north_m: float = 0.0
     gps_glitch_until_s: float = -math.inf
     battery_drain_factor: float = 1.0
+    # pilot: the mode asked for and until when (the vehicle acts on it in its tick)
+    pilot_request: tuple[str, float] | None = None
+    pilot_until_s: float = math.inf
+    silence_on_return_s: float | None = None  # armed: silent this long once it returns
+    mavlink1: bool = False
     dropped_in: int = 0
     dropped_out: int = 0
     corrupted: int = 0
@@ -73,6 +93,18 @@ class FaultState:
             self.gps_offset_north_m, self.gps_glitch_until_s = fault.offset_m, end_s
         elif fault.kind == "battery_drain":
             self.battery_drain_factor = fault.factor
+        elif fault.kind == "pilot":
+            self.pilot_request = (fault.mode, end_s)
+        elif fault.kind == "silence_on_return":
+            self.silence_on_return_s = fault.duration_s
+        elif fault.kind == "mavlink1":
+            self.mavlink1 = True
+
+    def silence_now(self, now_s: float) -> None:
+        """Start an armed `silence_on_return` (the vehicle calls this as it turns home)."""
+        if self.silence_on_return_s is not None:
+            self.silent_from_s, self.silent_until_s = now_s, now_s + self.silence_on_return_s
+            self.silence_on_return_s = None
 
     def silent(self, now_s: float) -> bool:
         return self.crashed or self.silent_from_s <= now_s < self.silent_until_s
@@ -111,10 +143,33 @@ class FaultState:
 
 
 def parse_scheduled(kind: str, text: str) -> Fault:
-    """A fault from a command-line flag: `SYSID:T[:D[:X]]` (see docs/STUB.md)."""
-    parts = [float(p) for p in text.split(":")]
+    """A fault from a command-line flag: `SYSID:T[:D[:X]]` (see docs/STUB.md).
+
+    Raises ValueError naming what is wrong (the CLI adds the flag).
+    """
+    fields = text.split(":")
+    if kind == "pilot" and len(fields) == 4:
+        mode = fields.pop()
+        return replace(parse_scheduled("pilot", ":".join(fields)), mode=mode.upper())
+    counts = _FIELD_COUNTS[kind]
+    if len(fields) not in counts:
+        raise ValueError(f"wants {_FORMS[kind]}, got {text!r}")
+    try:
+        parts = [float(p) for p in fields]
+    except ValueError:
+        raise ValueError(f"wants numbers in {_FORMS[kind]}, got {text!r}") from None
+    if not parts[0].is_integer() or not 0 <= parts[0] <= 255:
+        raise ValueError(f"SYSID must be 0..255, got {fields[0]!r}")
+    if any(math.isnan(p) or p < 0 for p in parts[1:]):
+        raise ValueError(f"times and values must be >= 0, got {text!r}")
     sysid = int(parts[0])
     at_s = parts[1] if len(parts) > 1 else 0.0
+    if kind == "pilot":
+        return Fault("pilot", sysid=sysid, at_s=at_s, duration_s=_opt(parts, 2))
+    if kind == "silence_on_return":
+        return Fault("silence_on_return", sysid=sysid, duration_s=_opt(parts, 1))
+    if kind in ("mavlink1", "duplicate"):
+        return Fault(kind, sysid=sysid, at_s=at_s)
     if kind == "silence":
         return Fault("silence", sysid=sysid, at_s=at_s, duration_s=parts[2])
     if kind == "crash":
@@ -124,3 +179,29 @@ def parse_scheduled(kind: str, text: str) -> Fault:
     if kind == "battery_drain":
         return Fault("battery_drain", sysid=sysid, at_s=at_s, factor=parts[2])
     raise ValueError(kind)
+
+
+def _opt(parts: list[float], i: int) -> float:
+    return parts[i] if len(parts) > i else math.inf
+
+
+_FORMS = {
+    "silence": "SYSID:T:D",
+    "crash": "SYSID:T",
+    "gps_glitch": "SYSID:T:D:OFFSET_M",
+    "battery_drain": "SYSID:T:FACTOR",
+    "pilot": "SYSID:T[:D[:MODE]]",
+    "silence_on_return": "SYSID[:D]",
+    "mavlink1": "SYSID[:T]",
+    "duplicate": "SYSID[:T]",
+}
+_FIELD_COUNTS = {
+    "silence": (3,),
+    "crash": (2,),
+    "gps_glitch": (4,),
+    "battery_drain": (3,),
+    "pilot": (2, 3),
+    "silence_on_return": (1, 2),
+    "mavlink1": (1, 2),
+    "duplicate": (1, 2),
+}

@@ -23,6 +23,7 @@ from sitl_stub import dynamics
 from sitl_stub.autopilots import DIALECTS
 from sitl_stub.faults import Fault, FaultState
 from sitl_stub.link import Link
+from sitl_stub.transport import TcpProtocol, UdpProtocol, socket_host, split_url
 from sitl_stub.vehicle import Vehicle
 from sitl_stub.world import BootParams, World
 
@@ -64,43 +65,6 @@ class _Delayed:
     action: Callable[[], None] = field(compare=False)
 
 
-def _split_url(url: str) -> tuple[str, str, int]:
-    scheme, host, port = url.split(":")
-    return scheme, host, int(port)
-
-
-class _UdpProtocol(asyncio.DatagramProtocol):
-    def __init__(self, fleet: Fleet, i: int) -> None:
-        self.fleet = fleet
-        self.i = i
-
-    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
-        self.fleet.on_datagram(self.i, data, addr)
-
-    def error_received(self, exc: Exception) -> None:
-        # ICMP port unreachable while no GCS listens yet: expected, keep sending.
-        log.debug("vehicle index %d: %s", self.i, exc)
-
-
-class _TcpProtocol(asyncio.Protocol):
-    def __init__(self, fleet: Fleet, i: int) -> None:
-        self.fleet = fleet
-        self.i = i
-        self.link: Link | None = None
-
-    def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        assert isinstance(transport, asyncio.Transport)
-        self.link = self.fleet.open_tcp_link(self.i, transport)
-
-    def data_received(self, data: bytes) -> None:
-        if self.link is not None:
-            self.fleet.on_data(self.i, self.link, data)
-
-    def connection_lost(self, exc: Exception | None) -> None:
-        if self.link is not None:
-            self.fleet.close_link(self.i, self.link)
-
-
 class Fleet:
     """All vehicles of one stub process."""
 
@@ -115,6 +79,7 @@ class Fleet:
         seeds = np.random.SeedSequence(config.seed).spawn(2 * n + 1)
         self.rng = np.random.default_rng(seeds[0])
         boot = BootParams.fast() if config.fast_boot else BootParams()
+        self._boot = boot
         self.vehicles = [
             Vehicle(
                 i,
@@ -137,6 +102,7 @@ class Fleet:
             log.warning("%d vehicles: MAVLink has %d sysids, so they repeat", n, MAX_SYSID)
         self.endpoints: list[str] = []
         self._pending = sorted(config.faults, key=lambda f: f.at_s)
+        self._duplicates_due: list[int] = []  # sysids a scheduled `duplicate` fault claims
         self._udp: list[asyncio.DatagramTransport] = []
         self._udp_links: list[dict[tuple[str, int], Link]] = [{} for _ in range(n)]
         self._servers: list[asyncio.Server] = []
@@ -159,32 +125,39 @@ class Fleet:
         loop = asyncio.get_running_loop()
         cfg = self.config
         if cfg.listen is not None:
-            scheme, host, base = _split_url(cfg.listen)
+            scheme, host, base = split_url(cfg.listen)
             if scheme != "tcp":
                 raise ValueError(f"--listen supports tcp:HOST:PORT, not {cfg.listen!r}")
             for i in range(cfg.vehicles):
                 port = base + 10 * i if base else 0
                 server = await loop.create_server(
-                    functools.partial(_TcpProtocol, self, i), host, port
+                    functools.partial(TcpProtocol, self, i), host, port
                 )
                 self._servers.append(server)
                 bound = server.sockets[0].getsockname()
                 self.endpoints.append(f"tcp:{bound[0]}:{bound[1]}")
         else:
             assert cfg.gcs is not None
-            scheme, host, port = _split_url(cfg.gcs)
+            scheme, host, port = split_url(cfg.gcs)
             if scheme not in ("udpout", "udp"):
                 raise ValueError(f"--gcs supports udpout:HOST:PORT, not {cfg.gcs!r}")
             for i in range(cfg.vehicles):
-                transport, _ = await loop.create_datagram_endpoint(
-                    functools.partial(_UdpProtocol, self, i),
-                    local_addr=(host if host in ("127.0.0.1", "localhost") else "0.0.0.0", 0),
-                )
-                self._udp.append(transport)
-                bound = transport.get_extra_info("sockname")
-                self.endpoints.append(f"{bound[0]}:{bound[1]}")
-                self._udp_link(i, (socket_host(host), port))
+                await self._open_udp(i)
         return [(v.sysid, ep) for v, ep in zip(self.vehicles, self.endpoints, strict=True)]
+
+    async def _open_udp(self, i: int) -> str:
+        """Vehicle i's own UDP socket, sending to the GCS address; returns its endpoint."""
+        assert self.config.gcs is not None
+        _, host, port = split_url(self.config.gcs)
+        transport, _ = await asyncio.get_running_loop().create_datagram_endpoint(
+            functools.partial(UdpProtocol, self, i),
+            local_addr=(host if host in ("127.0.0.1", "localhost") else "0.0.0.0", 0),
+        )
+        self._udp.append(transport)
+        bound = transport.get_extra_info("sockname")
+        self.endpoints.append(f"{bound[0]}:{bound[1]}")
+        self._udp_link(i, (socket_host(host), port))
+        return self.endpoints[-1]
 
     def close(self) -> None:
         for transport in self._udp:
@@ -203,6 +176,7 @@ class Fleet:
             now_s=self.sim_s,
             phase=(i * 0.6180339887) % 1.0,
         )
+        link.mavlink1 = v.faults.mavlink1
         v.links.append(link)
         return link
 
@@ -286,9 +260,53 @@ class Fleet:
         return self.by_sysid[sysid].truth()
 
     def inject(self, fault: Fault) -> None:
+        """Apply `fault` now; a `duplicate` appears on the loop's next turn."""
+        if fault.kind == "duplicate":
+            self._check_duplicate(fault.sysid)
+            self._duplicates_due.append(fault.sysid)
+            return
         targets = self.vehicles if fault.sysid == 0 else [self.by_sysid[fault.sysid]]
+        log.info("fault %s on %s at %.1f s", fault.kind, fault.sysid or "all", self.sim_s)
         for v in targets:
             v.faults.apply(fault, self.sim_s)
+            if fault.kind == "mavlink1":
+                for link in v.links:
+                    link.mavlink1 = True
+
+    def _check_duplicate(self, sysid: int) -> None:
+        if sysid not in self.by_sysid:
+            raise ValueError(f"duplicate: no vehicle has sysid {sysid}")
+
+    async def spawn_duplicate(self, sysid: int) -> str:
+        """A second vehicle claiming `sysid`: 2 m north of the first one's boot point, its
+        own codec (sequence numbers) and, on UDP, its own socket. Returns its endpoint."""
+        self._check_duplicate(sysid)
+        first = self.by_sysid[sysid]
+        k = len(self.vehicles)
+        i = self.world.add((first.boot_ned[0] + 2.0, first.boot_ned[1], 0.0))
+        seeds = np.random.SeedSequence([self.config.seed, k]).spawn(2)
+        v = Vehicle(
+            i,
+            sysid=sysid,
+            dialect=self.dialect,
+            world=self.world,
+            boot=self._boot,
+            faults=FaultState(rng=np.random.default_rng(seeds[0])),
+            rng=np.random.default_rng(seeds[1]),
+        )
+        v.set_params(dict(self.config.params))
+        self.vehicles.append(v)
+        self._udp_links.append({})
+        if self._udp:
+            endpoint = await self._open_udp(i)
+        else:
+            # TCP: it talks on the first one's connections, interleaved with it.
+            for link in list(first.links):
+                self._new_link(i, link.name, link.write)
+            endpoint = self.endpoints[first.i]
+            self.endpoints.append(endpoint)
+        log.info("duplicate sysid %d appears at %s", sysid, endpoint)
+        return endpoint
 
     def stats(self) -> dict[str, object]:
         wall = time.monotonic() - self._started_wall
@@ -313,6 +331,7 @@ class Fleet:
         self._sim0 = self.sim_s
         world = self.world
         vehicles = self.vehicles
+        self._inject_due()  # faults from boot (e.g. --mavlink1) act on the first packet
         while True:
             target = self._target_sim_s()
             if target - self.sim_s > max_backlog_s:
@@ -333,15 +352,20 @@ class Fleet:
                 self.sim_s += chunk * DYNAMICS_DT_S
                 world.refresh()
                 self._logic(chunk * DYNAMICS_DT_S)
+            while self._duplicates_due:
+                await self.spawn_duplicate(self._duplicates_due.pop(0))
             for v in vehicles:
                 v.stream(self.sim_s)
             next_step_wall = (DYNAMICS_DT_S - (target - self.sim_s)) / cfg.speedup
             await asyncio.sleep(max(wall_period, min(next_step_wall, MAX_WALL_PERIOD_S)))
 
+    def _inject_due(self) -> None:
+        while self._pending and self._pending[0].at_s <= self.sim_s:
+            self.inject(self._pending.pop(0))
+
     def _logic(self, dt_s: float) -> None:
         now = self.sim_s
-        while self._pending and self._pending[0].at_s <= now:
-            self.inject(self._pending.pop(0))
+        self._inject_due()
         while self._delayed and self._delayed[0].release_s <= now:
             heapq.heappop(self._delayed).action()
         for v in self.vehicles:
@@ -351,7 +375,3 @@ class Fleet:
 def sysid_of(sysid_base: int, i: int) -> int:
     """Vehicle i's sysid: consecutive from `sysid_base`, wrapping within 1..255."""
     return (sysid_base - 1 + i) % MAX_SYSID + 1
-
-
-def socket_host(host: str) -> str:
-    return "127.0.0.1" if host == "localhost" else host

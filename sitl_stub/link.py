@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import math
+import struct
 import time
 from collections.abc import Callable
 
+from pymavlink.dialects.v10 import ardupilotmega as mavlink1
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 M = mavlink2
 _GOLDEN = 0.6180339887  # spreads phases evenly over [0, 1)
+_V1_MAGIC = 0xFE
+# A MAVLink 1 frame carries only the fields a message had before MAVLink 2 extended it.
+_V1_PAYLOAD_BYTES = {i: cls.unpacker.size for i, cls in mavlink1.mavlink_map.items()}
 
 
 class _Sink:
@@ -54,6 +59,8 @@ class Link:
             self.set_interval(msg_id, 1.0 / hz, now_s + (phase + k * _GOLDEN) % 1.0 / hz)
         self.next_heartbeat_s = now_s + phase
         self.rejected = 0
+        self.mavlink1 = False  # send and accept MAVLink 1 only (an old radio or autopilot)
+        self.rejected_v2 = 0
 
     def set_interval(self, msg_id: int, interval_s: float | None, now_s: float) -> None:
         """Stream `msg_id` every `interval_s` (None: stop)."""
@@ -66,7 +73,7 @@ class Link:
         self.next_any_due_s = min(self.next_due_s.values(), default=math.inf)
 
     def send(self, msg: mavlink2.MAVLink_message) -> None:
-        frame = msg.pack(self.codec)
+        frame = _pack_v1(msg, self.codec) if self.mavlink1 else msg.pack(self.codec)
         self.codec.seq = (self.codec.seq + 1) % 256
         self.write(frame)
 
@@ -74,7 +81,28 @@ class Link:
         msgs = self.codec.parse_buffer(data) or []
         signing = self.codec.signing
         self.rejected = signing.reject_count + signing.badsig_count
+        if self.mavlink1:
+            v1 = [m for m in msgs if m.get_type() == "BAD_DATA" or _is_v1(m)]
+            self.rejected_v2 += len(msgs) - len(v1)
+            return v1
         return msgs
+
+
+def _is_v1(msg: mavlink2.MAVLink_message) -> bool:
+    return bool(msg.get_msgbuf()[0] == _V1_MAGIC)
+
+
+def _pack_v1(msg: mavlink2.MAVLink_message, codec: mavlink2.MAVLink) -> bytes:
+    """`msg` as a MAVLink 1 frame: no extension fields, never signed."""
+    full = msg.pack(codec, force_mavlink1=True)  # header, every field, CRC
+    msg_id = msg.get_msgId()
+    payload = bytes(full[6:-2][: _V1_PAYLOAD_BYTES.get(msg_id, len(full) - 8)])
+    header = struct.pack(
+        "<BBBBBB", _V1_MAGIC, len(payload), codec.seq, codec.srcSystem, codec.srcComponent, msg_id
+    )
+    crc = mavlink2.x25crc(header[1:] + payload)
+    crc.accumulate(struct.pack("B", msg.crc_extra))
+    return header + payload + struct.pack("<H", int(crc.crc))
 
 
 def _allow_unsigned(_codec: mavlink2.MAVLink, msg_id: int) -> bool:

@@ -23,6 +23,9 @@ def set_mode(v: VehicleState, name: str, *, reason: str | None = None) -> int:
     """Switch to mode `name` if the autopilot would; `reason` names a failsafe."""
     d = v.dialect
     mode = mode_by_name(d, name)
+    if mode.needs_rc and not v.rc_present:
+        v.statustext(M.MAV_SEVERITY_WARNING, f"Mode change to {mode.said} failed: no RC")
+        return d.refused
     if mode.needs_position and not v.position_ok:
         v.statustext(M.MAV_SEVERITY_WARNING, f"Mode change to {name} failed: requires position")
         return d.refused

@@ -59,9 +59,16 @@ class Stub:
         result: dict[str, Any] = await self._request({"op": "query", "sysid": sysid}, timeout_s)
         return result
 
-    async def fault(self, sysid: int, kind: str, *, timeout_s: float = 5.0, **kw: Any) -> None:
-        """Inject a fault now (sysid 0: every vehicle); see sitl_stub.faults.Fault."""
-        await self._request({"op": "fault", "sysid": sysid, "kind": kind, **kw}, timeout_s)
+    async def fault(
+        self, sysid: int, kind: str, *, timeout_s: float = 5.0, **kw: Any
+    ) -> dict[str, Any]:
+        """Inject a fault now (sysid 0: every vehicle); see sitl_stub.faults.Fault and
+        docs/STUB.md. Returns `{"applied": kind, "sim_s": ...}`, and for `duplicate` the
+        new vehicle's `endpoint`."""
+        result: dict[str, Any] = await self._request(
+            {"op": "fault", "sysid": sysid, "kind": kind, **kw}, timeout_s
+        )
+        return result
 
     async def stats(self, *, timeout_s: float = 5.0) -> dict[str, Any]:
         result: dict[str, Any] = await self._request({"op": "stats"}, timeout_s)

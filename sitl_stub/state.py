@@ -79,6 +79,8 @@ class VehicleState:
         self.rtl_phase = ""
         self.rtl_phase_at_s = 0.0
 
+        self.rc_present = False  # an RC pilot has been heard (faults: pilot)
+        self.pilot_return_mode: str | None = None  # the pilot hands back to this mode
         self.gcs_seen = False
         self.gcs_sysids: set[int] = set()
         self.gcs_heartbeat_at_s = -math.inf
@@ -150,6 +152,9 @@ class VehicleState:
             "failsafe": self.failsafe,
             "rtl_phase": self.rtl_phase,
             "silent": self.faults.silent(self.now_s),
+            "rc_present": self.rc_present,
+            "mavlink1": self.faults.mavlink1,
+            "rejected_v2": sum(link.rejected_v2 for link in self.links),
             "rejected_unsigned": sum(link.rejected for link in self.links),
             "dropped_in": self.faults.dropped_in,
             "dropped_out": self.faults.dropped_out,

@@ -15,7 +15,17 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from sitl_stub import arming, commands, dynamics, failsafes, modes, parameters, setpoints, telemetry
+from sitl_stub import (
+    arming,
+    commands,
+    dynamics,
+    failsafes,
+    modes,
+    parameters,
+    pilot,
+    setpoints,
+    telemetry,
+)
 from sitl_stub.autopilots import Behaviour
 from sitl_stub.link import Link
 from sitl_stub.state import VehicleState
@@ -71,6 +81,8 @@ class Vehicle(VehicleState):
             n, e, _ = self.world.pos[self.i]
             self.home_ned = (n, e, 0.0)
             self.statustext(M.MAV_SEVERITY_INFO, self.dialect.text["ekf_ok"])
+            log.info("vehicle %d ready: GPS fix and position at %.1f s", self.sysid, now_s)
+        pilot.tick(self, now_s)
         failsafes.drain_battery(self, dt_s)
         vn, ve, _ = self.world.vel[self.i]
         if self.in_air and not self.yaw_from_setpoint and vn * vn + ve * ve > 1.0:
@@ -79,6 +91,7 @@ class Vehicle(VehicleState):
             self._detect_air_and_ground(now_s)
         behaviour = self.mode.behaviour
         if behaviour is Behaviour.RTL and self.in_air:
+            self.faults.silence_now(now_s)
             modes.rtl_progress(self)
         elif behaviour is Behaviour.LAND and self.in_air:
             modes.write_land(self)

@@ -13,6 +13,7 @@ import numpy as np
 from sitl_stub import dynamics
 
 EARTH_RADIUS_M = 6378137.0
+_STATE_FIELDS = tuple(dynamics.DynamicsState.__dataclass_fields__)
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,25 @@ class World:
         self._m_per_deg_lat = math.radians(1.0) * EARTH_RADIUS_M
         self._m_per_deg_lon = self._m_per_deg_lat * math.cos(math.radians(self.home_lat_deg))
         self.refresh()
+
+    def add(self, spawn_ned: tuple[float, float, float]) -> int:
+        """One more vehicle at rest at `spawn_ned`; returns its row."""
+        row = np.array([spawn_ned], dtype=np.float64)
+        new = dynamics.initial(row)
+        s, sp = self.state, self.setpoint
+        self.state = dynamics.DynamicsState(
+            **{k: np.concatenate([getattr(s, k), getattr(new, k)]) for k in _STATE_FIELDS}
+        )
+        self.setpoint = dynamics.Setpoint(
+            kind=np.append(sp.kind, np.int8(dynamics.MOTORS_OFF)),
+            pos_ned=np.concatenate([sp.pos_ned, row]),
+            vel_ned=np.concatenate([sp.vel_ned, np.zeros((1, 3))]),
+            max_speed_h_m_s=np.append(sp.max_speed_h_m_s, 10.0),
+            max_climb_m_s=np.append(sp.max_climb_m_s, 2.5),
+            max_descent_m_s=np.append(sp.max_descent_m_s, 1.5),
+        )
+        self.refresh()
+        return len(self.pos) - 1
 
     def refresh(self) -> None:
         s = self.state

@@ -192,7 +192,7 @@ async def test_ardupilot_land_disarms_on_touchdown() -> None:
 
 
 async def test_gcs_heartbeat_lost_triggers_rtl() -> None:
-    async with ardupilot() as (gcs, stub):
+    async with ardupilot(extra_args=("--param", "FS_GCS_ENABLE=1")) as (gcs, stub):
 
         async def beat() -> None:
             while True:
@@ -210,7 +210,8 @@ async def test_gcs_heartbeat_lost_triggers_rtl() -> None:
 
 
 async def test_battery_low_triggers_rtl_and_critical_lands() -> None:
-    async with ardupilot() as (gcs, stub):
+    params = ("--param", "BATT_FS_LOW_ACT=2", "--param", "BATT_FS_CRT_ACT=1")
+    async with ardupilot(extra_args=params) as (gcs, stub):
         await take_off(gcs, stub, alt_m=20.0)
         await stub.fault(1, "battery_drain", factor=200.0)
         await gcs.wait_text(1, "Battery 1 is low", timeout_s=10)

@@ -131,7 +131,8 @@ async def test_vehicles_report_local_positions_about_their_own_boot_points() -> 
         vehicles=2, autopilot="px4", gcs=f"udpout:127.0.0.1:{gcs.port}", speedup=5.0,
         fast_boot=True, home=HOME, spacing_m=20.0,
     ):  # fmt: skip
-        await gcs.wait_for(lambda: all("LOCAL_POSITION_NED" in gcs.latest[s] for s in (1, 2)))
+        names = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
+        await gcs.wait_for(lambda: all(n in gcs.latest[s] for s in (1, 2) for n in names))
         a, b = gcs.latest[1]["LOCAL_POSITION_NED"], gcs.latest[2]["LOCAL_POSITION_NED"]
         assert (a.x, a.y) == pytest.approx((0.0, 0.0)) and (b.x, b.y) == pytest.approx((0.0, 0.0))
         ga, gb = gcs.latest[1]["GLOBAL_POSITION_INT"], gcs.latest[2]["GLOBAL_POSITION_INT"]

@@ -81,7 +81,7 @@ async def test_silent_vehicle_sends_nothing_then_comes_back() -> None:
 
 
 async def test_silent_flying_vehicle_triggers_its_own_gcs_failsafe() -> None:
-    async with px4() as (gcs, stub):
+    async with px4("--param", "NAV_DLL_ACT=2") as (gcs, stub):
         gcs.heartbeat(1)
         await fly_up(gcs, stub)
         gcs.heartbeat(1)
