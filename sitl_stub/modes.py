@@ -20,14 +20,18 @@ ACCEPTED: int = M.MAV_RESULT_ACCEPTED
 
 
 def set_mode(v: VehicleState, name: str, *, reason: str | None = None) -> int:
-    """Switch to mode `name` if the autopilot would; `reason` names a failsafe."""
+    """Switch to mode `name` if the autopilot would; `reason` names a failsafe (which
+    tries its modes in turn without announcing each refusal)."""
     d = v.dialect
     mode = mode_by_name(d, name)
+    why = None
     if mode.needs_rc and not v.rc_present:
-        v.statustext(M.MAV_SEVERITY_WARNING, f"Mode change to {mode.said} failed: no RC")
-        return d.refused
-    if mode.needs_position and not v.position_ok:
-        v.statustext(M.MAV_SEVERITY_WARNING, f"Mode change to {name} failed: requires position")
+        why = "no RC"
+    elif mode.needs_position and not v.position_ok:
+        why = "requires position"
+    if why is not None:
+        if reason is None:
+            v.statustext(M.MAV_SEVERITY_WARNING, f"Mode change to {mode.said} failed: {why}")
         return d.refused
     if mode.behaviour is Behaviour.GUIDED and d.guided_needs_stream and not v.setpoints_streaming():
         return d.refused

@@ -77,6 +77,7 @@ async def test_gcs_killed_vehicles_fail_safe_home(tmp_path: Path) -> None:
     async with open_stub(
         vehicles=mission.vehicles.count, gcs=f"udpout:127.0.0.1:{port}", speedup=10.0,
         fast_boot=True, home=home_of(mission),
+        extra_args=("--param", "FS_GCS_ENABLE=1"),  # off by default, as on a real ArduCopter
     ) as stub:  # fmt: skip
         gcs = await start_gcs(
             str(SMALL), "--connect", f"udpin:127.0.0.1:{port}", "--speedup", "10",
