@@ -17,6 +17,7 @@ from typing import Any, ClassVar
 from bee_gcs.errors import CommandRejected
 from bee_gcs.geo import Origin, wgs84_to_cells
 from bee_gcs.mission import Grid
+from bee_gcs.model import CONNECTION_ID_STRIDE
 
 CommandId = str | int
 MAX_ID_CHARS = 64
@@ -39,7 +40,7 @@ class ResumeCommand:
 
 @dataclass(frozen=True)
 class RtlCommand:
-    """Return to launch: every vehicle (sysid None) or one."""
+    """Return to launch: every vehicle (sysid None) or one (its vehicle id, see model)."""
 
     name: ClassVar[str] = "rtl"
     id: CommandId
@@ -186,17 +187,15 @@ def _build(
         return ResumeCommand(command_id)
     if name in ("rtl", "land"):
         sysid = args.get("sysid")
-        if sysid is not None and not (_is_int(sysid) and 1 <= sysid <= 254):
-            raise _Invalid(
-                f"{name}.sysid", f"a sysid is 1..254, or null for all (got {_show(sysid)})"
-            )
+        if sysid is not None and not _is_vehicle_id(sysid):
+            raise _Invalid(f"{name}.sysid", f"{_VEHICLE_ID}, or null for all (got {_show(sysid)})")
         return RtlCommand(command_id, sysid) if name == "rtl" else LandCommand(command_id, sysid)
     if name == "rejoin":
         sysid = args.get("sysid")
         if sysid is None:
             raise _Invalid(f"{name}.sysid", "required field is missing (the vehicle to hand back)")
-        if not (_is_int(sysid) and 1 <= sysid <= 254):
-            raise _Invalid(f"{name}.sysid", f"a sysid is 1..254 (got {_show(sysid)})")
+        if not _is_vehicle_id(sysid):
+            raise _Invalid(f"{name}.sysid", f"{_VEHICLE_ID} (got {_show(sysid)})")
         return RejoinCommand(command_id, sysid)
     if name == "add_hotspot":
         x, y = _where(name, args, grid, origin)
@@ -269,6 +268,19 @@ def _number(name: str, key: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise _Invalid(f"{name}.{key}", f"must be a number (got {_show(value)})")
     return float(value)
+
+
+_VEHICLE_ID = (
+    f"a vehicle id: a sysid 1..254, plus {CONNECTION_ID_STRIDE} per connection after the first"
+)
+_MAX_CONNECTIONS = 1000
+
+
+def _is_vehicle_id(value: Any) -> bool:
+    """A sysid 1..254 on connection 0, 1, ...: as the flight shows and publishes vehicles."""
+    if not (_is_int(value) and 0 < value < _MAX_CONNECTIONS * CONNECTION_ID_STRIDE):
+        return False
+    return bool(1 <= value % CONNECTION_ID_STRIDE <= 254)
 
 
 def _is_int(value: Any) -> bool:

@@ -6,6 +6,10 @@ import time
 from dataclasses import dataclass, field
 from enum import Enum
 
+# A vehicle id: its sysid on the first connection, + this per connection after the first
+# (in --connect order), so that two networks' sysid 1 are two vehicles (link.identity).
+CONNECTION_ID_STRIDE = 1000
+
 
 @dataclass(frozen=True)
 class MissionClock:

@@ -22,11 +22,11 @@ from collections import deque
 from dataclasses import dataclass
 
 from bee_gcs.errors import SysidConflictError
+from bee_gcs.model import CONNECTION_ID_STRIDE
 
 CONFLICT_WINDOW_S = 3.0  # mission seconds
 SEQUENCE_WINDOW = 64
 INTERLEAVED_BACKSTEPS = 12
-CONNECTION_ID_STRIDE = 1000  # vehicle id = connection index * 1000 + sysid
 
 
 def vehicle_id(connection: int, sysid: int) -> int:

@@ -29,6 +29,7 @@ from bee_gcs.mission import Grid
 from bee_gcs.mqtt.payloads import read_command
 
 GRID = Grid(100, 50, 10.0)  # x 0..99, y 0..49
+VEHICLE_ID = "a vehicle id: a sysid 1..254, plus 1000 per connection after the first"
 ORIGIN = Origin()
 
 
@@ -70,6 +71,9 @@ def read(payload: bytes, **kwargs: Any) -> Command | Rejection:
         ({"id": "a", "command": "rtl", "sysid": 3}, RtlCommand("a", 3)),
         ({"id": "a", "command": "rejoin", "sysid": 2}, RejoinCommand("a", 2)),
         ({"id": 7, "command": "rejoin", "sysid": 254}, RejoinCommand(7, 254)),
+        # Vehicle 3 on the second connection (link.identity's vehicle ids).
+        ({"id": 8, "command": "rejoin", "sysid": 1003}, RejoinCommand(8, 1003)),
+        ({"id": 9, "command": "land", "sysid": 2001}, LandCommand(9, 2001)),
         ({"id": "a", "command": "land"}, LandCommand("a")),
         ({"id": "a", "command": "land", "sysid": 254}, LandCommand("a", 254)),
         ({"id": "a", "command": "add_hotspot", "x": 12, "y": 40}, AddHotspotCommand("a", 12, 40)),
@@ -266,11 +270,11 @@ def test_unreadable_payloads_are_rejected_without_an_id(payload: bytes, reason: 
         ),
         (
             {"id": "a", "command": "rejoin", "sysid": 0},
-            Rejection("a", "rejoin", "rejoin.sysid: a sysid is 1..254 (got 0)"),
+            Rejection("a", "rejoin", f"rejoin.sysid: {VEHICLE_ID} (got 0)"),
         ),
         (
             {"id": "a", "command": "rejoin", "sysid": "2"},
-            Rejection("a", "rejoin", 'rejoin.sysid: a sysid is 1..254 (got "2")'),
+            Rejection("a", "rejoin", f'rejoin.sysid: {VEHICLE_ID} (got "2")'),
         ),
         (
             {"id": "a", "command": "rejoin", "sysid": 1, "x": 3},
@@ -282,19 +286,27 @@ def test_unreadable_payloads_are_rejected_without_an_id(payload: bytes, reason: 
         ),
         (
             {"id": "a", "command": "rtl", "sysid": 0},
-            Rejection("a", "rtl", "rtl.sysid: a sysid is 1..254, or null for all (got 0)"),
+            Rejection("a", "rtl", f"rtl.sysid: {VEHICLE_ID}, or null for all (got 0)"),
+        ),
+        (
+            {"id": "a", "command": "land", "sysid": 1000},
+            Rejection("a", "land", f"land.sysid: {VEHICLE_ID}, or null for all (got 1000)"),
+        ),
+        (
+            {"id": "a", "command": "land", "sysid": 1255},
+            Rejection("a", "land", f"land.sysid: {VEHICLE_ID}, or null for all (got 1255)"),
         ),
         (
             {"id": "a", "command": "land", "sysid": 255},
-            Rejection("a", "land", "land.sysid: a sysid is 1..254, or null for all (got 255)"),
+            Rejection("a", "land", f"land.sysid: {VEHICLE_ID}, or null for all (got 255)"),
         ),
         (
             {"id": "a", "command": "land", "sysid": "3"},
-            Rejection("a", "land", 'land.sysid: a sysid is 1..254, or null for all (got "3")'),
+            Rejection("a", "land", f'land.sysid: {VEHICLE_ID}, or null for all (got "3")'),
         ),
         (
             {"id": "a", "command": "rtl", "sysid": 2.0},
-            Rejection("a", "rtl", "rtl.sysid: a sysid is 1..254, or null for all (got 2.0)"),
+            Rejection("a", "rtl", f"rtl.sysid: {VEHICLE_ID}, or null for all (got 2.0)"),
         ),
         (
             {"id": "a", "command": "add_hotspot", "x": 140, "y": 3},
