@@ -293,25 +293,32 @@ def _print_summary(mission: Mission, algorithm: str, doc: dict[str, object]) -> 
     summary = doc["summary"]
     assert isinstance(summary, dict)
     print(f"mission {mission.name}  algorithm {algorithm}  runs {len(runs)}")
-    print(f"{'seed':>6} {'covered':>9} {'steps':>7} {'time_s':>9} {'path_m':>9} {'min_sep_m':>10}")
+    print(
+        f"{'seed':>6} {'covered':>9} {'steps':>7} {'survey_s':>9} {'mission_s':>9} "
+        f"{'path_m':>9} {'min_sep_m':>10}"
+    )
     for run in runs:
         steps = run["steps_to_cover_all"]
-        time_s = run["time_to_cover_all_s"]
         sep = run["min_separation_m"]
         print(
             f"{run['seed']:>6} {run['covered']:>4}/{run['n_hotspots']:<4} "
             f"{'-' if steps is None else steps:>7} "
-            f"{'-' if time_s is None else f'{time_s:.1f}':>9} "
+            f"{_seconds(run['survey_time_to_cover_all_s']):>9} "
+            f"{_seconds(run['mission_time_to_cover_all_s']):>9} "
             f"{sum(run['path_length_m']):>9.0f} "
             f"{'-' if sep is None else f'{sep:.1f}':>10}"
         )
     median_steps = summary["median_steps"]
-    median_time = summary["median_time_s"]
     print(
         f"completed {summary['completed']}/{len(runs)}"
         f"  median steps {'-' if median_steps is None else f'{median_steps:g}'}"
-        f"  median time {'-' if median_time is None else f'{median_time:.1f} s'}"
+        f"  median survey time {_seconds(summary['median_survey_time_s'], unit=' s')}"
+        f"  median mission time {_seconds(summary['median_mission_time_s'], unit=' s')}"
     )
+
+
+def _seconds(value: float | None, *, unit: str = "") -> str:
+    return "-" if value is None else f"{value:.1f}{unit}"
 
 
 def _default_out_dir(mission: Mission) -> Path:

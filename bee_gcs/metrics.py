@@ -72,16 +72,29 @@ def advance_tracks(
 
 @dataclass(frozen=True)
 class RunMetrics:
-    """One run of the metrics JSON; `extra` holds what `fly` and `replay` add to the contract."""
+    """One run of the metrics JSON; `extra` holds what `fly` and `replay` add to the contract.
+
+    Two clocks time the covering of the last hotspot, the same way in every command:
+    survey time from the first survey setpoint (what the planner is judged on: in
+    `simulate`, steps x step period) and mission time from the connect (boot,
+    take-off and waiting included; `simulate` has none of them, so there the two
+    agree). `time_to_cover_all_s` is the deprecated old name of the mission time.
+    """
 
     seed: int
     covered: int
     n_hotspots: int
     steps_to_cover_all: int | None
-    time_to_cover_all_s: float | None
+    survey_time_to_cover_all_s: float | None
+    mission_time_to_cover_all_s: float | None
     path_length_m: tuple[float, ...]
     min_separation_m: float | None
     extra: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def time_to_cover_all_s(self) -> float | None:
+        """Deprecated: the mission time (DESIGN.md)."""
+        return self.mission_time_to_cover_all_s
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -89,7 +102,9 @@ class RunMetrics:
             "covered": self.covered,
             "n_hotspots": self.n_hotspots,
             "steps_to_cover_all": self.steps_to_cover_all,
-            "time_to_cover_all_s": _round(self.time_to_cover_all_s),
+            "time_to_cover_all_s": _round(self.mission_time_to_cover_all_s),
+            "survey_time_to_cover_all_s": _round(self.survey_time_to_cover_all_s),
+            "mission_time_to_cover_all_s": _round(self.mission_time_to_cover_all_s),
             "path_length_m": [_round(v) for v in self.path_length_m],
             "min_separation_m": _round(self.min_separation_m),
         }
@@ -103,16 +118,25 @@ def run_metrics(
     *,
     seed: int,
     cell_m: float,
+    survey_start_s: float | None,
     extra: Mapping[str, Any] | None = None,
 ) -> RunMetrics:
-    """Summarise a run; None (JSON null) where a hotspot was missed, never a made-up number."""
+    """Summarise a run; None (JSON null) where a hotspot was missed, never a made-up number.
+
+    Coverage times are mission times; `survey_start_s` is the mission time of the
+    first survey setpoint (None: the survey never began).
+    """
     done = coverage.all_covered and coverage.n_hotspots > 0
+    last_s = float(np.nanmax(coverage.covered_t_s)) if done else None
     return RunMetrics(
         seed=seed,
         covered=coverage.n_covered,
         n_hotspots=coverage.n_hotspots,
         steps_to_cover_all=int(coverage.covered_step.max()) if done else None,
-        time_to_cover_all_s=float(np.nanmax(coverage.covered_t_s)) if done else None,
+        survey_time_to_cover_all_s=(
+            None if last_s is None or survey_start_s is None else last_s - survey_start_s
+        ),
+        mission_time_to_cover_all_s=last_s,
         path_length_m=tuple(float(v) * cell_m for v in tracks.path_length_cells),
         min_separation_m=(
             tracks.min_separation_cells * cell_m
@@ -127,17 +151,25 @@ def document(mission: str, algorithm: str, runs: Sequence[RunMetrics]) -> dict[s
     """The whole metrics JSON document."""
     done = [r for r in runs if r.steps_to_cover_all is not None]
     steps = [float(r.steps_to_cover_all) for r in done if r.steps_to_cover_all is not None]
-    times = [r.time_to_cover_all_s for r in done if r.time_to_cover_all_s is not None]
+    survey = [r.survey_time_to_cover_all_s for r in done]
+    mission_s = [r.mission_time_to_cover_all_s for r in done]
     return {
         "mission": mission,
         "algorithm": algorithm,
         "runs": [r.to_json() for r in runs],
         "summary": {
             "completed": len(done),
-            "median_steps": _round(statistics.median(steps)) if steps else None,
-            "median_time_s": _round(statistics.median(times)) if times else None,
+            "median_steps": _median(steps),
+            "median_time_s": _median(mission_s),  # deprecated: median_mission_time_s
+            "median_survey_time_s": _median(survey),
+            "median_mission_time_s": _median(mission_s),
         },
     }
+
+
+def _median(values: Sequence[float | None]) -> float | None:
+    known = [v for v in values if v is not None]
+    return _round(statistics.median(known)) if known else None
 
 
 def dumps(doc: Mapping[str, Any]) -> str:

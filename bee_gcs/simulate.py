@@ -95,8 +95,14 @@ def run_once(
         if coverage.all_covered if found is None else found.all_placed:
             break
     extra = None if found is None else search_fields(found, coverage)
+    # The first setpoint goes out at t = 0; there is no connect or take-off before it.
     metrics = run_metrics(
-        cov.listed_only(coverage), tracks, seed=seed, cell_m=mission.grid.cell_m, extra=extra
+        cov.listed_only(coverage),
+        tracks,
+        seed=seed,
+        cell_m=mission.grid.cell_m,
+        survey_start_s=0.0,
+        extra=extra,
     )
     return SimulatedRun(
         metrics=metrics,

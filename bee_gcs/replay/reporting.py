@@ -33,16 +33,18 @@ class ReplaySummary:
     bad_records: int
     covered: int
     n_hotspots: int
-    time_to_cover_all_s: float | None
+    survey_time_to_cover_all_s: float | None
+    mission_time_to_cover_all_s: float | None
     duration_s: float
     mismatches: int = 0  # ways the log does not fit the mission (logged as warnings)
     timeline: tuple[dict[str, Any], ...] | None = field(default=None, repr=False, compare=False)
 
     def __str__(self) -> str:
         ids = ", ".join(str(v) for v in self.vehicles) or "none"
+        survey_s, mission_s = self.survey_time_to_cover_all_s, self.mission_time_to_cover_all_s
         cover = (
-            f"all in {self.time_to_cover_all_s:.1f} s"
-            if self.time_to_cover_all_s is not None
+            f"all in {survey_s:.1f} s of survey ({mission_s:.1f} s of mission)"
+            if survey_s is not None and mission_s is not None
             else "not all"
         )
         return (
@@ -126,7 +128,13 @@ def run_metrics(state: LogReplay, source: dict[str, Any]) -> metrics.RunMetrics:
         extra |= metrics.search_fields(found, full)
         extra["true_hotspots"] = _true_hotspots(state, found)
     return metrics.run_metrics(
-        c, tracks, seed=state.mission.seed, cell_m=state.mission.grid.cell_m, extra=extra
+        c,
+        tracks,
+        seed=state.mission.seed,
+        cell_m=state.mission.grid.cell_m,
+        # fly sends its first survey setpoint on the tick of its first survey sample.
+        survey_start_s=state.swarm.survey_start_s,
+        extra=extra,
     )
 
 
@@ -175,7 +183,7 @@ def write_report(folder: Path, state: LogReplay, doc: dict[str, Any]) -> None:
         ),
         (
             "tracks.png",
-            "tracks over the hotspots (solid: at survey altitude)",
+            report.TRACKS_CAPTION,
             lambda p: report.write_tracks_plot(p, c, tracks, title=mission.name),
         ),
         (
@@ -216,7 +224,8 @@ def write_report(folder: Path, state: LogReplay, doc: dict[str, Any]) -> None:
         "mission clock": f"{source['clock']} (speedup {source['speedup']:g})",
         "duration (s)": run["duration_s"],
         "covered": f"{run['covered']}/{run['n_hotspots']}",
-        "time to cover all (s)": run["time_to_cover_all_s"],
+        "survey time to cover all (s)": run["survey_time_to_cover_all_s"],
+        "mission time to cover all (s)": run["mission_time_to_cover_all_s"],
         "path length (m)": [round(v, 1) for v in run["path_length_m"]],
         "minimum separation (m)": run["min_separation_m"],
     }

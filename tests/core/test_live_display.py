@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import shlex
 import shutil
@@ -15,7 +16,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ROOT / "missions" / "small-sitl.yaml"
-_FLIGHT_S = 100.0  # wall-time deadline for a flight of about 25 s at --speedup 8
+# Wall-time deadline for a flight of about 35 s at --speedup 5 (a speedup a loaded
+# machine holds: link-lost after 3 s of mission time is still 0.6 s of wall time).
+_FLIGHT_S = 150.0
 _BORDERS = re.compile(r"[┏┃┡│└━─]")
 _LOG_LINE = re.compile(r"\b(INFO|WARNING|ERROR)\b")
 
@@ -29,8 +32,11 @@ class Pane:
         self._socket = str(socket)
 
     def run(self, *args: str) -> str:
+        # pytest sets COLUMNS and LINES; the pane's programs must measure the pane instead.
+        env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}
         done = subprocess.run(
             [self._tmux, "-S", self._socket, *args],  # type: ignore[list-item]
+            env=env,
             capture_output=True,
             text=True,
             timeout=10,
@@ -65,9 +71,10 @@ def pane(tmp_path: Path) -> Iterator[Pane]:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(_FLIGHT_S + 30)
 def test_fly_draws_one_live_table_under_the_log_lines(pane: Pane, tmp_path: Path) -> None:
     out = tmp_path / "flight"
-    argv = [sys.executable, "-m", "bee_gcs", "fly", str(SMALL), "--sitl", "--speedup", "8"]
+    argv = [sys.executable, "-m", "bee_gcs", "fly", str(SMALL), "--sitl", "--speedup", "5"]
     fly = shlex.join([*argv, "--out", str(out)])
     # The pane stays after the flight so its screen can be read; the fixture kills it.
     command = f"cd {shlex.quote(str(ROOT))} && {fly}; echo FLY-EXIT=$?; sleep 600"

@@ -23,6 +23,8 @@ RUN_KEYS = {
     "n_hotspots": int,
     "steps_to_cover_all": (int, type(None)),
     "time_to_cover_all_s": (float, type(None)),
+    "survey_time_to_cover_all_s": (float, type(None)),
+    "mission_time_to_cover_all_s": (float, type(None)),
     "path_length_m": list,
     "min_separation_m": (float, type(None)),
 }
@@ -47,13 +49,22 @@ def test_json_follows_the_metrics_contract(tmp_path: Path) -> None:
         assert run["covered"] == run["n_hotspots"] == 20
     summary = doc["summary"]
     assert isinstance(summary, dict)
-    assert set(summary) == {"completed", "median_steps", "median_time_s"}
+    assert set(summary) == {
+        "completed",
+        "median_steps",
+        "median_time_s",
+        "median_survey_time_s",
+        "median_mission_time_s",
+    }
     assert summary["completed"] == 3
 
 
 def test_steps_and_seconds_agree_through_the_step_period(tmp_path: Path) -> None:
     (run,) = _simulate(tmp_path)["runs"]  # type: ignore[misc]
-    assert run["time_to_cover_all_s"] == pytest.approx(run["steps_to_cover_all"] * 6.25)
+    assert run["survey_time_to_cover_all_s"] == pytest.approx(run["steps_to_cover_all"] * 6.25)
+    # No connect or take-off in simulate: its mission starts with the first setpoint.
+    assert run["mission_time_to_cover_all_s"] == run["survey_time_to_cover_all_s"]
+    assert run["time_to_cover_all_s"] == run["mission_time_to_cover_all_s"]  # deprecated
 
 
 def test_the_step_cap_gives_null_never_a_made_up_number(tmp_path: Path) -> None:
@@ -61,7 +72,15 @@ def test_the_step_cap_gives_null_never_a_made_up_number(tmp_path: Path) -> None:
     (run,) = doc["runs"]  # type: ignore[misc]
     assert run["covered"] < 20
     assert run["steps_to_cover_all"] is None and run["time_to_cover_all_s"] is None
-    assert doc["summary"] == {"completed": 0, "median_steps": None, "median_time_s": None}
+    assert run["survey_time_to_cover_all_s"] is None
+    assert run["mission_time_to_cover_all_s"] is None
+    assert doc["summary"] == {
+        "completed": 0,
+        "median_steps": None,
+        "median_time_s": None,
+        "median_survey_time_s": None,
+        "median_mission_time_s": None,
+    }
 
 
 @pytest.mark.parametrize("algorithm", ["abc-levy", "abc-levy-assign"])

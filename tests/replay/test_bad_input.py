@@ -156,6 +156,6 @@ def test_cli_prints_the_summary(
     printed = capsys.readouterr().out.strip().splitlines()
     assert printed == [
         f"hand.tlog: {_GOOD_RECORDS} records (0 bad, skipped), 21.0 s; vehicles 1, 2; "
-        "covered 3/3 hotspots, all in 10.0 s"
+        "covered 3/3 hotspots, all in 9.0 s of survey (10.0 s of mission)"
     ]
     assert json.loads(out.read_text())["mission"] == "replay-hand"

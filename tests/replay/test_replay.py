@@ -64,6 +64,9 @@ async def test_metrics_equal_the_hand_computed_ones(tmp_path: Path, hand_mission
     run = doc["runs"][0]
     assert run["covered"] == 3 and run["n_hotspots"] == 3
     assert run["time_to_cover_all_s"] == pytest.approx(10.0)
+    # The survey began at the first tick with a vehicle at survey altitude (1 s).
+    assert run["mission_time_to_cover_all_s"] == pytest.approx(10.0)
+    assert run["survey_time_to_cover_all_s"] == pytest.approx(9.0)
     assert [(h["t_s"], h["vehicle"]) for h in run["hotspots"]] == [(5.0, 1), (10.0, 1), (4.0, 2)]
     # Accounted from the first tick (x=0 and x=19) until all are covered (tick 10: x=9, 10).
     assert run["path_length_m"] == pytest.approx([90.0, 90.0], abs=0.05)
