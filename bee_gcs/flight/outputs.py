@@ -65,7 +65,7 @@ class FlightOutcome:
     def __str__(self) -> str:
         down = sum(v.landed == "on_ground" and not v.armed for v in self.vehicles)
         return (
-            f"{self.reason}: {self.covered}/{self.n_hotspots} hotspots covered in "
+            f"{self.reason}: {self.covered}/{self.n_hotspots} hotspots covered; flight "
             f"{self.duration_s:.0f} s (mission time); {down}/{len(self.vehicles)} vehicles down"
         )
 
@@ -149,7 +149,13 @@ def write_outputs(f: Flight) -> FlightOutcome:
     if f.bridge is not None:
         extra["mqtt"] = dataclasses.asdict(f.bridge.stats)
     run = metrics.run_metrics(
-        f.coverage, f.tracks, seed=f.mission.seed, cell_m=f.mission.grid.cell_m, extra=extra
+        f.coverage,
+        f.tracks,
+        seed=f.mission.seed,
+        cell_m=f.mission.grid.cell_m,
+        # The first survey setpoint goes out on the tick of the first survey sample.
+        survey_start_s=f.first_survey_sample_s,
+        extra=extra,
     )
     doc = metrics.document(f.mission.name, f.mission.algorithm.name, [run])
     (out / "metrics.json").write_text(metrics.dumps(doc), encoding="utf-8")

@@ -174,14 +174,18 @@ async def _arm(f: Flight, m: Member) -> None:
 async def wait_down(f: Flight, *, timeout_s: float, phase: str) -> None:
     """Until every vehicle we can hear is landed and disarmed."""
     f.phase = phase
+
+    async def down(m: Member) -> None:
+        await m.link.wait_for(lambda s: not s.armed or f.silent(s), timeout_s=None)
+        if not m.link.state.armed:
+            m.role = "down"  # as soon as it is: the table shows each vehicle's own state
+
     try:
-        async with asyncio.timeout(f.clock.wall_s(timeout_s)):
+        async with asyncio.timeout(f.clock.wall_s(timeout_s)), asyncio.TaskGroup() as tg:
             for m in f.members:
                 if m.role == "quarantined":
                     continue  # never commanded home: not waited for
-                await m.link.wait_for(lambda s: not s.armed or f.silent(s), timeout_s=None)
-                if not m.link.state.armed:
-                    m.role = "down"
+                tg.create_task(down(m), name=f"vehicle[{m.sysid}].down")
     except TimeoutError:
         up = [m.sysid for m in f.members if m.link.state.armed]
         raise MissionFailedError(

@@ -47,6 +47,7 @@ class Reconstruction:
         self.sysids: list[int] = []  # by coverage index (order of appearance)
         self.positions = np.zeros((0, 2))  # (n, 2) cells at the last tick, nan before any
         self.survey_start_s: float | None = None
+        self.all_surveying_s: float | None = None  # the first tick with every vehicle up
         self.covered_events: list[tuple[float, int, int]] = []  # (t_s, hotspot, sysid)
 
     def add_vehicle(self, sysid: int) -> int:
@@ -108,6 +109,8 @@ class Reconstruction:
         if surveying.any():
             if self.survey_start_s is None:
                 self.survey_start_s = t_s
+            if self.all_surveying_s is None and surveying.all():
+                self.all_surveying_s = t_s
             active = surveying & start_ok
             if active.any():
                 starts = np.where(start_ok[:, None], self.positions, ends)
@@ -149,6 +152,15 @@ class Reconstruction:
             self.coverage = cov.with_detection(self.coverage, *self.found.truth.xy[i].tolist())
             sysid = self.sysids[int(self.found.found_by[i])]
             self.found_events.append((t_s, i, sysid))
+
+    @property
+    def first_survey_setpoint_s(self) -> float | None:
+        """When fly sent its first survey setpoint, as the log shows it.
+
+        fly starts the survey once every vehicle has climbed to survey altitude, so:
+        the first tick with all of them there, else (one never got up) the first with any.
+        """
+        return self.all_surveying_s if self.all_surveying_s is not None else self.survey_start_s
 
     def _step(self, t_s: float) -> int:
         """Planning steps of the mission's nominal period since the survey began."""

@@ -132,8 +132,7 @@ def run_metrics(state: LogReplay, source: dict[str, Any]) -> metrics.RunMetrics:
         tracks,
         seed=state.mission.seed,
         cell_m=state.mission.grid.cell_m,
-        # fly sends its first survey setpoint on the tick of its first survey sample.
-        survey_start_s=state.swarm.survey_start_s,
+        survey_start_s=state.swarm.first_survey_setpoint_s,
         extra=extra,
     )
 

@@ -93,6 +93,15 @@ async def test_paper_mission_completes(autopilot: str, tmp_path: Path) -> None:
     (run,) = doc["runs"]
     assert run["covered"] == 20 and run["status"] == "completed"
     assert run["time_to_cover_all_s"] is not None and doc["summary"]["completed"] == 1
+    # Survey time counts from the first survey setpoint, in nominal steps as in simulate;
+    # mission time from the connect, take-off included.
+    survey_s, period_s = run["survey_time_to_cover_all_s"], mission.step_period_s
+    assert (
+        (run["steps_to_cover_all"] - 1) * period_s
+        <= survey_s
+        < run["steps_to_cover_all"] * period_s
+    )
+    assert run["mission_time_to_cover_all_s"] == run["time_to_cover_all_s"] > survey_s
     assert [v["landed_state"] for v in run["vehicles"]] == ["on_ground"] * 5
     assert all(v["flight_time_s"] > 0 and not v["failsafes"] for v in run["vehicles"])
     assert run["min_separation_m"] >= mission.safety.min_separation_m * 0.9

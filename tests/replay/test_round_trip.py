@@ -73,6 +73,8 @@ async def test_replay_reproduces_the_flight_metrics(tmp_path: Path, autopilot: s
     assert replayed["time_to_cover_all_s"] == pytest.approx(
         flown["time_to_cover_all_s"], abs=period_s + 1e-6
     )
+    for clock in ("survey_time_to_cover_all_s", "mission_time_to_cover_all_s"):
+        assert replayed[clock] == pytest.approx(flown[clock], abs=2 * period_s + 1e-6), clock
     # Both count nominal step periods since the first survey sample.
     assert abs(replayed["steps_to_cover_all"] - flown["steps_to_cover_all"]) <= 1
     # Every hotspot by the same vehicle at the same time: each is accounted within one
