@@ -185,6 +185,8 @@ def test_exact_missions_give_the_same_json_as_before(tmp_path: Path) -> None:
         "n_hotspots",
         "steps_to_cover_all",
         "time_to_cover_all_s",
+        "survey_time_to_cover_all_s",  # issue 11: the two clocks, named
+        "mission_time_to_cover_all_s",
         "path_length_m",
         "min_separation_m",
     }
