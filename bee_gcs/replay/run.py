@@ -21,7 +21,7 @@ from bee_gcs.mission import Mission
 from bee_gcs.replay.matching import mismatches
 from bee_gcs.replay.reading import WANTED, LogReplay
 from bee_gcs.replay.reporting import ReplaySummary, run_metrics, write_report
-from bee_gcs.replay.streaming import stream
+from bee_gcs.replay.streaming import stream, tell_events
 from bee_gcs.replay.timeline import Timeline
 from bee_gcs.truth import load_truth
 
@@ -95,11 +95,9 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
         state.clock,
         state.speedup,
     )
-    if not streaming:
-        for t_s, k, sysid in state.swarm.covered_events:
-            log.info("hotspot %d covered by vehicle %d at %.1f s", k, sysid, t_s)
-        for t_s, k, sysid in state.swarm.found_events:
-            log.info("true hotspot %d found by vehicle %d at %.1f s", k, sysid, t_s)
+    if not streaming:  # streaming told them as they came
+        tell_events(None, state.swarm.covered_events, 0, "hotspot_covered")
+        tell_events(None, state.swarm.found_events, 0, "hotspot_detected")
     if reader.bad_records:
         log.warning(
             "%s: %d bad records (%d bytes) skipped",

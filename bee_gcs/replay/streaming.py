@@ -7,11 +7,15 @@ import contextlib
 import logging
 import time
 from collections.abc import AsyncIterator, Callable
+from typing import TYPE_CHECKING, Literal
 
 from bee_gcs.errors import InputError
 from bee_gcs.link.tlog import TlogReader
 from bee_gcs.link.transport import open_transport
 from bee_gcs.replay.reading import LogReplay
+
+if TYPE_CHECKING:
+    from bee_gcs.mqtt import MqttBridge
 
 log = logging.getLogger(__name__)
 
@@ -42,7 +46,7 @@ async def stream(
         try:
             wall0 = time.monotonic()
             first_unix_s: float | None = None
-            published = 0
+            covered = found = 0  # events already told
             next_update_s = 0.0
             for n, fr in enumerate(reader):
                 if first_unix_s is None:
@@ -55,19 +59,9 @@ async def stream(
                 if send is not None and fr.sysid != state.gcs_sysid:
                     send(fr.frame)
                 state.feed(fr)
-                if len(state.swarm.covered_events) > published:
-                    for t_s, k, sysid in state.swarm.covered_events[published:]:
-                        log.info("hotspot %d covered by vehicle %d at %.1f s", k, sysid, t_s)
-                        if bridge is None:
-                            continue
-                        bridge.event(
-                            "hotspot_covered",
-                            t_s=t_s,
-                            sysid=sysid,
-                            message=f"hotspot {k} covered",
-                            data={"hotspot": k},
-                        )
-                    published = len(state.swarm.covered_events)
+                swarm = state.swarm
+                covered = tell_events(bridge, swarm.covered_events, covered, "hotspot_covered")
+                found = tell_events(bridge, swarm.found_events, found, "hotspot_detected")
                 if bridge is not None and time.monotonic() >= next_update_s:
                     bridge.update(state.snapshot())  # the bridge samples the latest anyway
                     next_update_s = time.monotonic() + _SNAPSHOT_PERIOD_S
@@ -76,6 +70,23 @@ async def stream(
         finally:
             for task in background:
                 task.cancel()
+
+
+def tell_events(
+    bridge: MqttBridge | None,
+    events: list[tuple[float, int, int]],
+    told: int,
+    kind: Literal["hotspot_covered", "hotspot_detected"],
+) -> int:
+    """Log (and publish) the events after the first `told`; how many are told now."""
+    what = "covered" if kind == "hotspot_covered" else "found (truth)"
+    for t_s, k, sysid in events[told:]:
+        log.info("hotspot %d %s by vehicle %d at %.1f s", k, what, sysid, t_s)
+        if bridge is not None:
+            bridge.event(
+                kind, t_s=t_s, sysid=sysid, message=f"hotspot {k} {what}", data={"hotspot": k}
+            )
+    return len(events)
 
 
 @contextlib.asynccontextmanager

@@ -15,6 +15,7 @@ from bee_gcs.mission import Mission
 from bee_gcs.replay import ReplayOptions, replay
 
 from .logs import two_vehicle_flight
+from .test_truth import write_truth
 
 pytestmark = pytest.mark.slow
 
@@ -37,6 +38,9 @@ async def test_replay_publishes_vehicle_states_and_covered_events(
         stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.DEVNULL,
     )  # fmt: skip
     tlog = two_vehicle_flight(hand_mission).write(tmp_path / "hand.tlog")
+    # The listed hotspots as the truth: each is found (and told) when it is covered.
+    points = [{"x": h.x, "y": h.y} for h in hand_mission.hotspots]
+    truth = write_truth(tmp_path / "truth.geojson", hand_mission, points)
     got: dict[str, list[dict]] = {}
     try:
         async with asyncio.timeout(30):
@@ -61,11 +65,11 @@ async def test_replay_publishes_vehicle_states_and_covered_events(
                 summary = await replay(
                     tlog,
                     hand_mission,
-                    ReplayOptions(speed=8.0, mqtt=f"mqtt://127.0.0.1:{port}/bees"),
+                    ReplayOptions(speed=8.0, mqtt=f"mqtt://127.0.0.1:{port}/bees", truth=truth),
                 )
                 # The bridge flushed its outbox on the way out: wait for it to arrive.
                 async with asyncio.timeout(10):
-                    while len(_covered(got)) < 3:  # noqa: ASYNC110 (filled by `collect`)
+                    while len(_events(got, "hotspot_detected")) < 3:  # noqa: ASYNC110
                         await asyncio.sleep(0.02)
                 listener.cancel()
         finally:
@@ -76,13 +80,13 @@ async def test_replay_publishes_vehicle_states_and_covered_events(
     assert summary.covered == 3
     base = "bees/replay-hand"
     assert got.get(f"{base}/vehicles/1/state") and got.get(f"{base}/vehicles/2/state")
-    assert sorted((e["sysid"], e["data"]["hotspot"]) for e in _covered(got)) == [
-        (1, 0),
-        (1, 1),
-        (2, 2),
-    ]
+    for kind in ("hotspot_covered", "hotspot_detected"):
+        # Covered: the listed hotspots (0..2), and each find's own row (3..5) as well.
+        told = sorted((e["sysid"], e["data"]["hotspot"]) for e in _events(got, kind))
+        assert [t for t in told if t[1] < 3] == [(1, 0), (1, 1), (2, 2)], (kind, told)
 
 
-def _covered(got: dict[str, list[dict]]) -> list[dict]:
+def _events(got: dict[str, list[dict]], kind: str) -> list[dict]:
+    """The published events of one kind."""
     events = got.get("bees/replay-hand/events", [])
-    return [e for e in events if e.get("event") == "hotspot_covered"]
+    return [e for e in events if e.get("event") == kind]
