@@ -2,7 +2,8 @@
 
 `connection` (URL, TLS), `payloads` (topics, snapshots, the JSON on the wire),
 `inbox` (commands in, through `bee_gcs.commands`), `outbox` (bounded, drop
-oldest) and `bridge` (the background task the flight feeds). docs/MQTT.md.
+oldest), `bridge` (the background task the flight feeds) and `cancellation`
+(two Python 3.11 asyncio workarounds it needs). docs/MQTT.md.
 """
 
 from bee_gcs.mqtt.bridge import MqttBridge, MqttParams, MqttStats

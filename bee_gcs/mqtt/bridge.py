@@ -25,6 +25,7 @@ from bee_gcs.commands import Command, CommandId
 from bee_gcs.errors import MqttConfigError
 from bee_gcs.geo import Origin
 from bee_gcs.mission import Grid, Mission
+from bee_gcs.mqtt.cancellation import first_to_fail, honour_cancellation
 from bee_gcs.mqtt.connection import is_auth_failure, parse_url, tls_context
 from bee_gcs.mqtt.inbox import CommandInbox
 from bee_gcs.mqtt.outbox import Outbox
@@ -72,34 +73,6 @@ class MqttStats:
     commands_received: int  # valid commands handed to the flight
     commands_rejected: int  # rejected by the bridge (malformed, unknown, duplicate, queue full)
     last_error: str | None
-
-
-def _honour_cancellation() -> None:
-    """Raise CancelledError if this task was asked to stop but did not hear it.
-
-    Python 3.11's asyncio.wait_for (which aiomqtt awaits on) can swallow a
-    cancellation that races with its result; the request stays pending.
-    """
-    task = asyncio.current_task()
-    if task is not None and task.cancelling():
-        raise asyncio.CancelledError
-
-
-async def _first_to_fail(*tasks: asyncio.Task[None]) -> None:
-    """Wait until one task ends, cancel and await the others, re-raise the first one's error.
-
-    Not a TaskGroup: in Python 3.11 a child's failure while the group waits to exit
-    leaves the parent task's cancellation count raised for good (fixed in 3.12), which
-    would hide a real cancellation from `run`.
-    """
-    try:
-        done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
-    finally:
-        for task in tasks:
-            task.cancel()
-        await asyncio.wait(tasks)
-    for task in done:
-        task.result()
 
 
 class MqttBridge:
@@ -261,7 +234,7 @@ class MqttBridge:
                 log.error("mqtt: internal error, reconnecting", exc_info=exc)
             self._connected = False
             self._last_error = str(error)
-            _honour_cancellation()
+            honour_cancellation()
             if self._connections > connections:
                 backoff_s = p.backoff_initial_s
                 log.warning(
@@ -327,7 +300,7 @@ class MqttBridge:
                     self.topics.status, self._status(online=True), qos=1, retain=True
                 )
                 await self._subscribe(client)
-                await _first_to_fail(
+                await first_to_fail(
                     asyncio.create_task(self._receive(client), name="mqtt.receive"),
                     asyncio.create_task(self._send(client), name="mqtt.send"),
                 )
@@ -357,7 +330,7 @@ class MqttBridge:
         loop = asyncio.get_running_loop()
         next_state_s = loop.time()
         while True:
-            _honour_cancellation()
+            honour_cancellation()
             self._outbox.wake.clear()
             await self._outbox.drain(client)
             if loop.time() >= next_state_s:

@@ -436,9 +436,9 @@ _json = (
 )
 
 
-@given(st.binary(max_size=200))
-def test_any_bytes_give_a_command_or_a_rejection(payload: bytes) -> None:
-    assert isinstance(read(payload), (Rejection, *get_args(Command)))
+@given(st.binary(max_size=200), st.sampled_from([None, "detection"]))
+def test_any_bytes_give_a_command_or_a_rejection(payload: bytes, implied: str | None) -> None:
+    assert isinstance(read(payload, implied=implied), (Rejection, *get_args(Command)))
 
 
 @given(
