@@ -10,6 +10,7 @@ imports either library.
 from __future__ import annotations
 
 import json
+import logging
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +31,7 @@ from bee_gcs.mission_file.schema import AreaFile
 
 FILE_FIELD = "search_area.file"
 _SUFFIXES = (".geojson", ".json", ".kml")
+_KML_ROOT = "{http://www.opengis.net/kml/2.2}kml"
 
 # shapely's reasons (GEOS's words) as the operator reads them
 _REASONS = {
@@ -218,6 +220,9 @@ def _file_rings(path: Path, shown: str, problems: Problems) -> list[_Ring] | Non
             "a search area is one polygon (no-fly zones are its holes or search_area.no_fly)",
         )
         return None
+    if not polygons[0]:
+        problems.add(FILE_FIELD, f"{shown}: its polygon has no rings")
+        return None
     rings: list[_Ring] = []
     for i, coordinates in enumerate(polygons[0]):
         label = f"{shown}, outer ring" if i == 0 else f"{shown}, hole {i}"
@@ -272,7 +277,7 @@ def _geojson_geometry(text: str, shown: str, problems: Problems) -> Any:
 def _kml_geometry(path: Path, text: str, shown: str, problems: Problems) -> Any:
     """The KML's placemark geometries as one GeoJSON GeometryCollection."""
     try:
-        ElementTree.fromstring(text)  # strict XML first: its errors carry the line
+        root = ElementTree.fromstring(text)  # strict XML first: its errors carry the line
     except ElementTree.ParseError as exc:
         line, column = exc.position
         reason = str(exc).split(":")[0]
@@ -280,14 +285,24 @@ def _kml_geometry(path: Path, text: str, shown: str, problems: Problems) -> Any:
             Problem(shown, line, column + 1, FILE_FIELD, f"not valid XML: {reason}")
         )
         return None
+    if root.tag != _KML_ROOT:
+        why = "<kml> has no xmlns" if root.tag == "kml" else f"its root is <{root.tag}>"
+        problems.add(FILE_FIELD, f"{shown}: not a KML 2.2 document ({why})")
+        return None
     from fastkml import kml  # only for KML files: it takes a while to import
     from fastkml.exceptions import FastKMLError
 
+    # fastkml also logs what it raises; the problem line says it once.
+    quiet = logging.getLogger("fastkml")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)
     try:
-        document = kml.KML.parse(path)
+        document = kml.KML.parse(path, validate=False)
     except (FastKMLError, ValueError) as exc:
         problems.add(FILE_FIELD, f"{shown}: not a KML document ({exc})")
         return None
+    finally:
+        quiet.setLevel(level)
     geometries = []
     pending = list(document.features)
     while pending:
