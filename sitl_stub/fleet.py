@@ -21,6 +21,7 @@ import numpy as np
 
 from sitl_stub import dynamics
 from sitl_stub.autopilots import DIALECTS
+from sitl_stub.camera import Camera, CameraParams
 from sitl_stub.faults import Fault, FaultState
 from sitl_stub.link import Link
 from sitl_stub.transport import TcpProtocol, UdpProtocol, socket_host, split_url
@@ -56,6 +57,7 @@ class FleetConfig:
     faults: tuple[Fault, ...] = ()
     wind_gust_m_s: float = 0.0
     params: tuple[tuple[str, float], ...] = ()  # initial parameter values for every vehicle
+    camera: CameraParams | None = None  # --truth: every vehicle carries a camera
 
 
 @dataclass(order=True)
@@ -94,6 +96,7 @@ class Fleet:
         ]
         for v in self.vehicles:
             v.set_params(dict(config.params))
+            self._fit_camera(v)
         # Beyond 255 vehicles sysids repeat; the first vehicle with a sysid answers queries.
         self.by_sysid: dict[int, Vehicle] = {}
         for v in self.vehicles:
@@ -273,6 +276,12 @@ class Fleet:
                 for link in v.links:
                     link.mavlink1 = True
 
+    def _fit_camera(self, v: Vehicle) -> None:
+        if self.config.camera is not None:
+            # Its own generator per vehicle (and per duplicate): the same seed, the same finds.
+            seed = np.random.SeedSequence([self.config.seed, 0xCA, len(self.vehicles), v.i])
+            v.camera = Camera(self.config.camera, self.world, np.random.default_rng(seed))
+
     def _check_duplicate(self, sysid: int) -> None:
         if sysid not in self.by_sysid:
             raise ValueError(f"duplicate: no vehicle has sysid {sysid}")
@@ -295,6 +304,7 @@ class Fleet:
             rng=np.random.default_rng(seeds[1]),
         )
         v.set_params(dict(self.config.params))
+        self._fit_camera(v)
         self.vehicles.append(v)
         self._udp_links.append({})
         if self._udp:

@@ -41,15 +41,9 @@ class Link:
     ) -> None:
         self.name = name
         self.write = write
-        self.codec = mavlink2.MAVLink(_Sink(), srcSystem=sysid, srcComponent=1)
-        self.codec.robust_parsing = True
-        if signing_key is not None:
-            self.codec.signing.secret_key = signing_key
-            self.codec.signing.sign_outgoing = True
-            self.codec.signing.link_id = 0
-            self.codec.signing.timestamp = _signing_timestamp()
-            # As ArduPilot: only RADIO_STATUS may come unsigned.
-            self.codec.signing.allow_unsigned_callback = _allow_unsigned
+        self.codec = _codec(sysid, 1, signing_key)
+        self._signing_key = signing_key
+        self._component_codecs: dict[int, mavlink2.MAVLink] = {}
         self.interval_s: dict[int, float] = {}
         self.next_due_s: dict[int, float] = {}
         self.next_any_due_s = math.inf
@@ -61,6 +55,7 @@ class Link:
         self.rejected = 0
         self.mavlink1 = False  # send and accept MAVLink 1 only (an old radio or autopilot)
         self.rejected_v2 = 0
+        self.unsendable_v1 = 0  # messages with ids above 255, which MAVLink 1 cannot carry
 
     def set_interval(self, msg_id: int, interval_s: float | None, now_s: float) -> None:
         """Stream `msg_id` every `interval_s` (None: stop)."""
@@ -75,6 +70,19 @@ class Link:
     def send(self, msg: mavlink2.MAVLink_message) -> None:
         frame = _pack_v1(msg, self.codec) if self.mavlink1 else msg.pack(self.codec)
         self.codec.seq = (self.codec.seq + 1) % 256
+        self.write(frame)
+
+    def send_as(self, compid: int, msg: mavlink2.MAVLink_message) -> None:
+        """Send `msg` from another component of this vehicle (its own sequence numbers)."""
+        codec = self._component_codecs.get(compid)
+        if codec is None:
+            codec = _codec(self.codec.srcSystem, compid, self._signing_key)
+            self._component_codecs[compid] = codec
+        if self.mavlink1 and msg.get_msgId() not in _V1_PAYLOAD_BYTES:
+            self.unsendable_v1 += 1
+            return
+        frame = _pack_v1(msg, codec) if self.mavlink1 else msg.pack(codec)
+        codec.seq = (codec.seq + 1) % 256
         self.write(frame)
 
     def parse(self, data: bytes) -> list[mavlink2.MAVLink_message]:
@@ -103,6 +111,19 @@ def _pack_v1(msg: mavlink2.MAVLink_message, codec: mavlink2.MAVLink) -> bytes:
     crc = mavlink2.x25crc(header[1:] + payload)
     crc.accumulate(struct.pack("B", msg.crc_extra))
     return header + payload + struct.pack("<H", int(crc.crc))
+
+
+def _codec(sysid: int, compid: int, signing_key: bytes | None) -> mavlink2.MAVLink:
+    codec = mavlink2.MAVLink(_Sink(), srcSystem=sysid, srcComponent=compid)
+    codec.robust_parsing = True
+    if signing_key is not None:
+        codec.signing.secret_key = signing_key
+        codec.signing.sign_outgoing = True
+        codec.signing.link_id = 0
+        codec.signing.timestamp = _signing_timestamp()
+        # As ArduPilot: only RADIO_STATUS may come unsigned.
+        codec.signing.allow_unsigned_callback = _allow_unsigned
+    return codec
 
 
 def _allow_unsigned(_codec: mavlink2.MAVLink, msg_id: int) -> bool:

@@ -11,8 +11,10 @@ import functools
 import hashlib
 import math
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from sitl_stub.autopilots import DIALECTS
+from sitl_stub.camera import CameraParams, TruthError, load_truth
 from sitl_stub.faults import Fault, parse_scheduled
 from sitl_stub.fleet import MAX_SYSID, FleetConfig, sysid_of
 
@@ -198,6 +200,25 @@ def parser() -> argparse.ArgumentParser:
             help=help_text,
         )
     p.add_argument(
+        "--truth",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="GeoJSON Points with `weight`: true hotspots a downward camera detects",
+    )
+    p.add_argument(
+        "--detect-radius-m",
+        type=functools.partial(_number, high=10_000.0, low_open=True),
+        default=10.0,
+        help="camera footprint radius at altitude, metres (with --truth)",
+    )
+    p.add_argument(
+        "--p-detect",
+        type=functools.partial(_number, high=1.0),
+        default=1.0,
+        help="chance that one pass over a true hotspot detects it (with --truth)",
+    )
+    p.add_argument(
         "--exit-on-stdin-eof",
         action="store_true",
         help="stop when stdin closes (the parent process went away)",
@@ -236,6 +257,15 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
         if name not in known:
             raise UsageError(f"argument --param: {dialect.name} has no parameter {name!r}")
     listen = args.listen
+    camera = None
+    if args.truth is not None:
+        try:
+            hotspots = load_truth(args.truth)
+        except TruthError as exc:
+            raise UsageError(f"argument --truth: {exc}") from None
+        camera = CameraParams(hotspots, args.detect_radius_m, args.p_detect)
+    elif args.detect_radius_m != 10.0 or args.p_detect != 1.0:
+        raise UsageError("argument --detect-radius-m/--p-detect: only with --truth FILE")
     return FleetConfig(
         vehicles=args.vehicles,
         autopilot=args.autopilot,
@@ -251,4 +281,5 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
         faults=tuple(faults),
         wind_gust_m_s=args.wind_gust,
         params=tuple(args.param),
+        camera=camera,
     )

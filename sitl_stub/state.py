@@ -13,6 +13,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub.autopilots import Dialect, ModeSpec, ParamSpec, Tunables, mode_by_name
+from sitl_stub.camera import Camera
 from sitl_stub.faults import FaultState
 from sitl_stub.link import Link
 from sitl_stub.world import BootParams, World
@@ -93,6 +94,7 @@ class VehicleState:
         self.unknown_logged: set[str] = set()
         self.text_queue: list[tuple[int, str]] = []
         self.now_s = 0.0
+        self.camera: Camera | None = None  # with --truth: a downward camera
         self.write_limits()
 
     @property
@@ -155,6 +157,8 @@ class VehicleState:
             "rc_present": self.rc_present,
             "mavlink1": self.faults.mavlink1,
             "rejected_v2": sum(link.rejected_v2 for link in self.links),
+            "camera_passes": 0 if self.camera is None else self.camera.passes,
+            "detections": 0 if self.camera is None else self.camera.detections,
             "rejected_unsigned": sum(link.rejected for link in self.links),
             "dropped_in": self.faults.dropped_in,
             "dropped_out": self.faults.dropped_out,

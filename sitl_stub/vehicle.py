@@ -27,6 +27,8 @@ from sitl_stub import (
     telemetry,
 )
 from sitl_stub.autopilots import Behaviour
+from sitl_stub.camera import COMPID as CAMERA_COMPID
+from sitl_stub.camera import Camera
 from sitl_stub.link import Link
 from sitl_stub.state import VehicleState
 
@@ -89,6 +91,8 @@ class Vehicle(VehicleState):
             self.yaw_rad = math.atan2(ve, vn)  # face the way it flies, as by default
         if self.armed:
             self._detect_air_and_ground(now_s)
+        if self.camera is not None:
+            self.camera.tick(self.world.pos[self.i], self.armed and self.in_air, now_s)
         behaviour = self.mode.behaviour
         if behaviour is Behaviour.RTL and self.in_air:
             self.faults.silence_now(now_s)
@@ -148,6 +152,8 @@ class Vehicle(VehicleState):
             self.text_queue.clear()
             return
         texts = self.text_queue
+        if self.camera is not None:
+            self._stream_camera(self.camera, now_s)
         cache: dict[int, mavlink2.MAVLink_message | None] = {}
         for link in self.links:
             if now_s >= link.next_heartbeat_s:
@@ -169,6 +175,15 @@ class Vehicle(VehicleState):
                         link.send(msg)
             link.next_any_due_s = min(due.values(), default=math.inf)
         texts.clear()
+
+    def _stream_camera(self, camera: Camera, now_s: float) -> None:
+        reports = camera.due(now_s)
+        if now_s >= camera.next_heartbeat_s:
+            camera.next_heartbeat_s = max(camera.next_heartbeat_s + 1.0, now_s)
+            reports.insert(0, camera.heartbeat())
+        for msg in reports:
+            for link in self.links:
+                link.send_as(CAMERA_COMPID, msg)
 
 
 def _on_bad_data(v: VehicleState, link: Link, msg: mavlink2.MAVLink_message) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import math
 from collections.abc import AsyncIterator
 
@@ -12,7 +13,15 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub.process import Stub, open_stub
-from tests.stub.conftest import HOME, Gcs, open_udp_gcs, sim_wait, sim_wait_state, wait_state
+from tests.stub.conftest import (
+    HOME,
+    Gcs,
+    open_tcp_gcs,
+    open_udp_gcs,
+    sim_wait,
+    sim_wait_state,
+    wait_state,
+)
 
 M = mavlink2
 GUIDED = 4
@@ -204,3 +213,28 @@ async def test_mavlink1_vehicle_sends_v1_only_and_ignores_v2() -> None:
         gcs._send_raw[key](msg.pack(gcs.codec(key), force_mavlink1=True))
         await wait_state(stub, 1, lambda s: s["mode"] == "GUIDED")
         assert magics == {0xFE}
+
+
+async def test_duplicate_on_tcp_is_a_second_sequence_stream_on_the_same_connection() -> None:
+    async with open_stub(
+        autopilot="ardupilot", listen="tcp:127.0.0.1:0", speedup=5.0, fast_boot=True, home=HOME
+    ) as stub, open_tcp_gcs([stub.endpoint(1)]) as gcs:  # fmt: skip
+        seqs: list[int] = []
+        original = gcs.feed
+
+        def feed(key: object, data: bytes) -> None:
+            for frame in gcs.codec(("raw", key)).parse_buffer(data) or []:
+                if frame.get_srcSystem() == 1 and frame.get_type() != "BAD_DATA":
+                    seqs.append(frame.get_seq())
+            original(key, data)
+
+        gcs.feed = feed  # type: ignore[method-assign]
+        await gcs.wait_msg(1, "HEARTBEAT")
+        await sim_wait(stub, 2.0)
+        assert all((b - a) % 256 == 1 for a, b in itertools.pairwise(seqs))
+        result = await stub.fault(1, "duplicate")
+        assert result["endpoint"] == stub.endpoint(1)
+        n = len(seqs)
+        await sim_wait(stub, 3.0)
+        later = seqs[n:]
+        assert any((b - a) % 256 != 1 for a, b in itertools.pairwise(later))
