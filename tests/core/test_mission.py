@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+import yaml
+from hypothesis import given
+from hypothesis import strategies as st
 
 from bee_gcs.errors import MissionError
 from bee_gcs.mission import Sensing
@@ -236,3 +240,80 @@ def test_a_mission_without_the_new_keys_means_what_it_meant(path: Path) -> None:
     assert mission.search_area is None
     assert mission.sensing == Sensing()
     assert all(h.sigma_m == 0 and h.p_exists == 1 for h in mission.hotspots)
+
+
+_KEYS = st.sampled_from(
+    [
+        "name",
+        "grid",
+        "size",
+        "cell_m",
+        "origin",
+        "lat",
+        "lon",
+        "start",
+        "hotspots",
+        "x",
+        "y",
+        "weight",
+        "sigma_m",
+        "p_exists",
+        "vehicles",
+        "count",
+        "connect",
+        "sysids",
+        "sensing",
+        "p_detect",
+        "detect_radius_m",
+        "search_area",
+        "polygon",
+        "file",
+        "no_fly",
+        "safety",
+        "algorithm",
+        "params",
+        "limits",
+        "timeouts",
+        "mqtt",
+        "url",
+        "seed",
+        "hotspots_file",
+    ]
+)
+_SCALARS = (
+    st.none()
+    | st.booleans()
+    | st.integers(min_value=-(10**30), max_value=10**30)
+    | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=8)
+)
+_VALUES = st.recursive(
+    _SCALARS,
+    lambda inner: st.lists(inner, max_size=5) | st.dictionaries(_KEYS, inner, max_size=5),
+    max_leaves=30,
+)
+_BASE = {
+    "name": "fuzz",
+    "grid": {"size": [20, 20]},
+    "start": [0, 0],
+    "hotspots": [{"x": 5, "y": 5}],
+    "vehicles": {"count": 2},
+}
+
+
+@given(
+    edits=st.dictionaries(
+        st.sampled_from([*_BASE, "sensing", "search_area", "safety", "seed"]), _VALUES, max_size=3
+    )
+)
+def test_any_document_loads_or_is_one_located_line_per_problem(
+    edits: dict[str, object], tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    path = tmp_path_factory.mktemp("fuzz") / "m.yaml"
+    path.write_text(yaml.safe_dump({**_BASE, **edits}), encoding="utf-8")
+    try:
+        load_mission(path)
+    except MissionError as exc:
+        assert exc.problems
+        for line in str(exc).splitlines():
+            assert re.match(rf"^{re.escape(str(path))}(:\d+:\d+)?: ", line), line
