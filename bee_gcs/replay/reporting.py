@@ -37,6 +37,7 @@ class ReplaySummary:
     mission_time_to_cover_all_s: float | None
     duration_s: float
     mismatches: int = 0  # ways the log does not fit the mission (logged as warnings)
+    truth: tuple[int, int, int] | None = None  # with --truth: found, placed, true hotspots
     timeline: tuple[dict[str, Any], ...] | None = field(default=None, repr=False, compare=False)
 
     def __str__(self) -> str:
@@ -51,6 +52,11 @@ class ReplaySummary:
             f"{self.tlog.name}: {self.records} records ({self.bad_records} bad, skipped), "
             f"{self.duration_s:.1f} s; vehicles {ids}; "
             f"covered {self.covered}/{self.n_hotspots} hotspots, {cover}"
+            + (
+                f"; truth: {self.truth[0]} found, {self.truth[1]} placed of {self.truth[2]}"
+                if self.truth is not None
+                else ""
+            )
             + (
                 f"; does NOT fit the mission ({self.mismatches} problems, see the warnings)"
                 if self.mismatches

@@ -142,6 +142,7 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
         mission_time_to_cover_all_s=run.mission_time_to_cover_all_s,
         duration_s=state.t_s,
         mismatches=len(problems),
+        truth=None if truth is None else (run.extra["found"], run.extra["placed"], truth.count),
         timeline=None if timeline is None else tuple(timeline.frames),
     )
 

@@ -38,10 +38,14 @@ async def _run(tmp_path: Path, mission: Mission, truth: Path) -> dict[str, Any]:
     tlog = two_vehicle_flight(mission).write(tmp_path / "hand.tlog")
     out = tmp_path / "m.json"
     report = tmp_path / "report"
-    await replay(tlog, mission, ReplayOptions(json_path=out, truth=truth, report_dir=report))
+    summary = await replay(
+        tlog, mission, ReplayOptions(json_path=out, truth=truth, report_dir=report)
+    )
     page = (report / "index.html").read_text()
     assert "True hotspots" in page and "found / placed (truth)" in page
     run: dict[str, Any] = json.loads(out.read_text())["runs"][0]
+    truth_line = f"; truth: {run['found']} found, {run['placed']} placed of {run['n_true']}"
+    assert truth_line in str(summary)
     return run
 
 
