@@ -22,11 +22,12 @@ from bee_gcs.errors import (
     AbortedError,
     BeeGcsError,
     InputError,
+    MapConfigError,
     MissionError,
     MissionFailedError,
     ParamsError,
 )
-from bee_gcs.map.settings import MapSettings, make_settings
+from bee_gcs.map.settings import MapSettings, check_bindable, make_settings
 from bee_gcs.metrics import document, dumps
 from bee_gcs.mission import Mission
 from bee_gcs.mission_file import load_mission
@@ -122,6 +123,7 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--out", type=Path, metavar="DIR", help="output folder")
     fly.add_argument("--quiet", action="store_true", help="no live display")
     fly.add_argument("--mqtt", metavar="URL", help="mqtt://[user:pass@]host:port/prefix")
+    _add_map_arguments(fly, what="the operator's live map (and commands)")
 
     rep = sub.add_parser(
         "replay",
@@ -169,16 +171,40 @@ def _add_map_arguments(parser: argparse.ArgumentParser, *, what: str) -> None:
     )
 
 
-def _map_settings(args: argparse.Namespace) -> MapSettings | None:
-    """The map's settings from the flags, checked before any work (MapConfigError: exit 2)."""
+def _map_settings(args: argparse.Namespace, mission: Mission) -> MapSettings | None:
+    """The map's settings from the flags, else the mission's `map:`; checked before any work."""
     if args.map is None:
         for flag in ("map_viewers", "map_tiles", "map_mbtiles"):
             if getattr(args, flag):
                 raise InputError(f"--{flag.replace('_', '-')}: needs --map [HOST:]PORT")
+    section = mission.map
+    if args.map is None and section.bind is not None:
+        mbtiles = None
+        if section.mbtiles is not None:
+            mbtiles = Path(mission.path).parent / section.mbtiles
+        try:
+            settings = make_settings(
+                section.bind,
+                viewers=section.viewers,
+                rate_hz=section.rate_hz,
+                tiles_url=section.tiles_url,
+                mbtiles=mbtiles,
+                flag="map.bind",
+            )
+        except MapConfigError as exc:
+            raise MissionError([mission.problem(exc.field, exc.message)]) from exc
+    elif args.map is not None:
+        settings = make_settings(
+            args.map,
+            viewers=args.map_viewers or section.viewers,
+            rate_hz=section.rate_hz,
+            tiles_url=args.map_tiles or section.tiles_url,
+            mbtiles=args.map_mbtiles,
+        )
+    else:
         return None
-    return make_settings(
-        args.map, viewers=args.map_viewers, tiles_url=args.map_tiles, mbtiles=args.map_mbtiles
-    )
+    check_bindable(settings)
+    return settings
 
 
 def _configure_logging(verbosity: int) -> None:
@@ -338,6 +364,9 @@ def _fly(args: argparse.Namespace) -> int:
         mission = replace(mission, algorithm=replace(mission.algorithm, name=args.algorithm))
     if args.mqtt is not None:
         mission = replace(mission, mqtt=replace(mission.mqtt, url=args.mqtt))
+    map_settings = _map_settings(args, mission)
+    if map_settings is not None and map_settings.port != 0:
+        print(f"map: {map_settings.url()}", flush=True)
     options = FlyOptions(
         connect=tuple(args.connect),
         sitl=args.sitl,
@@ -345,6 +374,7 @@ def _fly(args: argparse.Namespace) -> int:
         sitl_autopilot=args.autopilot,
         out_dir=args.out or _default_out_dir(mission),
         quiet=args.quiet,
+        map=map_settings,
     )
     try:
         outcome = asyncio.run(fly(mission, options))
@@ -362,8 +392,8 @@ def _replay(args: argparse.Namespace) -> int:
         check_output_file("--json", args.json)
     if args.report is not None:
         check_output_dir("--report", args.report)
-    map_settings = _map_settings(args)
     mission = load_mission(args.mission)
+    map_settings = _map_settings(args, mission)
     options = ReplayOptions(
         json_path=args.json,
         report_dir=args.report,

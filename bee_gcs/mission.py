@@ -120,6 +120,17 @@ class Mqtt:
 
 
 @dataclass(frozen=True)
+class MapSection:
+    """The operator's web map (docs/MAP.md); `bind` None: no map unless `fly --map`."""
+
+    bind: str | None = None  # PORT or HOST:PORT
+    viewers: bool = False  # pages without the token may watch (never command)
+    rate_hz: Annotated[float, Gt(0), Le(20)] = 2.0
+    tiles_url: str | None = None  # a {z}/{x}/{y} tile URL template
+    mbtiles: str | None = None  # an .mbtiles file, relative to the mission file
+
+
+@dataclass(frozen=True)
 class Mission:
     name: Annotated[str, MinLen(1)]
     path: str
@@ -139,6 +150,7 @@ class Mission:
     safety: Safety = field(default_factory=Safety)
     link: LinkSettings = field(default_factory=LinkSettings)
     mqtt: Mqtt = field(default_factory=Mqtt)
+    map: MapSection = field(default_factory=MapSection)
     seed: Annotated[int, Ge(0)] = 0
     sensing: Sensing = field(default_factory=Sensing)
     search_area: SearchArea | None = None  # None: the whole grid

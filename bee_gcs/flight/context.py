@@ -20,6 +20,7 @@ from bee_gcs import metrics
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link.router import Router
 from bee_gcs.link.vehicle import VehicleLink
+from bee_gcs.map.settings import MapSettings
 from bee_gcs.mission import Mission
 from bee_gcs.model import Autopilot, MissionClock, VehicleState
 from bee_gcs.mqtt import EventKind, MqttBridge
@@ -41,6 +42,7 @@ class FlyOptions:
     out_dir: Path
     quiet: bool = False
     sitl_args: tuple[str, ...] = ()
+    map: MapSettings | None = None  # serve the operator's web map
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""The operator's commands applied to the running flight (parsing is the bridge's job).
+"""The operator's commands applied to the running flight, from MQTT or the web map.
 
 `obey` takes a parsed command and returns '' (done) or the reason it is
 refused; the bridge acknowledges it either way.
@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import asyncio
 import logging
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -21,7 +23,9 @@ from bee_gcs.commands import (
     RemoveHotspotCommand,
     ResumeCommand,
     RtlCommand,
+    parse_command,
 )
+from bee_gcs.errors import CommandRejected
 from bee_gcs.flight import actions
 from bee_gcs.flight.context import Flight
 from bee_gcs.model import GlobalSetpoint
@@ -39,6 +43,66 @@ async def serve(f: Flight, bridge: MqttBridge) -> None:
         async for command in bridge.commands():
             reason = obey(f, command, tg)
             bridge.ack(command, accepted=not reason, reason=reason)
+
+
+class MapInbox:
+    """Commands from the web map, waiting for the flight's operator task (bounded: 16)."""
+
+    def __init__(self, f: Flight, *, size: int = 16, timeout_s: float = 10.0) -> None:
+        self._f = f
+        self._timeout_s = timeout_s
+        self._queue: asyncio.Queue[tuple[object, asyncio.Future[dict[str, Any]]]] = asyncio.Queue(
+            maxsize=size
+        )
+
+    async def submit(self, doc: Mapping[str, Any]) -> dict[str, Any]:
+        """Hand one command to the flight and wait for its ack (the page shows it)."""
+        if self._queue.full():
+            return {
+                "id": doc.get("id"),
+                "command": doc.get("command"),
+                "accepted": False,
+                "reason": "busy: 16 commands are waiting for the flight",
+            }
+        done: asyncio.Future[dict[str, Any]] = asyncio.get_running_loop().create_future()
+        self._queue.put_nowait((doc, done))
+        try:
+            async with asyncio.timeout(self._timeout_s):
+                return await done
+        except TimeoutError:
+            return {
+                "id": doc.get("id"),
+                "command": doc.get("command"),
+                "accepted": False,
+                "reason": f"the flight did not answer within {self._timeout_s:g} s",
+            }
+
+    async def serve(self) -> None:
+        """Carry out the map's commands for as long as the flight runs."""
+        async with asyncio.TaskGroup() as tg:
+            while True:
+                doc, done = await self._queue.get()
+                if not done.done():
+                    done.set_result(answer(self._f, doc, tg))
+
+
+def answer(f: Flight, doc: object, tg: asyncio.TaskGroup) -> dict[str, Any]:
+    """A command from the web map, through the same validation and `obey` as MQTT; its ack."""
+    try:
+        command = parse_command(doc, grid=f.mission.grid, origin=f.mission.origin)
+    except CommandRejected as exc:
+        log.warning("map: command refused: %s", exc)
+        return {"id": exc.id, "command": exc.command, "accepted": False, "reason": str(exc)}
+    reason = obey(f, command, tg)
+    log.log(
+        logging.WARNING if reason else logging.INFO,
+        "map: command %s %r %s%s",
+        command.name,
+        command.id,
+        "refused" if reason else "accepted",
+        f": {reason}" if reason else "",
+    )
+    return {"id": command.id, "command": command.name, "accepted": not reason, "reason": reason}
 
 
 def obey(f: Flight, command: Command, tg: asyncio.TaskGroup) -> str:

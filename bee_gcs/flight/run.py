@@ -24,7 +24,7 @@ from bee_gcs.display import Display
 from bee_gcs.errors import AbortedError, ConnectionUrlError, InputError, MissionFailedError
 from bee_gcs.flight import actions, identity, outputs, phases, views
 from bee_gcs.flight.context import Flight, FlyOptions
-from bee_gcs.flight.operator import serve
+from bee_gcs.flight.operator import MapInbox, serve
 from bee_gcs.flight.outputs import FlightOutcome
 from bee_gcs.flight.sitl import SITL_URL, open_sitl
 from bee_gcs.flight.survey import survey
@@ -33,6 +33,7 @@ from bee_gcs.link.signing import signing_key_from
 from bee_gcs.link.tlog import TlogWriter
 from bee_gcs.link.transport import open_transports, parse_url
 from bee_gcs.link.vehicle import RTL_MODE, CommandParams
+from bee_gcs.map.server import open_map_server
 from bee_gcs.mission import Mission
 from bee_gcs.model import MissionClock
 from bee_gcs.mqtt import MqttBridge
@@ -147,6 +148,12 @@ async def _run(f: Flight, planner: Planner, tlog: TlogWriter) -> None:
     async with open_transports(urls) as transports, contextlib.AsyncExitStack() as stack:
         for transport in transports:
             f.router.add_transport(transport)
+        map_server, map_inbox = None, None
+        if f.options.map is not None:
+            map_inbox = MapInbox(f)
+            map_server = await stack.enter_async_context(
+                open_map_server(f.options.map, views.FlightMapSource(f), commands=map_inbox.submit)
+            )
         if f.options.sitl:
             await stack.enter_async_context(open_sitl(f))
         with _signal_handlers(f):
@@ -159,6 +166,11 @@ async def _run(f: Flight, planner: Planner, tlog: TlogWriter) -> None:
                         tg.create_task(display.run(lambda: views.rows(f)), name="display"),
                         tg.create_task(outputs.time_flights(f), name="flight.times"),
                     ]
+                    if map_server is not None and map_inbox is not None:
+                        background += [
+                            tg.create_task(map_server.run(), name="map"),
+                            tg.create_task(map_inbox.serve(), name="map.commands"),
+                        ]
                     if f.bridge is not None:
                         background += [
                             tg.create_task(f.bridge.run(), name="mqtt"),

@@ -1,4 +1,4 @@
-"""What observers see of a flight: the live table's rows and the MQTT state snapshots."""
+"""What observers see of a flight: the live table's rows, MQTT snapshots and the map's frames."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import numpy as np
 from bee_gcs.display import VehicleRow
 from bee_gcs.flight.context import Flight
 from bee_gcs.geo import wgs84_to_cell
+from bee_gcs.map.frames import Json, frame, mission_doc
 from bee_gcs.mqtt import CoverageSnapshot, MqttBridge, SwarmSnapshot, VehicleSnapshot
 
 
@@ -52,10 +53,34 @@ def snapshot(f: Flight) -> SwarmSnapshot:
         t_s=now_s,
         phase=f.phase,
         vehicles=tuple(
-            VehicleSnapshot.of(m.link.state, xy=positions[m.index], role=m.role) for m in f.members
+            VehicleSnapshot.of(
+                m.link.state,
+                xy=positions[m.index],
+                role=m.role,
+                now_s=now_s,
+                setpoint=m.link.setpoint,
+            )
+            for m in f.members
         ),
         coverage=CoverageSnapshot.of(f.coverage, elapsed_s=now_s - since),
     )
+
+
+class FlightMapSource:
+    """What the operator's map shows of a live flight (the same snapshot MQTT publishes)."""
+
+    def __init__(self, f: Flight) -> None:
+        self._f = f
+
+    def mission(self) -> Json:
+        return mission_doc(self._f.mission)
+
+    def frame(self) -> Json | None:
+        f = self._f
+        return frame(f.mission, snapshot(f), coverage=f.coverage)
+
+    def timeline(self) -> list[Json] | None:
+        return None
 
 
 async def publish(f: Flight, bridge: MqttBridge) -> None:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import base64
 import math
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -66,35 +65,30 @@ def frame(
     *,
     coverage: CoverageState | None,
     heat: bool = True,
-    posterior: NDArray[np.float64] | None = None,
-    detections: Sequence[tuple[float, float]] = (),
 ) -> Json:
-    """One update: vehicles, hotspots as they stand, the coverage (and posterior) layers.
+    """One update: vehicles, hotspots as they stand, detections, coverage and posterior layers.
 
-    `heat=False` leaves the heat layer out (a replay timeline carries it in some frames only).
+    `heat=False` leaves the layers out (a replay timeline carries them in some frames only).
     """
-    setpoints = [v.setpoint_xy for v in swarm.vehicles if v.setpoint_xy is not None]
-    setpoint_ll = iter(_latlon(mission, setpoints))
     doc: Json = {
         "t_s": round(swarm.t_s, 2),
         "phase": swarm.phase,
-        "vehicles": [
-            _vehicle(v, next(setpoint_ll) if v.setpoint_xy is not None else None)
-            for v in swarm.vehicles
-        ],
-        "detections": [[_round(lat, 7), _round(lon, 7)] for lat, lon in detections],
+        "vehicles": [_vehicle(v) for v in swarm.vehicles],
     }
-    if coverage is not None:
-        hotspots = _latlon(mission, coverage.hotspots_xy)
-        doc["hotspots"] = [
-            {"lat": ll[0], "lon": ll[1], "weight": float(w), "covered": bool(c)}
-            for ll, w, c in zip(hotspots, coverage.weights, coverage.covered, strict=True)
-        ]
-        doc["coverage"] = {"covered": coverage.n_covered, "total": coverage.n_hotspots}
-        if heat:
-            doc["heat"] = heat_layer(coverage.visits)
-    if posterior is not None:
-        doc["posterior"] = heat_layer(posterior, scale_max=1.0)
+    if coverage is None:
+        return doc
+    hotspots = _latlon(mission, coverage.hotspots_xy)
+    doc["hotspots"] = [
+        {"lat": ll[0], "lon": ll[1], "weight": float(w), "covered": bool(c)}
+        for ll, w, c in zip(hotspots, coverage.weights, coverage.covered, strict=True)
+    ]
+    doc["coverage"] = {"covered": coverage.n_covered, "total": coverage.n_hotspots}
+    search = coverage.search
+    doc["detections"] = [] if search is None else _latlon(mission, search.detections_xy)
+    if heat:
+        doc["heat"] = heat_layer(coverage.visits)
+        if search is not None:
+            doc["posterior"] = heat_layer(search.posterior_grid())
     return doc
 
 
@@ -119,7 +113,8 @@ def heat_layer(grid: NDArray[Any], *, scale_max: float | None = None) -> Json:
     }
 
 
-def _vehicle(v: VehicleSnapshot, setpoint: list[float] | None) -> Json:
+def _vehicle(v: VehicleSnapshot) -> Json:
+    sp = v.setpoint
     return {
         "key": str(v.sysid),
         "sysid": v.sysid,
@@ -132,7 +127,7 @@ def _vehicle(v: VehicleSnapshot, setpoint: list[float] | None) -> Json:
         "armed": v.armed,
         "role": v.role,
         "link_age_s": _round(v.age_s, 1),
-        "setpoint": setpoint,
+        "setpoint": None if sp is None else [_round(sp.lat_deg, 7), _round(sp.lon_deg, 7)],
     }
 
 

@@ -30,6 +30,7 @@ log = logging.getLogger(__name__)
 COOKIE = "bee_gcs_map_token"
 _ROLE = web.RequestKey("role", str)
 Json = dict[str, Any]
+# Validates and carries out one command; returns its ack (id, command, accepted, reason).
 CommandSink = Callable[[Mapping[str, Any]], Awaitable[Json]]
 
 
@@ -71,6 +72,7 @@ class MapServer:
         self.port = settings.port
         self._tiles = MbTiles(settings.mbtiles) if settings.mbtiles else None
         self._timeline: str | None = None
+        self._sockets: set[web.WebSocketResponse] = set()
         self._mission_doc = json.dumps({**self._mission(), "replay": self._is_replay()})
         self._runner: web.AppRunner | None = None
 
@@ -92,6 +94,11 @@ class MapServer:
         log.info("map at %s", self.url())
 
     async def close(self) -> None:
+        """Tell every page the flight is over (so it stops reconnecting), then stop."""
+        for ws in list(self._sockets):
+            with contextlib.suppress(ConnectionError, RuntimeError):
+                await ws.send_json({"type": "end"})
+                await ws.close()
         if self._runner is not None:
             await self._runner.cleanup()
             self._runner = None
@@ -195,14 +202,20 @@ class MapServer:
         await ws.prepare(request)
         role = request[_ROLE]
         await ws.send_json({"type": "hello", "role": role, "replay": self._is_replay()})
-        async with self.feed.subscribe() as subscription, asyncio.TaskGroup() as tasks:
-            sender = tasks.create_task(self._send_frames(ws, subscription.next), name="map.send")
-            try:
-                async for message in ws:
-                    if message.type is WSMsgType.TEXT:
-                        await ws.send_json(await self._on_text(message.data, role))
-            finally:
-                sender.cancel()
+        self._sockets.add(ws)
+        try:
+            async with self.feed.subscribe() as subscription, asyncio.TaskGroup() as tasks:
+                sender = tasks.create_task(
+                    self._send_frames(ws, subscription.next), name="map.send"
+                )
+                try:
+                    async for message in ws:
+                        if message.type is WSMsgType.TEXT:
+                            await ws.send_json(await self._on_text(message.data, role))
+                finally:
+                    sender.cancel()
+        finally:
+            self._sockets.discard(ws)
         return ws
 
     def _is_replay(self) -> bool:

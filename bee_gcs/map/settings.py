@@ -5,6 +5,7 @@ from __future__ import annotations
 import ipaddress
 import os
 import secrets
+import socket
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -116,3 +117,18 @@ def make_settings(
         tiles_url=tiles_url,
         mbtiles=tiles_path,
     )
+
+
+def check_bindable(settings: MapSettings) -> None:
+    """Fail now, before any vehicle is touched, if the map's address cannot be listened on."""
+    if settings.port == 0:
+        return
+    family = socket.AF_INET6 if ":" in settings.host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind((settings.host, settings.port))
+        except OSError as exc:
+            raise MapConfigError(
+                "--map", f"cannot listen on {settings.host}:{settings.port} ({exc.strerror})"
+            ) from exc

@@ -18,7 +18,7 @@ from bee_gcs.coverage import CoverageState
 from bee_gcs.errors import CommandRejected
 from bee_gcs.geo import Origin
 from bee_gcs.mission import Grid
-from bee_gcs.model import VehicleState
+from bee_gcs.model import GlobalSetpoint, VehicleState
 
 
 @dataclass(frozen=True)
@@ -87,7 +87,7 @@ class VehicleSnapshot:
     role: str = "-"
     heading_deg: float | None = None
     age_s: float | None = None  # mission seconds since the vehicle was last heard
-    setpoint_xy: tuple[float, float] | None = None  # the plan's current setpoint, grid cells
+    setpoint: GlobalSetpoint | None = None  # the last one the ground station sent
 
     @classmethod
     def of(
@@ -97,18 +97,13 @@ class VehicleSnapshot:
         xy: Iterable[float] | None,
         role: str,
         now_s: float | None = None,
-        setpoint_xy: Iterable[float] | None = None,
+        setpoint: GlobalSetpoint | None = None,
     ) -> VehicleSnapshot:
         """From a link's telemetry and the vehicle's grid position (nan or None: unknown)."""
         x: float | None = None
         y: float | None = None
         if xy is not None:
             x, y = (float(v) for v in xy)
-        setpoint: tuple[float, float] | None = None
-        if setpoint_xy is not None:
-            sx, sy = (float(v) for v in setpoint_xy)
-            if math.isfinite(sx) and math.isfinite(sy):
-                setpoint = (sx, sy)
         age = None if now_s is None else _finite(state.age_s(now_s))
         return cls(
             sysid=state.sysid,
@@ -125,7 +120,7 @@ class VehicleSnapshot:
             role=role,
             heading_deg=state.heading_deg,
             age_s=age,
-            setpoint_xy=setpoint,
+            setpoint=setpoint,
         )
 
 

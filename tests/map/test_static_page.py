@@ -12,6 +12,7 @@ from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.map.frames import frame, mission_doc
 from bee_gcs.map.static_page import write_static_map
 from bee_gcs.mission_file import load_mission
+from bee_gcs.model import GlobalSetpoint
 from bee_gcs.mqtt.payloads import SwarmSnapshot, VehicleSnapshot
 from tests.map.browser import js, open_browser, screenshot, wait_until
 
@@ -37,7 +38,7 @@ def test_report_map_opens_from_disk_with_every_vehicle_and_no_commands(tmp_path:
                 armed=True,
                 role=role,
                 age_s=0.2,
-                setpoint_xy=(25.0 + 15 * i, 35.0 + 5 * i),
+                setpoint=GlobalSetpoint(float(lat[0]) + 1e-4, float(lon[0]) + 1e-4, 30.0),
             )
         )
     page = tmp_path / "map.html"

@@ -28,10 +28,12 @@
     lastFrame: null,
     commandSeq: 0,
     ws: null,
+    ended: false,
   };
   window.beeMap = state;
 
   const map = L.map("map", { preferCanvas: true, zoomSnap: 0.25, attributionControl: true });
+  state.map = map;
   const canvas = L.canvas({ padding: 0.3 });
   const layers = {
     grid: L.layerGroup().addTo(map),
@@ -84,7 +86,9 @@
         maxNativeZoom: doc.tiles.max_zoom, attribution: doc.tiles.attribution || "",
       }).addTo(map);
     }
-    L.polygon(doc.corners, { color: "#354", weight: 2, fill: false, renderer: canvas }).addTo(layers.grid);
+    // Not interactive: on a canvas a polygon takes every click inside it, and the map's own
+    // click (adding a hotspot) would never fire.
+    L.polygon(doc.corners, { color: "#354", weight: 2, fill: false, renderer: canvas, interactive: false }).addTo(layers.grid);
     for (const line of doc.lines) {
       L.polyline(line, { color: "#7a8a7a", weight: 0.5, opacity: 0.6, renderer: canvas, interactive: false }).addTo(layers.grid);
     }
@@ -95,13 +99,13 @@
     }
     L.circleMarker(doc.start, { radius: 6, color: "#000", fillColor: "#fff", fillOpacity: 1, renderer: canvas })
       .bindTooltip("launch").addTo(layers.grid);
-    for (const e of doc.estimates) {
-      if (e.sigma_m > 0) {
-        L.circle([e.lat, e.lon], {
-          radius: e.sigma_m, color: "#c77d00", weight: 1, dashArray: "4 3",
-          fillOpacity: 0.08 * e.p_exists, renderer: canvas, interactive: false,
-        }).addTo(layers.estimates);
-      }
+    // Exact estimates are the hotspots themselves (drawn from the frames); uncertain ones
+    // are drawn here with their 1-sigma circle.
+    for (const e of doc.estimates.filter((e) => e.sigma_m > 0 || e.p_exists < 1)) {
+      L.circle([e.lat, e.lon], {
+        radius: Math.max(e.sigma_m, 1), color: "#c77d00", weight: 1, dashArray: "4 3",
+        fillOpacity: 0.08 * e.p_exists, renderer: canvas, interactive: false,
+      }).addTo(layers.estimates);
       L.circleMarker([e.lat, e.lon], { radius: 3, color: "#c77d00", weight: 1, fillOpacity: 0.6, renderer: canvas })
         .bindTooltip(`estimate ${e.index}: weight ${e.weight}` +
           (e.sigma_m > 0 ? `, ±${e.sigma_m} m` : "") + (e.p_exists < 1 ? `, p ${e.p_exists}` : ""))
@@ -141,14 +145,18 @@
       if (!seen.has(key)) removeVehicle(key, entry);
     }
     if (frame.hotspots) drawHotspots(frame.hotspots);
-    drawDetections(frame.detections || []);
-    if (frame.heat) heatOverlay = drawHeat(heatOverlay, frame.heat, "coverage (entries per cell)", [255, 80, 0]);
-    if (frame.posterior) posteriorOverlay = drawHeat(posteriorOverlay, frame.posterior, "posterior (still unfound)", [90, 0, 200]);
+    if (frame.detections) drawDetections(frame.detections);
+    drawLayers(frame);
     state.frames += 1;
     const dt = performance.now() - t0;
     state.frameTimesMs.push(dt);
     if (state.frameTimesMs.length > 1000) state.frameTimesMs.shift();
     performance.measure("bee-frame", { start: t0, duration: dt });
+  }
+
+  function drawLayers(frame) {
+    if (frame.heat) heatOverlay = drawHeat(heatOverlay, frame.heat, "coverage (entries per cell)", [255, 80, 0]);
+    if (frame.posterior) posteriorOverlay = drawHeat(posteriorOverlay, frame.posterior, "posterior (listed hotspot still unfound here)", [90, 0, 200]);
   }
 
   function trianglePoints(lat, lon, headingDeg) {
@@ -339,6 +347,7 @@
       opacity: 0.7, interactive: false, className: "pixelated",
     });
     overlaysControl.addOverlay(created, name);
+    created.addTo(map);
     return created;
   }
 
@@ -406,14 +415,22 @@
     state.ws = ws;
     ws.onopen = () => { el("link").textContent = "online"; el("link").className = "chip online"; delayMs = 500; };
     ws.onclose = () => {
+      state.ws = null;
+      if (state.ended) return;
       el("link").textContent = "offline";
       el("link").className = "chip offline";
-      state.ws = null;
       setTimeout(() => connect(Math.min(delayMs * 2, 5000)), delayMs);
     };
     ws.onmessage = (ev) => {
       const msg = JSON.parse(ev.data);
       if (msg.type === "hello") setRole(msg.role);
+      else if (msg.type === "end") {
+        // The ground station finished the flight: the page keeps its last picture.
+        state.ended = true;
+        el("link").textContent = "flight over";
+        el("link").className = "chip";
+        document.body.classList.add("viewer");
+      }
       else if (msg.type === "frame") applyFrame(msg);
       else if (msg.type === "ack") noteAck(msg);
     };
@@ -453,7 +470,7 @@
         const h = heatAt[i];
         if (h >= 0 && h !== heatShown) {
           heatShown = h;
-          if (h !== i) heatOverlay = drawHeat(heatOverlay, timeline[h].heat, "coverage (entries per cell)", [255, 80, 0]);
+          if (h !== i) drawLayers(timeline[h]);
         }
       }
     }
