@@ -191,10 +191,9 @@ def study_section(title: str, command: str, rows: Sequence[Mapping[str, Any]]) -
 
 
 def throughput_section(
-    baseline: Path | None, *, quick: bool, algorithms: Sequence[str]
+    baseline: Path | None, *, quick: bool, algorithms: Sequence[str], compare: Sequence[str]
 ) -> list[str]:
     """Each algorithm timed in a fresh process per tree, alternating, so both see the same load."""
-    trees = [("this tree", ROOT)] + ([("baseline", baseline)] if baseline else [])
     env_base = {k: v for k, v in os.environ.items() if not k.startswith("OPENBLAS_")}
     lines = [
         "## Throughput (one core)",
@@ -210,8 +209,10 @@ def throughput_section(
         " made are reported). *without APF*: the same steps, the final stage's time taken"
         " out. Targets: >= 5,000 and >= 20 steps/s."
         + (
-            f" *baseline* is the code of `{baseline}` (today's main before this change), run"
-            " in the same bench, each algorithm alternating between the two trees."
+            f" *baseline* is the code of `{baseline}` (main before this change), run in the"
+            " same bench, alternating with this tree. Times are the CPU time of the"
+            " planner's process (time.process_time), so that other work on this shared"
+            " machine does not count as planning."
             if baseline
             else ""
         ),
@@ -221,6 +222,9 @@ def throughput_section(
         "|---|---|---|---|---|---|---|",
     ]
     for algorithm in algorithms:
+        trees = [("this tree", ROOT)]
+        if baseline is not None and algorithm in compare:
+            trees.append(("baseline", baseline))
         for label, tree in trees:
             env = dict(env_base, PYTHONPATH=str(tree))
             command = [sys.executable, str(ROOT / "tools" / "bench_speed.py"), algorithm]
@@ -256,6 +260,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--baseline", type=Path, help="another tree's code for the throughput")
     parser.add_argument(
         "--algorithms", default=",".join(ALGORITHMS), help="throughput of these (default: all)"
+    )
+    parser.add_argument(
+        "--compare",
+        default="abc-levy-assign,abc-levy,abc",
+        help="of those, the ones also timed on --baseline (default: the three with targets)",
     )
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "BENCHMARKS_OPTIMISER.md")
     parser.add_argument(
@@ -325,7 +334,10 @@ def main(argv: list[str] | None = None) -> int:
     if "throughput" in sections:
         lines += [
             *throughput_section(
-                args.baseline, quick=args.quick, algorithms=args.algorithms.split(",")
+                args.baseline,
+                quick=args.quick,
+                algorithms=args.algorithms.split(","),
+                compare=args.compare.split(","),
             ),
             "",
         ]

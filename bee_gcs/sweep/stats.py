@@ -6,6 +6,7 @@ table gives the same report.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -96,7 +97,6 @@ def groups(rows: Sequence[Mapping[str, Any]], metric: str = COVER) -> list[Group
 
     `metric` is a `steps_to_X` column; its time is `time_to_X_s`.
     """
-    time_column = "time" + metric[len("steps") :] + "_s"
     varied = parameter_paths(rows)
     buckets: dict[tuple[Any, ...], list[Mapping[str, Any]]] = {}
     for row in rows:
@@ -105,8 +105,9 @@ def groups(rows: Sequence[Mapping[str, Any]], metric: str = COVER) -> list[Group
     ordered = sorted(buckets.items(), key=lambda item: _order(item[0]))
     out = []
     for (source, algorithm, values), members in ordered:
-        done = [r for r in members if r.get(metric) is not None]
-        steps = tuple(sorted(int(r[metric]) for r in done))
+        reached = [_reached(r, metric) for r in members]
+        done = [(s, t) for s, t in reached if s is not None]
+        steps = tuple(sorted(int(s) for s, _ in done))
         out.append(
             Group(
                 source=source,
@@ -114,11 +115,18 @@ def groups(rows: Sequence[Mapping[str, Any]], metric: str = COVER) -> list[Group
                 values=values,
                 runs=len(members),
                 steps=steps,
-                times_s=tuple(float(r[time_column]) for r in done),
+                times_s=tuple(float(t) for _, t in done),
                 spread=spread(steps),
             )
         )
     return out
+
+
+def _reached(row: Mapping[str, Any], metric: str) -> tuple[Any, Any]:
+    """(steps, seconds) to `metric` in this run; a run that did not search placed by covering."""
+    if metric == PLACE and PLACE not in json.loads(row["metrics_json"]):
+        metric = COVER
+    return row.get(metric), row.get("time" + metric[len("steps") :] + "_s")
 
 
 def _order(key: tuple[Any, ...]) -> tuple[Any, ...]:

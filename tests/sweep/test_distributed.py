@@ -6,12 +6,15 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
+
+from bee_gcs.cli import main
 from bee_gcs.sweep.engine import run_sweep
 from bee_gcs.sweep.runs import execute
 from bee_gcs.sweep.study import load_study
 from bee_gcs.sweep.table import ResultsTable
 
-from .conftest import SMALL
+from .conftest import PAPER, SMALL
 
 
 def test_two_workers_give_the_serial_rows(
@@ -34,3 +37,19 @@ def test_two_workers_give_the_serial_rows(
         assert metrics["steps_to_cover_all"] == row["steps_to_cover_all"]
     assert {row["param.algorithm.levy_weight"] for row in serial.values()} == {2.0, 3.0}
     assert {row["param.limits.max_steps"] for row in serial.values()} == {80.0}
+
+
+def test_a_row_is_the_run_simulate_writes(
+    tmp_path: Path, write_study: Callable[[str], Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec = next(
+        s
+        for s in load_study(write_study(SMALL)).runs
+        if s.algorithm == "abc-levy" and s.layout is None and s.seed == 1
+    )
+    weight = dict(spec.parameters)["algorithm.levy_weight"]
+    out = tmp_path / "simulate.json"
+    argv = ["simulate", str(PAPER), "--algorithm", "abc-levy", "--seed", "1", "--max-steps", "80"]
+    assert main([*argv, "--levy-weight", str(weight), "--json", str(out)]) == 0
+    capsys.readouterr()
+    assert json.loads(execute(spec)["metrics_json"]) == json.loads(out.read_text())["runs"][0]
