@@ -46,7 +46,7 @@ class Pane:
 
     def screen(self) -> str:
         """The pane's whole history and screen, as the operator would scroll through it."""
-        return self.run("capture-pane", "-p", "-J", "-S", "-", "-t", "fly")
+        return self.run("capture-pane", "-p", "-J", "-S", "-", "-t", "test")
 
     def wait_for(self, marker: str, *, timeout_s: float) -> str:
         deadline = time.monotonic() + timeout_s
@@ -78,7 +78,7 @@ def test_fly_draws_one_live_table_under_the_log_lines(pane: Pane, tmp_path: Path
     fly = shlex.join([*argv, "--out", str(out)])
     # The pane stays after the flight so its screen can be read; the fixture kills it.
     command = f"cd {shlex.quote(str(ROOT))} && {fly}; echo FLY-EXIT=$?; sleep 600"
-    pane.run("new-session", "-d", "-s", "fly", "-x", "120", "-y", "50", command)
+    pane.run("new-session", "-d", "-s", "test", "-x", "120", "-y", "50", command)
     text = pane.wait_for("FLY-EXIT=", timeout_s=_FLIGHT_S)
     lines = text.splitlines()
     assert "FLY-EXIT=0" in text, text
@@ -103,3 +103,12 @@ def test_fly_draws_one_live_table_under_the_log_lines(pane: Pane, tmp_path: Path
         assert cells[1] == "down" and cells[3] == "no", row
     # The progress bar says what it counts.
     assert re.search(r"^hotspots covered .*100%", lines[bottom]), lines[bottom]
+
+
+def test_simulate_progress_bar_says_what_it_counts(pane: Pane) -> None:
+    paper = ROOT / "missions" / "paper-20-hotspots.yaml"
+    simulate = shlex.join([sys.executable, "-m", "bee_gcs", "simulate", str(paper)])
+    # Far more runs than the test waits for: the pane is killed once the bar is seen.
+    pane.run("new-session", "-d", "-s", "test", "-x", "120", "-y", "50", f"{simulate} --runs 1000")
+    text = pane.wait_for("runs done", timeout_s=60)
+    assert re.search(r"paper-20-hotspots: abc-levy-assign .* \d+/1000 runs done", text), text

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import html
 import json
 import math
 import re
@@ -12,6 +13,7 @@ import pytest
 
 from bee_gcs.mission import Mission
 from bee_gcs.replay import ReplayOptions, replay
+from bee_gcs.report import TRACKS_CAPTION
 
 from .logs import two_vehicle_flight
 
@@ -118,6 +120,9 @@ async def test_every_report_file_exists_and_opens(tmp_path: Path, hand_mission: 
     for ref in refs:
         assert (folder / ref).is_file(), ref
     assert "replay-hand" in page and "Battery Failsafe" in page
+    assert html.escape(TRACKS_CAPTION) in page  # the caption says what the styles mean
+    assert "<th>survey time to cover all (s)</th><td>9.0</td>" in page
+    assert "<th>mission time to cover all (s)</th><td>10.0</td>" in page
 
 
 async def test_the_gcs_clock_marker_sets_mission_time(
