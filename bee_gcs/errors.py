@@ -17,6 +17,8 @@ translated where they enter, chained with `from exc`. What each layer raises:
 | mqtt, map settings | MqttConfigError, MapConfigError: rejected before take-off | 2 |
 | commands (parse_command) | CommandRejected naming the field (sent back as an ack) | - |
 | flight | MissionFailedError (metrics still written), AbortedError (Ctrl-C) | 1 / 130 |
+| sweep (the study file, its missions) | StudyError, a MissionError | 2 |
+| sweep (running) | SweepRunError: a run raised on its worker (rows kept) | 1 |
 
 Pure code (optimiser, coverage, mission, geo) raises nothing at run time on a
 validated Mission: what could fail there is refused by the layer that reads the
@@ -73,6 +75,14 @@ class MissionError(InputError):
 
 class StudyError(MissionError):
     """A sweep's study file with problems (its missions' own included), all reported at once."""
+
+
+class SweepRunError(BeeGcsError):
+    """A run of a sweep that raised on its worker: exit 1; the rows already written stay."""
+
+    def __init__(self, key: str, what: str, reason: str) -> None:
+        self.key = key
+        super().__init__(f"run {key} ({what}) failed: {reason}; rows written so far are kept")
 
 
 class MissionMismatchError(MissionError):

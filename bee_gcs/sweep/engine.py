@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 
-from bee_gcs.errors import InputError
+from bee_gcs.errors import InputError, SweepRunError
 from bee_gcs.sweep.runs import RunSpec, execute
 from bee_gcs.sweep.study import Study
 from bee_gcs.sweep.table import ResultsTable
@@ -38,7 +38,7 @@ class SweepPlan:
 
 def plan(study: Study, table: ResultsTable, *, resume: bool) -> SweepPlan:
     """The runs left to do; InputError if the folder has results and `resume` is off."""
-    written = table.keys()
+    written = table.done_keys()
     if written and not resume:
         raise InputError(
             f"{table.out_dir}: holds {len(written)} runs already; add --resume to continue"
@@ -99,11 +99,23 @@ def run_sweep(
     with open_client(workers=workers, scheduler=scheduler) as client:
         started = time.perf_counter()
         futures = client.map(  # type: ignore[attr-defined]
-            execute, list(todo), key=[f"bee-gcs-run-{spec.key}" for spec in todo]
+            execute, list(todo), key=[_task_key(spec) for spec in todo]
         )
+        by_key = {_task_key(spec): spec for spec in todo}
         for future in as_completed(futures):  # type: ignore[no-untyped-call]
-            table.write(future.result())
+            try:
+                row = future.result()
+            except Exception as exc:  # anything a worker raised, or its import failing there
+                spec = by_key[future.key]
+                what = f"{spec.mission.name}, {spec.algorithm}, seed {spec.seed}"
+                raise SweepRunError(spec.key, what, f"{type(exc).__name__}: {exc}") from exc
+            table.write(row)
             future.release()
             written += 1
             on_row()
         return SweepResult(written, time.perf_counter() - started)
+
+
+def _task_key(spec: RunSpec) -> str:
+    """The dask task of a run, named by the run's key: a resubmitted run is the same task."""
+    return f"bee-gcs-run-{spec.key}"

@@ -30,7 +30,7 @@ class ResultsTable:
         self.out_dir = out_dir
         self.runs_dir = out_dir / RUNS_DIR
 
-    def keys(self) -> set[str]:
+    def done_keys(self) -> set[str]:
         """Keys of the runs already written."""
         if not self.runs_dir.is_dir():
             return set()

@@ -9,10 +9,15 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+import pytest
 from distributed import Client, LocalCluster
 
+from bee_gcs.errors import SweepRunError
+from bee_gcs.sweep import engine, runs
 from bee_gcs.sweep.engine import run_sweep
+from bee_gcs.sweep.runs import RunSpec
 from bee_gcs.sweep.study import load_study
 from bee_gcs.sweep.table import ResultsTable
 
@@ -52,11 +57,11 @@ def test_a_killed_sweep_resumes_with_no_run_lost_or_repeated(
         stderr=subprocess.DEVNULL,
     )
     try:
-        _wait_for(lambda: len(table.keys()) >= 3, timeout_s=60)
+        _wait_for(lambda: len(table.done_keys()) >= 3, timeout_s=60)
     finally:
         os.killpg(sweep.pid, signal.SIGKILL)
         sweep.wait(timeout=10)
-    before = table.keys()
+    before = table.done_keys()
     assert 3 <= len(before) < 16, "the sweep must be killed mid-way"
     again = subprocess.run(
         [*command, "--workers", "1"], capture_output=True, text=True, timeout=120, check=False
@@ -101,3 +106,25 @@ def test_a_killed_worker_loses_no_run(tmp_path: Path, write_study: Callable[[str
     assert result.written == 16
     keys = [row["key"] for row in table.read().to_pylist()]
     assert len(keys) == 16 == len(set(keys))
+
+
+def test_a_run_that_raises_stops_the_sweep_naming_it(
+    tmp_path: Path, write_study: Callable[[str], Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """In-process workers, so that the run can be made to fail; the others' rows stay."""
+    study = load_study(write_study(SLOW.replace("seeds: 16", "seeds: 3")))
+    bad = study.runs[1]
+
+    def execute(spec: RunSpec) -> dict[str, Any]:
+        if spec.key == bad.key:
+            raise FloatingPointError("a planner bug")
+        return runs.execute(spec)
+
+    monkeypatch.setattr(engine, "execute", execute)
+    table = ResultsTable(tmp_path / "out")
+    with (
+        LocalCluster(n_workers=1, processes=False, dashboard_address=":0") as cluster,
+        pytest.raises(SweepRunError, match=f"run {bad.key} \\(paper-20-hotspots, pso, seed 1\\)"),
+    ):
+        run_sweep(study.runs, table, scheduler=cluster.scheduler_address)
+    assert bad.key not in table.done_keys()
