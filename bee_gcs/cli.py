@@ -11,7 +11,7 @@ from contextlib import contextmanager, suppress
 from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn, cast
 
 import numpy as np
 
@@ -314,10 +314,8 @@ def _progress(total: int, *, label: str) -> Iterator[Callable[[], None]]:
 
 
 def _print_summary(mission: Mission, algorithm: str, doc: dict[str, object]) -> None:
-    runs = doc["runs"]
-    assert isinstance(runs, list)
-    summary = doc["summary"]
-    assert isinstance(summary, dict)
+    runs = cast("list[dict[str, Any]]", doc["runs"])  # as simulate's summary_doc built it
+    summary = cast("dict[str, Any]", doc["summary"])
     print(f"mission {mission.name}  algorithm {algorithm}  runs {len(runs)}")
     print(
         f"{'seed':>6} {'covered':>9} {'steps':>7} {'survey_s':>9} {'mission_s':>9} "

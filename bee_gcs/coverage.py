@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from bee_gcs.errors import present
 from bee_gcs.search_state import (
     SearchState,
     attribute,
@@ -215,11 +216,10 @@ def with_detection(state: CoverageState, x: float, y: float) -> CoverageState:
         resolved[est] = True
         weight = float(search.est_weight[est])
     grown = with_hotspot(state, x, y, weight)
-    assert grown.search is not None
     return replace(
         grown,
         search=replace(
-            grown.search,
+            present(grown.search, "the grown coverage's search state"),
             est_resolved=resolved,
             detections_xy=np.vstack([search.detections_xy, [[x, y]]]),
             detections_estimate=np.append(search.detections_estimate, est),

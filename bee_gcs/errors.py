@@ -22,12 +22,16 @@ translated where they enter, chained with `from exc`. What each layer raises:
 
 Pure code (optimiser, coverage, mission, geo) raises nothing at run time on a
 validated Mission: what could fail there is refused by the layer that reads the
-input.
+input. A broken invariant of bee-gcs itself is an InternalError (exit 1, "a
+bug"), never an `assert`, which `python -O` would drop.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypeVar
+
+_T = TypeVar("_T")
 
 
 class BeeGcsError(Exception):
@@ -229,3 +233,14 @@ class MapConfigError(InputError):
         self.field = field
         self.message = message
         super().__init__(f"{field}: {message}")
+
+
+class InternalError(BeeGcsError):
+    """A broken invariant of bee-gcs itself: a bug to report, never bad input."""
+
+
+def present(value: _T | None, what: str) -> _T:
+    """`value`, known not to be None here; InternalError naming `what` if it is."""
+    if value is None:
+        raise InternalError(f"bug: {what} is missing")
+    return value

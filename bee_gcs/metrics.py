@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from bee_gcs.coverage import BoolArray, CoverageState, FloatArray
+from bee_gcs.errors import present
 from bee_gcs.found import FoundState
 from bee_gcs.search_state import ABANDON_BELOW
 
@@ -197,8 +198,7 @@ def covered_hotspots(coverage: CoverageState) -> NDArray[np.int64]:
 def search_fields(found: FoundState, coverage: CoverageState) -> dict[str, Any]:
     """n_true, found, placed, unlisted_found, false_estimates_abandoned, time to place all..."""
     truth = found.truth
-    search = coverage.search
-    assert search is not None
+    search = present(coverage.search, "the coverage's search state")
     real = np.zeros(search.est_xy.shape[0], dtype=np.bool_)
     real[truth.estimate[truth.estimate >= 0]] = True
     done = found.all_placed

@@ -9,6 +9,7 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs import found as fnd
+from bee_gcs.errors import present
 from bee_gcs.metrics import RunMetrics, advance_tracks, initial_tracks, run_metrics, search_fields
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser import Planner, make_planner
@@ -72,14 +73,14 @@ def run_once(
         setpoints = planner.step(positions, coverage, active)
         t_s = step * mission.step_period_s
         if found is not None:
-            assert coverage.search is not None
+            search = present(coverage.search, "the coverage's search state")
             found, new = fnd.advance(
                 found,
                 positions,
                 setpoints,
                 rng=detector,
-                detect_radius=coverage.search.detect_radius,
-                p_detect=coverage.search.p_detect,
+                detect_radius=search.detect_radius,
+                p_detect=search.p_detect,
                 cover_radius=coverage.cover_radius,
                 t_s=t_s,
                 step=step,

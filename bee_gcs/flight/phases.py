@@ -18,6 +18,7 @@ from bee_gcs.errors import (
     CommandRejectedError,
     CommandTimeoutError,
     MissionFailedError,
+    present,
 )
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.link.vehicle import ESTIMATOR_MESSAGE, PLAN_MODE, TELEMETRY_MESSAGES, UNUSED_MESSAGES
@@ -135,8 +136,10 @@ async def _launch(f: Flight, m: Member) -> None:
     """Climb straight up from where the vehicle stands, in the plan's mode."""
     link, alt_m = m.link, f.mission.survey_altitude_m
     s = link.state
-    assert s.lat_deg is not None and s.lon_deg is not None  # preflight waited for it
-    here = GlobalSetpoint(s.lat_deg, s.lon_deg, alt_m)
+    # Preflight waited for a position.
+    here = GlobalSetpoint(
+        present(s.lat_deg, "its latitude"), present(s.lon_deg, "its longitude"), alt_m
+    )
     m.role = "takeoff"
     if link.autopilot is Autopilot.PX4:
         link.setpoint = here  # streamed by the router before and after OFFBOARD

@@ -60,14 +60,17 @@ def inline_entries(
 
 def geojson_entries(path: Path, origin: Origin, grid: Grid, problems: Problems) -> Iterator[Entry]:
     """The Point features of a GeoJSON FeatureCollection; weight, sigma_m, p_exists optional."""
+    features: Any = None
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
-        features = data["features"]
-        if not isinstance(features, list):
-            raise TypeError("features is not a list")
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (OSError, ValueError) as exc:
+        why = str(exc)
+    else:
+        features = data.get("features") if isinstance(data, dict) else None
+        why = "no features list"
+    if not isinstance(features, list):
         problems.add(
-            "hotspots_file", f"not a readable GeoJSON FeatureCollection ({exc}) (got {str(path)!r})"
+            "hotspots_file", f"not a readable GeoJSON FeatureCollection ({why}) (got {str(path)!r})"
         )
         return
     known = HOTSPOT_PROPERTIES.model_fields

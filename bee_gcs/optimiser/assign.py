@@ -53,6 +53,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from bee_gcs.coverage import CoverageState
+from bee_gcs.errors import present
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.avoidance import FinalStage
 from bee_gcs.optimiser.greedy import HotspotTable, claim_nearest, member
@@ -243,7 +244,7 @@ class AssignPlanner:
             self._quiet_steps = 0
             plan = self._optimise(positions, open_set, active_t, fresh=fresh, changed=changed)
         else:
-            assert plan is not None  # not fresh
+            plan = present(plan, "the last plan")  # not fresh: one was made before
             # Between colony runs only covered hotspots leave the flown routes; the population
             # catches up in `_repair` when it next runs.
             plan.routes = [[h for h in route if h in open_set] for route in plan.routes]

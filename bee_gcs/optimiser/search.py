@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bee_gcs.coverage import CoverageState
+from bee_gcs.errors import present
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.assign import AssignParams, AssignPlanner
 from bee_gcs.optimiser.avoidance import FinalStage
@@ -166,8 +167,7 @@ class SearchPlanner:
 
     def _virtual(self, coverage: CoverageState, live: BoolArray) -> CoverageState:
         """The rows the routing colony sees: unworked live sources and unplaced detections."""
-        search = coverage.search
-        assert search is not None
+        search = present(coverage.search, "the coverage's search state")
         covered = coverage.covered.copy()
         # The estimates are the first rows; hotspots an operator added later are routed as they are.
         estimates = np.flatnonzero(~search.row_detection)[: live.size]
@@ -232,12 +232,12 @@ class SearchPlanner:
             * search.unfound[sources]
             * self._finds_bonus(search.est_xy[sources])
         )
-        assert self._rng is not None
+        rng = present(self._rng, "the planner's generator")
         for i in idle.tolist():
             d = np.linalg.norm(search.est_xy[sources] - positions[i], axis=1)
             if self._p.colony:
                 w = nectar / (1.0 + d / self._final.max_step)
-                j = int(sources[np.searchsorted(np.cumsum(w), self._rng.random() * w.sum())])
+                j = int(sources[np.searchsorted(np.cumsum(w), rng.random() * w.sum())])
             else:
                 j = int(sources[np.argmin(d)])
             self._mode[i] = _WORK
@@ -318,10 +318,9 @@ class SearchPlanner:
             count = np.count_nonzero(np.linalg.norm(cells - near, axis=1) <= r)
             cands.append((near, per_cell * count))
         if self._p.colony and cells.shape[0]:
-            assert self._rng is not None
             jumps = (
                 levy_steps(
-                    self._rng,
+                    present(self._rng, "the planner's generator"),
                     int(self._p.scout_draws),
                     weight=self._levy_weight,
                     beta=self._p.scout_levy_beta,

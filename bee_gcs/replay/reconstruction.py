@@ -17,6 +17,7 @@ import numpy as np
 from bee_gcs import coverage as cov
 from bee_gcs import found as fnd
 from bee_gcs import metrics
+from bee_gcs.errors import present
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.mission import Mission
 from bee_gcs.truth import Truth
@@ -135,14 +136,14 @@ class Reconstruction:
         self, starts: np.ndarray, ends: np.ndarray, *, t_s: float, active: np.ndarray
     ) -> None:
         """The true hotspots this tick's segments find (each a detection row) and place."""
-        assert self.found is not None and self.coverage.search is not None
+        search = present(self.coverage.search, "the coverage's search state")
         self.found, new = fnd.advance(
-            self.found,
+            present(self.found, "the found state"),
             starts,
             ends,
             rng=self._detector,
-            detect_radius=self.coverage.search.detect_radius,
-            p_detect=self.coverage.search.p_detect,
+            detect_radius=search.detect_radius,
+            p_detect=search.p_detect,
             cover_radius=self.coverage.cover_radius,
             t_s=t_s,
             step=self._step(t_s),
