@@ -21,6 +21,7 @@ import socket
 import sys
 import tempfile
 import time
+from collections.abc import Awaitable, Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -33,6 +34,7 @@ sys.path.insert(0, str(ROOT))
 from bee_gcs.errors import BeeGcsError  # noqa: E402
 from bee_gcs.flight import FlyOptions, fly  # noqa: E402
 from bee_gcs.geo import cell_to_wgs84  # noqa: E402
+from bee_gcs.map.settings import MapSettings  # noqa: E402
 from bee_gcs.mission import Grid, Mission  # noqa: E402
 from bee_gcs.mission_file import load_mission  # noqa: E402
 from sitl_stub.process import open_stub  # noqa: E402
@@ -59,8 +61,16 @@ def bench_mission(n: int, survey_s: float, *, networks: int = 1) -> Mission:
 
 
 async def run_one(
-    n: int, *, per_network: int, survey_s: float, autopilot: str, speedup: float
+    n: int,
+    *,
+    per_network: int,
+    survey_s: float,
+    autopilot: str,
+    speedup: float,
+    map_settings: MapSettings | None = None,
+    during: Callable[[], Awaitable[None]] | None = None,
 ) -> dict[str, Any]:
+    """One flight; `map_settings` serves the map, `during()` runs beside it (tools/bench_map.py)."""
     mission = bench_mission(n, survey_s, networks=math.ceil(n / per_network))
     lat, lon = cell_to_wgs84(mission, np.asarray(mission.start, dtype=np.float64))
     sizes = [min(per_network, n - k) for k in range(0, n, per_network)]
@@ -86,12 +96,20 @@ async def run_one(
                 )
                 stubs.append(await stack.enter_async_context(stub))
             connect = tuple(f"udpin:127.0.0.1:{port}" for port in ports)
-            options = FlyOptions(connect=connect, speedup=speedup, out_dir=out, quiet=True)
+            options = FlyOptions(
+                connect=connect, speedup=speedup, out_dir=out, quiet=True, map=map_settings
+            )
             cpu0, wall0 = time.process_time(), time.monotonic()
             status = "completed"
             try:
-                await fly(mission, options)
-            except BeeGcsError as exc:
+                async with asyncio.TaskGroup() as tg:
+                    if during is not None:
+                        beside = tg.create_task(during(), name="bench.during")
+                    await fly(mission, options)
+                    if during is not None:
+                        beside.cancel()
+            except* BeeGcsError as group:
+                exc = group.exceptions[0]
                 status = f"{type(exc).__name__}: {exc}"
             cpu_s, wall_s = time.process_time() - cpu0, time.monotonic() - wall0
             stub_speeds = [float((await s.stats()).get("speedup_achieved", 0.0)) for s in stubs]

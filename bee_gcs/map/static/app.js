@@ -288,8 +288,19 @@
     if (entry && entry.view.lat !== null) map.panTo([entry.view.lat, entry.view.lon]);
   }
 
+  // Layers that change rarely are redrawn only when they did: a frame with 250 vehicles must
+  // stay cheap for a phone.
+  const drawn = {};
+  function changed(name, value) {
+    const text = JSON.stringify(value);
+    if (drawn[name] === text) return false;
+    drawn[name] = text;
+    return true;
+  }
+
   function drawHotspots(hotspots) {
     state.hotspots = hotspots;
+    if (!changed("hotspots", [hotspots, state.role, state.replay])) return;
     layers.hotspots.clearLayers();
     hotspots.forEach((h, index) => {
       const marker = L.circleMarker([h.lat, h.lon], {
@@ -313,6 +324,7 @@
   }
 
   function drawDetections(detections) {
+    if (!changed("detections", detections)) return;
     layers.detections.clearLayers();
     for (const d of detections) {
       L.circleMarker(d, { renderer: canvas, radius: 3, color: "#6a1b9a", weight: 2, fill: false })
@@ -321,6 +333,8 @@
   }
 
   function drawHeat(overlay, heat, name, rgb) {
+    const fresh = changed(name, heat.data);
+    if (overlay && !fresh) return overlay;
     const c = document.createElement("canvas");
     c.width = heat.width;
     c.height = heat.height;
