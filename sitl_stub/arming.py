@@ -46,6 +46,7 @@ def arm(v: VehicleState, *, force: bool = False) -> int:
     n, e, _ = v.world.pos[v.i]
     if v.position_ok:
         v.home_ned = (n, e, 0.0)
+    v.path_ned = [(n, e, 0.0)]  # SMART_RTL's path starts where it armed
     v.statustext(M.MAV_SEVERITY_INFO, v.dialect.text["armed"])
     modes.apply_behaviour(v)
     return ACCEPTED

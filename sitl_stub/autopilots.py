@@ -32,6 +32,7 @@ class ModeSpec:
     armable: bool
     needs_position: bool
     needs_rc: bool = False  # PX4's manual modes: only with an RC link
+    retraces: bool = False  # ArduCopter's SMART_RTL: home along the path it flew
     title: str = ""  # what the autopilot calls it in STATUSTEXT (default: name)
 
     @property
@@ -141,7 +142,7 @@ _ARDU_MODES = (
     ModeSpec("LAND", 9, Behaviour.LAND, armable=False, needs_position=False),
     ModeSpec("POSHOLD", 16, _H, armable=True, needs_position=True),
     ModeSpec("BRAKE", 17, _H, armable=False, needs_position=True),
-    ModeSpec("SMART_RTL", 21, Behaviour.RTL, armable=False, needs_position=True),
+    ModeSpec("SMART_RTL", 21, Behaviour.RTL, armable=False, needs_position=True, retraces=True),
 )
 
 _PX4_MODES = (

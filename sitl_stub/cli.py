@@ -18,8 +18,9 @@ import stat
 import sys
 from collections.abc import Sequence
 
+from sitl_stub.config import FleetConfig
 from sitl_stub.faults import KINDS, Fault
-from sitl_stub.fleet import Fleet, FleetConfig
+from sitl_stub.fleet import VERBOSE_VEHICLES, Fleet
 from sitl_stub.options import UsageError, parse
 
 log = logging.getLogger(__name__)
@@ -93,8 +94,10 @@ async def _main(args: argparse.Namespace, config: FleetConfig) -> int:
         config.speedup, config.seed,
     )  # fmt: skip
     try:
-        for sysid, endpoint in endpoints:
-            log.info("vehicle %d at %s", sysid, endpoint)
+        for k, (sysid, endpoint) in enumerate(endpoints):
+            # Each one at INFO for a small fleet; a thousand lines help nobody.
+            log.log(logging.INFO if k < VERBOSE_VEHICLES else logging.DEBUG,
+                    "vehicle %d at %s", sysid, endpoint)  # fmt: skip
             print(f"VEHICLE sysid={sysid} endpoint={endpoint}", flush=True)
         print(
             f"READY vehicles={len(endpoints)} autopilot={args.autopilot} speedup={args.speedup}",

@@ -20,8 +20,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sitl_stub import dynamics
-from sitl_stub.autopilots import DIALECTS
-from sitl_stub.camera import Camera, CameraParams
+from sitl_stub.autopilots import DIALECTS, mode_by_name
+from sitl_stub.camera import Camera
+from sitl_stub.config import MAX_SYSID, FleetConfig, sysid_of
 from sitl_stub.faults import Fault, FaultState
 from sitl_stub.link import Link
 from sitl_stub.transport import TcpProtocol, UdpProtocol, socket_host, split_url
@@ -37,27 +38,8 @@ MAX_WALL_PERIOD_S = 0.02
 MAX_BACKLOG_S = 1.0  # sim seconds the loop may fall behind before it stops catching up
 MAX_STALL_S = 0.25  # ... or this much wall time, whichever is more
 MAX_UDP_PEERS = 8
-MAX_SYSID = 255
 MAX_TCP_BUFFER_BYTES = 256 * 1024
-
-
-@dataclass(frozen=True)
-class FleetConfig:
-    vehicles: int = 1
-    autopilot: str = "ardupilot"
-    sysid_base: int = 1
-    home: tuple[float, float, float] = (-35.363261, 149.165230, 584.0)
-    spacing_m: float = 5.0
-    gcs: str | None = "udpout:127.0.0.1:14550"
-    listen: str | None = None
-    speedup: float = 1.0
-    seed: int = 0
-    fast_boot: bool = False
-    signing_key: bytes | None = None
-    faults: tuple[Fault, ...] = ()
-    wind_gust_m_s: float = 0.0
-    params: tuple[tuple[str, float], ...] = ()  # initial parameter values for every vehicle
-    camera: CameraParams | None = None  # --truth: every vehicle carries a camera
+VERBOSE_VEHICLES = 20  # up to this many, the log names each vehicle as it comes up
 
 
 @dataclass(order=True)
@@ -106,6 +88,7 @@ class Fleet:
         self.endpoints: list[str] = []
         self._pending = sorted(config.faults, key=lambda f: f.at_s)
         self._duplicates_due: list[int] = []  # sysids a scheduled `duplicate` fault claims
+        self._booting = list(self.vehicles)  # not yet ready (no position), for the log
         self._udp: list[asyncio.DatagramTransport] = []
         self._udp_links: list[dict[tuple[str, int], Link]] = [{} for _ in range(n)]
         self._servers: list[asyncio.Server] = []
@@ -264,6 +247,8 @@ class Fleet:
 
     def inject(self, fault: Fault) -> None:
         """Apply `fault` now; a `duplicate` appears on the loop's next turn."""
+        if fault.kind == "pilot" and fault.mode:
+            mode_by_name(self.dialect, fault.mode)  # KeyError: the CLI and control say so
         if fault.kind == "duplicate":
             self._check_duplicate(fault.sysid)
             self._duplicates_due.append(fault.sysid)
@@ -306,6 +291,7 @@ class Fleet:
         v.set_params(dict(self.config.params))
         self._fit_camera(v)
         self.vehicles.append(v)
+        self._booting.append(v)
         self._udp_links.append({})
         if self._udp:
             endpoint = await self._open_udp(i)
@@ -380,8 +366,16 @@ class Fleet:
             heapq.heappop(self._delayed).action()
         for v in self.vehicles:
             v.tick(now, dt_s)
+        if self._booting:
+            self._log_ready()
 
-
-def sysid_of(sysid_base: int, i: int) -> int:
-    """Vehicle i's sysid: consecutive from `sysid_base`, wrapping within 1..255."""
-    return (sysid_base - 1 + i) % MAX_SYSID + 1
+    def _log_ready(self) -> None:
+        """Say when vehicles have their position (each, for a small fleet), then all."""
+        booting = [v for v in self._booting if not v.position_ok]
+        if len(self.vehicles) <= VERBOSE_VEHICLES:
+            for v in self._booting:
+                if v.position_ok:
+                    log.info("vehicle %d ready: GPS fix and position at %.1f s", v.sysid, v.now_s)
+        if not booting:
+            log.info("all %d vehicles ready at %.1f s", len(self.vehicles), self.sim_s)
+        self._booting = booting

@@ -37,6 +37,8 @@ def set_mode(v: VehicleState, name: str, *, reason: str | None = None) -> int:
         return d.refused
     if mode.behaviour is Behaviour.RTL and v.home_ned is None and not v.position_ok:
         return d.refused
+    if mode.retraces and not v.path_ned:
+        return d.refused  # no path recorded, or it overflowed: SmartRTL unavailable
     if reason is not None:
         v.failsafe = reason
     elif mode != v.mode:
@@ -47,7 +49,7 @@ def set_mode(v: VehicleState, name: str, *, reason: str | None = None) -> int:
     v.target_speed_m_s = None
     v.hold_ned = None
     if mode.behaviour is Behaviour.RTL:
-        v.rtl_phase = "climb"
+        v.rtl_phase = "return" if mode.retraces else "climb"
         v.rtl_phase_at_s = v.now_s
     if mode.behaviour is Behaviour.GUIDED and not d.guided_needs_stream:
         v.guided_pos = v.guided_vel = None
@@ -150,6 +152,8 @@ def write_rtl(v: VehicleState) -> None:
     phase = v.rtl_phase
     if phase == "climb":
         write_setpoint(v, dynamics.POSITION, pos=(n, e, min(d, -tun.rtl_alt_m)))
+    elif phase == "return" and v.mode.retraces and v.path_ned:
+        write_setpoint(v, dynamics.POSITION, pos=v.path_ned[-1], speed_m_s=tun.cruise_speed_m_s)
     elif phase == "return":
         write_setpoint(v, dynamics.POSITION, pos=(home[0], home[1], d), speed_m_s=tun.rtl_speed_m_s)
     elif phase == "descend":
@@ -161,6 +165,22 @@ def write_rtl(v: VehicleState) -> None:
         )
 
 
+PATH_SPACING_M = 2.0
+PATH_POINTS = 300
+
+
+def record_path(v: VehicleState) -> None:
+    """Add where the vehicle is to SMART_RTL's path (while it flies other modes)."""
+    if v.path_ned is None or v.mode.behaviour is Behaviour.RTL:
+        return
+    n, e, d = v.world.pos[v.i]
+    if not v.path_ned or math.dist(v.path_ned[-1], (n, e, d)) >= PATH_SPACING_M:
+        if len(v.path_ned) >= PATH_POINTS:
+            v.path_ned = None  # ArduCopter: "SmartRTL deactivated: buffer full"
+            return
+        v.path_ned.append((n, e, d))
+
+
 def rtl_progress(v: VehicleState) -> None:
     n, e, d = v.world.pos[v.i]
     home = v.home_or_boot_ned
@@ -169,6 +189,11 @@ def rtl_progress(v: VehicleState) -> None:
     nxt = phase
     if phase == "climb" and -d >= tun.rtl_alt_m - 0.5:
         nxt = "return"
+    elif phase == "return" and v.mode.retraces and v.path_ned:
+        if math.dist(v.path_ned[-1], (n, e, d)) < 1.0:
+            v.path_ned.pop()  # on to the point before it
+            apply_behaviour(v)
+        return
     elif phase == "return" and math.hypot(n - home[0], e - home[1]) < 1.0:
         nxt = "descend"
     elif phase == "descend":

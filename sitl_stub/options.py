@@ -15,8 +15,8 @@ from pathlib import Path
 
 from sitl_stub.autopilots import DIALECTS
 from sitl_stub.camera import CameraParams, TruthError, load_truth
+from sitl_stub.config import MAX_SYSID, FleetConfig, sysid_of
 from sitl_stub.faults import Fault, parse_scheduled
-from sitl_stub.fleet import MAX_SYSID, FleetConfig, sysid_of
 
 DEFAULT_GCS = "udpout:127.0.0.1:14550"
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
@@ -250,6 +250,9 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
                 raise UsageError(f"argument {flag}: no vehicle has sysid {fault.sysid}")
             if fault.sysid == 0 and kind == "duplicate":
                 raise UsageError(f"argument {flag}: wants the sysid to claim, not 0")
+            modes = [m.name for m in DIALECTS[args.autopilot].modes]
+            if kind == "pilot" and fault.mode and fault.mode not in modes:
+                raise UsageError(f"argument {flag}: no mode {fault.mode!r} ({', '.join(modes)})")
             faults.append(fault)
     dialect = DIALECTS[args.autopilot]
     known = {spec.name for spec in dialect.params}

@@ -79,6 +79,9 @@ class VehicleState:
         self.takeoff_pending = False  # ArduCopter: NAV_TAKEOFF accepted, not yet airborne
         self.rtl_phase = ""
         self.rtl_phase_at_s = 0.0
+        # SMART_RTL's path: points 2 m apart from arming on, at most PATH_POINTS of them
+        # (ArduCopter's SRTL_ACCURACY and SRTL_POINTS); None once full (it is unavailable).
+        self.path_ned: list[Ned] | None = []
 
         self.rc_present = False  # an RC pilot has been heard (faults: pilot)
         self.pilot_return_mode: str | None = None  # the pilot hands back to this mode
@@ -153,6 +156,7 @@ class VehicleState:
             "position_ok": self.position_ok,
             "failsafe": self.failsafe,
             "rtl_phase": self.rtl_phase,
+            "path_points": None if self.path_ned is None else len(self.path_ned),
             "silent": self.faults.silent(self.now_s),
             "rc_present": self.rc_present,
             "mavlink1": self.faults.mavlink1,

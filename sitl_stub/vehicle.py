@@ -83,7 +83,7 @@ class Vehicle(VehicleState):
             n, e, _ = self.world.pos[self.i]
             self.home_ned = (n, e, 0.0)
             self.statustext(M.MAV_SEVERITY_INFO, self.dialect.text["ekf_ok"])
-            log.info("vehicle %d ready: GPS fix and position at %.1f s", self.sysid, now_s)
+            log.debug("vehicle %d ready: GPS fix and position at %.1f s", self.sysid, now_s)
         pilot.tick(self, now_s)
         failsafes.drain_battery(self, dt_s)
         vn, ve, _ = self.world.vel[self.i]
@@ -91,6 +91,8 @@ class Vehicle(VehicleState):
             self.yaw_rad = math.atan2(ve, vn)  # face the way it flies, as by default
         if self.armed:
             self._detect_air_and_ground(now_s)
+        if self.in_air:
+            modes.record_path(self)
         if self.camera is not None:
             self.camera.tick(self.world.pos[self.i], self.armed and self.in_air, now_s)
         behaviour = self.mode.behaviour

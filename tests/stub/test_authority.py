@@ -8,6 +8,7 @@ import contextlib
 import itertools
 import math
 from collections.abc import AsyncIterator
+from typing import Any
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -238,3 +239,30 @@ async def test_duplicate_on_tcp_is_a_second_sequence_stream_on_the_same_connecti
         await sim_wait(stub, 3.0)
         later = seqs[n:]
         assert any((b - a) % 256 != 1 for a, b in itertools.pairwise(later))
+
+
+async def test_smart_rtl_flies_home_along_the_path_it_came() -> None:
+    async with flying("ardupilot") as (gcs, stub):
+        s0 = await stub.query(1)
+        for north_m, east_m in ((30.0, 0.0), (30.0, 30.0)):
+            lat = s0["lat_deg"] + north_m / 111_319.49
+            lon = s0["lon_deg"] + east_m / (111_319.49 * math.cos(math.radians(HOME[0])))
+            gcs.position_global(1, lat, lon, 10.0)
+            await wait_state(
+                stub, 1,
+                lambda s, n=north_m, e=east_m: math.hypot(
+                    s["north_m"] - s0["north_m"] - n, s["east_m"] - s0["east_m"] - e
+                ) < 1.0,
+            )  # fmt: skip
+        assert await gcs.command(1, M.MAV_CMD_DO_SET_MODE, 1, 21) == M.MAV_RESULT_ACCEPTED
+        closest = [math.inf]
+
+        def home_and_down(s: dict[str, Any]) -> bool:
+            corner = math.hypot(s["north_m"] - s0["north_m"] - 30.0, s["east_m"] - s0["east_m"])
+            closest[0] = min(closest[0], corner)
+            return not s["armed"]
+
+        state = await wait_state(stub, 1, home_and_down, timeout_s=30)
+        assert closest[0] < 2.0  # by the corner it turned at, not straight across
+        assert math.hypot(state["north_m"] - s0["north_m"], state["east_m"] - s0["east_m"]) < 1.5
+        assert state["mode"] == "SMART_RTL" and state["alt_m"] == 0.0

@@ -45,6 +45,7 @@ ROOT = Path(__file__).resolve().parents[2]
         (["--gps-glitch", "1:2:3"], "--gps-glitch"),
         (["--battery-drain", "1:0:-2"], "--battery-drain"),
         (["--pilot", "1"], "--pilot"),
+        (["--pilot", "1:0:5:WARP"], "--pilot"),
         (["--silence-on-return", "1:2:3"], "--silence-on-return"),
         (["--mavlink1", "300"], "--mavlink1"),
         (["--duplicate-sysid", "0"], "--duplicate-sysid"),

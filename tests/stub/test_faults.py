@@ -62,7 +62,7 @@ async def test_latency_delays_telemetry_by_at_least_that_much_sim_time() -> None
 
 async def test_corrupted_bytes_are_caught_by_the_receivers_crc() -> None:
     async with px4("--corrupt-pct", "30") as (gcs, stub):
-        await gcs.wait_for(lambda: gcs.bad_data > 0)
+        await gcs.wait_for(lambda: gcs.bad_data > 0 and gcs.counts[1]["HEARTBEAT"] > 0)
         s = await stub.query(1)
     assert s["corrupted"] > 0 and gcs.bad_data > 0
     assert gcs.counts[1]["HEARTBEAT"] > 0
