@@ -14,7 +14,7 @@ from typing import Any
 from bee_gcs.display import stderr_console
 from bee_gcs.errors import InputError
 from bee_gcs.output_paths import check_output_dir
-from bee_gcs.sweep.engine import plan, run_sweep
+from bee_gcs.sweep.engine import local_workers, plan, run_sweep
 from bee_gcs.sweep.report import write_report
 from bee_gcs.sweep.study import load_study
 from bee_gcs.sweep.table import ResultsTable
@@ -70,14 +70,14 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.scheduler is not None:
         raise InputError("--workers is for the local cluster; an external one has its own")
     study = load_study(args.study)
-    # dask's own INFO lines (scheduler and worker start-up) would bury the progress.
-    logging.getLogger("distributed").setLevel(logging.WARNING)
+    _quiet_dask()
     out = args.out or Path("sweeps") / study.name
     if args.out is None:
         check_output_dir("--out (default)", out)
     table = ResultsTable(out)
     todo = plan(study, table, resume=args.resume)
-    where = args.scheduler or f"a local cluster of {args.workers or 'all'} workers"
+    n = local_workers(args.workers)
+    where = args.scheduler or f"a local cluster of {n} worker process{'es' if n > 1 else ''}"
     print(
         f"study {study.name}: {todo.total} runs, {todo.done} done, {len(todo.todo)} to run"
         f" on {where}",
@@ -94,6 +94,19 @@ def run(args: argparse.Namespace) -> int:
     )
     print(f"report: {write_report(table.read(), out)}")
     return 0
+
+
+def _quiet_dask() -> None:
+    """dask's own INFO lines (scheduler and worker start-up) would bury the progress.
+
+    distributed gives its loggers their own levels when it is imported, so each
+    is set, not just the parent.
+    """
+    import distributed  # noqa: F401  (creates and configures its loggers)
+
+    for name in list(logging.root.manager.loggerDict):
+        if name == "distributed" or name.startswith("distributed."):
+            logging.getLogger(name).setLevel(logging.WARNING)
 
 
 @contextmanager

@@ -54,6 +54,11 @@ class SweepResult:
     running_s: float  # from the cluster being ready to the last row
 
 
+def local_workers(workers: int | None) -> int:
+    """Worker processes of a LocalCluster: as asked, else one per core."""
+    return workers or os.cpu_count() or 1
+
+
 @contextmanager
 def open_client(*, workers: int | None, scheduler: str | None) -> Iterator[object]:
     """A dask client: on `scheduler` if given, else on a LocalCluster of `workers` processes."""
@@ -67,14 +72,14 @@ def open_client(*, workers: int | None, scheduler: str | None) -> Iterator[objec
         with client:
             yield client
         return
-    n = workers or os.cpu_count() or 1
+    n = local_workers(workers)
     # One thread a worker: the planners are numpy on small arrays and hold the GIL.
     with (
         LocalCluster(  # type: ignore[no-untyped-call]
             n_workers=n,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=":0",  # any free port: two sweeps at once must not collide
+            dashboard_address="127.0.0.1:0",  # loopback, any free port: sweeps must not collide
             silence_logs=logging.WARNING,
         ) as cluster,
         Client(cluster) as client,  # type: ignore[no-untyped-call]
