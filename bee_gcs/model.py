@@ -6,8 +6,8 @@ import time
 from dataclasses import dataclass, field
 from enum import Enum
 
-# A vehicle id: its sysid on the first connection, + this per connection after the first
-# (in --connect order), so that two networks' sysid 1 are two vehicles (link.identity).
+# A vehicle id: its sysid, + this for each vehicle with the same sysid heard before it on
+# another connection, so that two networks' sysid 1 are vehicles 1 and 1001 (link.identity).
 CONNECTION_ID_STRIDE = 1000
 
 
@@ -79,7 +79,7 @@ class LinkQuality:
 class VehicleState:
     """Everything known about one vehicle from its telemetry, at one instant."""
 
-    sysid: int  # the vehicle id: its sysid, + 1000 per connection after the first
+    sysid: int  # the vehicle id (link.identity): its sysid, unless another network has it
     autopilot: Autopilot = Autopilot.UNKNOWN
     mode: str = "?"
     custom_mode: int = -1

@@ -61,7 +61,7 @@ class Member:
 
     @property
     def sysid(self) -> int:
-        """The vehicle id: its sysid on the first connection (link/identity.py)."""
+        """The vehicle id (link/identity.py): its sysid, unless another network has it."""
         return self.link.vehicle_id
 
     @property

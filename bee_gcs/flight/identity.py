@@ -27,7 +27,7 @@ async def watch(f: Flight) -> None:
         for conflict in f.router.conflicts[done:]:
             act(f, conflict)
         done = len(f.router.conflicts)
-        if f.phase in _BEFORE_TAKEOFF:
+        if _before_takeoff(f):
             try:
                 f.router.check_signing()
             except SigningError as exc:
@@ -35,8 +35,16 @@ async def watch(f: Flight) -> None:
         await f.router.conflict_heard.wait()
 
 
-def act(f: Flight, conflict: IdentityConflict) -> None:
+def _before_takeoff(f: Flight) -> bool:
+    """Nothing has flown: before take-off, or in it with nobody armed yet (the take-off
+    may have begun between the conflict and this task's turn)."""
     if f.phase in _BEFORE_TAKEOFF:
+        return True
+    return f.phase == "takeoff" and not any(m.link.state.armed for m in f.members)
+
+
+def act(f: Flight, conflict: IdentityConflict) -> None:
+    if _before_takeoff(f):
         raise MissionFailedError(f.phase, str(conflict))
     for m in f.members:
         if m.link.vehicle_id == conflict.vehicle_id and m.role != QUARANTINED:

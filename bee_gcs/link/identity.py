@@ -9,16 +9,15 @@ flashed with sysid 1), and is reported, never merged:
   first was heard within `CONFLICT_WINDOW_S` (a vehicle that went quiet and
   came back from a new address, after a reboot, has moved, not doubled);
 - one address, two sequence streams interleaved (two vehicles behind one
-  serial radio or TCP link): a single stream's sequence numbers only step
-  forward (by one, or more over a lossy link); interleaving two makes about
-  every other step go backwards. `INTERLEAVED_BACKSTEPS` backward or repeated
-  steps among the last `SEQUENCE_WINDOW` frames is a conflict; a reboot gives
-  one, UDP reordering a few at most.
+  serial radio or TCP link): a single stream's sequence numbers step forward
+  (by one, or a little more over a lossy link); a second vehicle's run on
+  their own, elsewhere in 0..255 (`SequenceWatch`). A reboot makes one jump,
+  UDP reordering the odd late frame: neither is a conflict.
 """
 
 from __future__ import annotations
 
-from collections import deque
+from collections import Counter, deque
 from dataclasses import dataclass
 
 from bee_gcs.errors import SysidConflictError
@@ -26,13 +25,18 @@ from bee_gcs.model import CONNECTION_ID_STRIDE
 
 CONFLICT_WINDOW_S = 3.0  # mission seconds
 SEQUENCE_WINDOW = 64
-INTERLEAVED_BACKSTEPS = 12
+_NEAR = 32  # a step forward this small continues a stream; this far behind is a late frame
+_CONFIRM = 3
 
 
-def vehicle_id(connection: int, sysid: int) -> int:
-    """The id the flight shows a vehicle by: the sysid on the first connection, 1000 + sysid
-    on the second, and so on (connections numbered in --connect order)."""
-    return connection * CONNECTION_ID_STRIDE + sysid
+def next_vehicle_id(claims: Counter[int], sysid: int) -> int:
+    """The id the flight shows a new vehicle by: its sysid if no other connection has a
+    vehicle with it yet, else 1000 + sysid for the second such vehicle, 2000 + sysid for
+    the third... `claims` counts the vehicles per sysid. One connection per vehicle (as
+    over TCP) keeps every id its sysid; two networks' sysid 1 are vehicles 1 and 1001."""
+    k = claims[sysid]
+    claims[sysid] += 1
+    return k * CONNECTION_ID_STRIDE + sysid
 
 
 @dataclass(frozen=True)
@@ -54,28 +58,64 @@ class IdentityConflict:
 
 
 class SequenceWatch:
-    """Backward or repeated sequence steps among the last frames of one source."""
+    """One source's sequence numbers: the stream it follows, and frames from outside it.
+
+    `step` places each frame: in the followed stream (a small step forward: its
+    gap is returned), just behind it (a late frame), or far from it (another
+    stream's). Frames outside the followed stream are kept out of the
+    vehicle's state. A far stream confirmed by `_CONFIRM` frames that follow
+    each other, while the followed one goes on too, is a second vehicle; one
+    confirmed while the followed stream is silent is the same vehicle after a
+    jump (a reboot, a long loss) and is followed from then on. Late frames
+    making up a quarter of the last `SEQUENCE_WINDOW` are a second stream
+    close behind the first.
+    """
 
     def __init__(self) -> None:
         self._last: int | None = None
-        self._steps: deque[bool] = deque(maxlen=SEQUENCE_WINDOW)
-        self._back = 0
+        self._other: int | None = None  # the last seq of a far stream being watched
+        self._other_frames = 0
+        self._ours_since_other = 0
+        self._late: deque[bool] = deque(maxlen=SEQUENCE_WINDOW)
+        self._late_count = 0
+        self.interleaved = False
 
-    def step(self, seq: int) -> int:
-        """Take one frame's sequence number; return the frames missing before it (0 if none)."""
+    def step(self, seq: int) -> int | None:
+        """Frames missing before this one in the followed stream, or None if not in it."""
         last = self._last
-        self._last = seq
         if last is None:
+            self._last = seq
             return 0
-        gap = (seq - last - 1) % 256
-        back = gap >= 128  # a step backwards, or 255: the same number again
-        steps = self._steps
-        if len(steps) == steps.maxlen and steps[0]:
-            self._back -= 1
-        steps.append(back)
-        self._back += back
-        return 0 if back else gap
+        ahead = (seq - last) % 256
+        late = ahead == 0 or ahead > 256 - _NEAR
+        self._note_late(late)
+        if 0 < ahead <= _NEAR:
+            self._last = seq
+            self._ours_since_other += 1
+            return ahead - 1
+        if not late:
+            self._far(seq)
+        return None
 
-    @property
-    def interleaved(self) -> bool:
-        return self._back >= INTERLEAVED_BACKSTEPS
+    def _note_late(self, late: bool) -> None:
+        window = self._late
+        if len(window) == window.maxlen and window[0]:
+            self._late_count -= 1
+        window.append(late)
+        self._late_count += late
+        if len(window) == window.maxlen and self._late_count * 4 >= len(window):
+            self.interleaved = True
+
+    def _far(self, seq: int) -> None:
+        other = self._other
+        if other is not None and 0 < (seq - other) % 256 <= _NEAR:
+            self._other_frames += 1
+        else:
+            self._other_frames, self._ours_since_other = 1, 0
+        self._other = seq
+        if self._other_frames < _CONFIRM:
+            return
+        if self._ours_since_other >= _CONFIRM:
+            self.interleaved = True
+        elif self._ours_since_other == 0:
+            self._last, self._other = seq, None  # the stream jumped: follow it

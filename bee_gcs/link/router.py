@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from bee_gcs.errors import SigningError
 from bee_gcs.link import codec as mav
 from bee_gcs.link.codec import Codec, Frame, FrameKind
-from bee_gcs.link.identity import CONFLICT_WINDOW_S, IdentityConflict, vehicle_id
+from bee_gcs.link.identity import CONFLICT_WINDOW_S, IdentityConflict, next_vehicle_id
 from bee_gcs.link.tlog import TlogWriter
 from bee_gcs.link.transport import Address, Transport
 from bee_gcs.link.vehicle import CommandParams, Peer, VehicleLink
@@ -50,8 +50,8 @@ class RouterParams:
 class Router:
     """Every transport of the GCS, every peer behind them, one VehicleLink per (connection, sysid).
 
-    `vehicles` is keyed by vehicle id (`identity.vehicle_id`): the sysid on the
-    first connection, so a one-connection flight knows its vehicles by sysid.
+    `vehicles` is keyed by vehicle id (`identity.next_vehicle_id`): the sysid,
+    unless another connection already has a vehicle with it.
     """
 
     def __init__(
@@ -66,7 +66,9 @@ class Router:
         self._clock = clock
         self._tlog = tlog
         self.transports: list[Transport] = []
-        self.vehicles: dict[int, VehicleLink] = {}
+        self.vehicles: dict[int, VehicleLink] = {}  # by vehicle id
+        self._links: dict[tuple[int, int], VehicleLink] = {}  # by (connection, sysid)
+        self._claims: Counter[int] = Counter()  # vehicles per sysid, over all connections
         self._peers: dict[tuple[int, Address], Peer] = {}
         self._connection: dict[int, int] = {}  # id(transport) -> its index
         self.conflicts: list[IdentityConflict] = []
@@ -131,8 +133,8 @@ class Router:
             self._route(frame, peer)
 
     def _route(self, frame: Frame, peer: Peer) -> None:
-        vid = vehicle_id(peer.connection, frame.sysid)
-        link = self.vehicles.get(vid)
+        key = (peer.connection, frame.sysid)
+        link = self._links.get(key)
         if link is None:
             if frame.kind is not FrameKind.MESSAGE or not self._admit(frame):
                 if not self._may_join(frame.sysid):
@@ -144,6 +146,7 @@ class Router:
                 ):
                     self._refuse_unsigned(peer, frame.sysid)
                 return
+            vid = next_vehicle_id(self._claims, frame.sysid)
             link = VehicleLink(
                 frame.sysid,
                 clock=self._clock,
@@ -153,6 +156,7 @@ class Router:
                 connection=self.transports[peer.connection].url,
             )
             link.peer = peer
+            self._links[key] = link
             self.vehicles[vid] = link
             log.info("vehicle %d heard on %s", vid, peer.label)
             self.new_vehicle.set()

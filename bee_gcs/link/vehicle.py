@@ -160,7 +160,8 @@ class VehicleLink(VehicleCommands):
         if frame.kind is not FrameKind.MESSAGE:
             self._count_error(frame.kind)
             return
-        self._count_sequence(frame.seq)
+        if not self._count_sequence(frame.seq):
+            return  # late, or another stream's (identity.SequenceWatch): not our state
         self._dirty["last_heard_s"] = self._clock.now_s()
         handler = self._dispatch.get(frame.type)
         if handler is None:
@@ -187,17 +188,19 @@ class VehicleLink(VehicleCommands):
             return
         self._dirty["link"] = self._quality
 
-    def _count_sequence(self, seq: int) -> None:
+    def _count_sequence(self, seq: int) -> bool:
+        """Count one frame; True if it continues the vehicle's sequence stream."""
         gap = self._sequence.step(seq)
         q = self._quality
         self._quality = LinkQuality(
             received=q.received + 1,
-            sequence_gaps=q.sequence_gaps + gap,
+            sequence_gaps=q.sequence_gaps + (gap or 0),
             crc_errors=q.crc_errors,
             bad_signatures=q.bad_signatures,
             replayed=q.replayed,
         )
         self._dirty["link"] = self._quality
+        return gap is not None
 
     @property
     def sequence_interleaved(self) -> bool:

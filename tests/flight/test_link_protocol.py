@@ -7,6 +7,7 @@ its own socket on UDP, a second sequence stream on one TCP connection).
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -15,9 +16,9 @@ import pytest
 from bee_gcs.errors import MissionFailedError
 from bee_gcs.flight import FlyOptions, fly
 from bee_gcs.mission import LinkSettings
-from sitl_stub.process import open_stub
+from sitl_stub.process import Stub, open_stub
 from tests.flight.helpers import free_udp_port, small_mission
-from tests.flight.test_fly import assert_all_down, fly_with_stub, home_of
+from tests.flight.test_fly import assert_all_down, fly_with_stub, home_of, wait_surveying
 
 pytestmark = pytest.mark.slow
 
@@ -39,41 +40,64 @@ async def test_signing_refuses_a_mavlink1_vehicle_before_takeoff(
     monkeypatch.setenv("BEE_TEST_KEY", _PASSPHRASE)
     mission = small_mission(vehicles=2)
     mission = replace(mission, link=LinkSettings(signing_key_env="BEE_TEST_KEY"))
-    with pytest.raises(MissionFailedError) as refused:
-        await fly_with_stub(
-            mission, tmp_path, extra_args=("--signing-key", _PASSPHRASE, "--mavlink1", "2")
-        )
+    port = free_udp_port()
+    async with open_stub(
+        vehicles=2,
+        gcs=f"udpout:127.0.0.1:{port}",
+        speedup=10.0,
+        fast_boot=True,
+        home=home_of(mission),
+        extra_args=("--signing-key", _PASSPHRASE, "--mavlink1", "2"),
+    ):
+        with pytest.raises(MissionFailedError) as refused:
+            await fly(mission, _options(port, tmp_path))
     reason = str(refused.value)
     assert reason.startswith("connect: sysid 2 on udpin:127.0.0.1:")
     assert "speaks only MAVLink 1, and signing needs MAVLink 2" in reason
 
 
-@pytest.mark.parametrize("tcp", [False, True], ids=["udp", "tcp"])
-async def test_the_stubs_duplicate_sysid_is_refused_before_takeoff(
-    tcp: bool, tmp_path: Path
-) -> None:
+async def test_the_stubs_duplicate_sysid_is_refused_before_takeoff(tmp_path: Path) -> None:
+    """On UDP the second vehicle talks from its own socket: another address."""
     mission = small_mission(vehicles=2)
     port = free_udp_port()
-    where = {"listen": "tcp:127.0.0.1:0"} if tcp else {"gcs": f"udpout:127.0.0.1:{port}"}
     async with open_stub(
         vehicles=2,
+        gcs=f"udpout:127.0.0.1:{port}",
         speedup=10.0,
         fast_boot=True,
         home=home_of(mission),
         extra_args=("--duplicate-sysid", "1"),
-        **where,  # type: ignore[arg-type]
     ) as stub:
-        connect = (
-            tuple(endpoint for _, endpoint in stub.vehicles)
-            if tcp
-            else (f"udpin:127.0.0.1:{port}",)
-        )
-        options = FlyOptions(connect=connect, speedup=10.0, out_dir=tmp_path, quiet=True)
         with pytest.raises(MissionFailedError) as refused:
-            await fly(mission, options)
+            await fly(mission, _options(port, tmp_path))
         truth = [await stub.query(s) for s in stub.sysids]
     reason = str(refused.value)
-    assert "sysid 1 on " in reason and "claimed by two sources" in reason
-    if tcp:
-        assert "(a second sequence stream)" in reason
+    assert re.match(r"(connect|preflight|takeoff): sysid 1 on udpin:127\.0\.0\.1:", reason)
+    assert "claimed by two sources" in reason
     assert not any(t["armed"] for t in truth)
+
+
+async def test_a_second_sequence_stream_on_one_tcp_link_is_quarantined(tmp_path: Path) -> None:
+    """On TCP the stub interleaves the second vehicle's frames on the first one's stream."""
+    mission = small_mission(vehicles=3)
+
+    async def duplicate(stub: Stub) -> None:
+        await wait_surveying(stub, 1)
+        await stub.fault(1, "duplicate")
+
+    outcome, _ = await fly_with_stub(mission, tmp_path, tcp=True, during=duplicate)
+    assert outcome.covered == outcome.n_hotspots  # the others covered its share
+    one = next(v for v in outcome.vehicles if v.sysid == 1)
+    assert any(
+        "quarantined: sysid 1 on tcp:127.0.0.1:" in f and "(a second sequence stream)" in f
+        for f in one.failsafes
+    ), one.failsafes
+    others = [v for v in outcome.vehicles if v.sysid != 1]
+    assert sorted(v.sysid for v in others) == [2, 3]  # one TCP link each: ids are sysids
+    assert all(v.landed == "on_ground" and not v.armed for v in others)
+
+
+def _options(port: int, out_dir: Path) -> FlyOptions:
+    return FlyOptions(
+        connect=(f"udpin:127.0.0.1:{port}",), speedup=10.0, out_dir=out_dir, quiet=True
+    )

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import asyncio
 
+import pytest
+
 from bee_gcs.errors import SysidConflictError
 from bee_gcs.link.identity import CONFLICT_WINDOW_S, SequenceWatch
 from bee_gcs.link.router import Router, RouterParams
@@ -103,16 +105,32 @@ async def test_a_vehicle_quiet_then_back_from_a_new_address_has_moved(wire: Wire
     assert not router.conflicts
 
 
-def test_sequence_watch_tells_loss_and_a_reboot_from_interleaving() -> None:
-    lossy = SequenceWatch()
-    gaps = [lossy.step(seq % 256) for seq in range(0, 2000, 3)]  # two of three lost
+def _watch(seqs: list[int]) -> tuple[SequenceWatch, list[int | None]]:
+    watch = SequenceWatch()
+    return watch, [watch.step(seq % 256) for seq in seqs]
+
+
+def test_sequence_watch_follows_one_stream_through_loss_reordering_and_a_reboot() -> None:
+    lossy, gaps = _watch(list(range(0, 2000, 3)))  # two of three lost
     assert set(gaps[1:]) == {2} and not lossy.interleaved
-    rebooted = SequenceWatch()
-    for seq in [*range(200, 256), *range(0, 60)]:
-        rebooted.step(seq)
+    # Every fifth frame one place late (UDP): kept out of the state, no conflict.
+    order = [k + (1 if k % 5 == 3 else -1 if k % 5 == 4 else 0) for k in range(600)]
+    reordered, gaps = _watch(order)
+    assert not reordered.interleaved and gaps.count(None) == len(order) // 5
+    rebooted, gaps = _watch([*range(100, 180), *range(0, 60)])
     assert not rebooted.interleaved
-    two = SequenceWatch()
-    for k in range(40):
-        two.step(k)
-        two.step((k + 100) % 256)
+    assert gaps[80:83] == [None] * 3 and set(gaps[83:]) == {0}  # followed after 3 frames
+
+
+@pytest.mark.parametrize("offset", [100, 10, 250])
+def test_sequence_watch_finds_two_streams_interleaved(offset: int) -> None:
+    two, _ = _watch([s for k in range(64) for s in (k, k + offset)])
     assert two.interleaved
+
+
+def test_sequence_watch_finds_a_slow_second_stream_among_a_fast_one() -> None:
+    # A vehicle streaming telemetry, and one sending HEARTBEAT only (one frame in eight).
+    fast_and_slow = [k if k % 8 != 7 else 100 + k // 8 for k in range(200)]
+    watch, gaps = _watch(fast_and_slow)
+    assert watch.interleaved
+    assert all(g is None for g in gaps[7::8][1:5])  # the second one's frames: not our state
