@@ -10,12 +10,13 @@ from __future__ import annotations
 import re
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from bee_gcs.errors import MissionFailedError
 from bee_gcs.flight import FlyOptions, fly
-from bee_gcs.mission import LinkSettings
+from bee_gcs.mission import LinkSettings, Mission
 from sitl_stub.process import Stub, open_stub
 from tests.flight.helpers import free_udp_port, small_mission
 from tests.flight.test_fly import assert_all_down, fly_with_stub, home_of, wait_surveying
@@ -40,18 +41,7 @@ async def test_signing_refuses_a_mavlink1_vehicle_before_takeoff(
     monkeypatch.setenv("BEE_TEST_KEY", _PASSPHRASE)
     mission = small_mission(vehicles=2)
     mission = replace(mission, link=LinkSettings(signing_key_env="BEE_TEST_KEY"))
-    port = free_udp_port()
-    async with open_stub(
-        vehicles=2,
-        gcs=f"udpout:127.0.0.1:{port}",
-        speedup=10.0,
-        fast_boot=True,
-        home=home_of(mission),
-        extra_args=("--signing-key", _PASSPHRASE, "--mavlink1", "2"),
-    ):
-        with pytest.raises(MissionFailedError) as refused:
-            await fly(mission, _options(port, tmp_path))
-    reason = str(refused.value)
+    reason, _ = await _refused(mission, tmp_path, "--signing-key", _PASSPHRASE, "--mavlink1", "2")
     assert reason.startswith("connect: sysid 2 on udpin:127.0.0.1:")
     assert "speaks only MAVLink 1, and signing needs MAVLink 2" in reason
 
@@ -59,19 +49,7 @@ async def test_signing_refuses_a_mavlink1_vehicle_before_takeoff(
 async def test_the_stubs_duplicate_sysid_is_refused_before_takeoff(tmp_path: Path) -> None:
     """On UDP the second vehicle talks from its own socket: another address."""
     mission = small_mission(vehicles=2)
-    port = free_udp_port()
-    async with open_stub(
-        vehicles=2,
-        gcs=f"udpout:127.0.0.1:{port}",
-        speedup=10.0,
-        fast_boot=True,
-        home=home_of(mission),
-        extra_args=("--duplicate-sysid", "1"),
-    ) as stub:
-        with pytest.raises(MissionFailedError) as refused:
-            await fly(mission, _options(port, tmp_path))
-        truth = [await stub.query(s) for s in stub.sysids]
-    reason = str(refused.value)
+    reason, truth = await _refused(mission, tmp_path, "--duplicate-sysid", "1")
     assert re.match(r"(connect|preflight|takeoff): sysid 1 on udpin:127\.0\.0\.1:", reason)
     assert "claimed by two sources" in reason
     assert not any(t["armed"] for t in truth)
@@ -97,7 +75,23 @@ async def test_a_second_sequence_stream_on_one_tcp_link_is_quarantined(tmp_path:
     assert all(v.landed == "on_ground" and not v.armed for v in others)
 
 
-def _options(port: int, out_dir: Path) -> FlyOptions:
-    return FlyOptions(
-        connect=(f"udpin:127.0.0.1:{port}",), speedup=10.0, out_dir=out_dir, quiet=True
-    )
+async def _refused(
+    mission: Mission, out_dir: Path, *stub_args: str
+) -> tuple[str, list[dict[str, Any]]]:
+    """Fly against a UDP stub started with `stub_args`: the refusal, and the vehicles' truth."""
+    port = free_udp_port()
+    async with open_stub(
+        vehicles=mission.vehicles.count,
+        gcs=f"udpout:127.0.0.1:{port}",
+        speedup=10.0,
+        fast_boot=True,
+        home=home_of(mission),
+        extra_args=stub_args,
+    ) as stub:
+        options = FlyOptions(
+            connect=(f"udpin:127.0.0.1:{port}",), speedup=10.0, out_dir=out_dir, quiet=True
+        )
+        with pytest.raises(MissionFailedError) as refused:
+            await fly(mission, options)
+        truth = [await stub.query(s) for s in stub.sysids]
+    return str(refused.value), truth
