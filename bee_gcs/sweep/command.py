@@ -92,7 +92,15 @@ def run(args: argparse.Namespace) -> int:
         f"ran {result.written} runs in {result.running_s:.1f} s ({rate:.2f} runs/s, the"
         f" cluster's start-up not counted); results in {table.runs_dir}"
     )
-    print(f"report: {write_report(table.read(), out)}")
+    keys = {spec.key for spec in study.runs}
+    others = len(table.done_keys() - keys)
+    if others:
+        print(
+            f"{others} rows in {table.runs_dir} are not runs of this study (an earlier version"
+            " of it?): kept, and left out of the report",
+            file=sys.stderr,
+        )
+    print(f"report: {write_report(table.read(keys), out)}")
     return 0
 
 

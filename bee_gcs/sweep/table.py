@@ -9,7 +9,7 @@ file; the file name is the run's key, so a run done twice is still one row.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -51,9 +51,15 @@ class ResultsTable:
         pq.write_table(table, partial)
         os.replace(partial, final)
 
-    def read(self) -> pa.Table:
-        """Every run as one table, sorted by key; InputError if there are none."""
+    def read(self, keys: Collection[str] | None = None) -> pa.Table:
+        """The runs (those of `keys`, if given) as one table, sorted by key.
+
+        InputError if there are none.
+        """
         files = sorted(self.runs_dir.glob(f"*{_SUFFIX}")) if self.runs_dir.is_dir() else []
+        if keys is not None:
+            wanted = set(keys)
+            files = [f for f in files if f.name[: -len(_SUFFIX)] in wanted]
         if not files:
             raise InputError(f"{self.out_dir}: no sweep results in {self.runs_dir}")
         tables = [pq.read_table(f) for f in files]
