@@ -209,7 +209,7 @@ def throughput_section(
         " made are reported). *without APF*: the same steps, the final stage's time taken"
         " out. Targets: >= 5,000 and >= 20 steps/s."
         + (
-            f" *baseline* is the code of `{baseline}` (main before this change), run in the"
+            f" *baseline* is the code of `{baseline}` ({_commit(baseline)}), run in the"
             " same bench, alternating with this tree. Times are the CPU time of the"
             " planner's process (time.process_time), so that other work on this shared"
             " machine does not count as planning."
@@ -245,6 +245,17 @@ def throughput_section(
                 + _large_cells(big, got["big_steps"], got["budget_s"])
             )
     return lines
+
+
+def _commit(tree: Path) -> str:
+    """The commit a source tree is at, as the baseline is named in the report."""
+    done = subprocess.run(
+        ["git", "-C", str(tree), "log", "-1", "--format=commit %h"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    return done.stdout.strip() or "not a git tree"
 
 
 def _timing(got: Mapping[str, Any]) -> Timing:
