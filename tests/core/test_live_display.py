@@ -8,6 +8,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -30,6 +31,7 @@ class Pane:
         self._tmux = shutil.which("tmux")
         assert self._tmux, "tmux is missing: tools/setup installs it"
         self._socket = str(socket)
+        self.token = socket.parent.name  # unique: proves the screen read is this pane's
 
     def run(self, *args: str) -> str:
         # pytest sets COLUMNS and LINES; the pane's programs must measure the pane instead.
@@ -59,15 +61,21 @@ class Pane:
 
 
 @pytest.fixture
-def pane(tmp_path: Path) -> Iterator[Pane]:
-    p = Pane(tmp_path / "tmux.sock")
-    yield p
-    subprocess.run(
-        [shutil.which("tmux") or "tmux", "-S", str(tmp_path / "tmux.sock"), "kill-server"],
-        capture_output=True,
-        timeout=10,
-        check=False,
-    )
+def pane() -> Iterator[Pane]:
+    # A short private folder of its own (mkdtemp is atomic and random): a socket path
+    # that no other test session on this machine can share.
+    folder = Path(tempfile.mkdtemp(prefix="bee-gcs-tmux-"))
+    p = Pane(folder / "sock")
+    try:
+        yield p
+    finally:
+        subprocess.run(
+            [shutil.which("tmux") or "tmux", "-S", str(folder / "sock"), "kill-server"],
+            capture_output=True,
+            timeout=10,
+            check=False,
+        )
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 @pytest.mark.slow
@@ -77,11 +85,11 @@ def test_fly_draws_one_live_table_under_the_log_lines(pane: Pane, tmp_path: Path
     argv = [sys.executable, "-m", "bee_gcs", "fly", str(SMALL), "--sitl", "--speedup", "5"]
     fly = shlex.join([*argv, "--out", str(out)])
     # The pane stays after the flight so its screen can be read; the fixture kills it.
-    command = f"cd {shlex.quote(str(ROOT))} && {fly}; echo FLY-EXIT=$?; sleep 600"
+    command = f"cd {shlex.quote(str(ROOT))} && {fly}; echo {pane.token}=$?; sleep 600"
     pane.run("new-session", "-d", "-s", "test", "-x", "120", "-y", "50", command)
-    text = pane.wait_for("FLY-EXIT=", timeout_s=_FLIGHT_S)
+    text = pane.wait_for(f"{pane.token}=", timeout_s=_FLIGHT_S)
     lines = text.splitlines()
-    assert "FLY-EXIT=0" in text, text
+    assert f"{pane.token}=0" in text, f"{command}\n{text}"
 
     # One table, never a pile of half-drawn ones.
     titles = [i for i, line in enumerate(lines) if "phase:" in line]
