@@ -15,7 +15,9 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
 
+from bee_gcs import __version__
 from bee_gcs.errors import InputError, SweepRunError
 from bee_gcs.sweep.runs import RunSpec, execute
 from bee_gcs.sweep.study import Study
@@ -70,6 +72,7 @@ def open_client(*, workers: int | None, scheduler: str | None) -> Iterator[objec
         except OSError as exc:
             raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from exc
         with client:
+            _check_workers(client, scheduler)
             yield client
         return
     n = local_workers(workers)
@@ -119,6 +122,28 @@ def run_sweep(
             written += 1
             on_row()
         return SweepResult(written, time.perf_counter() - started)
+
+
+def worker_version() -> str:
+    """The bee-gcs a worker runs (called there by `_check_workers`)."""
+    return __version__
+
+
+def _check_workers(client: Any, scheduler: str) -> None:
+    """Every worker of an external cluster runs this bee-gcs: the run keys name its version."""
+    try:
+        versions: dict[str, str] = client.run(worker_version)
+    except Exception as exc:  # a worker without bee_gcs cannot even unpickle the call
+        raise InputError(
+            f"--scheduler {scheduler}: a worker cannot run bee-gcs ({type(exc).__name__}: {exc});"
+            " install the same bee-gcs in every worker's Python"
+        ) from exc
+    other = {address: v for address, v in versions.items() if v != __version__}
+    if other:
+        shown = ", ".join(f"{a} has {v}" for a, v in sorted(other.items()))
+        raise InputError(
+            f"--scheduler {scheduler}: workers run another bee-gcs ({shown}, this is {__version__})"
+        )
 
 
 def _task_key(spec: RunSpec) -> str:

@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 from distributed import Client, LocalCluster
 
-from bee_gcs.errors import SweepRunError
+from bee_gcs.errors import InputError, SweepRunError
 from bee_gcs.sweep import engine, runs
 from bee_gcs.sweep.engine import run_sweep
 from bee_gcs.sweep.runs import RunSpec
@@ -128,3 +128,18 @@ def test_a_run_that_raises_stops_the_sweep_naming_it(
     ):
         run_sweep(study.runs, table, scheduler=cluster.scheduler_address)
     assert bad.key not in table.done_keys()
+
+
+def test_workers_of_another_bee_gcs_are_refused(
+    tmp_path: Path, write_study: Callable[[str], Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The run keys name this bee-gcs's version: rows from another one would be mislabelled."""
+    study = load_study(write_study(SLOW))
+    monkeypatch.setattr(engine, "worker_version", lambda: "0.0.1")
+    table = ResultsTable(tmp_path / "out")
+    with (
+        LocalCluster(n_workers=1, processes=False, dashboard_address=":0") as cluster,
+        pytest.raises(InputError, match=r"workers run another bee-gcs \(.* has 0\.0\.1, this is"),
+    ):
+        run_sweep(study.runs, table, scheduler=cluster.scheduler_address)
+    assert not table.done_keys()
