@@ -124,7 +124,6 @@ class Dialect:
     prearm_prefix: str
     text: Mapping[str, str]  # event -> STATUSTEXT
     failsafe_suffix: str  # appended to a failsafe's text, with the mode it chose
-    # (STATUSTEXT holds 50 characters: every text with its suffix fits)
 
 
 def _px4_mode(main: int, sub: int = 0) -> int:

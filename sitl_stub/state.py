@@ -96,6 +96,7 @@ class VehicleState:
         self.after_ack: list[int] = []  # message ids to send after the current ACK
         self.unknown_logged: set[str] = set()
         self.text_queue: list[tuple[int, str]] = []
+        self.text_id = 0  # the id of the last STATUSTEXT sent in chunks
         self.now_s = 0.0
         self.camera: Camera | None = None  # with --truth: a downward camera
         self.write_limits()

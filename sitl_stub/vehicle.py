@@ -35,6 +35,7 @@ from sitl_stub.state import VehicleState
 log = logging.getLogger(__name__)
 
 M = mavlink2
+STATUSTEXT_BYTES = 50
 
 
 class Vehicle(VehicleState):
@@ -153,7 +154,7 @@ class Vehicle(VehicleState):
         if self.faults.silent(now_s):
             self.text_queue.clear()
             return
-        texts = self.text_queue
+        texts = [self._chunks(severity, text) for severity, text in self.text_queue]
         if self.camera is not None:
             self._stream_camera(self.camera, now_s)
         cache: dict[int, mavlink2.MAVLink_message | None] = {}
@@ -161,8 +162,10 @@ class Vehicle(VehicleState):
             if now_s >= link.next_heartbeat_s:
                 link.next_heartbeat_s = max(link.next_heartbeat_s + 1.0, now_s)
                 link.send(telemetry.heartbeat(self))
-            for severity, text in texts:
-                link.send(M.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0))
+            for chunks in texts:
+                # MAVLink 1 has no chunk fields: there the text ends at 50 characters.
+                for msg in chunks[:1] if link.mavlink1 else chunks:
+                    link.send(msg)
             if now_s < link.next_any_due_s:
                 continue
             due = link.next_due_s
@@ -176,7 +179,22 @@ class Vehicle(VehicleState):
                     if msg is not None:
                         link.send(msg)
             link.next_any_due_s = min(due.values(), default=math.inf)
-        texts.clear()
+        self.text_queue.clear()
+
+    def _chunks(self, severity: int, text: str) -> list[mavlink2.MAVLink_message]:
+        """STATUSTEXT for `text`: one message, or (over 50 bytes) chunks sharing an id, as
+        ArduPilot and PX4 send long texts over MAVLink 2."""
+        raw = text.encode()
+        if len(raw) <= STATUSTEXT_BYTES:
+            return [M.MAVLink_statustext_message(severity, raw, 0, 0)]
+        self.text_id = self.text_id % 65535 + 1
+        parts = [raw[k : k + STATUSTEXT_BYTES] for k in range(0, len(raw), STATUSTEXT_BYTES)]
+        if len(parts[-1]) == STATUSTEXT_BYTES:
+            parts.append(b"")  # a chunk with a NUL says the text has ended
+        return [
+            M.MAVLink_statustext_message(severity, part, self.text_id, seq)
+            for seq, part in enumerate(parts)
+        ]
 
     def _stream_camera(self, camera: Camera, now_s: float) -> None:
         reports = camera.due(now_s)
