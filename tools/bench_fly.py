@@ -17,6 +17,7 @@ import contextlib
 import json
 import logging
 import math
+import os
 import socket
 import sys
 import tempfile
@@ -42,6 +43,7 @@ from sitl_stub.process import open_stub  # noqa: E402
 log = logging.getLogger("bench_fly")
 
 _SPACING_M = 6.0
+_ALL_CPUS = os.sched_getaffinity(0)
 
 
 def bench_mission(n: int, survey_s: float, *, networks: int = 1) -> Mission:
@@ -69,6 +71,7 @@ async def run_one(
     speedup: float,
     map_settings: MapSettings | None = None,
     during: Callable[[], Awaitable[None]] | None = None,
+    one_core: bool = False,
 ) -> dict[str, Any]:
     """One flight; `map_settings` serves the map, `during()` runs beside it (tools/bench_map.py)."""
     mission = bench_mission(n, survey_s, networks=math.ceil(n / per_network))
@@ -95,6 +98,10 @@ async def run_one(
                     ready_timeout_s=240.0,
                 )
                 stubs.append(await stack.enter_async_context(stub))
+            if one_core:
+                # The GCS (its loop and its planner thread) on one core; the stubs, started
+                # before this, keep the whole machine.
+                os.sched_setaffinity(0, {min(_ALL_CPUS)})
             connect = tuple(f"udpin:127.0.0.1:{port}" for port in ports)
             options = FlyOptions(
                 connect=connect, speedup=speedup, out_dir=out, quiet=True, map=map_settings
@@ -112,6 +119,8 @@ async def run_one(
                 exc = group.exceptions[0]
                 status = f"{type(exc).__name__}: {exc}"
             cpu_s, wall_s = time.process_time() - cpu0, time.monotonic() - wall0
+            if one_core:
+                os.sched_setaffinity(0, _ALL_CPUS)
             stub_speeds = [float((await s.stats()).get("speedup_achieved", 0.0)) for s in stubs]
         run = json.loads((out / "metrics.json").read_text())["runs"][0]
     gcs = run["gcs"]
@@ -172,8 +181,8 @@ def markdown(rows: list[dict[str, Any]], command: str) -> str:
             "mission's `rates.setpoint_hz`, 10). Tick lateness is wall time of the setpoint loop",
             "(one tick sends every vehicle's setpoint). Telemetry age is mission seconds since",
             "each vehicle's last GLOBAL_POSITION_INT, sampled every survey tick. CPU % is this",
-            "process only (the stub is another process). 'stub speed' is the simulation speed",
-            "the stub achieved (1.0 = kept up with real time).",
+            "process only (the stubs are others). 'stub speed' is the simulation speed the",
+            "slowest stub achieved (1.0 = kept up with real time).",
             "",
         ]
     )
@@ -187,6 +196,7 @@ def main() -> int:
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
     p.add_argument("--speedup", type=float, default=1.0)
     p.add_argument("--md", type=Path, help="write the Markdown table here")
+    p.add_argument("--one-core", action="store_true", help="pin the GCS process to one CPU")
     args = p.parse_args()
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     rows = []
@@ -198,6 +208,7 @@ def main() -> int:
                 survey_s=args.survey_s,
                 autopilot=args.autopilot,
                 speedup=args.speedup,
+                one_core=args.one_core,
             )
         )
         print(json.dumps(row), flush=True)

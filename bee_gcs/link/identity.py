@@ -61,18 +61,18 @@ class SequenceWatch:
     """One source's sequence numbers: the stream it follows, and frames from outside it.
 
     `step` places each frame: in the followed stream (a small step forward: its
-    gap is returned), just behind it (a late frame), or far from it (another
-    stream's). Frames outside the followed stream are kept out of the
-    vehicle's state. A far stream confirmed by `_CONFIRM` frames that follow
-    each other, while the followed one goes on too, is a second vehicle; one
-    confirmed while the followed stream is silent is the same vehicle after a
-    jump (a reboot, a long loss) and is followed from then on. Late frames
-    making up a quarter of the last `SEQUENCE_WINDOW` are a second stream
-    close behind the first.
+    gap is returned), just behind it (a late frame), or far from it. Frames
+    outside the followed stream are kept out of the vehicle's state. Three in
+    a row outside it mean the stream jumped (a reboot, a long loss, a starved
+    receiver): it is followed from the last of them. A second vehicle shows as
+    a far stream whose frames follow each other (`_CONFIRM` of them) while the
+    followed one goes on between them, or, close to it, as late frames right
+    after followed ones making up a quarter of the last `SEQUENCE_WINDOW`.
     """
 
     def __init__(self) -> None:
         self._last: int | None = None
+        self._misses = 0  # frames in a row outside the followed stream
         self._other: int | None = None  # the last seq of a far stream being watched
         self._other_frames = 0
         self._ours_since_other = 0
@@ -87,14 +87,19 @@ class SequenceWatch:
             self._last = seq
             return 0
         ahead = (seq - last) % 256
-        late = ahead == 0 or ahead > 256 - _NEAR
-        self._note_late(late)
         if 0 < ahead <= _NEAR:
             self._last = seq
+            self._misses = 0
             self._ours_since_other += 1
+            self._note_late(False)
             return ahead - 1
+        late = ahead == 0 or ahead > 256 - _NEAR
+        self._note_late(late and self._misses == 0)
+        self._misses += 1
         if not late:
             self._far(seq)
+        if self._misses >= _CONFIRM:
+            self._last, self._misses, self._other = seq, 0, None
         return None
 
     def _note_late(self, late: bool) -> None:
@@ -113,9 +118,5 @@ class SequenceWatch:
         else:
             self._other_frames, self._ours_since_other = 1, 0
         self._other = seq
-        if self._other_frames < _CONFIRM:
-            return
-        if self._ours_since_other >= _CONFIRM:
+        if self._other_frames >= _CONFIRM and self._ours_since_other >= _CONFIRM:
             self.interleaved = True
-        elif self._ours_since_other == 0:
-            self._last, self._other = seq, None  # the stream jumped: follow it

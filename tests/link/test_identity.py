@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 
+import numpy as np
 import pytest
 
 from bee_gcs.errors import SysidConflictError
@@ -120,6 +121,11 @@ def test_sequence_watch_follows_one_stream_through_loss_reordering_and_a_reboot(
     rebooted, gaps = _watch([*range(100, 180), *range(0, 60)])
     assert not rebooted.interleaved
     assert gaps[80:83] == [None] * 3 and set(gaps[83:]) == {0}  # followed after 3 frames
+    # A starved receiver: most frames lost, in bursts of every length.
+    rng = np.random.default_rng(0)
+    kept = np.cumsum(rng.integers(1, 300, size=2000))
+    starved, _ = _watch([int(k) for k in kept])
+    assert not starved.interleaved
 
 
 @pytest.mark.parametrize("offset", [100, 10, 250])
