@@ -14,6 +14,7 @@ from typing import Any
 import pytest
 from distributed import Client, LocalCluster
 
+from bee_gcs.cli import main
 from bee_gcs.errors import InputError, SweepRunError
 from bee_gcs.sweep import engine, runs
 from bee_gcs.sweep.engine import run_sweep
@@ -23,15 +24,15 @@ from bee_gcs.sweep.table import ResultsTable
 
 from .conftest import PAPER
 
-# pso never covers all 20 hotspots, so every run flies its whole step cap (~0.15 s).
+# pso never covers all 20 hotspots, so every run flies its whole step cap (~0.1 s).
 SLOW = f"""\
 name: slow
 missions:
   - file: {PAPER}
 algorithms: [pso]
 set:
-  limits.max_steps: 600
-seeds: 16
+  limits.max_steps: 400
+seeds: 10
 """
 
 
@@ -43,7 +44,7 @@ def _wait_for(condition: Callable[[], bool], timeout_s: float) -> None:
 
 
 def test_a_killed_sweep_resumes_with_no_run_lost_or_repeated(
-    tmp_path: Path, write_study: Callable[[str], Path]
+    tmp_path: Path, write_study: Callable[[str], Path], capsys: pytest.CaptureFixture[str]
 ) -> None:
     study_path = write_study(SLOW)
     out = tmp_path / "out"
@@ -62,12 +63,10 @@ def test_a_killed_sweep_resumes_with_no_run_lost_or_repeated(
         os.killpg(sweep.pid, signal.SIGKILL)
         sweep.wait(timeout=10)
     before = table.done_keys()
-    assert 3 <= len(before) < 16, "the sweep must be killed mid-way"
-    again = subprocess.run(
-        [*command, "--workers", "1"], capture_output=True, text=True, timeout=120, check=False
-    )
-    assert again.returncode == 2  # without --resume a folder with results is refused
-    assert "--resume" in again.stderr
+    assert 3 <= len(before) < 10, "the sweep must be killed mid-way"
+    # Without --resume a folder with results is refused, before any cluster starts.
+    assert main(["sweep", str(study_path), "--out", str(out)]) == 2
+    assert "add --resume to continue" in capsys.readouterr().err
     resumed = subprocess.run(
         [*command, "--workers", "1", "--resume"],
         capture_output=True,
@@ -76,10 +75,10 @@ def test_a_killed_sweep_resumes_with_no_run_lost_or_repeated(
         check=False,
     )
     assert resumed.returncode == 0, resumed.stderr
-    assert f"16 runs, {len(before)} done, {16 - len(before)} to run" in resumed.stderr
+    assert f"10 runs, {len(before)} done, {10 - len(before)} to run" in resumed.stderr
     rows = table.read().to_pylist()
     keys = [row["key"] for row in rows]
-    assert len(keys) == 16 == len(set(keys))
+    assert len(keys) == 10 == len(set(keys))
     assert set(keys) == {spec.key for spec in load_study(study_path).runs}
 
 
@@ -103,16 +102,16 @@ def test_a_killed_worker_loses_no_run(tmp_path: Path, write_study: Callable[[str
             study.runs, table, scheduler=cluster.scheduler_address, on_row=kill_one_worker
         )
     assert killed
-    assert result.written == 16
+    assert result.written == 10
     keys = [row["key"] for row in table.read().to_pylist()]
-    assert len(keys) == 16 == len(set(keys))
+    assert len(keys) == 10 == len(set(keys))
 
 
 def test_a_run_that_raises_stops_the_sweep_naming_it(
     tmp_path: Path, write_study: Callable[[str], Path], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """In-process workers, so that the run can be made to fail; the others' rows stay."""
-    study = load_study(write_study(SLOW.replace("seeds: 16", "seeds: 3")))
+    study = load_study(write_study(SLOW.replace("seeds: 10", "seeds: 3")))
     bad = study.runs[1]
 
     def execute(spec: RunSpec) -> dict[str, Any]:
