@@ -41,6 +41,21 @@ IntArray = NDArray[np.int64]
 # Sub-sampling of a segment when rasterising it into cells: fine enough that a
 # segment cannot skip a cell it crosses by more than a corner.
 _RASTER_SPACING_CELLS = 0.25
+# How far below its survey setpoint a vehicle may report itself and still survey:
+# the larger of these (fly and replay alike; see survey_floor_m).
+_ALT_TOLERANCE_M = 3.0
+_ALT_TOLERANCE_FRACTION = 0.2
+
+
+def survey_floor_m(survey_altitude_m: float) -> float:
+    """The lowest height above its own home at which a vehicle's track counts as survey.
+
+    Coverage is decided by the horizontal track; the height only says the vehicle is
+    up there and not climbing or landing. The tolerance (3 m or 20 %, the larger)
+    survives estimator drift: a PX4 holding a 15 m setpoint reported 12.4 m once
+    its home altitude estimate had drifted.
+    """
+    return survey_altitude_m - max(_ALT_TOLERANCE_M, _ALT_TOLERANCE_FRACTION * survey_altitude_m)
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,11 @@
-"""What the flight does to one vehicle out of turn: rejoin the plan, go home, disarm.
+"""What the flight does to one vehicle: the commands it plans, and out of turn: go home,
+back into OFFBOARD after our own stream lapsed, handed back by the operator, disarm.
 
-Each is an action task of its own (`Member.action`) that never raises a
-command's failure: a vehicle that will not rejoin is sent home, one that will
-not go home in one mode is asked in the other, and at the very end nobody is
-left armed without a command to come home.
+Every command goes through `set_mode` / `arm` / ... here, so the vehicle's record
+of what we told it (`Member.orders`) is always right: what the vehicle does that
+is not in that record belongs to its pilot or its autopilot (failsafes.py). A
+vehicle out of our command is never sent anything again, not even at the end.
+The action tasks never raise a command's failure.
 """
 
 from __future__ import annotations
@@ -13,38 +15,76 @@ import logging
 
 from bee_gcs.errors import CommandError, CommandRejectedError
 from bee_gcs.flight.context import Flight, Member
-from bee_gcs.flight.failsafes import Act, Verdict
+from bee_gcs.flight.failsafes import Act, Verdict, commanded
 from bee_gcs.link.vehicle import LAND_MODE, PLAN_MODE, RTL_MODE
+from bee_gcs.model import Autopilot, GlobalSetpoint
 
 log = logging.getLogger(__name__)
 
 _REJOIN_TRIES = 4
 _REJOIN_PAUSE_S = 0.5
-# Unconfirmed mode commands are said this many times (nobody will confirm them).
+# PX4 wants setpoints streaming before it accepts OFFBOARD (mission seconds).
+PX4_PRESTREAM_S = 1.0
+# Unconfirmed mode commands are said this many times (nobody will confirm them)...
 _UNCONFIRMED_REPEATS = 3
+# ...and may take this long to show (mission seconds): not someone else's change meanwhile.
+_UNCONFIRMED_SETTLE_S = 3.0
 
 
 def apply(f: Flight, m: Member, verdict: Verdict, now_s: float, tg: asyncio.TaskGroup) -> None:
     """Carry out a failsafe verdict for one vehicle (actions as tasks in `tg`)."""
+    leaving = commanded(m.role) and not commanded(verdict.role) and verdict.role != "lost"
     m.role = verdict.role
-    m.note(now_s, verdict.note, kind=verdict.kind)
+    if verdict.note:
+        m.note(now_s, verdict.note, kind="vehicle_left_plan" if leaving else verdict.kind)
     if verdict.act is Act.REJOIN:
         m.action = tg.create_task(rejoin(f, m, now_s), name=f"vehicle[{m.sysid}].rejoin")
     elif verdict.act is Act.SEND_HOME:
         m.action = tg.create_task(send_home(m), name=f"vehicle[{m.sysid}].home")
-    elif verdict.act is Act.GOING_HOME:
-        m.home_commanded = True
+    elif verdict.act is Act.RELEASE:
+        release(m)
+
+
+def release(m: Member) -> None:
+    """Out of our hands: no setpoint, no action of ours going on."""
+    m.cancel_action()
+    m.link.setpoint = None
+
+
+async def set_mode(m: Member, name: str) -> None:
+    """Our mode command, confirmed from HEARTBEAT (link.set_mode), on the record."""
+    previous, m.commanded_mode = m.commanded_mode, name
+    try:
+        with m.commanding():
+            await m.link.set_mode(name)
+    except CommandError:
+        # Refused, or not confirmed in time: what we told it before stands, and a late
+        # change to `name` is given a while to show before it counts as someone else's.
+        m.commanded_mode = previous
+        m.settle_until_s = m.clock.now_s() + _UNCONFIRMED_SETTLE_S
+        raise
+
+
+async def arm(m: Member) -> None:
+    m.armed_by_us = True
+    with m.commanding():
+        await m.link.arm()
+
+
+async def takeoff(m: Member, rel_alt_m: float) -> None:
+    with m.commanding():
+        await m.link.takeoff(rel_alt_m)
 
 
 async def rejoin(f: Flight, m: Member, now_s: float) -> None:
-    """Back into the plan's mode; home if the vehicle will not go."""
+    """Back into OFFBOARD after our own stream lapsed; home if the vehicle will not go."""
     plan_mode = PLAN_MODE[m.link.autopilot]
     for attempt in range(_REJOIN_TRIES):
         if m.link.state.mode == plan_mode:
-            m.role = "plan"
             return
         try:
-            await m.link.set_mode(plan_mode)
+            await set_mode(m, plan_mode)
+            return
         except CommandRejectedError as exc:
             # PX4 refuses OFFBOARD until it has seen setpoints again: they are streaming.
             if exc.result != "TEMPORARILY_REJECTED" or attempt == _REJOIN_TRIES - 1:
@@ -54,11 +94,32 @@ async def rejoin(f: Flight, m: Member, now_s: float) -> None:
         except CommandError as exc:
             m.note(now_s, f"cannot rejoin ({exc}): going home")
             break
-    else:
-        m.role = "plan"
-        return
-    m.role = "home"
+    m.role = "returning"
     await send_home(m)
+
+
+async def hand_back(f: Flight, m: Member) -> None:
+    """The operator's `rejoin`: a vehicle someone else flew is ours again, in the plan."""
+    s = m.link.state
+    now_s = f.clock.now_s()
+    if s.lat_deg is None or s.lon_deg is None:
+        m.note(now_s, "rejoin refused: no position")
+        return
+    # Hold where it is until the next planning step; PX4 wants the stream before OFFBOARD.
+    m.link.setpoint = GlobalSetpoint(s.lat_deg, s.lon_deg, f.mission.survey_altitude_m)
+    m.stream_mark = (now_s, m.link.setpoints_sent)
+    m.armed_by_us, m.home_commanded = True, False
+    try:
+        with m.commanding():
+            if m.link.autopilot is Autopilot.PX4:
+                await asyncio.sleep(f.clock.wall_s(PX4_PRESTREAM_S))
+            await set_mode(m, PLAN_MODE[m.link.autopilot])
+    except CommandError as exc:
+        release(m)
+        m.note(f.clock.now_s(), f"rejoin failed ({exc}): still {m.role}")
+        return
+    m.role = "plan"
+    m.note(f.clock.now_s(), "handed back by the operator: in the plan", kind="vehicle_rejoined")
 
 
 async def send_home(m: Member, *, mode: str = "rtl") -> None:
@@ -70,57 +131,78 @@ async def send_home(m: Member, *, mode: str = "rtl") -> None:
     for table in (first, second):
         name = table[link.autopilot]
         try:
-            await link.set_mode(name)
+            await set_mode(m, name)
             log.info("vehicle %d: %s", m.sysid, name)
             return
         except CommandError as exc:
             log.warning("%s", exc)
-    link.send_mode_unconfirmed(first[link.autopilot])
+    send_home_unconfirmed(m, mode=mode, repeats=1)
 
 
-def send_home_unconfirmed(m: Member, *, mode: str = "rtl") -> None:
-    """Say RTL (or LAND) a few times without waiting: nobody would confirm it."""
-    table = LAND_MODE if mode == "land" else RTL_MODE
+def send_home_unconfirmed(
+    m: Member, *, mode: str = "rtl", repeats: int = _UNCONFIRMED_REPEATS
+) -> None:
+    """Say RTL (or LAND) without waiting: nobody would confirm it."""
+    name = (LAND_MODE if mode == "land" else RTL_MODE)[m.link.autopilot]
     m.link.setpoint = None
-    m.link.send_mode_unconfirmed(table[m.link.autopilot], times=_UNCONFIRMED_REPEATS)
+    m.commanded_mode = name
     m.home_commanded = True
+    m.settle_until_s = m.clock.now_s() + _UNCONFIRMED_SETTLE_S
+    m.link.send_mode_unconfirmed(name, times=repeats)
 
 
 async def disarm(m: Member) -> None:
     """Disarm on the ground; if refused (it is flying after all), land it."""
     m.home_commanded = True
+    m.armed_by_us = False
     try:
-        await m.link.disarm()
+        with m.commanding():
+            await m.link.disarm()
     except CommandError as exc:
         log.warning("%s: landing instead", exc)
         await send_home(m, mode="land")
 
 
 async def come_home(f: Flight, *, mode: str) -> None:
-    """Every vehicle not on the ground (or not known to be) goes home, all at once."""
+    """Every vehicle we command that is not on the ground goes home, all at once.
+
+    Vehicles a pilot or the autopilot flies are left to them.
+    """
+    tick_s = 1.0 / f.mission.rates.telemetry_hz
     async with asyncio.TaskGroup() as tg:
+        sent: dict[int, tuple[Member, asyncio.Task[None]]] = {}
         for m in f.members:
-            if m.home_commanded and m.role in ("home", "quarantined"):
-                continue  # on its way (battery, the operator, its failsafe), or not ours
-            m.cancel_action()
-            s = m.link.state
-            silent = f.silent(s)
-            if s.on_ground and not silent:
-                m.link.setpoint = None
-                if s.armed:  # armed but never left the ground (a failed take-off)
-                    tg.create_task(disarm(m), name=f"vehicle[{m.sysid}].disarm")
-                continue
-            if silent:
-                # Its own failsafe does the rest.
+            if m.role == "lost":
+                # Its own failsafe does the rest, if it hears nothing of this.
                 send_home_unconfirmed(m, mode=mode)
                 continue
-            m.role = "home"
-            tg.create_task(send_home(m, mode=mode), name=f"vehicle[{m.sysid}].home")
+            if not commanded(m.role) or (m.role == "returning" and m.home_commanded):
+                continue  # someone else's, or already on its way
+            m.cancel_action()
+            s = m.link.state
+            if s.on_ground:
+                m.link.setpoint = None
+                if s.armed:  # armed but never left the ground (a failed take-off)
+                    task = tg.create_task(disarm(m), name=f"vehicle[{m.sysid}].disarm")
+                    sent[m.sysid] = (m, task)
+                continue
+            m.role = "returning"
+            task = tg.create_task(send_home(m, mode=mode), name=f"vehicle[{m.sysid}].home")
+            sent[m.sysid] = (m, task)
+        # A vehicle lost (or taken) while we wait for its confirmation is not waited for.
+        while waiting := [task for _, task in sent.values() if not task.done()]:
+            await asyncio.wait(waiting, timeout=f.clock.wall_s(tick_s))
+            for m, task in sent.values():
+                if not task.done() and not commanded(m.role):
+                    task.cancel()
+                    if m.role == "lost":
+                        send_home_unconfirmed(m, mode=mode)
 
 
 def last_resort(f: Flight) -> None:
-    """Whatever went wrong: nobody stays in the air without a command to come home."""
+    """Whatever went wrong: nobody of ours stays in the air without a command to come home."""
     for m in f.members:
-        if m.link.state.armed and not m.home_commanded:
+        ours = commanded(m.role) or m.role == "lost"
+        if ours and m.link.state.armed and not m.home_commanded:
             log.error("vehicle %d still armed at exit: sending RTL", m.sysid)
             send_home_unconfirmed(m)

@@ -8,8 +8,10 @@ outputs read it. It is given its router and clock when it is made.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,6 +19,7 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs import metrics
+from bee_gcs.flight.failsafes import Orders
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link.router import Router
 from bee_gcs.link.vehicle import VehicleLink
@@ -29,6 +32,7 @@ log = logging.getLogger(__name__)
 
 # Telemetry ages kept for the metrics' p99 (a bounded sample of the latest).
 _AGES_KEPT = 100_000
+_STALLS_KEPT = 1_000
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,9 +55,24 @@ class Member:
 
     index: int
     link: VehicleLink
-    role: str = "ground"  # ground | takeoff | plan | lost | home | down | quarantined
+    clock: MissionClock
+    # ground | takeoff | plan | returning | lost (ours, silent) | pilot |
+    # "autopilot failsafe: MODE" | quarantined | down (failsafes.py decides).
+    role: str = "ground"
     failsafes: list[str] = field(default_factory=list)
+    # What we told it (failsafes.Orders): the mode we last commanded, whether we armed
+    # it, whether we sent it home; commands of ours under way, and until when a command
+    # nobody confirms may still be taking effect (mission seconds).
+    commanded_mode: str | None = None
+    armed_by_us: bool = False
     home_commanded: bool = False
+    pending: int = 0
+    settle_until_s: float = 0.0
+    # Our own setpoint stream to it: (when the count last moved, the count), and the
+    # gaps seen (when the gap ended, its length), mission seconds.
+    stream_mark: tuple[float, int] = (0.0, 0)
+    stream_gaps: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=16))
+    idle_steps: int = 0  # planning steps spent at an unchanged setpoint without new coverage
     flight_time_s: float = 0.0  # mission seconds armed
     covered_xy: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
     action: asyncio.Task[None] | None = None
@@ -63,6 +82,29 @@ class Member:
     def sysid(self) -> int:
         """The vehicle id (link/identity.py): its sysid, unless another network has it."""
         return self.link.vehicle_id
+
+    def orders(self, now_s: float) -> Orders:
+        return Orders(
+            mode=self.commanded_mode,
+            armed=self.armed_by_us,
+            settling=self.pending > 0 or now_s < self.settle_until_s,
+            home=self.home_commanded,
+        )
+
+    def lapse_s(self, now_s: float, *, window_s: float) -> float:
+        """The longest gap in our setpoint stream to it, going on or ended within `window_s`."""
+        going_on_s = now_s - self.stream_mark[0] if self.link.setpoint is not None else 0.0
+        ended = (gap_s for end_s, gap_s in self.stream_gaps if now_s - end_s <= window_s)
+        return max(going_on_s, *ended, 0.0)
+
+    @contextlib.contextmanager
+    def commanding(self) -> Iterator[None]:
+        """A command of ours is under way: its effect is not to be judged as someone else's."""
+        self.pending += 1
+        try:
+            yield
+        finally:
+            self.pending -= 1
 
     @property
     def busy(self) -> bool:
@@ -76,6 +118,10 @@ class Member:
     def note(self, t_s: float, what: str, *, kind: EventKind = "failsafe") -> None:
         """Record a failsafe (metrics.json), log it and tell MQTT."""
         self.failsafes.append(f"{t_s:.1f}s {what}")
+        self.tell(t_s, what, kind=kind)
+
+    def tell(self, t_s: float, what: str, *, kind: EventKind = "failsafe") -> None:
+        """Log it and tell MQTT (not a failsafe of the metrics)."""
         log.warning("vehicle %d: %s", self.sysid, what, extra={"vehicle_id": self.sysid})
         if self.bridge is not None:
             self.bridge.event(kind, t_s=t_s, sysid=self.sysid, message=what)
@@ -115,6 +161,9 @@ class Flight:
         self.survey_span_s: tuple[float, float] | None = None
         self.setpoints_at_start: dict[int, int] = {}
         self.telemetry_age_s: deque[float] = deque(maxlen=_AGES_KEPT)
+        # Late ticks of the GCS itself: (mission time, mission seconds late).
+        self.stalls: deque[tuple[float, float]] = deque(maxlen=_STALLS_KEPT)
+        self.swarm_silent = False  # every vehicle fell silent at once (watch.py)
         self.abort = asyncio.Event()
         # Set when the operator sends every vehicle home over MQTT: (mode, what they said).
         self.operator_stop: tuple[str, str] | None = None
@@ -128,10 +177,17 @@ class Flight:
         """The vehicles heard well enough to know their autopilot."""
         return [v for v in self.router.vehicles.values() if v.autopilot is not Autopilot.UNKNOWN]
 
-    def silent(self, state: VehicleState, now_s: float | None = None) -> bool:
-        """Not heard for longer than the mission's link-lost time."""
+    def silence_s(self, state: VehicleState, now_s: float | None = None) -> float:
+        """Mission seconds since the vehicle was last heard, less our own stalls since."""
+        if state.last_heard_s is None:
+            return float("inf")
         t_s = self.clock.now_s() if now_s is None else now_s
-        return state.age_s(t_s) > self.mission.safety.link_lost_s
+        stalled_s = sum(late_s for at_s, late_s in self.stalls if at_s > state.last_heard_s)
+        return max(0.0, t_s - state.last_heard_s - stalled_s)
+
+    def silent(self, state: VehicleState, now_s: float | None = None) -> bool:
+        """Not heard for longer than the mission's link-lost time (our own stalls aside)."""
+        return self.silence_s(state, now_s) > self.mission.safety.link_lost_s
 
     def positions(self) -> np.ndarray:
         """Every member's last measured position in the grid, (n, 2) cells (nan before any)."""

@@ -20,6 +20,7 @@ from bee_gcs.commands import (
     DetectionCommand,
     LandCommand,
     PauseCommand,
+    RejoinCommand,
     RemoveHotspotCommand,
     ResumeCommand,
     RtlCommand,
@@ -28,6 +29,7 @@ from bee_gcs.commands import (
 from bee_gcs.errors import CommandRejected
 from bee_gcs.flight import actions
 from bee_gcs.flight.context import Flight
+from bee_gcs.flight.failsafes import commanded
 from bee_gcs.model import GlobalSetpoint
 from bee_gcs.mqtt import MqttBridge
 
@@ -111,6 +113,8 @@ def obey(f: Flight, command: Command, tg: asyncio.TaskGroup) -> str:
         return _pause(f, command)
     if isinstance(command, RtlCommand | LandCommand):
         return _home(f, command, tg)
+    if isinstance(command, RejoinCommand):
+        return _rejoin(f, command, tg)
     if isinstance(command, AddHotspotCommand | RemoveHotspotCommand | DetectionCommand):
         if f.phase not in _BEFORE_RETURN:
             return f"the survey is over (phase {f.phase})"
@@ -174,9 +178,11 @@ def _home(f: Flight, command: RtlCommand | LandCommand, tg: asyncio.TaskGroup) -
     targets = [m for m in f.members if command.sysid in (None, m.sysid)]
     if not targets:
         return f"vehicle {command.sysid} is not in this flight"
+    if command.sysid is not None and not commanded(targets[0].role):
+        return f"vehicle {command.sysid} is not ours to command ({targets[0].role}): rejoin first"
     now_s = f.clock.now_s()
     for m in targets:
-        if m.link.state.on_ground:
+        if m.link.state.on_ground or not commanded(m.role):
             continue
         m.cancel_action()
         m.role = "home"
@@ -184,6 +190,25 @@ def _home(f: Flight, command: RtlCommand | LandCommand, tg: asyncio.TaskGroup) -
         m.action = tg.create_task(
             actions.send_home(m, mode=mode), name=f"vehicle[{m.sysid}].{mode}"
         )
+    return ""
+
+
+def _rejoin(f: Flight, command: RejoinCommand, tg: asyncio.TaskGroup) -> str:
+    """The operator hands a vehicle someone else flew back to the plan."""
+    if f.phase != "survey":
+        return f"only during the survey (phase {f.phase})"
+    m = next((m for m in f.members if m.sysid == command.sysid), None)
+    if m is None:
+        return f"vehicle {command.sysid} is not in this flight"
+    if commanded(m.role):
+        return f"vehicle {m.sysid} is ours already ({m.role})"
+    s = m.link.state
+    if m.role == "lost" or f.silent(s):
+        return f"vehicle {m.sysid} is not heard"
+    if not s.armed or s.on_ground:
+        return f"vehicle {m.sysid} is on the ground"
+    m.cancel_action()
+    m.action = tg.create_task(actions.hand_back(f, m), name=f"vehicle[{m.sysid}].rejoin")
     return ""
 
 

@@ -28,6 +28,7 @@ _FLIGHT_TIME_PERIOD_S = 0.25  # mission seconds between flight-time samples
 class VehicleOutcome:
     sysid: int
     autopilot: str
+    role: str  # its part at the end: down, pilot, "autopilot failsafe: MODE", lost, ...
     flight_time_s: float
     landed: str  # on_ground | in_air | takeoff | landing | unknown
     armed: bool
@@ -39,6 +40,7 @@ class VehicleOutcome:
         return {
             "sysid": self.sysid,
             "autopilot": self.autopilot,
+            "role": self.role,
             "flight_time_s": round(self.flight_time_s, 3),
             "landed_state": self.landed,
             "armed": self.armed,
@@ -64,9 +66,15 @@ class FlightOutcome:
 
     def __str__(self) -> str:
         down = sum(v.landed == "on_ground" and not v.armed for v in self.vehicles)
+        others = "".join(
+            f"; vehicle {v.sysid}: {v.role}, {v.landed}"
+            for v in self.vehicles
+            if not (v.landed == "on_ground" and not v.armed)
+        )
         return (
             f"{self.reason}: {self.covered}/{self.n_hotspots} hotspots covered; flight "
-            f"{self.duration_s:.0f} s (mission time); {down}/{len(self.vehicles)} vehicles down"
+            f"{self.duration_s:.0f} s (mission time); {down}/{len(self.vehicles)} vehicles "
+            f"down{others}"
         )
 
 
@@ -111,6 +119,7 @@ def outcome(f: Flight) -> FlightOutcome:
             VehicleOutcome(
                 sysid=m.sysid,
                 autopilot=s.autopilot.value,
+                role=m.role,
                 flight_time_s=m.flight_time_s,
                 landed=landed.name.lower(),
                 armed=s.armed,
@@ -159,6 +168,8 @@ def write_outputs(f: Flight) -> FlightOutcome:
     )
     doc = metrics.document(f.mission.name, f.mission.algorithm.name, [run])
     (out / "metrics.json").write_text(metrics.dumps(doc), encoding="utf-8")
+    if not f.router.vehicles:
+        return result  # nothing heard: no pictures of nothing
     sysids = [m.sysid for m in f.members] or None
     try:
         report.write_heatmap(out / "heatmap.png", f.coverage, title=f.mission.name)

@@ -2,17 +2,22 @@
 
 connect -> preflight -> takeoff -> survey (survey.py) -> return. Every phase
 runs under `timed`, which turns its timeout or its vehicles' command failures
-into a MissionFailedError naming the phase and the vehicles at fault.
+into a MissionFailedError naming the phase and the vehicles at fault. Every
+wait on a vehicle is `watch.until`: re-checked on a clock tick as well as on
+frames, and given up when the vehicle is lost or someone else flies it, so a
+silent vehicle never holds a phase to its timeout: the flight goes on without it.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 from collections.abc import Awaitable, Callable
 
 import numpy as np
 
+from bee_gcs.coverage import survey_floor_m
 from bee_gcs.errors import (
     CommandError,
     CommandRejectedError,
@@ -20,16 +25,21 @@ from bee_gcs.errors import (
     MissionFailedError,
     present,
 )
+from bee_gcs.flight import actions
 from bee_gcs.flight.context import Flight, Member
-from bee_gcs.link.vehicle import ESTIMATOR_MESSAGE, PLAN_MODE, TELEMETRY_MESSAGES, UNUSED_MESSAGES
+from bee_gcs.flight.failsafes import commanded
+from bee_gcs.flight.watch import tick_s, until
+from bee_gcs.link.vehicle import (
+    ESTIMATOR_MESSAGE,
+    PLAN_MODE,
+    TELEMETRY_MESSAGES,
+    UNUSED_MESSAGES,
+    VehicleLink,
+)
 from bee_gcs.model import Autopilot, GlobalSetpoint, VehicleState
 
 log = logging.getLogger(__name__)
 
-# Survey altitude reached, for take-off and for coverage (fraction of survey_altitude_m).
-AT_ALTITUDE = 0.9
-# PX4 wants setpoints streaming before it accepts OFFBOARD (mission seconds).
-_PX4_PRESTREAM_S = 1.0
 _ARM_RETRY_S = 1.0
 
 
@@ -53,16 +63,22 @@ async def timed(
 
 
 async def connect(f: Flight) -> str:
-    """Until the mission's vehicles are heard (their autopilot known)."""
+    """Until the mission's vehicles are heard (their autopilot known), and not silent since."""
     count = f.mission.vehicles.count
-    while len(f.known()) < count:
+    while len(_heard(f)) < count:
         f.router.new_vehicle.clear()
-        await f.router.new_vehicle.wait()
-    links = sorted(f.known(), key=lambda link: link.vehicle_id)[:count]
-    f.members = [Member(i, link, bridge=f.bridge) for i, link in enumerate(links)]
+        with contextlib.suppress(TimeoutError):  # a tick: one heard may have fallen silent
+            async with asyncio.timeout(f.clock.wall_s(tick_s(f))):
+                await f.router.new_vehicle.wait()
+    links = sorted(_heard(f), key=lambda link: link.vehicle_id)[:count]
+    f.members = [Member(i, link, clock=f.clock, bridge=f.bridge) for i, link in enumerate(links)]
     for m in f.members:
         log.info("vehicle %d: %s", m.sysid, m.link.state.autopilot.value)
     return "connected"
+
+
+def _heard(f: Flight) -> list[VehicleLink]:
+    return [link for link in f.known() if not f.silent(link.state)]
 
 
 async def preflight(f: Flight) -> str:
@@ -70,6 +86,8 @@ async def preflight(f: Flight) -> str:
     async with asyncio.TaskGroup() as tg:
         for m in f.members:
             tg.create_task(_prepare(f, m), name=f"vehicle[{m.sysid}].preflight")
+    if not any(m.role == "ground" for m in f.members):
+        raise MissionFailedError("preflight", "no vehicle left to fly: " + roles(f))
     return "ready"
 
 
@@ -81,12 +99,15 @@ async def _prepare(f: Flight, m: Member) -> None:
     requests = [link.request_interval(name, hz) for name, hz in wanted]
     requests += [link.stop_stream(name) for name in UNUSED_MESSAGES.get(link.autopilot, ())]
     for request in requests:
+        if not commanded(m.role):
+            request.close()  # lost meanwhile: no point asking
+            continue
         try:
             await request
         except CommandError as exc:
             # PX4 streams most of these anyway; a refusal is not fatal, silence below is.
             log.info("%s", exc)
-    await link.wait_for(lambda s: not not_ready(f, s), timeout_s=None)
+    await until(f, m, lambda s: not not_ready(f, s))
 
 
 def not_ready(f: Flight, s: VehicleState) -> list[str]:
@@ -109,11 +130,12 @@ def not_ready(f: Flight, s: VehicleState) -> list[str]:
 
 
 async def takeoff(f: Flight) -> str:
-    """Every vehicle climbs to the survey altitude, all at once."""
+    """Every vehicle still ours climbs to the survey altitude, all at once."""
     _check_launch_spacing(f)
     async with asyncio.TaskGroup() as tg:
         for m in f.members:
-            tg.create_task(_launch(f, m), name=f"vehicle[{m.sysid}].takeoff")
+            if m.role == "ground":
+                tg.create_task(_launch(f, m), name=f"vehicle[{m.sysid}].takeoff")
     return "airborne"
 
 
@@ -136,22 +158,29 @@ async def _launch(f: Flight, m: Member) -> None:
     """Climb straight up from where the vehicle stands, in the plan's mode."""
     link, alt_m = m.link, f.mission.survey_altitude_m
     s = link.state
-    # Preflight waited for a position.
-    here = GlobalSetpoint(
-        present(s.lat_deg, "its latitude"), present(s.lon_deg, "its longitude"), alt_m
-    )
+    if s.lat_deg is None or s.lon_deg is None:  # preflight waited for it: it is not ours
+        return
+    here = GlobalSetpoint(s.lat_deg, s.lon_deg, alt_m)
     m.role = "takeoff"
-    if link.autopilot is Autopilot.PX4:
-        link.setpoint = here  # streamed by the router before and after OFFBOARD
-        await asyncio.sleep(f.clock.wall_s(_PX4_PRESTREAM_S))
-        await link.set_mode(PLAN_MODE[Autopilot.PX4])
-        await _arm(f, m)
-    else:
-        await link.set_mode(PLAN_MODE[Autopilot.ARDUPILOT])
-        await _arm(f, m)
-        # ArduCopter disarms on the ground after a few seconds: take off at once.
-        await link.takeoff(alt_m)
-    await link.wait_for(lambda st: (st.rel_alt_m or 0.0) >= AT_ALTITUDE * alt_m, timeout_s=None)
+    floor_m = survey_floor_m(alt_m)
+    try:
+        if link.autopilot is Autopilot.PX4:
+            link.setpoint = here  # streamed by the router before and after OFFBOARD
+            await asyncio.sleep(f.clock.wall_s(actions.PX4_PRESTREAM_S))
+            await actions.set_mode(m, PLAN_MODE[Autopilot.PX4])
+            await _arm(f, m)
+        else:
+            await actions.set_mode(m, PLAN_MODE[Autopilot.ARDUPILOT])
+            await _arm(f, m)
+            # ArduCopter disarms on the ground after a few seconds: take off at once.
+            await actions.takeoff(m, alt_m)
+    except CommandError:
+        if commanded(m.role):
+            raise
+        log.warning("vehicle %d: take-off given up (%s)", m.sysid, m.role)
+        return
+    if not await until(f, m, lambda st: (st.rel_alt_m or 0.0) >= floor_m):
+        return
     link.setpoint = here
     m.role = "plan"
     log.info("vehicle %d at %.0f m", m.sysid, link.state.rel_alt_m or 0.0)
@@ -159,9 +188,9 @@ async def _launch(f: Flight, m: Member) -> None:
 
 async def _arm(f: Flight, m: Member) -> None:
     """Arm, retrying while the autopilot refuses for now (pre-arm checks still settling)."""
-    while True:
+    while commanded(m.role):
         try:
-            await m.link.arm()
+            await actions.arm(m)
             return
         except CommandRejectedError as exc:
             reasons = [t for t in m.link.statustexts if "arm" in t.lower()]
@@ -175,7 +204,10 @@ async def _arm(f: Flight, m: Member) -> None:
 
 
 async def wait_down(f: Flight, *, timeout_s: float, phase: str) -> None:
-    """Until every vehicle we can hear is landed and disarmed."""
+    """Until every vehicle we still command is landed and disarmed.
+
+    Vehicles lost, or flown by a pilot or their autopilot, are not waited for.
+    """
     f.phase = phase
 
     async def down(m: Member) -> None:
@@ -186,17 +218,24 @@ async def wait_down(f: Flight, *, timeout_s: float, phase: str) -> None:
     try:
         async with asyncio.timeout(f.clock.wall_s(timeout_s)), asyncio.TaskGroup() as tg:
             for m in f.members:
-                if m.role == "quarantined":
-                    continue  # never commanded home: not waited for
-                tg.create_task(down(m), name=f"vehicle[{m.sysid}].down")
+                if await until(f, m, lambda s: not s.armed):
+                    m.role = "down"
     except TimeoutError:
-        up = [m.sysid for m in f.members if m.link.state.armed]
+        up = [m.sysid for m in f.members if commanded(m.role) and m.link.state.armed]
         raise MissionFailedError(
             phase, f"vehicles {up} still armed after {timeout_s:g} s"
         ) from None
-    lost = [m.sysid for m in f.members if m.link.state.armed]
-    if lost:
-        log.warning("vehicles %s silent; last seen armed (RTL was sent)", lost)
+    others = [m for m in f.members if m.role != "down"]
+    if others:
+        log.warning("not waited for: %s", roles(f, others))
+
+
+def roles(f: Flight, members: list[Member] | None = None) -> str:
+    """Each vehicle's role and whether it is up, for an operator."""
+    return ", ".join(
+        f"vehicle {m.sysid}: {m.role} ({'armed' if m.link.state.armed else 'disarmed'})"
+        for m in (f.members if members is None else members)
+    )
 
 
 def waiting_for(f: Flight, phase: str) -> str:
@@ -209,7 +248,8 @@ def waiting_for(f: Flight, phase: str) -> str:
             if want
             else f"heard {len(heard)} of {f.mission.vehicles.count} vehicles"
         )
-        return f"{missing} (heard {heard})"
+        silent = sorted(v.sysid for v in f.known() if f.silent(v.state))
+        return f"{missing} (heard {heard}{f'; silent since: {silent}' if silent else ''})"
     parts = []
     for m in f.members:
         s = m.link.state

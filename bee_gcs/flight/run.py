@@ -24,15 +24,17 @@ from bee_gcs.display import Display
 from bee_gcs.errors import AbortedError, ConnectionUrlError, InputError, MissionFailedError
 from bee_gcs.flight import actions, identity, outputs, phases, views
 from bee_gcs.flight.context import Flight, FlyOptions
+from bee_gcs.flight.failsafes import commanded
 from bee_gcs.flight.operator import MapInbox, serve
 from bee_gcs.flight.outputs import FlightOutcome
 from bee_gcs.flight.sitl import SITL_URL, open_sitl
 from bee_gcs.flight.survey import survey
+from bee_gcs.flight.watch import watch
 from bee_gcs.link.router import Router, RouterParams
 from bee_gcs.link.signing import signing_key_from
 from bee_gcs.link.tlog import TlogWriter
 from bee_gcs.link.transport import open_transports, parse_url
-from bee_gcs.link.vehicle import RTL_MODE, CommandParams
+from bee_gcs.link.vehicle import CommandParams
 from bee_gcs.map.server import open_map_server
 from bee_gcs.mission import Mission
 from bee_gcs.model import MissionClock
@@ -56,10 +58,10 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
     # take a while, which must not happen with vehicles in the air.
     planner = make_planner(mission.algorithm.name, mission, np.random.default_rng(mission.seed))
     for url in options.connect:
-        try:
-            parse_url(url)
-        except ConnectionUrlError as exc:
-            raise InputError(f"--connect {exc}") from exc
+        _check_url(url, source="--connect")
+    if not options.connect and not options.sitl:
+        for url in mission.vehicles.connect:
+            _check_url(url, source="vehicles.connect")
     signing_key = _signing_key(mission)
     bridge = MqttBridge.from_mission(mission)  # a bad mqtt.url fails here, before anything
     options.out_dir.mkdir(parents=True, exist_ok=True)
@@ -90,6 +92,10 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
         finally:
             tlog.flush()
             outcome = outputs.write_outputs(f)
+    if not f.router.vehicles:
+        # Nothing but our own clock marker: no log worth keeping.
+        (options.out_dir / "flight.tlog").unlink(missing_ok=True)
+        log.error("no vehicle was heard: no flight.tlog kept; see %s", options.out_dir)
     if outcome.status == "failed":
         raise MissionFailedError(outcome.phase, outcome.reason)
     if outcome.status == "aborted":
@@ -114,6 +120,16 @@ def _leaf(group: BaseExceptionGroup[BaseException]) -> BaseException:
             if isinstance(exc, wanted):
                 return exc
     return leaves[0] if leaves else group
+
+
+def _check_url(url: str, *, source: str) -> None:
+    """A connection URL that cannot work here is bad input (exit 2), before anything."""
+    try:
+        endpoint = parse_url(url)
+    except ConnectionUrlError as exc:
+        raise InputError(f"{source} {exc}") from exc
+    if endpoint.scheme == "serial" and not os.path.exists(endpoint.device):
+        raise InputError(f"{source} {url}: no such serial device {endpoint.device}")
 
 
 def _signing_key(mission: Mission) -> bytes | None:
@@ -165,6 +181,7 @@ async def _run(f: Flight, planner: Planner, tlog: TlogWriter) -> None:
                         tg.create_task(outputs.flush_every(tlog, _TLOG_FLUSH_S), name="tlog.flush"),
                         tg.create_task(display.run(lambda: views.rows(f)), name="display"),
                         tg.create_task(outputs.time_flights(f), name="flight.times"),
+                        tg.create_task(watch(f), name="flight.watch"),
                     ]
                     if map_server is not None and map_inbox is not None:
                         background += [
@@ -253,8 +270,8 @@ def _signal_handlers(f: Flight) -> Iterator[None]:
             return
         log.error("second signal: RTL again and exit now")
         for m in f.members:
-            m.link.send_mode_unconfirmed(RTL_MODE[m.link.autopilot])
-            m.home_commanded = True
+            if commanded(m.role) or m.role == "lost":  # never to someone else's vehicle
+                actions.send_home_unconfirmed(m, repeats=1)
         f.hard_abort = True
         if main is not None:
             main.cancel()

@@ -11,13 +11,14 @@ from __future__ import annotations
 import contextlib
 import logging
 from collections.abc import AsyncIterator
+from datetime import UTC, datetime
 
 import numpy as np
 
 from bee_gcs.errors import MissionFailedError
 from bee_gcs.flight.context import Flight
 from bee_gcs.geo import cell_to_wgs84
-from sitl_stub.process import StubError, open_stub
+from sitl_stub.process import Stub, StubError, open_stub
 
 log = logging.getLogger(__name__)
 
@@ -37,8 +38,18 @@ async def open_sitl(f: Flight) -> AsyncIterator[None]:
     mission = f.mission
     lat, lon = cell_to_wgs84(mission, np.asarray(mission.start, dtype=np.float64))
     log_path = f.options.out_dir / "sitl.log"
-    started = False
-    with log_path.open("wb") as stub_log:
+    running: list[Stub] = []
+    # Appended to by the stub (its log, at INFO) and by us (its lifecycle), line by line.
+    with log_path.open("ab", buffering=0) as stub_log:
+
+        def lifecycle(what: str) -> None:
+            stamp = datetime.now(UTC).isoformat(timespec="milliseconds")
+            stub_log.write(f"{stamp} INFO bee_gcs: SITL stub {what}\n".encode())
+
+        lifecycle(
+            f"starting: {mission.vehicles.count} {f.options.sitl_autopilot} vehicles, "
+            f"--speedup {f.options.speedup:g}, sending to udp 127.0.0.1:{local[1]}"
+        )
         try:
             async with open_stub(
                 vehicles=mission.vehicles.count,
@@ -48,17 +59,25 @@ async def open_sitl(f: Flight) -> AsyncIterator[None]:
                 home=(float(lat), float(lon), mission.origin.alt_m),
                 # Side by side with room to spare: never closer than the safe distance.
                 spacing_m=max(_SPACING_M, 1.5 * mission.safety.min_separation_m),
-                extra_args=f.options.sitl_args,
+                extra_args=("--log-level", "INFO", *f.options.sitl_args),
                 ready_timeout_s=_READY_S,
                 stderr=stub_log,
                 new_session=True,  # the operator's Ctrl-C is for the GCS only
             ) as stub:
-                started = True
+                running.append(stub)
                 log.info("SITL stub started (pid %d, log %s)", stub.process.pid, log_path)
-                yield
+                lifecycle(f"ready (pid {stub.process.pid}): vehicles {list(stub.sysids)}")
+                try:
+                    yield
+                finally:
+                    lifecycle("stopping")
         except (StubError, TimeoutError) as exc:
-            if started:  # the flight's own, passing through
+            if running:  # the flight's own, passing through
                 raise
+            lifecycle(f"did not start: {exc or 'no READY'}")
             raise MissionFailedError(
                 "connect", f"the SITL stub did not start ({exc or 'no READY'}; see {log_path})"
             ) from None
+        finally:
+            if running:
+                lifecycle(f"stopped (exit code {running[0].process.returncode})")

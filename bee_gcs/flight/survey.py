@@ -1,8 +1,9 @@
 """The survey: plan from measured positions until the hotspots are covered or a limit is hit.
 
-Each tick takes in the positions that arrived, advances coverage and tracks,
-judges the failsafes (failsafes.py) and, once a step period is up or every
-vehicle in the plan has reached its setpoint, plans the next step.
+Each tick takes in the positions that arrived and advances coverage and tracks
+(who is in the plan is the watch's business: watch.py); once a step period is
+up, or every vehicle in the plan has reached its setpoint, it plans the next
+step, and watches that the plan still advances.
 """
 
 from __future__ import annotations
@@ -13,29 +14,23 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs import metrics
-from bee_gcs.flight import actions
 from bee_gcs.flight.context import Flight
-from bee_gcs.flight.failsafes import judge
-from bee_gcs.flight.phases import AT_ALTITUDE
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.model import GlobalSetpoint
 from bee_gcs.optimiser import Planner
 
 # A vehicle within this many cells of its setpoint has reached it: plan the next step now.
 _REACHED_CELLS = 1.0
+# A setpoint that moved less than this (cells) between steps is unchanged.
+_STILL_CELLS = 0.5
+# Planning steps at a reached, unchanged setpoint without new coverage: a vehicle stalled;
+# every vehicle in the plan stalled: the plan has stopped advancing and the survey ends.
+# Once all have reached their setpoints a step is planned every tick: seconds, not minutes.
+STALL_STEPS = 8
 
 
 async def survey(f: Flight, planner: Planner) -> str:
     """Why the survey ended; the return phase takes over from whatever it leaves."""
-    async with asyncio.TaskGroup() as actions_tg:
-        try:
-            return await _loop(f, planner, actions_tg)
-        finally:
-            for m in f.members:
-                m.cancel_action()
-
-
-async def _loop(f: Flight, planner: Planner, actions_tg: asyncio.TaskGroup) -> str:
     mission, limits = f.mission, f.mission.limits
     tick_s = 1.0 / mission.rates.telemetry_hz
     start_s = f.clock.now_s()
@@ -45,6 +40,7 @@ async def _loop(f: Flight, planner: Planner, actions_tg: asyncio.TaskGroup) -> s
         m.covered_xy = setpoints[m.index].copy()
     f.setpoints_at_start = {m.sysid: m.link.setpoints_sent for m in f.members}
     f.survey_start_s = start_s
+    covered_at_plan = f.coverage.n_covered
     while True:
         # Sleep first: take in what arrived while we computed before judging ages.
         await asyncio.sleep(f.clock.wall_s(tick_s))
@@ -57,10 +53,6 @@ async def _loop(f: Flight, planner: Planner, actions_tg: asyncio.TaskGroup) -> s
             for m in f.members
             if m.role == "plan" and m.link.state.position_t_s is not None
         )
-        for m in f.members:
-            verdict = judge(m.role, m.link.state, now_s, mission.safety, busy=m.busy)
-            if verdict is not None:
-                actions.apply(f, m, verdict, now_s, actions_tg)
         active = np.array([m.role == "plan" for m in f.members])
         if f.coverage.all_covered:
             return "all hotspots covered"
@@ -68,14 +60,20 @@ async def _loop(f: Flight, planner: Planner, actions_tg: asyncio.TaskGroup) -> s
             return f"flight time limit ({limits.max_flight_time_s:g} s) reached"
         if f.step >= limits.max_steps:
             return f"step limit ({limits.max_steps}) reached"
-        if not active.any() and not any(m.role == "lost" for m in f.members):
+        if not active.any():
             return "no vehicle left in the plan"
         reached = np.linalg.norm(positions - setpoints, axis=1) <= _REACHED_CELLS
         if f.paused:
             continue  # holding where the pause found them
-        if active.any() and (now_s >= next_plan_s or bool(reached[active].all())):
+        if now_s >= next_plan_s or bool(reached[active].all()):
+            before = setpoints
             setpoints = await _plan(f, planner, positions, active)
             next_plan_s = now_s + mission.step_period_s
+            progressed = f.coverage.n_covered > covered_at_plan
+            covered_at_plan = f.coverage.n_covered
+            stalled = _watch_progress(f, before, setpoints, reached, active, now_s, progressed)
+            if stalled:
+                return stalled
 
 
 async def _plan(
@@ -93,7 +91,8 @@ async def _plan(
     planned[:, 1] = np.clip(planned[:, 1], margin, mission.grid.size_y - 1 - margin)
     lat, lon = cell_to_wgs84(mission, planned)
     for m in f.members:
-        # Not sent home, and no pause, while we planned: a pause's hold point stands.
+        # Still in the plan, and no pause, after we planned: a pause's hold point stands,
+        # and a vehicle out of the plan gets no more setpoints.
         if active[m.index] and m.role == "plan" and not f.paused:
             m.link.setpoint = GlobalSetpoint(
                 float(lat[m.index]), float(lon[m.index]), mission.survey_altitude_m
@@ -102,9 +101,47 @@ async def _plan(
     return planned
 
 
+def _watch_progress(
+    f: Flight,
+    before: np.ndarray,
+    after: np.ndarray,
+    reached: np.ndarray,
+    active: np.ndarray,
+    now_s: float,
+    progressed: bool,
+) -> str:
+    """Count steps without progress per vehicle; the reason to end the survey, or ''."""
+    still = np.linalg.norm(after - before, axis=1) < _STILL_CELLS
+    floor_m = cov.survey_floor_m(f.mission.survey_altitude_m)
+    for m in f.members:
+        if progressed or not (active[m.index] and reached[m.index] and still[m.index]):
+            m.idle_steps = 0
+            continue
+        m.idle_steps += 1
+        if m.idle_steps == STALL_STEPS:
+            alt_m = m.link.state.rel_alt_m or 0.0
+            why = (
+                f"; it reports {alt_m:.1f} m, below the {floor_m:.1f} m from which its track counts"
+                if alt_m < floor_m
+                else ""
+            )
+            m.tell(
+                now_s,
+                f"stalled: {STALL_STEPS} steps at the same setpoint without new coverage{why}",
+            )
+    idle = [m for m in f.members if active[m.index]]
+    if idle and all(m.idle_steps >= STALL_STEPS for m in idle):
+        return (
+            f"the plan stopped advancing: every vehicle in the plan held its setpoint for "
+            f"{STALL_STEPS} steps without new coverage ({f.coverage.n_covered}/"
+            f"{f.coverage.n_hotspots} covered)"
+        )
+    return ""
+
+
 def _account(f: Flight, positions: np.ndarray, now_s: float) -> None:
     """Coverage and tracks from the measured segments since the last tick."""
-    alt_min = AT_ALTITUDE * f.mission.survey_altitude_m
+    alt_min = cov.survey_floor_m(f.mission.survey_altitude_m)
     starts = np.array([m.covered_xy for m in f.members]).reshape(-1, 2)
     surveying = np.array(
         [

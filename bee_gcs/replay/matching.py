@@ -57,8 +57,9 @@ def mismatches(state: LogReplay) -> list[Problem]:
         problems.append(
             mission.problem(
                 "survey_altitude_m",
-                f"the vehicles flew, but none reached {state.alt_min_m:g} m (90 % of the "
-                f"mission's {mission.survey_altitude_m:g} m; the highest {highest_m:.1f} m): "
+                f"the vehicles flew, but none reached {state.alt_min_m:g} m (the survey "
+                f"floor of the mission's {mission.survey_altitude_m:g} m; the highest "
+                f"{highest_m:.1f} m): "
                 "no sample counted for coverage",
             )
         )

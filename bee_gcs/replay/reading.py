@@ -15,6 +15,7 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
+from bee_gcs.coverage import survey_floor_m
 from bee_gcs.link import codec
 from bee_gcs.link.tlog import TlogFrame, decoder, parse_clock_marker
 from bee_gcs.link.vehicle import LAND_MODE, RTL_MODE, mode_name
@@ -24,9 +25,6 @@ from bee_gcs.mqtt.payloads import CoverageSnapshot, SwarmSnapshot, VehicleSnapsh
 from bee_gcs.replay.reconstruction import Reconstruction
 from bee_gcs.truth import Truth
 
-# A sample counts for coverage and tracks at >= this fraction of survey_altitude_m: the
-# threshold `fly` uses for "at survey altitude" (flight._AT_ALTITUDE).
-AT_ALTITUDE = 0.9
 # Modes in which a vehicle is going home, not surveying (fly stops accounting when it
 # sends them home; a return flight over uncovered hotspots does not place sensors).
 _UNKNOWN_HEADING = 65535  # GLOBAL_POSITION_INT.hdg when the vehicle does not know
@@ -112,7 +110,8 @@ class LogReplay:
         self.mission = mission
         self.swarm = Reconstruction(mission, batch_ticks=batch_ticks, truth=truth)
         self.gcs_sysid = mission.link.gcs_sysid
-        self.alt_min_m = AT_ALTITUDE * mission.survey_altitude_m
+        # The height from which `fly` counts a vehicle as surveying.
+        self.alt_min_m = survey_floor_m(mission.survey_altitude_m)
         self.tick_s = 1.0 / mission.rates.telemetry_hz
         self.vehicles: dict[int, VehicleRecord] = {}
         self.order: list[VehicleRecord] = []  # by index (order of appearance)

@@ -1,4 +1,4 @@
-"""The failsafe policy by itself: a pure function of role, state and time, no network."""
+"""Who flies each vehicle: the pure authority and failsafe policy, no network."""
 
 from __future__ import annotations
 
@@ -6,81 +6,162 @@ from dataclasses import replace
 
 import pytest
 
-from bee_gcs.flight.failsafes import Act, judge
+from bee_gcs.flight.failsafes import LAPSE_S, Act, Orders, Verdict, authority, judge
 from bee_gcs.mission import Safety
 from bee_gcs.model import Autopilot, LandedState, VehicleState
 
 SAFETY = Safety(link_lost_s=3.0, reserve_battery_pct=25.0)
-NOW_S = 100.0
+ARDU, PX4 = Autopilot.ARDUPILOT, Autopilot.PX4
+PLAN = {ARDU: "GUIDED", PX4: "OFFBOARD"}
 
 
-def flying(autopilot: Autopilot = Autopilot.ARDUPILOT, **changes: object) -> VehicleState:
-    mode = "GUIDED" if autopilot is Autopilot.ARDUPILOT else "OFFBOARD"
+def flying(autopilot: Autopilot = ARDU, **changes: object) -> VehicleState:
     state = VehicleState(
         sysid=1,
         autopilot=autopilot,
-        mode=mode,
+        mode=PLAN[autopilot],
         armed=True,
         landed=LandedState.IN_AIR,
         battery_pct=80.0,
-        last_heard_s=NOW_S - 0.1,
+        last_heard_s=99.9,
     )
     return replace(state, **changes)  # type: ignore[arg-type]
 
 
+def ours(autopilot: Autopilot = ARDU, **changes: object) -> Orders:
+    return replace(Orders(mode=PLAN[autopilot], armed=True), **changes)  # type: ignore[arg-type]
+
+
+def verdict_for(
+    role: str,
+    state: VehicleState,
+    orders: Orders | None = None,
+    *,
+    silent_s: float = 0.1,
+    lapse_s: float = 0.0,
+) -> Verdict | None:
+    return judge(
+        role,
+        state,
+        SAFETY,
+        orders=ours(state.autopilot) if orders is None else orders,
+        silent_s=silent_s,
+        lapse_s=lapse_s,
+    )
+
+
 def test_a_healthy_vehicle_in_the_plan_needs_nothing() -> None:
-    assert judge("plan", flying(), NOW_S, SAFETY, busy=False) is None
-    assert judge("plan", flying(Autopilot.PX4), NOW_S, SAFETY, busy=False) is None
+    assert verdict_for("plan", flying()) is None
+    assert verdict_for("plan", flying(PX4)) is None
 
 
-def test_silence_longer_than_link_lost_takes_it_out_of_the_plan() -> None:
-    just = flying(last_heard_s=NOW_S - 2.9)
-    assert judge("plan", just, NOW_S, SAFETY, busy=False) is None
-    verdict = judge("plan", flying(last_heard_s=NOW_S - 3.5), NOW_S, SAFETY, busy=False)
-    assert verdict is not None and verdict.role == "lost" and verdict.kind == "vehicle_lost"
-    assert "3.5 s" in verdict.note and verdict.act is Act.NONE
+@pytest.mark.parametrize("role", ["ground", "takeoff", "plan", "returning"])
+def test_silence_longer_than_link_lost_makes_it_lost_in_every_phase(role: str) -> None:
+    assert verdict_for(role, flying(), silent_s=2.9) is None
+    v = verdict_for(role, flying(), silent_s=3.5)
+    assert v is not None and v.role == "lost" and v.kind == "vehicle_lost"
+    assert "3.5 s" in v.note
 
 
 def test_silence_outranks_a_low_battery() -> None:
-    state = flying(last_heard_s=NOW_S - 10.0, battery_pct=5.0)
-    verdict = judge("plan", state, NOW_S, SAFETY, busy=False)
-    assert verdict is not None and verdict.role == "lost"
-
-
-def test_heard_again_it_rejoins_or_is_down() -> None:
-    back = judge("lost", flying(), NOW_S, SAFETY, busy=False)
-    assert back is not None and back.act is Act.REJOIN and back.kind == "vehicle_rejoined"
-    assert judge("lost", flying(), NOW_S, SAFETY, busy=True) is None
-    landed = judge("lost", flying(armed=False), NOW_S, SAFETY, busy=False)
-    assert landed is not None and landed.role == "down" and landed.act is Act.NONE
-
-
-def test_below_reserve_battery_it_is_sent_home() -> None:
-    verdict = judge("plan", flying(battery_pct=20.0), NOW_S, SAFETY, busy=False)
-    assert verdict is not None and verdict.role == "home" and verdict.act is Act.SEND_HOME
-    assert "20%" in verdict.note
-
-
-def test_on_the_ground_during_the_survey_it_is_down() -> None:
-    verdict = judge("plan", flying(landed=LandedState.ON_GROUND), NOW_S, SAFETY, busy=False)
-    assert verdict is not None and verdict.role == "down"
+    v = verdict_for("plan", flying(battery_pct=5.0), silent_s=10.0)
+    assert v is not None and v.role == "lost"
 
 
 @pytest.mark.parametrize(
-    ("autopilot", "mode"), [(Autopilot.ARDUPILOT, "RTL"), (Autopilot.PX4, "AUTO.RTL")]
+    ("autopilot", "mode", "role"),
+    [
+        (ARDU, "LOITER", "pilot"),
+        (ARDU, "POSHOLD", "pilot"),
+        (ARDU, "ALT_HOLD", "pilot"),
+        (ARDU, "SMART_RTL", "autopilot failsafe: SMART_RTL"),
+        (ARDU, "BRAKE", "autopilot failsafe: BRAKE"),
+        (ARDU, "RTL", "autopilot failsafe: RTL"),
+        (ARDU, "LAND", "autopilot failsafe: LAND"),
+        (PX4, "POSCTL", "pilot"),
+        (PX4, "AUTO.LOITER", "autopilot failsafe: AUTO.LOITER"),
+        (PX4, "AUTO.RTL", "autopilot failsafe: AUTO.RTL"),
+        (PX4, "AUTO.LAND", "autopilot failsafe: AUTO.LAND"),
+    ],
 )
-def test_going_home_by_itself_is_left_alone(autopilot: Autopilot, mode: str) -> None:
-    verdict = judge("plan", flying(autopilot, mode=mode), NOW_S, SAFETY, busy=False)
-    assert verdict is not None and verdict.role == "home" and verdict.act is Act.GOING_HOME
+def test_a_mode_we_did_not_command_takes_it_out_for_good(
+    autopilot: Autopilot, mode: str, role: str
+) -> None:
+    v = verdict_for("plan", flying(autopilot, mode=mode))
+    assert v is not None and v.role == role and v.act is Act.RELEASE
+    assert "out of the plan for good" in v.note and mode in v.note
+    # ...and once out, it stays out whatever it does, until the operator's rejoin.
+    assert verdict_for(role, flying(autopilot, mode=mode)) is None
+    back = verdict_for(role, flying(autopilot))  # a pilot switching it back to GUIDED
+    if role == "pilot":
+        assert back is None
+    else:
+        assert back is not None and back.role == "pilot" and back.act is Act.RELEASE
 
 
-def test_other_mode_is_brought_back_unless_an_action_is_under_way() -> None:
-    verdict = judge("plan", flying(mode="LOITER"), NOW_S, SAFETY, busy=False)
-    assert verdict is not None and verdict.act is Act.REJOIN and "LOITER" in verdict.note
-    assert judge("plan", flying(mode="LOITER"), NOW_S, SAFETY, busy=True) is None
+def test_px4_leaving_offboard_after_our_own_stream_lapsed_is_brought_back() -> None:
+    hold = flying(PX4, mode="AUTO.LOITER")
+    v = verdict_for("plan", hold, lapse_s=LAPSE_S + 0.3)
+    assert v is not None and v.role == "plan" and v.act is Act.REJOIN
+    assert "gap in our own setpoint stream" in v.note
+    # Not our gap: the vehicle's own failsafe (e.g. setpoints lost on the way): not fought.
+    v = verdict_for("plan", hold, lapse_s=LAPSE_S - 0.1)
+    assert v is not None and v.role == "autopilot failsafe: AUTO.LOITER"
+    # ArduPilot has no such timeout: a lapse of ours does not excuse a mode change.
+    v = verdict_for("plan", flying(ARDU, mode="BRAKE"), lapse_s=5.0)
+    assert v is not None and v.act is Act.RELEASE
 
 
-@pytest.mark.parametrize("role", ["ground", "takeoff", "home", "down"])
-def test_roles_outside_the_plan_are_not_judged(role: str) -> None:
-    state = flying(last_heard_s=NOW_S - 10.0, battery_pct=1.0, mode="LOITER")
-    assert judge(role, state, NOW_S, SAFETY, busy=False) is None
+def test_our_own_commands_are_not_judged_while_they_take_effect() -> None:
+    settling = ours(mode="RTL", settling=True)
+    assert verdict_for("returning", flying(), settling) is None
+    assert verdict_for("ground", flying(), Orders(settling=True)) is None
+
+
+def test_going_home_as_asked_may_end_in_land_or_disarmed() -> None:
+    home = ours(mode="RTL", home=True)
+    assert verdict_for("returning", flying(mode="RTL"), home) is None
+    assert verdict_for("returning", flying(mode="LAND"), home) is None
+    v = verdict_for("returning", flying(mode="RTL", armed=False), home)
+    assert v is not None and v.role == "down" and not v.note
+    # A pilot taking it on the way home: theirs.
+    v = verdict_for("returning", flying(mode="LOITER"), home)
+    assert v is not None and v.role == "pilot"
+
+
+def test_arming_or_landing_we_did_not_command() -> None:
+    v = verdict_for("plan", flying(armed=False))
+    assert v is not None and v.role == "down" and "not by the GCS" in v.note
+    v = verdict_for("plan", flying(landed=LandedState.LANDING))
+    assert v is not None and v.role == "pilot" and "landing" in v.note
+    v = verdict_for("ground", flying(), Orders())
+    assert v is not None and v.role == "pilot" and "armed by someone else" in v.note
+
+
+def test_below_reserve_battery_it_is_sent_home() -> None:
+    v = verdict_for("plan", flying(battery_pct=20.0))
+    assert v is not None and v.role == "returning" and v.act is Act.SEND_HOME
+    assert "20%" in v.note
+
+
+def test_heard_again_it_is_back_where_it_was_or_someone_else_s() -> None:
+    v = verdict_for("lost", flying())
+    assert v is not None and v.role == "plan" and v.kind == "vehicle_rejoined"
+    v = verdict_for("lost", flying(mode="RTL"), ours(mode="RTL", home=True))
+    assert v is not None and v.role == "returning"
+    v = verdict_for("lost", flying(mode="RTL"))  # its own GCS failsafe: not fought
+    assert v is not None and v.role == "autopilot failsafe: RTL" and v.act is Act.RELEASE
+    v = verdict_for("lost", flying(armed=False, landed=LandedState.ON_GROUND))
+    assert v is not None and v.role == "down"
+    assert verdict_for("lost", flying(), silent_s=4.0) is None
+
+
+def test_a_quarantined_vehicle_is_left_alone() -> None:
+    assert verdict_for("quarantined", flying(mode="LOITER", armed=False)) is None
+
+
+def test_authority_names() -> None:
+    assert authority(ARDU, "SMART_RTL") == "autopilot failsafe: SMART_RTL"
+    assert authority(ARDU, "STABILIZE") == "pilot"
+    assert authority(PX4, "AUTO.LOITER") == "autopilot failsafe: AUTO.LOITER"
+    assert authority(PX4, "ALTCTL") == "pilot"

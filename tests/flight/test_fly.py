@@ -83,10 +83,9 @@ def assert_all_down(truth: list[dict[str, Any]]) -> None:
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 async def test_paper_mission_completes(autopilot: str, tmp_path: Path) -> None:
     mission = mission_for_tests(vehicles=5)
-    # PX4 leaves OFFBOARD after 1 s (mission) without setpoints: at 20x that is 50 ms of
-    # wall time, less than a busy CI machine may take to schedule us.
-    speedup = 20.0 if autopilot == "ardupilot" else 10.0
-    outcome, truth = await fly_with_stub(mission, tmp_path, autopilot=autopilot, speedup=speedup)
+    # 10x, not more: at 20x a 3 s link_lost_s is 150 ms of wall time and PX4's 1 s offboard
+    # timeout 50 ms, less than a loaded 2-core CI machine may take to schedule either process.
+    outcome, truth = await fly_with_stub(mission, tmp_path, autopilot=autopilot)
     assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots == 20
     assert_all_down(truth)
     doc = read_metrics(tmp_path)
@@ -134,12 +133,15 @@ async def test_silent_vehicle_rejoins_when_back(tmp_path: Path) -> None:
 
     async def blip(stub: Stub) -> None:
         await wait_surveying(stub, 1)
-        await stub.fault(1, "silence", duration_s=6.0)  # sim seconds: > link_lost_s, < FS_GCS
+        # Sim seconds: > link_lost_s (3), < FS_GCS_TIMEOUT (5): back before its own failsafe.
+        await stub.fault(1, "silence", duration_s=4.5)
 
     outcome, truth = await fly_with_stub(mission, tmp_path, during=blip)
     assert outcome.status == "completed"
     (v1,) = [v for v in outcome.vehicles if v.sysid == 1]
-    assert any("rejoining" in f for f in v1.failsafes), v1.failsafes
+    assert any("link lost" in f for f in v1.failsafes), v1.failsafes
+    assert any("link back, still in GUIDED: plan" in f for f in v1.failsafes), v1.failsafes
+    assert v1.role == "down"
     assert_all_down(truth)
 
 
@@ -190,23 +192,20 @@ async def test_connect_timeout_names_the_missing(tmp_path: Path) -> None:
             await fly(mission, options)
     (run,) = read_metrics(tmp_path)["runs"]
     assert run["status"] == "failed" and run["phase"] == "connect"
+    assert (tmp_path / "flight.tlog").stat().st_size > 200  # two were heard: kept
 
 
-async def test_px4_out_of_offboard_is_brought_back(tmp_path: Path) -> None:
-    mission = small_mission(vehicles=2)
-
-    async def deafen(stub: Stub) -> None:
-        await wait_surveying(stub, 1)
-        await stub.fault(1, "loss", in_pct=100.0)  # our setpoints stop reaching it
-        # The stub is another process: ask it.
-        await until(lambda: stub.query(1), lambda t: t["mode"] != "OFFBOARD", timeout_s=30)
-        await stub.fault(1, "loss", in_pct=0.0)
-
-    outcome, truth = await fly_with_stub(mission, tmp_path, autopilot="px4", during=deafen)
-    assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
-    v1 = next(v for v in outcome.vehicles if v.sysid == 1)
-    assert any("bringing it back" in f for f in v1.failsafes), v1.failsafes
-    assert_all_down(truth)
+async def test_a_flight_that_heard_nobody_keeps_no_tlog(tmp_path: Path) -> None:
+    mission = small_mission(vehicles=1)
+    mission = replace(mission, timeouts=replace(mission.timeouts, connect_s=2.0))
+    options = FlyOptions(
+        connect=(f"udpin:127.0.0.1:{free_udp_port()}",), speedup=10.0, out_dir=tmp_path, quiet=True
+    )
+    with pytest.raises(MissionFailedError, match=r"connect: timed out .* heard 0 of 1"):
+        await fly(mission, options)
+    assert not (tmp_path / "flight.tlog").exists()
+    (run,) = read_metrics(tmp_path)["runs"]  # the failure is still on record
+    assert run["status"] == "failed" and run["phase"] == "connect"
 
 
 async def test_bad_algorithm_is_rejected_before_connecting(tmp_path: Path) -> None:

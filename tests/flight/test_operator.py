@@ -67,6 +67,9 @@ async def test_sigint_brings_everyone_down_and_exits_130(signals: int, tmp_path:
     assert run["status"] == "aborted"
     if signals == 1:  # waited for everyone: all down
         assert all(v["landed_state"] == "on_ground" and not v["armed"] for v in run["vehicles"])
+        stub_log = (tmp_path / "sitl.log").read_text()
+        for step in ("starting", "ready", "stopping", "stopped"):
+            assert f"SITL stub {step}" in stub_log, stub_log
     else:  # exited at once, with RTL sent to every vehicle
         assert "RTL sent" in run["reason"]
 
@@ -185,3 +188,16 @@ async def test_vehicles_with_their_own_local_origins_are_placed_in_the_grid() ->
         for v in router.vehicles.values()
     )
     assert np.allclose(np.diff(xs), 4.0, atol=0.1)
+
+
+async def test_a_serial_device_that_is_not_there_is_bad_input(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    gcs = await start_gcs(
+        str(SMALL), "--connect", "serial:/dev/nonexistent:57600", "--out", str(out), "--quiet"
+    )
+    async with asyncio.timeout(60):
+        _, err = await gcs.communicate()
+    lines = err.decode().strip().splitlines()
+    assert gcs.returncode == 2, err.decode()
+    assert len(lines) == 1 and "no such serial device /dev/nonexistent" in lines[0], lines
+    assert not out.exists()

@@ -101,8 +101,8 @@ async def test_a_survey_altitude_nobody_reached_is_a_warning(
     summary = await replay(tlog, high, ReplayOptions(json_path=out))
     assert summary.covered == 0
     assert _mismatches(out) == [
-        f"{high.path}:4:20: survey_altitude_m: the vehicles flew, but none reached 54 m (90 % of "
-        "the mission's 60 m; the highest 30.0 m): no sample counted for coverage"
+        f"{high.path}:4:20: survey_altitude_m: the vehicles flew, but none reached 48 m (the "
+        "survey floor of the mission's 60 m; the highest 30.0 m): no sample counted for coverage"
     ]
 
 

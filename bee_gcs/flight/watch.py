@@ -1,0 +1,143 @@
+"""The flight's clock tick: every tick, for every vehicle, who flies it now.
+
+From the end of the connect phase to the end of the flight, `watch` judges
+each vehicle (failsafes.judge) on a clock tick, so a silent vehicle is
+declared lost within a tick of `safety.link_lost_s` in any phase, frames or
+none. It also keeps the two records the judgement needs from our own side:
+
+- how long the GCS itself stalled (its tick came late): silence is measured
+  less those stalls, so a slow machine at a high --speedup is warned about
+  instead of losing the whole swarm to one scheduling hiccup;
+- gaps in our own setpoint stream to each vehicle: the only evidence that lets
+  PX4 dropping out of OFFBOARD be our fault (and so mended automatically).
+
+`until` is the wait every phase uses: a condition on one vehicle's state,
+re-checked on each of its frames and on every tick, that gives up as soon as
+the vehicle is out of our command.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections.abc import Callable
+
+from bee_gcs.flight import actions
+from bee_gcs.flight.context import Flight, Member
+from bee_gcs.flight.failsafes import LAPSE_S, LAPSE_WINDOW_S, commanded, judge
+from bee_gcs.model import VehicleState
+
+log = logging.getLogger(__name__)
+
+# A tick later than this (mission seconds) is the GCS stalling, not jitter.
+_STALL_S = 0.25
+# Stalls are warned about at most this often (mission seconds).
+_STALL_WARN_EVERY_S = 60.0
+
+
+def tick_s(f: Flight) -> float:
+    """The clock tick, mission seconds: the telemetry period."""
+    return 1.0 / f.mission.rates.telemetry_hz
+
+
+async def watch(f: Flight) -> None:
+    """Judge every vehicle every tick until cancelled (a background task of the flight)."""
+    period_s = tick_s(f)
+    async with asyncio.TaskGroup() as tg:
+        due_wall_s = time.monotonic()
+        warned_s = -_STALL_WARN_EVERY_S
+        while True:
+            due_wall_s += f.clock.wall_s(period_s)
+            await asyncio.sleep(max(0.0, due_wall_s - time.monotonic()))
+            now_s = f.clock.now_s()
+            late_s = (time.monotonic() - due_wall_s) * f.clock.speedup
+            if late_s > _STALL_S:
+                f.stalls.append((now_s, late_s))
+                due_wall_s = time.monotonic()  # no burst of catch-up ticks
+                if now_s - warned_s >= _STALL_WARN_EVERY_S:
+                    warned_s = now_s
+                    log.warning(
+                        "the GCS fell %.1f s (mission) behind its clock at --speedup %g: "
+                        "silence is counted without it; lower --speedup if this repeats",
+                        late_s,
+                        f.clock.speedup,
+                    )
+            grace_s = _swarm_silence_grace(f, now_s)
+            for m in f.members:
+                judge_one(f, m, now_s, tg, grace_s=grace_s)
+
+
+def judge_one(
+    f: Flight, m: Member, now_s: float, tg: asyncio.TaskGroup, *, grace_s: float = 0.0
+) -> None:
+    """One vehicle, one tick: update our stream record, judge, act."""
+    _record_stream(m, now_s)
+    state = m.link.state
+    verdict = judge(
+        m.role,
+        state,
+        f.mission.safety,
+        orders=m.orders(now_s),
+        silent_s=f.silence_s(state, now_s) - grace_s,
+        lapse_s=m.lapse_s(now_s, window_s=LAPSE_WINDOW_S),
+    )
+    if verdict is not None:
+        actions.apply(f, m, verdict, now_s, tg)
+
+
+def _swarm_silence_grace(f: Flight, now_s: float) -> float:
+    """Extra seconds of silence allowed when the whole swarm fell silent at once, sped up.
+
+    At --speedup K one stall of the process that hosts the vehicles (the stub) or of our
+    receive path silences every vehicle at the same moment; on a loaded machine that is
+    far likelier than every link failing together. Then the swarm is given one more
+    `link_lost_s` (and a warning) before it is declared lost. In real time (K = 1) there
+    is no grace: a radio that dies takes every vehicle with it, and that is a link loss.
+    """
+    ours = [m for m in f.members if commanded(m.role)]
+    link_lost_s = f.mission.safety.link_lost_s
+    together_s = link_lost_s - 2.0 * tick_s(f)
+    quiet = len(ours) >= 2 and all(f.silence_s(m.link.state, now_s) > together_s for m in ours)
+    if f.clock.speedup <= 1.0 or not quiet:
+        f.swarm_silent = False
+        return 0.0
+    if not f.swarm_silent:
+        f.swarm_silent = True
+        log.warning(
+            "every vehicle fell silent at once: at --speedup %g the vehicles' host or this "
+            "GCS is falling behind the clock; %g s more before they count as lost",
+            f.clock.speedup,
+            link_lost_s,
+        )
+    return link_lost_s
+
+
+def _record_stream(m: Member, now_s: float) -> None:
+    """Note the gaps in our own setpoint stream to `m` (only while it should stream)."""
+    sent = m.link.setpoints_sent
+    if m.link.setpoint is None:
+        m.stream_mark = (now_s, sent)  # not meant to stream: no gap
+        return
+    mark_s, mark_sent = m.stream_mark
+    if sent != mark_sent:
+        if now_s - mark_s >= LAPSE_S:
+            m.stream_gaps.append((now_s, now_s - mark_s))
+            log.info("vehicle %d: no setpoint sent for %.1f s", m.sysid, now_s - mark_s)
+        m.stream_mark = (now_s, sent)
+
+
+async def until(f: Flight, m: Member, predicate: Callable[[VehicleState], bool]) -> bool:
+    """Until `predicate` holds for `m` (True) or `m` is out of our command (False).
+
+    Re-checked on each of its frames and on every tick: a silent vehicle is given
+    up within a tick of being declared lost, not when its next frame comes.
+    """
+    period_s = tick_s(f)
+    while commanded(m.role):
+        if predicate(m.link.state):
+            return True
+        with contextlib.suppress(TimeoutError):
+            await m.link.wait_for(predicate, timeout_s=period_s)
+    return False
