@@ -211,15 +211,13 @@ async def wait_down(f: Flight, *, timeout_s: float, phase: str) -> None:
     f.phase = phase
 
     async def down(m: Member) -> None:
-        await m.link.wait_for(lambda s: not s.armed or f.silent(s), timeout_s=None)
-        if not m.link.state.armed:
+        if await until(f, m, lambda s: not s.armed):
             m.role = "down"  # as soon as it is: the table shows each vehicle's own state
 
     try:
         async with asyncio.timeout(f.clock.wall_s(timeout_s)), asyncio.TaskGroup() as tg:
             for m in f.members:
-                if await until(f, m, lambda s: not s.armed):
-                    m.role = "down"
+                tg.create_task(down(m), name=f"vehicle[{m.sysid}].down")
     except TimeoutError:
         up = [m.sysid for m in f.members if commanded(m.role) and m.link.state.armed]
         raise MissionFailedError(

@@ -77,30 +77,43 @@ def commands_after_second_heartbeat(tlog: Path, sysid: int, custom_mode: int) ->
     return sent
 
 
-async def test_pilot_takes_one_vehicle_mid_survey(tmp_path: Path) -> None:
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+async def test_pilot_takes_one_vehicle_mid_survey(autopilot: str, tmp_path: Path) -> None:
+    """ArduPilot: a second ground station switches it to LOITER; PX4: an RC pilot to POSCTL."""
     mission = small_mission(vehicles=3)
-    truth_at_end: dict[str, Any] = {}
+    mode, custom_mode = ("LOITER", _LOITER) if autopilot == "ardupilot" else ("POSCTL", 3 << 16)
 
     async def pilot(stub: Stub) -> None:
         await wait_surveying(stub, 2)
-        await second_gcs_sets_mode(stub, 2, _LOITER)
-        await until(lambda: stub.query(2), lambda t: t["mode"] == "LOITER", timeout_s=30)
+        if autopilot == "ardupilot":
+            await second_gcs_sets_mode(stub, 2, _LOITER)
+        else:
+            await stub.fault(2, "pilot")  # sticks centred: it holds where it is
+        await until(lambda: stub.query(2), lambda t: t["mode"] == mode, timeout_s=30)
 
-    # Its own GCS failsafe off, so that its mode at the end is the pilot's alone.
+    # Their own GCS failsafes off, so that its mode at the end is the pilot's alone.
+    off = ("FS_GCS_ENABLE=0",) if autopilot == "ardupilot" else ("NAV_DLL_ACT=0",)
     outcome, truth = await fly_with_stub(
-        mission, tmp_path, during=pilot, extra_args=("--param", "FS_GCS_ENABLE=0")
+        mission, tmp_path, autopilot=autopilot, during=pilot, extra_args=("--param", *off)
     )
-    truth_at_end.update(truth[1])
     assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
     v2 = next(v for v in outcome.vehicles if v.sysid == 2)
     assert v2.role == "pilot", v2
-    assert any("LOITER, not commanded by the GCS" in f for f in v2.failsafes), v2.failsafes
-    # Not waited for, never commanded again: still loitering up there when the flight ended.
-    assert truth_at_end["mode"] == "LOITER" and truth_at_end["armed"], truth_at_end
-    assert commands_after_second_heartbeat(tmp_path / "flight.tlog", 2, _LOITER) == []
+    assert any(f"{mode}, not commanded by the GCS" in f for f in v2.failsafes), v2.failsafes
+    # Not waited for, never commanded again: still up there, the pilot's, at the end.
+    assert truth[1]["mode"] == mode and truth[1]["armed"], truth[1]
+    assert commands_after_second_heartbeat(tmp_path / "flight.tlog", 2, custom_mode) == []
     others = [v for v in outcome.vehicles if v.sysid != 2]
     assert all(v.role == "down" and v.landed == "on_ground" for v in others), others
     assert "vehicle 2: pilot" in str(outcome)
+
+
+async def test_a_mavlink1_vehicle_flies_the_small_mission(tmp_path: Path) -> None:
+    mission = small_mission(vehicles=2)
+    outcome, truth = await fly_with_stub(mission, tmp_path, extra_args=("--mavlink1", "2"))
+    assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
+    assert truth[1]["mavlink1"] and truth[1]["rejected_v2"] == 0, truth[1]
+    assert all(v.role == "down" and v.landed == "on_ground" for v in outcome.vehicles)
 
 
 async def test_ardupilot_battery_failsafe_is_not_fought(tmp_path: Path) -> None:
@@ -165,18 +178,16 @@ async def test_silent_during_return_ends_within_link_lost(tmp_path: Path) -> Non
     mission = small_mission(vehicles=1, hotspots=[(12, 12), (20, 14)])
     silenced_at: list[float] = []
 
-    async def silence_on_the_way_home(stub: Stub) -> None:
-        await until(
-            lambda: stub.query(1),
-            lambda t: t["mode"] == "RTL" and t["alt_m"] > 5.0,
-            timeout_s=120,
-            every_s=0.02,
-        )
-        await stub.fault(1, "silence")  # for good
+    async def when_silent(stub: Stub) -> None:
+        await until(lambda: stub.query(1), lambda t: t["silent"], timeout_s=120, every_s=0.02)
         silenced_at.append(time.time())
 
     outcome, _ = await fly_with_stub(
-        mission, tmp_path, during=silence_on_the_way_home, speedup=_SPEEDUP
+        mission,
+        tmp_path,
+        during=when_silent,
+        speedup=_SPEEDUP,
+        extra_args=("--silence-on-return", "1"),  # the moment it turns home, for good
     )
     # metrics.json is written as the flight ends: its time, less the silence's, in mission s.
     ended_s = ((tmp_path / "metrics.json").stat().st_mtime - silenced_at[0]) * _SPEEDUP
