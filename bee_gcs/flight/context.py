@@ -87,7 +87,7 @@ class Member:
         return Orders(
             mode=self.commanded_mode,
             armed=self.armed_by_us,
-            settling=self.pending > 0 or now_s < self.settle_until_s,
+            settling=self.pending > 0 or now_s < self.settle_until_s or self.busy,
             home=self.home_commanded,
         )
 
@@ -182,7 +182,11 @@ class Flight:
         if state.last_heard_s is None:
             return float("inf")
         t_s = self.clock.now_s() if now_s is None else now_s
-        stalled_s = sum(late_s for at_s, late_s in self.stalls if at_s > state.last_heard_s)
+        stalled_s = 0.0
+        for at_s, late_s in reversed(self.stalls):  # newest first; they are in time order
+            if at_s <= state.last_heard_s:
+                break
+            stalled_s += late_s
         return max(0.0, t_s - state.last_heard_s - stalled_s)
 
     def silent(self, state: VehicleState, now_s: float | None = None) -> bool:

@@ -59,7 +59,7 @@ class Orders:
 
     mode: str | None = None  # the mode we last commanded (None: none yet)
     armed: bool = False  # we armed it and have not disarmed it
-    settling: bool = False  # a command of ours is under way or just sent: not shown yet
+    settling: bool = False  # a command or action of ours is under way: not shown yet
     home: bool = False  # we asked it to come home or land
 
 

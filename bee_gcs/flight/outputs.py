@@ -200,4 +200,7 @@ def _gcs_stats(f: Flight) -> dict[str, float | None]:
         "tick_lateness_ms_p50": pct(lateness, 50, 1000.0),  # wall time
         "tick_lateness_ms_p99": pct(lateness, 99, 1000.0),
         "telemetry_age_s_p99": pct(f.telemetry_age_s, 99),  # mission time
+        # Ticks of the GCS late by more than 0.25 s (mission): it could not hold --speedup.
+        "stalls": len(f.stalls),
+        "stalled_s": round(sum(late_s for _, late_s in f.stalls), 3),
     }

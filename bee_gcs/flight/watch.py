@@ -47,7 +47,7 @@ async def watch(f: Flight) -> None:
     period_s = tick_s(f)
     async with asyncio.TaskGroup() as tg:
         due_wall_s = time.monotonic()
-        warned_s = -_STALL_WARN_EVERY_S
+        warned_s, unwarned = -_STALL_WARN_EVERY_S, 0
         while True:
             due_wall_s += f.clock.wall_s(period_s)
             await asyncio.sleep(max(0.0, due_wall_s - time.monotonic()))
@@ -56,14 +56,19 @@ async def watch(f: Flight) -> None:
             if late_s > _STALL_S:
                 f.stalls.append((now_s, late_s))
                 due_wall_s = time.monotonic()  # no burst of catch-up ticks
-                if now_s - warned_s >= _STALL_WARN_EVERY_S:
-                    warned_s = now_s
-                    log.warning(
-                        "the GCS fell %.1f s (mission) behind its clock at --speedup %g: "
-                        "silence is counted without it; lower --speedup if this repeats",
-                        late_s,
-                        f.clock.speedup,
-                    )
+                unwarned += 1
+            if unwarned and now_s - warned_s >= _STALL_WARN_EVERY_S:
+                worst_s = max(late for at_s, late in f.stalls if at_s > warned_s)
+                warned_s, unwarned = now_s, 0
+                log.warning(
+                    "the GCS fell behind its clock at --speedup %g (%d times, %d in all; "
+                    "worst %.1f s of mission time): silence is counted without it, but the "
+                    "vehicles' own timeouts are not; lower --speedup if this repeats",
+                    f.clock.speedup,
+                    sum(1 for at_s, _ in f.stalls if at_s > now_s - _STALL_WARN_EVERY_S),
+                    len(f.stalls),
+                    worst_s,
+                )
             grace_s = _swarm_silence_grace(f, now_s)
             for m in f.members:
                 judge_one(f, m, now_s, tg, grace_s=grace_s)

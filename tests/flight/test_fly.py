@@ -85,7 +85,11 @@ async def test_paper_mission_completes(autopilot: str, tmp_path: Path) -> None:
     mission = mission_for_tests(vehicles=5)
     # 10x, not more: at 20x a 3 s link_lost_s is 150 ms of wall time and PX4's 1 s offboard
     # timeout 50 ms, less than a loaded 2-core CI machine may take to schedule either process.
-    outcome, truth = await fly_with_stub(mission, tmp_path, autopilot=autopilot)
+    # PX4's own 1 s COM_OF_LOSS_T is 100 ms of wall time at 10x: a loaded machine stalls
+    # five vehicles' setpoint stream that long (we see it and put them back, test_authority),
+    # so here the stub waits 3 s before leaving OFFBOARD.
+    extra = ("--param", "COM_OF_LOSS_T=3") if autopilot == "px4" else ()
+    outcome, truth = await fly_with_stub(mission, tmp_path, autopilot=autopilot, extra_args=extra)
     assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots == 20
     assert_all_down(truth)
     doc = read_metrics(tmp_path)
