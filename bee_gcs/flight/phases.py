@@ -23,7 +23,6 @@ from bee_gcs.errors import (
     CommandRejectedError,
     CommandTimeoutError,
     MissionFailedError,
-    present,
 )
 from bee_gcs.flight import actions
 from bee_gcs.flight.context import Flight, Member
