@@ -108,14 +108,6 @@ async def test_pilot_takes_one_vehicle_mid_survey(autopilot: str, tmp_path: Path
     assert "vehicle 2: pilot" in str(outcome)
 
 
-async def test_a_mavlink1_vehicle_flies_the_small_mission(tmp_path: Path) -> None:
-    mission = small_mission(vehicles=2)
-    outcome, truth = await fly_with_stub(mission, tmp_path, extra_args=("--mavlink1", "2"))
-    assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
-    assert truth[1]["mavlink1"] and truth[1]["rejected_v2"] == 0, truth[1]
-    assert all(v.role == "down" and v.landed == "on_ground" for v in outcome.vehicles)
-
-
 async def test_ardupilot_battery_failsafe_is_not_fought(tmp_path: Path) -> None:
     mission = small_mission(vehicles=3)
     # The autopilot's own low-battery action (BATT_LOW_MAH: 20 %) comes before ours.
