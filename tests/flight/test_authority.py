@@ -18,7 +18,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_stub.process import Stub
-from tests.flight.helpers import small_mission, until
+from tests.flight.helpers import read_metrics, small_mission, until
 from tests.flight.test_fly import fly_with_stub, wait_surveying
 from tests.flight.test_mqtt_flight import ack_of, base_of, send, with_mqtt
 from tests.mqtt.broker import Broker, listening
@@ -215,3 +215,20 @@ async def test_operator_rejoin_hands_the_vehicle_back(broker: Broker, tmp_path: 
     v2 = next(v for v in outcome.vehicles if v.sysid == 2)
     assert any("handed back by the operator" in f for f in v2.failsafes), v2.failsafes
     assert v2.role == "down" and not truth[1]["armed"], (v2, truth[1])
+
+
+async def test_a_gcs_stall_longer_than_link_lost_loses_nobody(tmp_path: Path) -> None:
+    """A speedup the machine cannot hold for a moment: warned about, no vehicle lost."""
+    mission = small_mission(vehicles=2)
+
+    async def stall(stub: Stub) -> None:
+        await wait_surveying(stub, 1)
+        # 0.5 s of wall time at 10x: 5 s of mission time, past link_lost_s (3 s). The
+        # GCS is starved (this test runs in its event loop); the vehicles were fine.
+        time.sleep(0.5)  # noqa: ASYNC251
+
+    outcome, _ = await fly_with_stub(mission, tmp_path, during=stall)
+    assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
+    assert not any("link lost" in f for v in outcome.vehicles for f in v.failsafes)
+    (run,) = read_metrics(tmp_path)["runs"]
+    assert run["gcs"]["stalls"] >= 1 and run["gcs"]["stalled_s"] >= 4.0, run["gcs"]
