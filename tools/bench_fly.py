@@ -44,6 +44,7 @@ log = logging.getLogger("bench_fly")
 
 _SPACING_M = 6.0
 _ALL_CPUS = os.sched_getaffinity(0)
+_STATUS_CHARS = 200
 
 
 def bench_mission(n: int, survey_s: float, *, networks: int = 1) -> Mission:
@@ -118,6 +119,8 @@ async def run_one(
             except* BeeGcsError as group:
                 exc = group.exceptions[0]
                 status = f"{type(exc).__name__}: {exc}"
+                if len(status) > _STATUS_CHARS:  # every vehicle's reason: the first few
+                    status = status[:_STATUS_CHARS] + " ..."
             cpu_s, wall_s = time.process_time() - cpu0, time.monotonic() - wall0
             if one_core:
                 os.sched_setaffinity(0, _ALL_CPUS)
