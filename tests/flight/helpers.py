@@ -10,8 +10,12 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, TypeVar
 
+from bee_gcs.flight.context import Flight, FlyOptions, Member
+from bee_gcs.link.router import Router, RouterParams
+from bee_gcs.link.vehicle import VehicleLink
 from bee_gcs.mission import Hotspot, Mission
 from bee_gcs.mission_file import load_mission
+from bee_gcs.model import MissionClock
 
 T = TypeVar("T")
 
@@ -87,3 +91,20 @@ def tlog_types(path: Path) -> set[str]:
     finally:
         log.close()
     return types
+
+
+def a_flight(out_dir: Path, *, vehicles: int = 2, speedup: float = 1.0) -> Flight:
+    """A `Flight` over the small mission with real links, no network: its members in the plan."""
+    mission = small_mission(vehicles=vehicles)
+    clock = MissionClock(speedup=speedup)
+    f = Flight(
+        mission,
+        FlyOptions(out_dir=out_dir, speedup=speedup),
+        router=Router(RouterParams(max_vehicles=vehicles), clock=clock),
+        clock=clock,
+    )
+    f.members = [
+        Member(i, VehicleLink(i + 1, clock=clock), clock=clock, role="plan")
+        for i in range(vehicles)
+    ]
+    return f

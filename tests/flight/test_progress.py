@@ -15,27 +15,9 @@ import numpy as np
 import pytest
 
 from bee_gcs.coverage import survey_floor_m
-from bee_gcs.flight.context import Flight, FlyOptions, Member
+from bee_gcs.flight.context import Flight
 from bee_gcs.flight.survey import STALL_STEPS, _watch_progress
-from bee_gcs.link.router import Router, RouterParams
-from bee_gcs.link.vehicle import VehicleLink
-from bee_gcs.model import MissionClock
-from tests.flight.helpers import small_mission
-
-
-def a_flight(tmp_path: Path, n: int = 2) -> Flight:
-    mission = small_mission(vehicles=n)
-    clock = MissionClock()
-    f = Flight(
-        mission,
-        FlyOptions(out_dir=tmp_path),
-        router=Router(RouterParams(max_vehicles=n), clock=clock),
-        clock=clock,
-    )
-    f.members = [
-        Member(i, VehicleLink(i + 1, clock=clock), clock=clock, role="plan") for i in range(n)
-    ]
-    return f
+from tests.flight.helpers import a_flight
 
 
 def steps(f: Flight, count: int, *, moving: int | None = None) -> str:
