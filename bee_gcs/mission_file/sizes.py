@@ -19,17 +19,24 @@ BYTES_PER_VEHICLE = 64 * 1024  # a link with its buffers and tasks, a track, pla
 BYTES_PER_HOTSPOT = 1024  # tables, k-d trees, placements
 SHARE_OF_MEMORY = 0.5  # the rest is the OS, the plots' libraries and other programs
 
-_CGROUP_LIMIT = Path("/sys/fs/cgroup/memory.max")
+# The container's memory limit: cgroup v2, then v1 ("max" or a huge number: none).
+_CGROUP_LIMITS = (
+    Path("/sys/fs/cgroup/memory.max"),
+    Path("/sys/fs/cgroup/memory/memory.limit_in_bytes"),
+)
 
 
 def machine_memory_bytes() -> int:
     """Physical memory, or the container's limit where that is lower."""
     total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    try:
-        limit = _CGROUP_LIMIT.read_text(encoding="ascii").strip()
-    except OSError:
-        return total
-    return min(total, int(limit)) if limit.isdigit() else total
+    for path in _CGROUP_LIMITS:
+        try:
+            limit = path.read_text(encoding="ascii").strip()
+        except OSError:
+            continue
+        if limit.isdigit():
+            total = min(total, int(limit))
+    return total
 
 
 def format_bytes(n: float) -> str:
