@@ -271,7 +271,7 @@ def _number(name: str, key: str, value: Any) -> float:
 
 
 _VEHICLE_ID = (
-    f"a vehicle id: a sysid 1..254, plus {CONNECTION_ID_STRIDE} per connection after the first"
+    f"a vehicle id: a sysid 1..254, plus {CONNECTION_ID_STRIDE} per other network with that sysid"
 )
 _MAX_CONNECTIONS = 1000
 

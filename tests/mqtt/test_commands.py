@@ -29,7 +29,7 @@ from bee_gcs.mission import Grid
 from bee_gcs.mqtt.payloads import read_command
 
 GRID = Grid(100, 50, 10.0)  # x 0..99, y 0..49
-VEHICLE_ID = "a vehicle id: a sysid 1..254, plus 1000 per connection after the first"
+VEHICLE_ID = "a vehicle id: a sysid 1..254, plus 1000 per other network with that sysid"
 ORIGIN = Origin()
 
 
