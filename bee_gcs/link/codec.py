@@ -127,6 +127,17 @@ def message_id(name: str) -> int:
     return int(getattr(mavlink, f"MAVLINK_MSG_ID_{name}"))
 
 
+def tracking_geo(msg: Any) -> tuple[float, float, float, float] | None:
+    """CAMERA_TRACKING_GEO_STATUS to (lat_deg, lon_deg, alt_m, h_acc_m); None without a
+    position (tracking not active, lat/lon 0 or out of range). Unknown alt/h_acc: NaN."""
+    if msg.tracking_status != mavlink.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE:
+        return None
+    lat, lon = msg.lat / 1e7, msg.lon / 1e7
+    if (msg.lat == 0 and msg.lon == 0) or abs(lat) > 90.0 or abs(lon) > 180.0:
+        return None
+    return lat, lon, float(msg.alt), float(msg.h_acc)
+
+
 class _Capture:
     """The `file` pymavlink writes packed frames to: we take them back."""
 

@@ -7,7 +7,8 @@ when signing); a vehicle is answered unicast at the peer its packets come
 from. Frames from sysids that are not ours are counted and ignored. A second
 source claiming a sysid on one connection is an `IdentityConflict`
 (`link/identity.py`): recorded, announced through `conflict_heard`, and its
-frames kept out of the vehicle's state. The router also owns the two
+frames kept out of the vehicle's state. A vehicle's camera components (compid 100..105)
+feed `camera` (`link/camera.py`), never the state. The router also owns the two
 fixed-rate loops of the link: GCS HEARTBEAT and the setpoint stream (which
 also carries each vehicle's spaced resends).
 """
@@ -23,6 +24,7 @@ from dataclasses import dataclass, field
 
 from bee_gcs.errors import SigningError
 from bee_gcs.link import codec as mav
+from bee_gcs.link.camera import CAMERA_COMPIDS, CameraDetection, CameraReports
 from bee_gcs.link.codec import Codec, Frame, FrameKind
 from bee_gcs.link.identity import CONFLICT_WINDOW_S, IdentityConflict, next_vehicle_id
 from bee_gcs.link.tlog import TlogWriter
@@ -77,6 +79,7 @@ class Router:
         self.signing_refused: dict[str, int] = {}  # MAVLink 1 peer label -> sysid, with signing
         self.ignored_sysids: Counter[int] = Counter()
         self.ignored_components = 0
+        self.camera = CameraReports()  # the vehicles' cameras' detections, for the flight
         self.new_vehicle = asyncio.Event()  # set whenever a vehicle joins
         self.tick_lateness_s: deque[float] = deque(maxlen=_LATENESS_KEPT)  # wall seconds
         for transport in transports:
@@ -160,6 +163,9 @@ class Router:
             self.vehicles[vid] = link
             log.info("vehicle %d heard on %s", vid, peer.label)
             self.new_vehicle.set()
+        if frame.kind is FrameKind.MESSAGE and frame.compid in CAMERA_COMPIDS:
+            self._camera(link, frame)  # its own sequence numbers: not the autopilot's state
+            return
         if frame.kind is FrameKind.MESSAGE and frame.compid != link.compid:
             self.ignored_components += 1
             return
@@ -175,6 +181,25 @@ class Router:
         link.handle(frame)
         if link.sequence_interleaved and link.conflict is None:
             self._conflict(link, peer, f"{peer.address} (a second sequence stream)")
+
+    def _camera(self, link: VehicleLink, frame: Frame) -> None:
+        """A frame of the vehicle's camera (from any peer on its connection: a companion
+        computer may have a radio of its own). Its HEARTBEAT is never an autopilot's."""
+        if frame.type == "HEARTBEAT":
+            self.camera.heard_camera(link.vehicle_id)
+        elif frame.type == "CAMERA_TRACKING_GEO_STATUS":
+            fix = mav.tracking_geo(frame.msg)
+            if fix is None:
+                self.camera.invalid += 1
+                return
+            lat, lon, alt, h_acc = fix
+            self.camera.report(
+                CameraDetection(
+                    link.vehicle_id, frame.compid, lat, lon, alt, h_acc, t_s=self._clock.now_s()
+                )
+            )
+        else:
+            self.ignored_components += 1
 
     def _moved(self, link: VehicleLink, peer: Peer, frame: Frame) -> bool:
         """Has the vehicle moved to `peer` (True), or does a second source claim it (False)?"""
