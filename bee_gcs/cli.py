@@ -16,7 +16,7 @@ from typing import Any, NoReturn, cast
 import numpy as np
 
 from bee_gcs import __version__
-from bee_gcs.coverage import CoverageState
+from bee_gcs.coverage import CoverageState, listed_only
 from bee_gcs.display import stderr_console
 from bee_gcs.errors import (
     AbortedError,
@@ -33,8 +33,9 @@ from bee_gcs.mission import Mission
 from bee_gcs.mission_file import load_mission
 from bee_gcs.optimiser import ALGORITHMS
 from bee_gcs.output_paths import check_output_dir, check_output_file
-from bee_gcs.report import IMAGE_SUFFIXES, write_heatmap
+from bee_gcs.report import IMAGE_SUFFIXES, posterior_path, write_heatmap, write_posterior
 from bee_gcs.simulate import SimulatedRun, run_once
+from bee_gcs.truth import load_truth
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -95,6 +96,12 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--max-steps", type=_positive_int, help="step cap (default: the mission's)")
     sim.add_argument("--json", type=Path, metavar="OUT.json", help="write the metrics JSON")
     sim.add_argument("--heatmap", type=Path, metavar="OUT.png", help="write the coverage heat map")
+    sim.add_argument(
+        "--truth",
+        type=Path,
+        metavar="TRUTH.geojson",
+        help="where the hotspots really are (default: drawn from the estimates per seed)",
+    )
 
     fly = sub.add_parser(
         "fly",
@@ -237,6 +244,7 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.heatmap:
         check_output_file("--heatmap", args.heatmap, suffixes=IMAGE_SUFFIXES)
     mission = load_mission(args.mission)
+    truth = None if args.truth is None else load_truth(args.truth, mission)
     algorithm = args.algorithm or mission.algorithm.name
     first = mission.seed if args.seed is None else args.seed
     seeds = list(range(first, first + args.runs))
@@ -251,6 +259,8 @@ def _simulate(args: argparse.Namespace) -> int:
                         algorithm=algorithm,
                         levy_weight=args.levy_weight,
                         max_steps=args.max_steps,
+                        truth=truth,
+                        keep_posterior=bool(args.heatmap) and not runs,
                     )
                 )
                 advance()
@@ -265,10 +275,23 @@ def _simulate(args: argparse.Namespace) -> int:
             args.heatmap,
             _merged(runs),
             title=f"{mission.name}: {algorithm}",
-            covered_runs=np.sum([r.coverage.covered for r in runs], axis=0),
+            covered_runs=np.sum([listed_only(r.coverage).covered for r in runs], axis=0),
             n_runs=len(runs),
         )
+        if runs[0].searches:
+            write_posterior(
+                posterior_path(args.heatmap),
+                runs[0].searches,
+                step_period_s=mission.step_period_s,
+                title=f"{mission.name}: {algorithm}, seed {runs[0].metrics.seed}",
+            )
     _print_summary(mission, algorithm, doc)
+    if "placed_all" in doc["summary"]:
+        if not doc["summary"]["placed_all"]:
+            cap = _cap(mission, args.max_steps)
+            print(f"bee-gcs: no run placed every true hotspot within {cap} steps", file=sys.stderr)
+            return EXIT_FAILED
+        return EXIT_OK
     if not doc["summary"]["completed"]:
         print(
             f"bee-gcs: no run covered every hotspot within {_cap(mission, args.max_steps)} steps",
@@ -288,9 +311,9 @@ def _merged(runs: Sequence[SimulatedRun]) -> CoverageState:
     The heat map's legend says so (covered in all K runs, in some, in none).
     """
     return replace(
-        runs[0].coverage,
+        listed_only(runs[0].coverage),
         visits=np.sum([r.coverage.visits for r in runs], axis=0),
-        covered=np.all([r.coverage.covered for r in runs], axis=0),
+        covered=np.all([listed_only(r.coverage).covered for r in runs], axis=0),
     )
 
 
@@ -339,6 +362,14 @@ def _print_summary(mission: Mission, algorithm: str, doc: dict[str, object]) -> 
         f"  median survey time {_seconds(summary['median_survey_time_s'], unit=' s')}"
         f"  median mission time {_seconds(summary['median_mission_time_s'], unit=' s')}"
     )
+    if "placed_all" in summary:
+        placed = [f"{r['placed']}/{r['n_true']}" for r in runs]
+        median_place = summary["median_time_to_place_all_s"]
+        print(
+            f"searching: sensors placed per run {' '.join(placed)}; every true hotspot in"
+            f" {summary['placed_all']}/{len(runs)} runs, median"
+            f" {'-' if median_place is None else f'{median_place:.1f} s'}"
+        )
 
 
 def _seconds(value: float | None, *, unit: str = "") -> str:

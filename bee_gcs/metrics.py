@@ -154,17 +154,19 @@ def document(mission: str, algorithm: str, runs: Sequence[RunMetrics]) -> dict[s
     steps = [float(r.steps_to_cover_all) for r in done if r.steps_to_cover_all is not None]
     survey = [r.survey_time_to_cover_all_s for r in done]
     mission_s = [r.mission_time_to_cover_all_s for r in done]
+    summary: dict[str, Any] = {
+        "completed": len(done),
+        "median_steps": _median(steps),
+        "median_time_s": _median(mission_s),  # deprecated: median_mission_time_s
+        "median_survey_time_s": _median(survey),
+        "median_mission_time_s": _median(mission_s),
+    }
+    summary.update(search_summary(runs))
     return {
         "mission": mission,
         "algorithm": algorithm,
         "runs": [r.to_json() for r in runs],
-        "summary": {
-            "completed": len(done),
-            "median_steps": _median(steps),
-            "median_time_s": _median(mission_s),  # deprecated: median_mission_time_s
-            "median_survey_time_s": _median(survey),
-            "median_mission_time_s": _median(mission_s),
-        },
+        "summary": summary,
     }
 
 
@@ -215,4 +217,17 @@ def search_fields(found: FoundState, coverage: CoverageState) -> dict[str, Any]:
             _round(float(np.nanmax(found.placed_t_s, initial=0.0))) if done else None
         ),
         "area_swept_fraction": _round(search.swept_fraction),
+    }
+
+
+def search_summary(runs: Sequence[RunMetrics]) -> dict[str, Any]:
+    """placed_all (runs that placed a sensor at every true hotspot) and their median time;
+    nothing for runs that did not search."""
+    if not runs or any("n_true" not in r.extra for r in runs):
+        return {}
+    times = [r.extra["time_to_place_all_s"] for r in runs]
+    done = [float(t) for t in times if t is not None]
+    return {
+        "placed_all": len(done),
+        "median_time_to_place_all_s": _round(statistics.median(done)) if done else None,
     }

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import html
 import json
+import math
 import os
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -25,6 +26,7 @@ from numpy.typing import NDArray
 from bee_gcs.coverage import BoolArray, CoverageState, FloatArray
 from bee_gcs.geo import Framed, cell_to_wgs84
 from bee_gcs.metrics import covered_hotspots
+from bee_gcs.search_state import SearchState
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -124,6 +126,54 @@ def write_heatmap(
     with _figure(path, size_in=(6.4, 5.6)) as ax:
         plot_heatmap(ax, coverage, title=title, covered_runs=covered_runs, n_runs=n_runs)
         ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+
+
+def posterior_path(heatmap: Path) -> Path:
+    """Where the posterior figure goes beside a heat map: `NAME.posterior.SUFFIX`."""
+    return heatmap.with_name(f"{heatmap.stem}.posterior{heatmap.suffix}")
+
+
+def write_posterior(
+    path: Path,
+    searches: Sequence[SearchState],
+    *,
+    step_period_s: float,
+    title: str | None = None,
+) -> None:
+    """The posterior over time: probability a listed hotspot is in a cell and still unfound.
+
+    Four snapshots (a quarter, half, three quarters of the run and its end) on
+    one colour scale, the first's maximum, so the search draining it shows.
+    """
+    picks = sorted({max(0, math.ceil(len(searches) * q) - 1) for q in (0.25, 0.5, 0.75, 1.0)})
+    frames = {k: searches[k].posterior_grid() for k in picks}
+    fig, axes = plt.subplots(1, len(picks), figsize=(3.2 * len(picks), 3.4), dpi=110)
+    axes_list = np.atleast_1d(axes).tolist()
+    try:
+        top = max(float(frames[picks[0]].max()), 1e-12)
+        image = None
+        for ax, k in zip(axes_list, picks, strict=True):
+            size_y, size_x = frames[k].shape
+            image = ax.imshow(
+                frames[k],
+                origin="lower",
+                cmap="viridis",
+                vmin=0.0,
+                vmax=top,
+                extent=(-0.5, size_x - 0.5, -0.5, size_y - 0.5),
+                interpolation="nearest",
+            )
+            ax.set_title(f"step {k + 1} ({(k + 1) * step_period_s:.0f} s)", fontsize=9)
+            ax.set_xlabel("x (cells)")
+        axes_list[0].set_ylabel("y (cells)")
+        if image is not None:
+            fig.colorbar(image, ax=axes_list, fraction=0.02, pad=0.02, label="P(unfound hotspot)")
+        if title:
+            fig.suptitle(f"{title}: posterior still unfound", fontsize=10)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, metadata={"Software": None})
+    finally:
+        plt.close(fig)
 
 
 def placements_geojson(

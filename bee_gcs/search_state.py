@@ -65,23 +65,47 @@ class SearchState:
         left: FloatArray = np.bincount(self.support_owner, self.support_left, k).astype(float)
         return left
 
-    def support_mass(self) -> FloatArray:
-        """Posterior mass of each support point: P(its estimate is real, unfound and there)."""
+    def _scale(self) -> FloatArray:
+        """p_j / (1 - p_j + p_j S_j): prior mass left to posterior probability, 0 once resolved."""
         left = self._left()
         p = self.est_p_exists
         with np.errstate(invalid="ignore", divide="ignore"):
             scale = np.where(left > 0.0, p / (1.0 - p + p * left), 0.0)
-        scale = np.where(self.est_resolved, 0.0, scale)
-        result: FloatArray = self.support_left * scale[self.support_owner]
+        result: FloatArray = np.where(self.est_resolved, 0.0, scale)
+        return result
+
+    def support_mass(self) -> FloatArray:
+        """Posterior mass of each support point: P(its estimate is real, unfound and there)."""
+        result: FloatArray = self.support_left * self._scale()[self.support_owner]
         return result
 
     def posterior_grid(self) -> FloatArray:
-        """(size_y, size_x): probability a listed hotspot is in the cell and still unfound."""
-        grid = np.zeros(self.passes.shape)
+        """(size_y, size_x): probability a listed hotspot is in the cell and still unfound.
+
+        Each estimate's Gaussian evaluated at the cell centres (an exact one in
+        its nearest cell), times (1 - p_detect)^(passes over the centre), scaled
+        by its posterior: a picture of the same posterior as the support points.
+        """
         size_y, size_x = self.passes.shape
-        ix = np.clip(np.rint(self.support_xy[:, 0]).astype(np.int64), 0, size_x - 1)
-        iy = np.clip(np.rint(self.support_xy[:, 1]).astype(np.int64), 0, size_y - 1)
-        np.add.at(grid, (iy, ix), self.support_mass())
+        gy, gx = np.mgrid[0:size_y, 0:size_x].astype(np.float64)
+        seen = (1.0 - self.p_detect) ** self.passes * self.in_area
+        grid = np.zeros((size_y, size_x))
+        left = self._left()
+        for j, scale in enumerate(self._scale().tolist()):
+            if scale <= 0.0 or left[j] <= 0.0:
+                continue
+            (x, y), sigma = self.est_xy[j], float(self.est_sigma[j])
+            if sigma <= 0.0:
+                ix, iy = min(max(round(x), 0), size_x - 1), min(max(round(y), 0), size_y - 1)
+                grid[iy, ix] += scale * left[j]
+                continue
+            density = np.exp(-0.5 * ((gx - x) ** 2 + (gy - y) ** 2) / sigma**2) * self.in_area
+            total = float(density.sum())
+            if total > 0.0:
+                prior = density / total
+                # The prior mass not ruled out by the passes, shared in proportion to what is left.
+                here = prior * seen
+                grid += scale * left[j] * here / max(float(here.sum()), 1e-300)
         return grid
 
     @property

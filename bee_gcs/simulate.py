@@ -13,7 +13,7 @@ from bee_gcs.errors import present
 from bee_gcs.metrics import RunMetrics, advance_tracks, initial_tracks, run_metrics, search_fields
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser import Planner, make_planner
-from bee_gcs.search_state import is_uncertain
+from bee_gcs.search_state import SearchState, is_uncertain
 from bee_gcs.truth import Truth, draw_truth, truth_rng
 
 
@@ -23,7 +23,8 @@ class SimulatedRun:
     coverage: cov.CoverageState
     tracks_xy: np.ndarray  # (steps + 1, n, 2) cells, the start included
     found: fnd.FoundState | None = None  # when searching: the truth and what was found of it
-    posterior_xy: tuple[np.ndarray, ...] = ()  # when searching: the posterior grid every step
+    # With keep_posterior: the search state after every step (immutable values, shared not copied).
+    searches: tuple[SearchState, ...] = ()
 
 
 def run_once(
@@ -37,6 +38,7 @@ def run_once(
     truth: Truth | None = None,
     planner: Planner | None = None,
     keep_posterior: bool = False,
+    idle_stop: int | None = None,
 ) -> SimulatedRun:
     """Fly one seeded run until every hotspot is covered (searching: every true one has a
     sensor) or the step cap is hit.
@@ -44,7 +46,9 @@ def run_once(
     The run searches when the mission is uncertain or `truth` is given; without
     `truth` one is drawn from the estimates (`bee_gcs.truth`). The planner
     (`planner`, else `make_planner(algorithm)`) sees the coverage only, never
-    the truth.
+    the truth. With `idle_stop`, the run also ends once no vehicle has moved
+    for that many steps in a row (every planner holds when it has nothing left
+    to do, so the rest of the cap would change nothing).
     """
     rng = np.random.default_rng(seed)
     if planner is None:
@@ -64,13 +68,15 @@ def run_once(
     detector = fnd.detector_rng(seed)
     if searching:
         found = fnd.initial(draw_truth(mission, truth_rng(seed)) if truth is None else truth, n)
-    posteriors = []
+    posteriors: list[SearchState] = []
     # The launch point is shared in simulate, so separation is measured from the first step on.
     tracks = initial_tracks(n, positions)
     history = [positions]
     cap = max_steps if max_steps is not None else mission.limits.max_steps
+    idle = 0
     for step in range(1, cap + 1):
         setpoints = planner.step(positions, coverage, active)
+        idle = idle + 1 if np.array_equal(setpoints, positions) else 0
         t_s = step * mission.step_period_s
         if found is not None:
             search = present(coverage.search, "the coverage's search state")
@@ -92,8 +98,10 @@ def run_once(
         positions = setpoints
         history.append(positions)
         if keep_posterior and coverage.search is not None:
-            posteriors.append(coverage.search.posterior_grid())
+            posteriors.append(coverage.search)
         if coverage.all_covered if found is None else found.all_placed:
+            break
+        if idle_stop is not None and idle >= idle_stop:
             break
     extra = None if found is None else search_fields(found, coverage)
     # The first setpoint goes out at t = 0; there is no connect or take-off before it.
@@ -110,7 +118,7 @@ def run_once(
         coverage=coverage,
         tracks_xy=np.stack(history),
         found=found,
-        posterior_xy=tuple(posteriors),
+        searches=tuple(posteriors),
     )
 
 

@@ -268,73 +268,97 @@ class SearchPlanner:
         scouts = np.flatnonzero(active & (self._mode == _SCOUT))
         if scouts.size == 0:
             return
-        unseen = search.in_area & (search.passes == 0)
-        uy, ux = np.nonzero(unseen)
-        cells = np.column_stack((ux, uy)).astype(np.float64)
         # Prior of one unlisted hotspot spread over the area, as for attributing detections.
         per_cell = 1.0 / max(1, int(np.count_nonzero(search.in_area)))
+        unseen = (search.in_area & (search.passes == 0)).astype(np.float64)
         step = self._final.max_step
+        r = search.detect_radius
         for i in scouts.tolist():
             goal = self._goal[i]
             here = positions[i]
             if np.isnan(goal[0]) or np.linalg.norm(goal - here) <= step:
                 fresh = np.where(search.support_in_view[i], 0.0, mass)
-                gain = np.zeros(search.support_xy.shape[0])
-                for idx, adjacent in zip(self._points, self._adjacent, strict=True):
-                    gain[idx] = adjacent @ fresh[idx]
-                self._goal[i] = self._scout_goal(here, cells, per_cell, gain, fresh, search)
+                value = per_cell * unseen + _raster(search.support_xy, fresh, unseen.shape)
+                self._goal[i] = self._scout_goal(here, value, unseen, fresh, search)
             desired[i] = self._goal[i]
             # The next scout goes elsewhere: what this one will see is no longer to be had.
-            seen = np.linalg.norm(search.support_xy - self._goal[i], axis=1) <= search.detect_radius
+            seen = np.linalg.norm(search.support_xy - self._goal[i], axis=1) <= r
             mass = np.where(seen, mass * (1.0 - search.p_detect), mass)
-            if cells.shape[0]:
-                cells = cells[np.linalg.norm(cells - self._goal[i], axis=1) > search.detect_radius]
+            gx, gy = self._goal[i]
+            y0, y1 = max(0, int(gy - r)), max(0, int(gy + r) + 1)
+            x0, x1 = max(0, int(gx - r)), max(0, int(gx + r) + 1)
+            unseen[y0:y1, x0:x1] = 0.0
 
     def _scout_goal(
         self,
         here: FloatArray,
-        cells: FloatArray,
-        per_cell: float,
-        gain: FloatArray,
+        value: FloatArray,
+        unseen: FloatArray,
         mass: FloatArray,
         search: SearchState,
     ) -> FloatArray:
-        """The candidate with the most expected finds per step of flight.
+        """The candidate with the most expected finds under its footprint per step of flight.
 
-        Candidates: the richest support point of the posterior's remainder and the
-        nearest unseen cell; with the colony, also the ends of `scout_draws` Levy
-        flights from here, each scored by the remainder and the unseen cells under it.
+        `value` is the expected number of hotspots per cell (the posterior's
+        remainder of the listed ones and the unlisted prior on unseen cells).
+        Candidates: the richest support point of the remainder and the nearest
+        unseen cell; with the colony, also the ends of `scout_draws` Levy flights
+        from here.
         """
         step = self._final.max_step
-        r = search.detect_radius
-        cands: list[tuple[FloatArray, float]] = []
-        if gain.size and np.any(gain > 0.0):
+        table = _summed(value)
+        cands: list[FloatArray] = []
+        if np.any(mass > 0.0):
             d = np.linalg.norm(search.support_xy - here, axis=1)
-            best = int(np.argmax(gain / (1.0 + d / step)))
-            cands.append((search.support_xy[best], float(gain[best])))
-        if cells.shape[0]:
-            d = np.linalg.norm(cells - here, axis=1)
-            near = cells[int(np.argmin(d))]
-            count = np.count_nonzero(np.linalg.norm(cells - near, axis=1) <= r)
-            cands.append((near, per_cell * count))
-        if self._p.colony and cells.shape[0]:
-            jumps = (
-                levy_steps(
-                    present(self._rng, "the planner's generator"),
-                    int(self._p.scout_draws),
-                    weight=self._levy_weight,
-                    beta=self._p.scout_levy_beta,
-                )
-                * step
+            cands.append(search.support_xy[int(np.argmax(mass / (1.0 + d / step)))])
+        uy, ux = np.nonzero(unseen)
+        if ux.size:
+            d_sq = (ux - here[0]) ** 2 + (uy - here[1]) ** 2
+            k = int(np.argmin(d_sq))
+            cands.append(np.array([ux[k], uy[k]], dtype=np.float64))
+        if self._p.colony:
+            jumps = levy_steps(
+                present(self._rng, "the planner's generator"),
+                int(self._p.scout_draws),
+                weight=self._levy_weight,
+                beta=self._p.scout_levy_beta,
             )
-            for end in here + jumps:
-                under = np.linalg.norm(cells - end, axis=1) <= r
-                listed = float(mass[np.linalg.norm(search.support_xy - end, axis=1) <= r].sum())
-                cands.append((end, per_cell * int(np.count_nonzero(under)) + listed))
+            cands.extend(here + jumps * step)
         if not cands:
             return here.copy()
-        scores = [v / (1.0 + float(np.linalg.norm(c - here)) / step) for c, v in cands]
-        return np.asarray(cands[int(np.argmax(scores))][0], dtype=np.float64).copy()
+        points = np.asarray(cands, dtype=np.float64)
+        under = _box_sums(table, points, search.detect_radius)
+        scores = under / (1.0 + np.linalg.norm(points - here, axis=1) / step)
+        best: FloatArray = points[int(np.argmax(scores))].copy()
+        return best
+
+
+def _raster(xy: FloatArray, mass: FloatArray, shape: tuple[int, ...]) -> FloatArray:
+    """Point masses summed into the cells (size_y, size_x) nearest them."""
+    grid = np.zeros(shape)
+    ix = np.clip(np.rint(xy[:, 0]).astype(np.int64), 0, shape[1] - 1)
+    iy = np.clip(np.rint(xy[:, 1]).astype(np.int64), 0, shape[0] - 1)
+    np.add.at(grid, (iy, ix), mass)
+    return grid
+
+
+def _summed(grid: FloatArray) -> FloatArray:
+    """Summed-area table with a zero first row and column."""
+    table = np.zeros((grid.shape[0] + 1, grid.shape[1] + 1))
+    table[1:, 1:] = grid.cumsum(axis=0).cumsum(axis=1)
+    return table
+
+
+def _box_sums(table: FloatArray, points: FloatArray, radius: float) -> FloatArray:
+    """Sum of the grid over the square of half-side `radius` about each point (cells)."""
+    size_y, size_x = table.shape[0] - 1, table.shape[1] - 1
+    x0 = np.clip(np.ceil(points[:, 0] - radius), 0, size_x).astype(np.int64)
+    x1 = np.clip(np.floor(points[:, 0] + radius) + 1, 0, size_x).astype(np.int64)
+    y0 = np.clip(np.ceil(points[:, 1] - radius), 0, size_y).astype(np.int64)
+    y1 = np.clip(np.floor(points[:, 1] + radius) + 1, 0, size_y).astype(np.int64)
+    x1, y1 = np.maximum(x1, x0), np.maximum(y1, y0)
+    sums: FloatArray = table[y1, x1] - table[y0, x1] - table[y1, x0] + table[y0, x0]
+    return sums
 
 
 def make(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -241,3 +242,46 @@ def test_load_truth_names_file_line_and_field_for_every_bad_point(tmp_path: Path
     assert len(lines) == 2
     assert lines[0].startswith(f"{path}:4:") and "features[0]" in lines[0] and "weight" in lines[0]
     assert "features[1]" in lines[1] and "outside" in lines[1]
+
+
+def test_simulate_truth_flag_writes_the_search_fields_and_the_posterior(tmp_path: Path) -> None:
+    from bee_gcs.cli import main
+    from bee_gcs.mission_file import load_mission
+
+    src = Path(__file__).resolve().parents[2] / "missions" / "paper-20-hotspots.yaml"
+    text = re.sub(r"(\{x: [^}]*)weight: ", r"\1sigma_m: 20, weight: ", src.read_text("utf-8"))
+    mission_path = tmp_path / "m.yaml"
+    mission_path.write_text(text, encoding="utf-8")
+    mission = load_mission(mission_path)
+    h = mission.hotspots
+    truth = _truth_file(
+        tmp_path / "truth.geojson",
+        mission,
+        [_point(mission, h[0].x + 1.0, h[0].y, estimate=0), _point(mission, 90.0, 95.0)],
+    )
+    out, png = tmp_path / "out.json", tmp_path / "heat.png"
+    argv = ["simulate", str(mission_path), "--truth", str(truth), "--json", str(out)]
+    argv += ["--algorithm", "abc-search"]
+    assert main([*argv, "--heatmap", str(png), "--max-steps", "400"]) == 0
+    doc = json.loads(out.read_text())
+    run = doc["runs"][0]
+    assert run["n_true"] == 2 and run["placed"] == 2 and run["unlisted_found"] == 1
+    assert run["n_hotspots"] == 20
+    assert doc["summary"]["placed_all"] == 1
+    assert (tmp_path / "heat.posterior.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_simulate_names_the_bad_point_of_a_truth_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from bee_gcs.cli import main
+
+    src = Path(__file__).resolve().parents[2] / "missions" / "paper-20-hotspots.yaml"
+    bad = tmp_path / "truth.geojson"
+    bad.write_text(
+        '{"type": "FeatureCollection", "features": [\n'
+        '{"type": "Feature", "geometry": {"type": "Point"}}]}'
+    )
+    assert main(["simulate", str(src), "--truth", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}:2:1: features[0]: geometry" in err
