@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bee_gcs.coverage import CoverageState
-from bee_gcs.mission import Mission
+from bee_gcs.mission import Mission, SearchArea
 from bee_gcs.optimiser.avoidance import FinalStage
 from bee_gcs.optimiser.params import build_params, knob
 from bee_gcs.optimiser.spatial import limit_step
@@ -46,13 +46,37 @@ class LawnmowerParams:
     )
 
 
-def lane_ys(size_y: int, cover_radius: float, overlap: float) -> FloatArray:
-    """Lane ordinates such that every y in [0, size_y - 1] is within the cover radius of one."""
-    extent = float(size_y - 1)
+def lane_ys(
+    size_y: int, cover_radius: float, overlap: float, y_range: tuple[float, float] | None = None
+) -> FloatArray:
+    """Lane ordinates such that every y in [0, size_y - 1] (or `y_range`) is within the cover
+    radius of one."""
+    lo, hi = (0.0, float(size_y - 1)) if y_range is None else y_range
+    extent = hi - lo
     spacing = 2.0 * cover_radius * (1.0 - overlap)
     count = max(1, math.ceil(extent / spacing)) if spacing > 0.0 else 1
-    ys: FloatArray = (np.arange(count, dtype=np.float64) + 0.5) * (extent / count)
+    ys: FloatArray = (np.arange(count, dtype=np.float64) + 0.5) * (extent / count) + lo
     return ys
+
+
+def lane_extents(
+    lanes: FloatArray, area: SearchArea | None, x_end: float
+) -> tuple[FloatArray, FloatArray]:
+    """Each lane's first and last x inside the search area's exterior ([0, x_end] without one)."""
+    lo, hi = np.zeros(lanes.size), np.full(lanes.size, x_end)
+    if area is None:
+        return lo, hi
+    ring = np.asarray(area.exterior, dtype=np.float64)
+    a, b = ring, np.roll(ring, -1, axis=0)
+    for i, y in enumerate(lanes.tolist()):
+        cross = (a[:, 1] > y) != (b[:, 1] > y)
+        if not np.any(cross):
+            lo[i] = hi[i] = float(np.clip(ring[:, 0].mean(), 0.0, x_end))
+            continue
+        ax, ay, bx, by = a[cross, 0], a[cross, 1], b[cross, 0], b[cross, 1]
+        xs = np.clip(ax + (y - ay) * (bx - ax) / (by - ay), 0.0, x_end)
+        lo[i], hi[i] = float(xs.min()), float(xs.max())
+    return lo, hi
 
 
 class LawnmowerPlanner:
@@ -62,8 +86,19 @@ class LawnmowerPlanner:
 
     def __init__(self, mission: Mission, params: LawnmowerParams) -> None:
         self._final = FinalStage.for_mission(mission)
-        self._lanes = lane_ys(mission.grid.size_y, float(mission.cover_radius), params.overlap)
+        area = mission.search_area
+        y_range = None
+        if area is not None:
+            ys = [p[1] for p in area.exterior]
+            y_range = (max(0.0, min(ys)), min(float(mission.grid.size_y - 1), max(ys)))
+        self._lanes = lane_ys(
+            mission.grid.size_y, float(mission.cover_radius), params.overlap, y_range
+        )
         self._x_end = float(mission.grid.size_x - 1)
+        # Each lane's ends: the grid's edges, or where the lane meets the search area.
+        self._lo, self._hi = lane_extents(self._lanes, area, self._x_end)
+        # With a search area: each vehicle's last position, to tell a lane blocked by it.
+        self._stuck = None if area is None else np.full((mission.vehicles.count, 2), np.nan)
         self._done = np.zeros(self._lanes.size, dtype=np.bool_)
         self._active = np.zeros(0, dtype=np.bool_)
         # Per vehicle: its block of lanes as a slice [_next, _stop) of _order, the
@@ -124,8 +159,9 @@ class LawnmowerPlanner:
         self._next[has] += 1
         self._lane[has] = lane
         self._sweeping[has] = False
-        near_left = positions[has, 0] <= self._x_end / 2.0
-        self._goal_x[has] = np.where(near_left, 0.0, self._x_end)
+        lo, hi = self._lo[lane], self._hi[lane]
+        near_left = positions[has, 0] <= (lo + hi) / 2.0
+        self._goal_x[has] = np.where(near_left, lo, hi)
 
     def _advance(self, idx: IntArray, positions: FloatArray) -> FloatArray:
         """Each vehicle's point one step along its lane route; lane ends are flown exactly."""
@@ -140,13 +176,23 @@ class LawnmowerPlanner:
         step = limit_step(goal, here, self._final.max_step)
         d = goal - here
         reached = np.hypot(d[:, 0], d[:, 1]) <= self._final.max_step + _REACHED
+        if self._stuck is not None:
+            if self._stuck.shape[0] < positions.shape[0]:
+                self._stuck = np.full(positions.shape, np.nan)
+            # Inside a search area a lane can run into a hole or a notch, where the final stage
+            # stops the vehicle: a vehicle that did not move since the last step is as far as
+            # that lane goes.
+            stuck = np.hypot(*(here - self._stuck[on]).T) <= _REACHED
+            reached |= stuck
+            self._stuck[on] = here
         # Arriving at the entry end starts the sweep toward the far end; arriving at
         # the far end finishes the lane.
         sweeping = self._sweeping[on]
         entering = on[reached & ~sweeping]
         finishing = on[reached & sweeping]
         self._sweeping[entering] = True
-        self._goal_x[entering] = self._x_end - self._goal_x[entering]
+        lane = self._lane[entering]
+        self._goal_x[entering] = (self._lo[lane] + self._hi[lane]) - self._goal_x[entering]
         self._done[self._lane[finishing]] = True
         self._lane[finishing] = -1
         pos_in = np.searchsorted(idx, on)

@@ -93,3 +93,32 @@ def test_every_setpoint_of_every_planner_stays_in_the_search_area(
         assert area.contains(setpoints).all(), (step, setpoints)
         state = cov.advance(state, positions, setpoints, t_s=step, step=step)
         positions = setpoints
+
+
+def test_the_lawnmower_sweeps_a_convex_search_area_and_covers_every_hotspot_in_it() -> None:
+    diamond = SearchArea(exterior=((20.0, 2.0), (38.0, 20.0), (20.0, 38.0), (2.0, 20.0)))
+    spots = ((20.0, 5.0), (34.0, 20.0), (20.0, 35.0), (6.0, 20.0), (20.0, 20.0), (27.0, 27.0))
+    mission = Mission(
+        name="diamond",
+        path="<test>",
+        grid=Grid(40, 40, cell_m=10.0),
+        start=(20.0, 4.0),
+        hotspots=tuple(Hotspot(x, y) for x, y in spots),
+        vehicles=Vehicles(count=2),
+        cover_radius=3.0,
+        max_step=5.0,
+        search_area=diamond,
+    )
+    area = Area.for_mission(mission)
+    planner = make_planner("lawnmower", mission, np.random.default_rng(0))
+    positions = np.tile(np.asarray(mission.start, dtype=np.float64), (2, 1))
+    state = cov.for_mission(mission)
+    active = np.ones(2, dtype=np.bool_)
+    for step in range(1, 200):
+        setpoints = planner.step(positions, state, active)
+        assert area.contains(setpoints).all()
+        state = cov.advance(state, positions, setpoints, t_s=step, step=step)
+        positions = setpoints
+        if state.all_covered:
+            break
+    assert state.all_covered
