@@ -40,23 +40,29 @@ def support_points(
     mu: FloatArray,
     sigma: FloatArray,
     inside: Callable[[FloatArray], BoolArray],
-    spacing_max: float,
-) -> tuple[FloatArray, IntArray, FloatArray]:
-    """Support points (P, 2), the estimate each belongs to (P,), prior masses (P,) per estimate 1.
+    radius: float,
+) -> tuple[FloatArray, IntArray, FloatArray, FloatArray]:
+    """Support points (P, 2), their estimate (P,), prior masses (P,; 1 per estimate), reach (P,).
 
-    A square lattice about mu_j out to `_REACH_SIGMAS` sigma_j, spaced
-    sigma_j / 1.5 (at most `spacing_max`, at least half a cell), each point
-    weighted by the Gaussian density; points outside the area (`inside` is
-    False) are dropped and the rest renormalised (the prior truncated to the
-    area). An exact estimate, or one whose every point is outside, is its centre.
+    A square lattice about mu_j out to `_REACH_SIGMAS` sigma_j, spaced h =
+    sigma_j / 1.5 but at most half the footprint `radius` (and at least
+    `_SPACING_MIN` cells), each point weighted by the Gaussian density; points
+    outside the area (`inside` is False) are dropped and the rest renormalised
+    (the prior truncated to the area). An exact estimate, or one whose every
+    point is outside, is its centre.
+
+    A point stands for the h x h square about it, so a pass rules its mass out
+    only when the footprint covers that whole square: within its *reach*,
+    `radius - h / sqrt(2)` (`radius` for an exact point). The posterior then
+    never writes off a place the camera did not see, whatever the lattice.
     """
     mu = np.asarray(mu, dtype=np.float64).reshape(-1, 2)
     sigma = np.asarray(sigma, dtype=np.float64).reshape(-1)
-    xy_parts, owner_parts, mass_parts = [], [], []
+    xy_parts, owner_parts, mass_parts, reach_parts = [], [], [], []
     for j in range(mu.shape[0]):
-        pts, w = mu[j : j + 1], np.ones(1)
+        pts, w, reach = mu[j : j + 1], np.ones(1), radius
         if sigma[j] > _EXACT_SIGMA:
-            h = float(np.clip(sigma[j] / 1.5, _SPACING_MIN, max(spacing_max, _SPACING_MIN)))
+            h = float(np.clip(sigma[j] / 1.5, _SPACING_MIN, max(radius / 2.0, _SPACING_MIN)))
             half = int(np.ceil(_REACH_SIGMAS * sigma[j] / h))
             g = np.arange(-half, half + 1, dtype=np.float64) * h
             off = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
@@ -66,12 +72,19 @@ def support_points(
             ok = inside(cand)
             if np.any(ok):
                 pts, w = cand[ok], np.exp(-0.5 * d_sq[keep][ok] / sigma[j] ** 2)
+                reach = max(radius - h / np.sqrt(2.0), 0.0)
         xy_parts.append(pts)
         owner_parts.append(np.full(pts.shape[0], j, dtype=np.int64))
         mass_parts.append(w / w.sum())
+        reach_parts.append(np.full(pts.shape[0], reach))
     if not xy_parts:
-        return np.zeros((0, 2)), np.zeros(0, dtype=np.int64), np.zeros(0)
-    return np.vstack(xy_parts), np.concatenate(owner_parts), np.concatenate(mass_parts)
+        return np.zeros((0, 2)), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
+    return (
+        np.vstack(xy_parts),
+        np.concatenate(owner_parts),
+        np.concatenate(mass_parts),
+        np.concatenate(reach_parts),
+    )
 
 
 def segment_distances(starts: FloatArray, ends: FloatArray, points: FloatArray) -> FloatArray:
@@ -92,14 +105,25 @@ def new_passes(
     starts: FloatArray,
     ends: FloatArray,
     points: FloatArray,
-    radius: float,
+    radius: float | FloatArray,
     active: BoolArray,
 ) -> tuple[BoolArray, BoolArray]:
-    """(passes (n, P): vehicle i's footprint came over point k this segment, the new in-view)."""
+    """(passes (n, P): vehicle i's footprint came over point k this segment, the new in-view).
+
+    `radius` is one radius, or one per point (a support point's reach).
+    """
     seen = np.zeros((starts.shape[0], points.shape[0]), dtype=np.bool_)
     if points.shape[0] and np.any(active):
         idx = np.flatnonzero(active)
-        seen[idx] = segment_distances(starts[idx], ends[idx], points) <= radius
+        s, e = starts[idx], ends[idx]
+        # Only points in the segments' bounding box, grown by the radius, can be seen.
+        r_max = float(np.max(radius))
+        lo = np.minimum(s, e).min(axis=0) - r_max
+        hi = np.maximum(s, e).max(axis=0) + r_max
+        near = np.flatnonzero(np.all((points >= lo) & (points <= hi), axis=1))
+        if near.size:
+            r = radius if np.ndim(radius) == 0 else np.asarray(radius)[near]
+            seen[np.ix_(idx, near)] = segment_distances(s, e, points[near]) <= r
     previous = in_view if in_view.shape == seen.shape else np.zeros_like(seen)
     return seen & ~previous, seen
 

@@ -41,6 +41,7 @@ class SearchState:
     support_xy: FloatArray  # (P, 2) posterior support points (bee_gcs.posterior)
     support_owner: IntArray  # (P,) estimate of each
     support_prior: FloatArray  # (P,) prior mass, 1 per estimate
+    support_reach: FloatArray  # (P,) a pass this close rules the point's square out
     support_left: FloatArray  # (P,) prior mass times (1 - p_detect)^passes
     support_in_view: BoolArray  # (n, P) in a vehicle's footprint on its last segment
     passes: IntArray  # (size_y, size_x) passes over each cell centre
@@ -137,7 +138,7 @@ def initial_search(mission: Mission, n: int) -> SearchState:
     mu = np.array([[h.x, h.y] for h in mission.hotspots], dtype=np.float64).reshape(-1, 2)
     sigma = np.array([h.sigma_m / cell_m for h in mission.hotspots], dtype=np.float64)
     radius = detect_radius_m(mission) / cell_m
-    xy, owner, prior = posterior.support_points(mu, sigma, area.contains, radius / 1.5)
+    xy, owner, prior, reach = posterior.support_points(mu, sigma, area.contains, radius)
     size_x, size_y = mission.grid.size_x, mission.grid.size_y
     gy, gx = np.mgrid[0:size_y, 0:size_x]
     centres = np.column_stack((gx.ravel(), gy.ravel())).astype(np.float64)
@@ -150,6 +151,7 @@ def initial_search(mission: Mission, n: int) -> SearchState:
         support_xy=xy,
         support_owner=owner,
         support_prior=prior,
+        support_reach=reach,
         support_left=prior.copy(),
         support_in_view=np.zeros((n, xy.shape[0]), dtype=np.bool_),
         passes=np.zeros((size_y, size_x), dtype=np.int64),
@@ -170,7 +172,7 @@ def look(search: SearchState, starts: FloatArray, ends: FloatArray, mask: BoolAr
     so the factor here only lowers the estimates it did not see.
     """
     hit, in_view = posterior.new_passes(
-        search.support_in_view, starts, ends, search.support_xy, search.detect_radius, mask
+        search.support_in_view, starts, ends, search.support_xy, search.support_reach, mask
     )
     n_hits = np.count_nonzero(hit, axis=0)
     left = search.support_left * (1.0 - search.p_detect) ** n_hits

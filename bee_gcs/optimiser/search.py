@@ -37,6 +37,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.sparse import csr_matrix
+from scipy.spatial import cKDTree
 
 from bee_gcs.coverage import CoverageState
 from bee_gcs.errors import present
@@ -101,7 +103,7 @@ class SearchPlanner:
         self._mode = np.zeros(0, dtype=np.int64)
         self._source = np.zeros(0, dtype=np.int64)  # worked estimate (-1: a detection row)
         self._goal = np.zeros((0, 2))
-        self._adjacent: list[BoolArray] = []  # per estimate: support points within footprint
+        self._adjacent: list[csr_matrix] = []  # per estimate: [c, i] = 1 if c's footprint sees i
         self._points: list[IntArray] = []  # per estimate: its support point indices
         self._seen_rows = 0
         self._finds: list[tuple[float, float, int]] = []  # detection x, y and the step seen
@@ -141,13 +143,12 @@ class SearchPlanner:
         if self._rng is None:
             self._rng = np.random.default_rng(int(self._parent_rng.integers(2**62)))
             k = search.est_xy.shape[0]
-            r = search.detect_radius
             for j in range(k):
                 idx = np.flatnonzero(search.support_owner == j)
-                pts = search.support_xy[idx]
-                d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
                 self._points.append(idx)
-                self._adjacent.append(d <= r)
+                self._adjacent.append(
+                    _within_reach(search.support_xy[idx], search.support_reach[idx])
+                )
         rows = coverage.n_hotspots
         if rows > self._seen_rows:
             new = np.flatnonzero(search.row_detection[self._seen_rows :]) + self._seen_rows
@@ -213,7 +214,8 @@ class SearchPlanner:
             d = np.linalg.norm(search.support_xy[idx] - positions[i], axis=1)
             best = int(np.argmax(gain / (1.0 + d / step)))
             desired[i] = search.support_xy[idx[best]]
-            mass[idx[self._adjacent[j][best]]] *= 1.0 - search.p_detect
+            seen = self._adjacent[j].getrow(best).indices
+            mass[idx[seen]] *= 1.0 - search.p_detect
 
     # -- onlookers -------------------------------------------------------------------------
 
@@ -282,7 +284,7 @@ class SearchPlanner:
                 self._goal[i] = self._scout_goal(here, value, unseen, fresh, search)
             desired[i] = self._goal[i]
             # The next scout goes elsewhere: what this one will see is no longer to be had.
-            seen = np.linalg.norm(search.support_xy - self._goal[i], axis=1) <= r
+            seen = np.linalg.norm(search.support_xy - self._goal[i], axis=1) <= search.support_reach
             mass = np.where(seen, mass * (1.0 - search.p_detect), mass)
             gx, gy = self._goal[i]
             y0, y1 = max(0, int(gy - r)), max(0, int(gy + r) + 1)
@@ -331,6 +333,18 @@ class SearchPlanner:
         scores = under / (1.0 + np.linalg.norm(points - here, axis=1) / step)
         best: FloatArray = points[int(np.argmax(scores))].copy()
         return best
+
+
+def _within_reach(xy: FloatArray, reach: FloatArray) -> csr_matrix:
+    """Sparse [c, i] = 1 where a footprint at point c rules out point i (within i's reach)."""
+    tree = cKDTree(xy)
+    pairs = tree.sparse_distance_matrix(
+        tree, float(reach.max(initial=0.0)), output_type="coo_matrix"
+    )
+    keep = pairs.data <= reach[pairs.col] + 1e-12  # the pairs include every point with itself
+    rows, cols = pairs.row[keep], pairs.col[keep]
+    shape = (xy.shape[0], xy.shape[0])
+    return csr_matrix((np.ones(rows.size), (rows, cols)), shape)
 
 
 def _raster(xy: FloatArray, mass: FloatArray, shape: tuple[int, ...]) -> FloatArray:

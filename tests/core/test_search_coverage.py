@@ -53,7 +53,7 @@ def test_a_pass_that_sees_nothing_lowers_the_posterior_under_the_footprint_by_ba
     d = posterior.segment_distances(
         np.array([[10.0, 14.0]]), np.array([[10.0, 26.0]]), s.support_xy
     )[0]
-    under = d <= s.detect_radius
+    under = d <= s.support_reach
     assert np.any(under) and np.any(~under)
     np.testing.assert_allclose(s.support_left[under], 0.3 * search.support_left[under])
     np.testing.assert_allclose(s.support_left[~under], search.support_left[~under])
