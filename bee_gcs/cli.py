@@ -131,6 +131,12 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--quiet", action="store_true", help="no live display")
     fly.add_argument("--mqtt", metavar="URL", help="mqtt://[user:pass@]host:port/prefix")
     _add_map_arguments(fly, what="the operator's live map (and commands)")
+    fly.add_argument(
+        "--truth",
+        type=Path,
+        metavar="TRUTH.geojson",
+        help="run the camera model on the ground against these true hotspots",
+    )
 
     rep = sub.add_parser(
         "replay",
@@ -404,6 +410,7 @@ def _fly(args: argparse.Namespace) -> int:
         out_dir=args.out or _default_out_dir(mission),
         quiet=args.quiet,
         map=map_settings,
+        truth=None if args.truth is None else load_truth(args.truth, mission),
     )
     try:
         outcome = asyncio.run(fly(mission, options))

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from bee_gcs import coverage as cov
-from bee_gcs import metrics
+from bee_gcs import found, metrics
 from bee_gcs.flight.failsafes import Orders
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link.router import Router
@@ -27,6 +27,7 @@ from bee_gcs.map.settings import MapSettings
 from bee_gcs.mission import Mission
 from bee_gcs.model import Autopilot, MissionClock, VehicleState
 from bee_gcs.mqtt import EventKind, MqttBridge
+from bee_gcs.truth import Truth
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +48,8 @@ class FlyOptions:
     quiet: bool = False
     sitl_args: tuple[str, ...] = ()
     map: MapSettings | None = None  # serve the operator's web map
+    # Where the hotspots really are (--truth): the ground runs the camera model on telemetry.
+    truth: Truth | None = None
 
 
 @dataclass
@@ -147,7 +150,11 @@ class Flight:
         self.phase = "connect"
         self.members: list[Member] = []
         n = mission.vehicles.count
-        self.coverage = cov.for_mission(mission, n_vehicles=n)
+        searching = True if options.truth is not None else None
+        self.coverage = cov.for_mission(mission, n_vehicles=n, searching=searching)
+        # With a truth, the detector runs here on the measured tracks (no camera on board).
+        self.found = None if options.truth is None else found.initial(options.truth, n)
+        self.detector = found.detector_rng(mission.seed)
         self.tracks = metrics.initial_tracks(n)
         self.step = 0
         self.paused = False

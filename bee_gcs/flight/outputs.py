@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from bee_gcs import coverage as cov
 from bee_gcs import metrics, report
 from bee_gcs.flight.context import Flight
 from bee_gcs.link.tlog import TlogWriter, clock_marker_frame
@@ -157,8 +158,10 @@ def write_outputs(f: Flight) -> FlightOutcome:
     }
     if f.bridge is not None:
         extra["mqtt"] = dataclasses.asdict(f.bridge.stats)
+    if f.found is not None:
+        extra.update(metrics.search_fields(f.found, f.coverage))
     run = metrics.run_metrics(
-        f.coverage,
+        cov.listed_only(f.coverage),
         f.tracks,
         seed=f.mission.seed,
         cell_m=f.mission.grid.cell_m,

@@ -13,7 +13,7 @@ import asyncio
 import numpy as np
 
 from bee_gcs import coverage as cov
-from bee_gcs import metrics
+from bee_gcs import found, metrics
 from bee_gcs.flight.context import Flight
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.model import GlobalSetpoint
@@ -54,7 +54,9 @@ async def survey(f: Flight, planner: Planner) -> str:
             if m.role == "plan" and m.link.state.position_t_s is not None
         )
         active = np.array([m.role == "plan" for m in f.members])
-        if f.coverage.all_covered:
+        if f.found is not None and f.found.all_placed:
+            return "every true hotspot has a sensor"
+        if f.found is None and f.coverage.all_covered:
             return "all hotspots covered"
         if now_s - start_s >= limits.max_flight_time_s:
             return f"flight time limit ({limits.max_flight_time_s:g} s) reached"
@@ -158,6 +160,21 @@ def _account(f: Flight, positions: np.ndarray, now_s: float) -> None:
         # Steps in the metrics are nominal step periods since the first survey sample,
         # as in replay (and as the unit of time in simulate); re-plans are `planning_steps`.
         step = 1 + int((now_s - f.first_survey_sample_s) // f.mission.step_period_s)
+        if f.found is not None and f.coverage.search is not None:
+            f.found, new = found.advance(
+                f.found,
+                starts,
+                positions,
+                rng=f.detector,
+                detect_radius=f.coverage.search.detect_radius,
+                p_detect=f.coverage.search.p_detect,
+                cover_radius=f.coverage.cover_radius,
+                t_s=now_s,
+                step=step,
+                active=surveying,
+            )
+            for i in new.tolist():
+                f.coverage = cov.with_detection(f.coverage, *f.found.truth.xy[i].tolist())
         before = f.coverage.covered
         f.coverage = cov.advance(
             f.coverage, starts, positions, t_s=now_s, step=step, active=surveying

@@ -1,0 +1,55 @@
+"""`fly --truth`: no camera on the vehicles, the detector model runs on the ground on telemetry."""
+
+from __future__ import annotations
+
+import asyncio
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bee_gcs.flight import FlyOptions, fly
+from bee_gcs.geo import cell_to_wgs84
+from bee_gcs.truth import draw_truth, truth_rng
+from sitl_stub.process import open_stub
+from tests.flight.helpers import free_udp_port, mission_for_tests, read_metrics
+
+pytestmark = pytest.mark.slow
+
+
+async def test_the_paper_mission_with_sigma_30_m_places_every_true_hotspot(tmp_path: Path) -> None:
+    base = mission_for_tests(vehicles=5)
+    hotspots = tuple(replace(h, sigma_m=30.0) for h in base.hotspots)
+    mission = replace(
+        base,
+        hotspots=hotspots,
+        algorithm=replace(base.algorithm, name="abc-search"),
+        limits=replace(base.limits, max_flight_time_s=1500.0),
+    )
+    truth = draw_truth(mission, truth_rng(3))
+    assert truth.count == 20
+    port = free_udp_port()
+    lat, lon = cell_to_wgs84(mission, np.asarray(mission.start, dtype=np.float64))
+    speedup = 20.0
+    async with open_stub(
+        vehicles=5,
+        speedup=speedup,
+        fast_boot=True,
+        home=(float(lat), float(lon), mission.origin.alt_m),
+        gcs=f"udpout:127.0.0.1:{port}",
+    ):
+        options = FlyOptions(
+            connect=(f"udpin:127.0.0.1:{port}",),
+            speedup=speedup,
+            out_dir=tmp_path,
+            quiet=True,
+            truth=truth,
+        )
+        outcome = await asyncio.wait_for(fly(mission, options), timeout=240.0)
+    assert outcome.status == "completed", outcome
+    (run,) = read_metrics(tmp_path)["runs"]
+    assert run["reason"] == "every true hotspot has a sensor"
+    assert run["n_true"] == run["found"] == run["placed"] == 20
+    assert run["steps_to_place_all"] is not None and run["time_to_place_all_s"] > 0
+    assert run["n_hotspots"] == 20  # the listed estimates, as without a truth
