@@ -264,9 +264,10 @@ def summarise(rows: list[dict[str, Any]], sweep: int) -> dict[str, dict[str, Any
             c = by_run.get(("clairvoyant", r["layout"], r["seed"]))
             if c is None:
                 continue
+            if c["t_listed"] is None or c["t_listed"] <= 0:
+                continue  # the bound itself did not finish: no ratio for this run
             a = r["t_listed"] if r["t_listed"] is not None else float("inf")
-            b = c["t_listed"] if c["t_listed"] is not None else float("inf")
-            ratios.append(a / b if b > 0 else float("inf"))
+            ratios.append(a / c["t_listed"])
         found_by_sweep = [
             sum(1 for s in r["found_at"] if s is not None and s <= sweep) for r in mine
         ]
@@ -361,8 +362,8 @@ def write_table(command: str) -> None:
     page = [
         "# Search benchmark: rough estimates, real detections",
         "",
-        f"Made by `{command}` (run family by family, each well under 3 minutes on the"
-        f" shared 2-core machine, 2 worker processes; the last on"
+        "Made by `tools/bench_search.py --family F` for each family F, then"
+        f" `{command}` (2 worker processes; table written"
         f" {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC). Setting, families, planners: the"
         " docstring of `tools/bench_search.py`. Every figure is over 10 layouts x 10 seeds;"
         " the layouts were drawn for this bench only and nothing was tuned on them.",
@@ -371,7 +372,9 @@ def write_table(command: str) -> None:
         " all true hotspots given a sensor. *median time*: to place a sensor at every"
         " *listed* true hotspot (a run that never does counts as infinitely slow, `-`)."
         " *ratio*: median over runs of that time over the clairvoyant bound's on the same"
-        " run (abc-levy-assign routed over the true positions; bench-only). The lawnmower"
+        " run (abc-levy-assign routed over the true positions; bench-only), over the runs"
+        " in which the bound placed them all (with the noisy camera it often does not: it"
+        " re-passes a hotspot only once nothing else is left). The lawnmower"
         f" sweeps the whole area in {sweep} steps ({sweep * period:.0f} s): *found by sweep*"
         " is the mean number of true hotspots (and of unlisted ones) found by then.",
         "",
