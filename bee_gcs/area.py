@@ -25,6 +25,10 @@ _INSET = 1e-6
 # Points a move is checked at for leaving the area: a hole or notch narrower than
 # max_step / 16 could be crossed between two of them.
 _MOVE_SAMPLES = 16
+# Turns tried, smallest first and counter-clockwise first, for a move blocked by the area's edge.
+_SLIDE_ANGLES = tuple(
+    sign * np.radians(deg) for deg in (30.0, 60.0, 90.0, 120.0) for sign in (1.0, -1.0)
+)
 
 
 @dataclass(frozen=True)
@@ -99,24 +103,54 @@ class Area:
         return result
 
     def clamp_moves(self, positions: FloatArray, setpoints: FloatArray) -> FloatArray:
-        """Each move cut where it would first leave the area (a hole crossed, a notch cut).
+        """Each move kept inside the area; a move into a hole or a notch slides along its edge.
 
-        The move is sampled at `_MOVE_SAMPLES` points and the first exit found by
-        bisection between the last sample inside and the first outside. A
-        position outside the area (a vehicle flown there by hand) keeps its
-        setpoint: the planner's setpoint is then the way back in.
+        A move that would leave the area is cut where it first would (`_cut`). If
+        that keeps less than half of it, the move is turned by the smallest of
+        `_SLIDE_ANGLES` (counter-clockwise first, so a vehicle keeps to one side and
+        follows the edge round an obstacle) whose cut keeps at least half; without
+        one, the straight cut stands. There is no path planning: a vehicle walks
+        the edge of what blocks it. A position outside the area (a vehicle flown
+        there by hand) keeps its setpoint: the planner's setpoint is then the way
+        back in.
         """
         pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
         out = np.array(setpoints, dtype=np.float64).reshape(-1, 2)
         if not self.rings:
             return out
-        frac = np.linspace(0.0, 1.0, _MOVE_SAMPLES + 1)[1:]
         move = out - pos
+        kept = self._cut(pos, move)
+        length = np.linalg.norm(move, axis=1)
+        short = (kept < 0.5) & (length > 0.0) & self.contains(pos)
+        best = pos + kept[:, None] * move
+        todo = np.flatnonzero(short)
+        for angle in _SLIDE_ANGLES:
+            if todo.size == 0:
+                break
+            c, s = np.cos(angle), np.sin(angle)
+            turned = np.column_stack(
+                (c * move[todo, 0] - s * move[todo, 1], s * move[todo, 0] + c * move[todo, 1])
+            )
+            got = self._cut(pos[todo], turned)
+            ok = got >= 0.5
+            best[todo[ok]] = pos[todo[ok]] + got[ok, None] * turned[ok]
+            todo = todo[~ok]
+        return best
+
+    def _cut(self, pos: FloatArray, move: FloatArray) -> FloatArray:
+        """The share (0..1) of each move from `pos` that stays inside the area.
+
+        The move is sampled at `_MOVE_SAMPLES` points and the first exit found by
+        bisection between the last sample inside and the first outside; a start
+        outside the area keeps its whole move.
+        """
+        frac = np.linspace(0.0, 1.0, _MOVE_SAMPLES + 1)[1:]
         samples = pos[:, None, :] + frac[None, :, None] * move[:, None, :]
         inside = self.contains(samples.reshape(-1, 2)).reshape(samples.shape[:2])
         bad = ~inside.all(axis=1) & self.contains(pos)
+        share = np.ones(pos.shape[0])
         if not np.any(bad):
-            return out
+            return share
         first = np.argmin(inside[bad], axis=1)
         hi = frac[first]
         lo = np.where(first > 0, frac[np.maximum(first - 1, 0)], 0.0)
@@ -127,8 +161,8 @@ class Area:
             ok = self.contains(start + mid[:, None] * step)
             lo = np.where(ok, mid, lo)
             hi = np.where(ok, hi, mid)
-        out[bad] = start + lo[:, None] * step
-        return out
+        share[bad] = lo
+        return share
 
 
 def _open_ring(ring: tuple[tuple[float, float], ...]) -> FloatArray:

@@ -28,10 +28,16 @@ def test_contains_and_project_know_the_exterior_and_the_holes() -> None:
     np.testing.assert_allclose(projected, [[15.0, 10.0], [30.0, 5.0]], atol=1e-2)
 
 
-def test_a_move_across_a_hole_stops_at_its_edge() -> None:
+def test_a_move_into_a_hole_slides_along_its_edge_and_never_crosses_it() -> None:
     area = Area.of((39.0, 39.0), SQUARE_WITH_HOLE)
-    out = area.clamp_moves(np.array([[5.0, 15.0]]), np.array([[25.0, 15.0]]))
-    np.testing.assert_allclose(out, [[10.0, 15.0]], atol=1e-6)
+    pos = np.array([[9.0, 15.0]])
+    out = area.clamp_moves(pos, np.array([[13.0, 15.0]]))  # straight into the hole's west edge
+    along = pos + np.linspace(0.0, 1.0, 200)[:, None] * (out - pos)
+    assert area.contains(along).all()
+    assert np.linalg.norm(out - pos) >= 2.0  # at least half the move, turned along the edge
+    # A move that stays inside is left alone.
+    free = area.clamp_moves(pos, np.array([[6.0, 15.0]]))
+    np.testing.assert_allclose(free, [[6.0, 15.0]])
 
 
 @st.composite
