@@ -169,8 +169,10 @@ async def test_low_battery_goes_home_and_the_others_finish(tmp_path: Path) -> No
 
 async def test_packet_loss_and_latency(tmp_path: Path) -> None:
     mission = small_mission(vehicles=3)
+    # 4x: with 10 % loss each way a command may need all its retries, and at 10x each
+    # 1.5 s answer window is 150 ms of wall time, which a loaded machine can stall past.
     outcome, truth = await fly_with_stub(
-        mission, tmp_path, extra_args=("--loss-pct", "10", "--latency-ms", "100")
+        mission, tmp_path, speedup=4.0, extra_args=("--loss-pct", "10", "--latency-ms", "100")
     )
     assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
     assert_all_down(truth)

@@ -52,9 +52,9 @@ async def wait_for_line(proc: asyncio.subprocess.Process, text: str) -> list[str
 
 @pytest.mark.parametrize("signals", [1, 2])
 async def test_sigint_brings_everyone_down_and_exits_130(signals: int, tmp_path: Path) -> None:
-    gcs = await start_gcs(
-        str(SMALL), "--sitl", "--speedup", "10", "--out", str(tmp_path), "--quiet"
-    )
+    # 5x: at 10x a loaded machine's stall can pass for a lost link, and a lost vehicle is
+    # (rightly) not waited for, which is not what this test is about.
+    gcs = await start_gcs(str(SMALL), "--sitl", "--speedup", "5", "--out", str(tmp_path), "--quiet")
     await wait_for_line(gcs, "phase survey")
     gcs.send_signal(signal.SIGINT)
     if signals == 2:
@@ -66,7 +66,9 @@ async def test_sigint_brings_everyone_down_and_exits_130(signals: int, tmp_path:
     (run,) = read_metrics(tmp_path)["runs"]
     assert run["status"] == "aborted"
     if signals == 1:  # waited for everyone: all down
-        assert all(v["landed_state"] == "on_ground" and not v["armed"] for v in run["vehicles"])
+        assert all(v["landed_state"] == "on_ground" and not v["armed"] for v in run["vehicles"]), (
+            run["vehicles"]
+        )
         stub_log = (tmp_path / "sitl.log").read_text()
         for step in ("starting", "ready", "stopping", "stopped"):
             assert f"SITL stub {step}" in stub_log, stub_log
