@@ -156,6 +156,9 @@ class Flight:
         self.found = None if options.truth is None else found.initial(options.truth, n)
         self.detector = found.detector_rng(mission.seed)
         self.tracks = metrics.initial_tracks(n)
+        # Hotspots the vehicles' cameras detected (cells), and reports of one seen again.
+        self.camera_hotspots: list[tuple[float, float]] = []
+        self.camera_seen_again = 0
         self.step = 0
         self.paused = False
         self.status = "completed"

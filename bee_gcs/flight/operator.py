@@ -29,6 +29,7 @@ from bee_gcs.commands import (
 from bee_gcs.errors import CommandRejected
 from bee_gcs.flight import actions
 from bee_gcs.flight.context import Flight
+from bee_gcs.flight.detections import detected
 from bee_gcs.flight.failsafes import commanded
 from bee_gcs.model import GlobalSetpoint
 from bee_gcs.mqtt import MqttBridge
@@ -129,24 +130,8 @@ def obey(f: Flight, command: Command, tg: asyncio.TaskGroup) -> str:
 
 
 def _detection(f: Flight, command: DetectionCommand) -> str:
-    """A hotspot seen by someone else: one more to place a sensor at, attributed to an
-    estimate when the flight searches (`coverage.with_detection`, as the camera's)."""
-    f.coverage = cov.with_detection(f.coverage, command.x, command.y)
-    message = f"detection at ({command.x:g}, {command.y:g}) by {command.source}"
-    log.info("%s, confidence %g", message, command.confidence)
-    if f.bridge is not None:
-        f.bridge.event(
-            "hotspot_detected",
-            t_s=f.clock.now_s(),
-            message=message,
-            data={
-                "index": f.coverage.n_hotspots - 1,
-                "x": command.x,
-                "y": command.y,
-                "confidence": command.confidence,
-                "source": command.source,
-            },
-        )
+    """A hotspot seen by someone else: the same path as the cameras' detections."""
+    detected(f, command.x, command.y, source=command.source, confidence=command.confidence)
     return ""
 
 

@@ -156,6 +156,16 @@ def write_outputs(f: Flight) -> FlightOutcome:
         "ignored_sysids": {str(k): v for k, v in f.router.ignored_sysids.items()},
         "gcs": _gcs_stats(f),
     }
+    camera = f.router.camera
+    extra["camera"] = {
+        "reports": camera.received,
+        "copies": camera.copies,
+        "invalid": camera.invalid,
+        "dropped": camera.dropped,
+        "hotspots": len(f.camera_hotspots),
+        "seen_again": f.camera_seen_again,
+        "vehicles": sorted(camera.cameras),
+    }
     if f.bridge is not None:
         extra["mqtt"] = dataclasses.asdict(f.bridge.stats)
     if f.found is not None:

@@ -14,6 +14,7 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs import found, metrics
+from bee_gcs.flight import detections
 from bee_gcs.flight.context import Flight
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.model import GlobalSetpoint
@@ -175,6 +176,7 @@ def _account(f: Flight, positions: np.ndarray, now_s: float) -> None:
             )
             for i in new.tolist():
                 f.coverage = cov.with_detection(f.coverage, *f.found.truth.xy[i].tolist())
+        detections.take_camera(f)
         before = f.coverage.covered
         f.coverage = cov.advance(
             f.coverage, starts, positions, t_s=now_s, step=step, active=surveying
