@@ -81,14 +81,20 @@ def advance(
     t_s: float,
     step: int,
     active: BoolArray | None = None,
+    detecting: BoolArray | None = None,
 ) -> tuple[FoundState, IntArray]:
-    """Fly every active vehicle from `starts[i]` to `ends[i]`; also the hotspots found now."""
+    """Fly every active vehicle from `starts[i]` to `ends[i]`; also the hotspots found now.
+
+    `detecting`: the vehicles the detector model runs for (default all; a vehicle
+    with a camera of its own reports its finds through `with_find` instead).
+    """
     starts = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
     ends = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
     n = starts.shape[0]
     mask = np.ones(n, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
     xy = state.truth.xy
-    hit, in_view = posterior.new_passes(state.in_view, starts, ends, xy, detect_radius, mask)
+    looking = mask if detecting is None else mask & np.asarray(detecting, dtype=np.bool_)
+    hit, in_view = posterior.new_passes(state.in_view, starts, ends, xy, detect_radius, looking)
     # A perfect camera draws nothing, so the detector stream is only used where it matters.
     fired = hit & (rng.random(hit.shape) < p_detect) if p_detect < 1.0 and np.any(hit) else hit
     found, found_step, found_t_s, found_by = (
@@ -132,4 +138,30 @@ def advance(
             in_view=in_view,
         ),
         new,
+    )
+
+
+def with_find(
+    state: FoundState, xy: FloatArray, *, within: float, vehicle: int, t_s: float, step: int
+) -> tuple[FoundState, int]:
+    """A vehicle's own camera reported a hotspot at `xy`: the nearest true hotspot within
+    `within` cells is found (if it was not already); its index, or -1 for none so near."""
+    if state.truth.count == 0:
+        return state, -1
+    dist = np.hypot(*(state.truth.xy - np.asarray(xy, dtype=np.float64)).T)
+    k = int(np.argmin(dist))
+    if dist[k] > within:
+        return state, -1
+    if state.found[k]:
+        return state, k
+    found, found_step, found_t_s, found_by = (
+        state.found.copy(),
+        state.found_step.copy(),
+        state.found_t_s.copy(),
+        state.found_by.copy(),
+    )
+    found[k], found_step[k], found_t_s[k], found_by[k] = True, step, t_s, vehicle
+    return (
+        replace(state, found=found, found_step=found_step, found_t_s=found_t_s, found_by=found_by),
+        k,
     )

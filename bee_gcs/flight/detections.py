@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from bee_gcs import coverage as cov
+from bee_gcs import found
 from bee_gcs.flight.context import Flight
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link.camera import SAME_M, CameraDetection
@@ -53,8 +54,13 @@ def detected(
         )
 
 
-def take_camera(f: Flight) -> list[CameraDetection]:
-    """Every camera detection that arrived, each new hotspot fed to the flight; the new ones."""
+def take_camera(f: Flight, step: int) -> list[CameraDetection]:
+    """Every camera detection that arrived, each new hotspot fed to the flight; the new ones.
+
+    With a truth (`fly --truth`) a detection finds the nearest true hotspot within the
+    footprint (`found.with_find`): that vehicle's camera, not the ground's model, found it.
+    """
+    vehicle_index = {m.sysid: m.index for m in f.members}
     new: list[CameraDetection] = []
     cell_m = f.mission.grid.cell_m
     for d in f.router.camera.take():
@@ -67,4 +73,14 @@ def take_camera(f: Flight) -> list[CameraDetection]:
         f.camera_hotspots.append((x, y))
         new.append(d)
         detected(f, x, y, source=f"vehicle {d.vehicle_id} camera", sysid=d.vehicle_id)
+        index = vehicle_index.get(d.vehicle_id)
+        if f.found is not None and f.coverage.search is not None and index is not None:
+            f.found, _ = found.with_find(
+                f.found,
+                np.array([x, y]),
+                within=f.coverage.search.detect_radius + tolerance,
+                vehicle=index,
+                t_s=d.t_s,
+                step=step,
+            )
     return new

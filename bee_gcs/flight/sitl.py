@@ -9,6 +9,7 @@ never imports bee_gcs.
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 from collections.abc import AsyncIterator
 from datetime import UTC, datetime
@@ -18,6 +19,7 @@ import numpy as np
 from bee_gcs.errors import MissionFailedError
 from bee_gcs.flight.context import Flight
 from bee_gcs.geo import cell_to_wgs84
+from bee_gcs.search_state import detect_radius_m
 from sitl_stub.process import Stub, StubError, open_stub
 
 log = logging.getLogger(__name__)
@@ -59,7 +61,7 @@ async def open_sitl(f: Flight) -> AsyncIterator[None]:
                 home=(float(lat), float(lon), mission.origin.alt_m),
                 # Side by side with room to spare: never closer than the safe distance.
                 spacing_m=max(_SPACING_M, 1.5 * mission.safety.min_separation_m),
-                extra_args=("--log-level", "INFO", *f.options.sitl_args),
+                extra_args=("--log-level", "INFO", *_camera_args(f), *f.options.sitl_args),
                 ready_timeout_s=_READY_S,
                 stderr=stub_log,
                 new_session=True,  # the operator's Ctrl-C is for the GCS only
@@ -81,3 +83,34 @@ async def open_sitl(f: Flight) -> AsyncIterator[None]:
         finally:
             if running:
                 lifecycle(f"stopped (exit code {running[0].process.returncode})")
+
+
+def _camera_args(f: Flight) -> tuple[str, ...]:
+    """With a truth, every stub vehicle carries a camera: its detections come over MAVLink
+    as a real vehicle's would (and the ground's detector model is not run for it).
+
+    The truth goes to the stub as OUT/truth.geojson, the mission's sensing as its footprint.
+    """
+    truth = f.options.truth
+    if truth is None:
+        return ()
+    lat, lon = cell_to_wgs84(f.mission, truth.xy)
+    features = [
+        {
+            "type": "Feature",
+            "properties": {"weight": float(w)},
+            "geometry": {"type": "Point", "coordinates": [float(b), float(a)]},
+        }
+        for a, b, w in zip(np.atleast_1d(lat), np.atleast_1d(lon), truth.weight, strict=True)
+    ]
+    path = f.options.out_dir / "truth.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": features}), "utf-8")
+    sensing = f.mission.sensing
+    return (
+        "--truth",
+        str(path),
+        "--detect-radius-m",
+        repr(detect_radius_m(f.mission)),
+        "--p-detect",
+        repr(float(sensing.p_detect)),
+    )

@@ -162,6 +162,8 @@ def _account(f: Flight, positions: np.ndarray, now_s: float) -> None:
         # as in replay (and as the unit of time in simulate); re-plans are `planning_steps`.
         step = 1 + int((now_s - f.first_survey_sample_s) // f.mission.step_period_s)
         if f.found is not None and f.coverage.search is not None:
+            # The detector model runs for the vehicles whose camera we have not heard.
+            cameras = np.array([m.sysid in f.router.camera.cameras for m in f.members])
             f.found, new = found.advance(
                 f.found,
                 starts,
@@ -173,10 +175,13 @@ def _account(f: Flight, positions: np.ndarray, now_s: float) -> None:
                 t_s=now_s,
                 step=step,
                 active=surveying,
+                detecting=~cameras,
             )
             for i in new.tolist():
-                f.coverage = cov.with_detection(f.coverage, *f.found.truth.xy[i].tolist())
-        detections.take_camera(f)
+                by = f.members[int(f.found.found_by[i])].sysid
+                x, y = f.found.truth.xy[i].tolist()
+                detections.detected(f, x, y, source=f"vehicle {by} (ground model)", sysid=by)
+        detections.take_camera(f, step)
         before = f.coverage.covered
         f.coverage = cov.advance(
             f.coverage, starts, positions, t_s=now_s, step=step, active=surveying

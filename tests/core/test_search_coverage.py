@@ -285,3 +285,27 @@ def test_simulate_names_the_bad_point_of_a_truth_file(
     assert main(["simulate", str(src), "--truth", str(bad)]) == 2
     err = capsys.readouterr().err
     assert f"{bad}:2:1: features[0]: geometry" in err
+
+
+def test_a_vehicle_with_a_camera_finds_by_its_reports_not_by_the_model() -> None:
+    truth = Truth(np.array([[10.0, 20.0], [30.0, 20.0]]), np.ones(2), np.arange(2))
+    kw = {"rng": np.random.default_rng(0), "detect_radius": 3.0, "p_detect": 1.0}
+    # Vehicle 0 has a camera, vehicle 1 not: both fly over a true hotspot.
+    state, new = fnd.advance(
+        fnd.initial(truth, 2),
+        np.array([[10.0, 15.0], [30.0, 15.0]]),
+        np.array([[10.0, 25.0], [30.0, 25.0]]),
+        cover_radius=3.0,
+        t_s=1.0,
+        step=1,
+        detecting=np.array([False, True]),
+        **kw,
+    )
+    assert new.tolist() == [1] and state.found.tolist() == [False, True]
+    state, k = fnd.with_find(state, np.array([10.5, 20.0]), within=3.0, vehicle=0, t_s=2.0, step=2)
+    assert k == 0 and state.found.tolist() == [True, True] and state.found_by[0] == 0
+    assert not state.placed[0]  # placed on its next pass within the cover radius
+    again, k = fnd.with_find(state, np.array([10.0, 20.0]), within=3.0, vehicle=1, t_s=3.0, step=3)
+    assert k == 0 and again.found_by[0] == 0 and again.found_t_s[0] == 2.0
+    far, k = fnd.with_find(state, np.array([20.0, 20.0]), within=3.0, vehicle=0, t_s=3.0, step=3)
+    assert k == -1 and far is state
