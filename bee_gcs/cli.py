@@ -135,7 +135,8 @@ def _parser() -> argparse.ArgumentParser:
         "--truth",
         type=Path,
         metavar="TRUTH.geojson",
-        help="run the camera model on the ground against these true hotspots",
+        help="the true hotspots: vehicles without a camera get the ground's detector model; "
+        "with --sitl the stub's cameras see them",
     )
 
     rep = sub.add_parser(
