@@ -51,7 +51,8 @@ class CameraReports:
     def __init__(self, maxlen: int = QUEUE_MAX) -> None:
         self._queue: deque[CameraDetection] = deque()
         self._maxlen = maxlen
-        self._recent: deque[CameraDetection] = deque()  # within SAME_S, for copies
+        # Within SAME_S, for copies; bounded too, so a flood costs at most maxlen per report.
+        self._recent: deque[CameraDetection] = deque(maxlen=maxlen)
         self.cameras: set[int] = set()  # vehicle ids whose camera HEARTBEAT was heard
         self.received = 0
         self.copies = 0
