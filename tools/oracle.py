@@ -25,8 +25,9 @@ from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
-from bee_gcs.optimiser.assign import LEG_DISCOUNT, fly_plan
+from bee_gcs.optimiser.approach import fly_plan
 from bee_gcs.optimiser.avoidance import finalise
+from bee_gcs.optimiser.routes import LEG_DISCOUNT
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

@@ -17,7 +17,8 @@ from bee_gcs.errors import ParamsError
 from bee_gcs.mission import Grid, Hotspot, Mission, Vehicles
 from bee_gcs.mission_file import load_mission
 from bee_gcs.optimiser import make_planner
-from bee_gcs.optimiser.assign import adaptive_factor, fly_plan
+from bee_gcs.optimiser.approach import fly_plan
+from bee_gcs.optimiser.colony import adaptive_factor
 from bee_gcs.optimiser.planner import Planner
 from bee_gcs.simulate import run_once
 
