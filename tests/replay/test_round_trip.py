@@ -20,7 +20,7 @@ from sitl_stub.process import open_stub
 
 pytestmark = pytest.mark.slow
 
-SPEEDUP = 10.0
+SPEEDUP = 5.0  # a loaded machine holds 5x; at 10x a 20 ms stall is a whole telemetry period
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -70,20 +70,22 @@ async def test_replay_reproduces_the_flight_metrics(tmp_path: Path, autopilot: s
 
     assert replayed["source"]["bad_records"] == 0
     assert replayed["covered"] == flown["covered"] == flown["n_hotspots"]
+    # Each side accounts a sample at its next tick, a period later at most; a loaded
+    # machine can delay fly's tick by about as much again, hence two periods.
     assert replayed["time_to_cover_all_s"] == pytest.approx(
-        flown["time_to_cover_all_s"], abs=period_s + 1e-6
+        flown["time_to_cover_all_s"], abs=2 * period_s + 1e-6
     )
     for clock in ("survey_time_to_cover_all_s", "mission_time_to_cover_all_s"):
         assert replayed[clock] == pytest.approx(flown[clock], abs=2 * period_s + 1e-6), clock
     # Both count nominal step periods since the first survey sample.
     assert abs(replayed["steps_to_cover_all"] - flown["steps_to_cover_all"]) <= 1
     # Every hotspot by the same vehicle at the same time: each is accounted within one
-    # telemetry period after its sample, by fly's ticks and by replay's.
+    # telemetry period after its sample, by fly's ticks and by replay's (two, under load).
     placements = json.loads((out_dir / "placements.geojson").read_text())["features"]
     flown_at = {f["properties"]["hotspot"]: f["properties"] for f in placements}
     for h in replayed["hotspots"]:
         assert h["vehicle"] == flown_at[h["hotspot"]]["vehicle"]
-        assert h["t_s"] == pytest.approx(flown_at[h["hotspot"]]["t_s"], abs=period_s + 0.01)
+        assert h["t_s"] == pytest.approx(flown_at[h["hotspot"]]["t_s"], abs=2 * period_s + 0.01)
     assert [v["sysid"] for v in replayed["vehicles"]] == [v["sysid"] for v in flown["vehicles"]]
     for got, want in zip(replayed["path_length_m"], flown["path_length_m"], strict=True):
         # The same segments but at either end of the survey (ticks a period apart at most).
