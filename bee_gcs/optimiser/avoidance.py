@@ -30,6 +30,7 @@ link is lost may still be flying there.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -263,9 +264,16 @@ def _nearest_clear(
     return want
 
 
+_MAX_LATTICE = 4000
+
+
 def _sunflower(spacing: float, radius: float) -> FloatArray:
     """Vogel's sunflower lattice: points about `spacing` / 4 apart filling a disc of `radius`."""
-    count = min(4000, int((4.0 * radius / spacing) ** 2) + 1)
+    # The cap applies before squaring: a separation of 1e-159 m must not overflow a float.
+    ratio = 4.0 * radius / spacing
+    count = (
+        _MAX_LATTICE if ratio > math.sqrt(_MAX_LATTICE) else min(_MAX_LATTICE, int(ratio**2) + 1)
+    )
     k = np.arange(count, dtype=np.float64)
     r = radius * np.sqrt((k + 0.5) / count)
     angle = _GOLDEN_ANGLE * k

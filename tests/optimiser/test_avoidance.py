@@ -178,3 +178,12 @@ def test_a_hundred_vehicles_launched_from_an_edge_fan_out_in_one_step() -> None:
         assert pairs_within(out, 0.5 - EPS).shape[0] == 0
         assert np.all(np.linalg.norm(out - positions, axis=1) <= 5.0 + EPS)
         assert np.all(out[:, 1] >= 0.0)
+
+
+def test_a_vanishing_separation_does_not_overflow_the_seating_lattice() -> None:
+    # Found by hypothesis: min_separation 2e-159 m squared the lattice size past a float.
+    from bee_gcs.optimiser.avoidance import _sunflower
+
+    points = _sunflower(2.1e-159, 1.0)
+    assert points.shape == (4000, 2)
+    assert np.all(np.hypot(points[:, 0], points[:, 1]) <= 1.0)
