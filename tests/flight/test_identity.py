@@ -26,6 +26,10 @@ pytestmark = pytest.mark.slow
 
 _NORTH_DEG_PER_M = 1.0 / 111_320.0
 
+# 5x: at 10x this suite failed once under load (a loaded machine's stall at 10x is half a
+# second of mission time for every vehicle at once).
+SPEEDUP = 5.0
+
 
 def _stub_north_of(
     mission: Mission, port: int, north_m: float, **kw: Any
@@ -33,7 +37,9 @@ def _stub_north_of(
     """A stub process sending to our UDP `port`, its vehicles `north_m` north of the start."""
     lat, lon, alt = home_of(mission)
     home = (lat + north_m * _NORTH_DEG_PER_M, lon, alt)
-    return open_stub(gcs=f"udpout:127.0.0.1:{port}", speedup=10.0, fast_boot=True, home=home, **kw)
+    return open_stub(
+        gcs=f"udpout:127.0.0.1:{port}", speedup=SPEEDUP, fast_boot=True, home=home, **kw
+    )
 
 
 async def test_duplicate_sysid_on_one_udp_port_is_refused_before_takeoff(tmp_path: Path) -> None:
@@ -45,7 +51,7 @@ async def test_duplicate_sysid_on_one_udp_port_is_refused_before_takeoff(tmp_pat
             stub = _stub_north_of(mission, port, 10.0 * k, vehicles=1)
             stubs.append(await stack.enter_async_context(stub))
         options = FlyOptions(
-            connect=(f"udpin:127.0.0.1:{port}",), speedup=10.0, out_dir=tmp_path, quiet=True
+            connect=(f"udpin:127.0.0.1:{port}",), speedup=SPEEDUP, out_dir=tmp_path, quiet=True
         )
         with pytest.raises(MissionFailedError) as failed:
             await fly(mission, options)
@@ -71,7 +77,7 @@ async def test_the_same_sysids_on_two_connections_both_fly(tmp_path: Path) -> No
             stub = _stub_north_of(mission, port, 20.0 * k, vehicles=2, spacing_m=20.0, seed=k)
             stubs.append(await stack.enter_async_context(stub))
         connect = tuple(f"udpin:127.0.0.1:{port}" for port in ports)
-        options = FlyOptions(connect=connect, speedup=10.0, out_dir=tmp_path, quiet=True)
+        options = FlyOptions(connect=connect, speedup=SPEEDUP, out_dir=tmp_path, quiet=True)
         outcome = await fly(mission, options)
         truth = [await s.query(sysid) for s in stubs for sysid in s.sysids]
     assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
@@ -85,7 +91,7 @@ async def test_a_sysid_claimed_again_in_flight_is_quarantined(tmp_path: Path) ->
     mission = small_mission(vehicles=3)
     port = free_udp_port()
     options = FlyOptions(
-        connect=(f"udpin:127.0.0.1:{port}",), speedup=10.0, out_dir=tmp_path, quiet=True
+        connect=(f"udpin:127.0.0.1:{port}",), speedup=SPEEDUP, out_dir=tmp_path, quiet=True
     )
     async with _stub_north_of(mission, port, 0.0, vehicles=3) as stub:
 
