@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import socket
 from collections.abc import Awaitable, Callable
@@ -41,9 +42,19 @@ async def until(
 
 def free_udp_port() -> int:
     """A UDP port that was free a moment ago (the stub is told to send there)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    (port,) = free_udp_ports(1)
+    return port
+
+
+def free_udp_ports(n: int) -> list[int]:
+    """`n` different UDP ports free a moment ago: held open together, so none repeats."""
+    with contextlib.ExitStack() as stack:
+        sockets = [
+            stack.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM)) for _ in range(n)
+        ]
+        for s in sockets:
+            s.bind(("127.0.0.1", 0))
+        return [int(s.getsockname()[1]) for s in sockets]
 
 
 def mission_for_tests(

@@ -19,7 +19,7 @@ from bee_gcs.errors import InputError, MissionFailedError
 from bee_gcs.flight import FlightOutcome, FlyOptions, fly
 from bee_gcs.mission import LinkSettings, Mission
 from sitl_stub.process import Stub, open_stub
-from tests.flight.helpers import free_udp_port, read_metrics, small_mission
+from tests.flight.helpers import free_udp_port, free_udp_ports, read_metrics, small_mission
 from tests.flight.test_fly import home_of, wait_surveying
 
 pytestmark = pytest.mark.slow
@@ -70,7 +70,7 @@ async def test_duplicate_sysid_on_one_udp_port_is_refused_before_takeoff(tmp_pat
 async def test_the_same_sysids_on_two_connections_both_fly(tmp_path: Path) -> None:
     mission = small_mission(vehicles=4)
     mission = replace(mission, safety=replace(mission.safety, min_separation_m=3.0))
-    ports = [free_udp_port(), free_udp_port()]
+    ports = free_udp_ports(2)  # two calls of free_udp_port() can give the same port
     async with contextlib.AsyncExitStack() as stack:
         stubs = []
         for k, port in enumerate(ports):
