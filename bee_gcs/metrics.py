@@ -148,6 +148,13 @@ def run_metrics(
     )
 
 
+def cover_all_phrase(survey_s: float | None, mission_s: float | None) -> str:
+    """How long covering every hotspot took, in the words fly and replay both print."""
+    if survey_s is None or mission_s is None:
+        return "not all"
+    return f"all in {survey_s:.1f} s of survey ({mission_s:.1f} s of mission)"
+
+
 def document(mission: str, algorithm: str, runs: Sequence[RunMetrics]) -> dict[str, Any]:
     """The whole metrics JSON document."""
     done = [r for r in runs if r.steps_to_cover_all is not None]

@@ -11,6 +11,7 @@ import contextlib
 import itertools
 import json
 import os
+import socket
 import sys
 from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass, field
@@ -18,6 +19,27 @@ from pathlib import Path
 from typing import IO, Any
 
 _ROOT = str(Path(__file__).resolve().parent.parent)  # so the child imports this sitl_stub
+
+
+def free_udp_ports(n: int) -> list[int]:
+    """`n` different loopback UDP ports free a moment ago, for `gcs="udpout:..."`.
+
+    Held open together while they are picked, so none repeats (two one-at-a-time
+    picks can return the same port).
+    """
+    with contextlib.ExitStack() as stack:
+        sockets = [
+            stack.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM)) for _ in range(n)
+        ]
+        for s in sockets:
+            s.bind(("127.0.0.1", 0))
+        return [int(s.getsockname()[1]) for s in sockets]
+
+
+def free_udp_port() -> int:
+    """One loopback UDP port free a moment ago (see `free_udp_ports`)."""
+    (port,) = free_udp_ports(1)
+    return port
 
 
 class StubError(RuntimeError):

@@ -18,7 +18,6 @@ import json
 import logging
 import math
 import os
-import socket
 import sys
 import tempfile
 import time
@@ -38,7 +37,7 @@ from bee_gcs.geo import cell_to_wgs84  # noqa: E402
 from bee_gcs.map.settings import MapSettings  # noqa: E402
 from bee_gcs.mission import Grid, Mission  # noqa: E402
 from bee_gcs.mission_file import load_mission  # noqa: E402
-from sitl_stub.process import open_stub  # noqa: E402
+from sitl_stub.process import free_udp_ports, open_stub  # noqa: E402
 
 log = logging.getLogger("bench_fly")
 
@@ -80,7 +79,7 @@ async def run_one(
     sizes = [min(per_network, n - k) for k in range(0, n, per_network)]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        ports = [_free_udp_port() for _ in sizes]
+        ports = free_udp_ports(len(sizes))
         async with contextlib.AsyncExitStack() as stack:
             stubs = []
             for k, (size, port) in enumerate(zip(sizes, ports, strict=True)):
@@ -141,13 +140,6 @@ async def run_one(
         "failsafes": sum(len(v["failsafes"]) for v in run["vehicles"]),
         "stub_speedup_achieved": round(min(stub_speeds), 2),
     }
-
-
-def _free_udp_port() -> int:
-    """A UDP port free a moment ago: the stub is told to send there before we bind it."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 COLUMNS = (

@@ -64,6 +64,8 @@ class FlightOutcome:
     duration_s: float
     vehicles: tuple[VehicleOutcome, ...]
     out_dir: Path
+    survey_time_to_cover_all_s: float | None = None  # as in metrics.json (DESIGN.md)
+    mission_time_to_cover_all_s: float | None = None
 
     def __str__(self) -> str:
         down = sum(v.landed == "on_ground" and not v.armed for v in self.vehicles)
@@ -72,10 +74,13 @@ class FlightOutcome:
             for v in self.vehicles
             if not (v.landed == "on_ground" and not v.armed)
         )
+        cover = metrics.cover_all_phrase(
+            self.survey_time_to_cover_all_s, self.mission_time_to_cover_all_s
+        )
         return (
-            f"{self.reason}: {self.covered}/{self.n_hotspots} hotspots covered; flight "
-            f"{self.duration_s:.0f} s (mission time); {down}/{len(self.vehicles)} vehicles "
-            f"down{others}"
+            f"{self.reason}: covered {self.covered}/{self.n_hotspots} hotspots, {cover}; "
+            f"flight {self.duration_s:.0f} s (mission time); {down}/{len(self.vehicles)} "
+            f"vehicles down{others}"
         )
 
 
@@ -178,6 +183,11 @@ def write_outputs(f: Flight) -> FlightOutcome:
         # The first survey setpoint goes out on the tick of the first survey sample.
         survey_start_s=f.first_survey_sample_s,
         extra=extra,
+    )
+    result = dataclasses.replace(
+        result,
+        survey_time_to_cover_all_s=run.survey_time_to_cover_all_s,
+        mission_time_to_cover_all_s=run.mission_time_to_cover_all_s,
     )
     doc = metrics.document(f.mission.name, f.mission.algorithm.name, [run])
     (out / "metrics.json").write_text(metrics.dumps(doc), encoding="utf-8")

@@ -42,11 +42,8 @@ class ReplaySummary:
 
     def __str__(self) -> str:
         ids = ", ".join(str(v) for v in self.vehicles) or "none"
-        survey_s, mission_s = self.survey_time_to_cover_all_s, self.mission_time_to_cover_all_s
-        cover = (
-            f"all in {survey_s:.1f} s of survey ({mission_s:.1f} s of mission)"
-            if survey_s is not None and mission_s is not None
-            else "not all"
+        cover = metrics.cover_all_phrase(
+            self.survey_time_to_cover_all_s, self.mission_time_to_cover_all_s
         )
         return (
             f"{self.tlog.name}: {self.records} records ({self.bad_records} bad, skipped), "

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import json
-import socket
 from collections.abc import Awaitable, Callable
 from dataclasses import replace
 from pathlib import Path
@@ -38,23 +36,6 @@ async def until(
             if done(answer):
                 return answer
             await asyncio.sleep(every_s)
-
-
-def free_udp_port() -> int:
-    """A UDP port that was free a moment ago (the stub is told to send there)."""
-    (port,) = free_udp_ports(1)
-    return port
-
-
-def free_udp_ports(n: int) -> list[int]:
-    """`n` different UDP ports free a moment ago: held open together, so none repeats."""
-    with contextlib.ExitStack() as stack:
-        sockets = [
-            stack.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM)) for _ in range(n)
-        ]
-        for s in sockets:
-            s.bind(("127.0.0.1", 0))
-        return [int(s.getsockname()[1]) for s in sockets]
 
 
 def mission_for_tests(

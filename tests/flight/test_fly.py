@@ -14,9 +14,8 @@ from bee_gcs.errors import MissionFailedError
 from bee_gcs.flight import FlightOutcome, FlyOptions, fly
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.mission import Mission
-from sitl_stub.process import Stub, open_stub
+from sitl_stub.process import Stub, free_udp_port, open_stub
 from tests.flight.helpers import (
-    free_udp_port,
     mission_for_tests,
     read_metrics,
     small_mission,
@@ -105,6 +104,12 @@ async def test_paper_mission_completes(autopilot: str, tmp_path: Path) -> None:
         < run["steps_to_cover_all"] * period_s
     )
     assert run["mission_time_to_cover_all_s"] == run["time_to_cover_all_s"] > survey_s
+    # The summary fly prints gives both times, in replay's words.
+    mission_s = run["mission_time_to_cover_all_s"]
+    assert (
+        f"covered 20/20 hotspots, all in {survey_s:.1f} s of survey ({mission_s:.1f} s of mission)"
+        in str(outcome)
+    )
     assert [v["landed_state"] for v in run["vehicles"]] == ["on_ground"] * 5
     assert all(v["flight_time_s"] > 0 and not v["failsafes"] for v in run["vehicles"])
     assert run["min_separation_m"] >= mission.safety.min_separation_m * 0.9

@@ -12,8 +12,8 @@ import pytest
 from bee_gcs.flight import FlyOptions, fly
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.truth import draw_truth, truth_rng
-from sitl_stub.process import open_stub
-from tests.flight.helpers import free_udp_port, mission_for_tests, read_metrics
+from sitl_stub.process import free_udp_port, open_stub
+from tests.flight.helpers import mission_for_tests, read_metrics
 
 pytestmark = pytest.mark.slow
 

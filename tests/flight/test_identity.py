@@ -18,8 +18,8 @@ import pytest
 from bee_gcs.errors import InputError, MissionFailedError
 from bee_gcs.flight import FlightOutcome, FlyOptions, fly
 from bee_gcs.mission import LinkSettings, Mission
-from sitl_stub.process import Stub, open_stub
-from tests.flight.helpers import free_udp_port, free_udp_ports, read_metrics, small_mission
+from sitl_stub.process import Stub, free_udp_port, free_udp_ports, open_stub
+from tests.flight.helpers import read_metrics, small_mission
 from tests.flight.test_fly import home_of, wait_surveying
 
 pytestmark = pytest.mark.slow

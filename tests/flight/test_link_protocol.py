@@ -17,8 +17,8 @@ import pytest
 from bee_gcs.errors import MissionFailedError
 from bee_gcs.flight import FlyOptions, fly
 from bee_gcs.mission import LinkSettings, Mission
-from sitl_stub.process import Stub, open_stub
-from tests.flight.helpers import free_udp_port, small_mission
+from sitl_stub.process import Stub, free_udp_port, open_stub
+from tests.flight.helpers import small_mission
 from tests.flight.test_fly import assert_all_down, fly_with_stub, home_of, wait_surveying
 
 pytestmark = pytest.mark.slow

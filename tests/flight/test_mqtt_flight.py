@@ -23,8 +23,8 @@ from bee_gcs.errors import AbortedError
 from bee_gcs.flight import FlightOutcome, FlyOptions, fly
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.mission import Mission
-from sitl_stub.process import Stub, open_stub
-from tests.flight.helpers import free_udp_port, read_metrics, small_mission, until
+from sitl_stub.process import Stub, free_udp_port, open_stub
+from tests.flight.helpers import read_metrics, small_mission, until
 from tests.flight.test_fly import assert_all_down, fly_with_stub, home_of, wait_surveying
 from tests.mqtt.broker import Broker, Listener, listening
 

@@ -20,8 +20,8 @@ from bee_gcs.link.transport import open_transport
 from bee_gcs.mission import LinkSettings
 from bee_gcs.mission_file import load_mission
 from bee_gcs.model import MissionClock
-from sitl_stub.process import Stub, open_stub
-from tests.flight.helpers import ROOT, free_udp_port, read_metrics, small_mission, until
+from sitl_stub.process import Stub, free_udp_port, open_stub
+from tests.flight.helpers import ROOT, read_metrics, small_mission, until
 from tests.flight.test_fly import home_of, wait_surveying
 
 pytestmark = pytest.mark.slow

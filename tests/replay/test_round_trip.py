@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import socket
 from dataclasses import replace
 from pathlib import Path
 
@@ -16,18 +15,12 @@ from bee_gcs.link.tlog import TlogReader, parse_clock_marker
 from bee_gcs.mission import Hotspot, Mission
 from bee_gcs.mission_file import load_mission
 from bee_gcs.replay import ReplayOptions, replay
-from sitl_stub.process import open_stub
+from sitl_stub.process import free_udp_port, open_stub
 
 pytestmark = pytest.mark.slow
 
 SPEEDUP = 5.0  # a loaded machine holds 5x; at 10x a 20 ms stall is a whole telemetry period
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _small_mission() -> Mission:
@@ -51,7 +44,7 @@ def _first_record_is_the_clock_marker(tlog: Path) -> bool:
 async def test_replay_reproduces_the_flight_metrics(tmp_path: Path, autopilot: str) -> None:
     mission = _small_mission()
     lat, lon = cell_to_wgs84(mission, np.asarray(mission.start, dtype=np.float64))
-    port = _free_udp_port()
+    port = free_udp_port()
     out_dir = tmp_path / "flight"
     async with open_stub(
         vehicles=2, autopilot=autopilot, gcs=f"udpout:127.0.0.1:{port}", speedup=SPEEDUP,

@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 from bee_gcs.geo import cell_to_wgs84, wgs84_to_cell
 from bee_gcs.mission import Mission
 from bee_gcs.replay import ReplayOptions, replay
-from sitl_stub.process import open_stub
+from sitl_stub.process import free_udp_port, open_stub
 
 from .logs import ARMED, GUIDED, _Capture
 
@@ -32,17 +32,10 @@ def _size(path: Path) -> int:
     return path.stat().st_size if path.exists() else 0
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
-
-
 async def test_a_tlog_recorded_by_mavproxy_against_the_stub(
     tmp_path: Path, hand_mission: Mission
 ) -> None:
-    port = _free_udp_port()
+    port = free_udp_port()
     tlog = tmp_path / "mavproxy.tlog"
     lat, lon = cell_to_wgs84(hand_mission, np.array([3.0, 4.0]))
     home = (float(lat), float(lon), hand_mission.origin.alt_m)

@@ -15,8 +15,8 @@ from mavsdk.asyncio.plugins.offboard import OffboardAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.offboard import PositionNedYaw
 
-from sitl_stub.process import Stub, open_stub
-from tests.stub.conftest import HOME, free_udp_port, wait_state
+from sitl_stub.process import Stub, free_udp_port, open_stub
+from tests.stub.conftest import HOME, wait_state
 
 pytestmark = pytest.mark.slow
 

@@ -8,8 +8,8 @@ import sys
 
 import pytest
 
-from sitl_stub.process import StubError, open_stub
-from tests.stub.conftest import HOME, free_udp_port, open_tcp_gcs, open_udp_gcs
+from sitl_stub.process import StubError, free_udp_port, open_stub
+from tests.stub.conftest import HOME, open_tcp_gcs, open_udp_gcs
 
 
 async def test_open_stub_yields_one_udp_endpoint_per_vehicle_and_they_heartbeat() -> None:
