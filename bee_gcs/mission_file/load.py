@@ -7,13 +7,11 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from pydantic import ValidationError
-
-from bee_gcs.errors import MissionError, Problem
+from bee_gcs.errors import MissionError
 from bee_gcs.geo import Origin
 from bee_gcs.mission import Grid, Hotspot, Mission
 from bee_gcs.mission_file.area import CheckedArea, checked_area
-from bee_gcs.mission_file.document import Document, describe, read_document
+from bee_gcs.mission_file.document import Document, read_document
 from bee_gcs.mission_file.hotspots import (
     GridCheck,
     checked_hotspots,
@@ -21,7 +19,7 @@ from bee_gcs.mission_file.hotspots import (
     grid_check,
     inline_entries,
 )
-from bee_gcs.mission_file.problems import Problems
+from bee_gcs.mission_file.problems import Problems, validated
 from bee_gcs.mission_file.schema import MISSION_FILE, build
 from bee_gcs.mission_file.sizes import too_big
 
@@ -34,20 +32,12 @@ def load_mission(path: str | Path) -> Mission:
     p = Path(path)
     shown = str(path)
     raw, doc = read_document(p, shown)
-    problems = Problems(shown, doc)
-    if not isinstance(raw, dict):
-        problems.add("", f"a mission is a mapping of keys (got {describe(raw)})")
-        raise MissionError(problems.found)
-    for key_path, where in doc.duplicate_keys:
-        problems.found.append(Problem(shown, *where, key_path, "key given twice"))
-    try:
-        model = MISSION_FILE.model_validate(raw)
-    except ValidationError as exc:
-        problems.add_validation(exc)
-        if isinstance(raw.get("hotspots"), tuple):
+    model, problems = validated(raw, doc, shown, MISSION_FILE, "mission")
+    if model is None:
+        if isinstance(raw, dict) and isinstance(raw.get("hotspots"), tuple):
             # Report the hotspots' own problems too, so one run shows them all.
             list(inline_entries(raw["hotspots"], "hotspots", Origin(), Grid(2, 2), problems))
-        raise MissionError(problems.in_order()) from exc
+        raise MissionError(problems.in_order())
     mission = _checked(model, p, shown, doc, problems)
     if problems.found or mission is None:
         raise MissionError(problems.in_order())

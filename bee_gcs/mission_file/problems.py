@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, TypeVar
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from bee_gcs.errors import Problem
 from bee_gcs.mission import nearest_location
@@ -59,3 +59,27 @@ class Problems:
     def in_order(self) -> list[Problem]:
         """The problems in file order."""
         return sorted(self.found, key=lambda p: (p.line, p.column))
+
+
+SchemaT = TypeVar("SchemaT", bound=BaseModel)
+
+
+def validated(
+    raw: Any, doc: Document, shown: str, schema: type[SchemaT], what: str
+) -> tuple[SchemaT | None, Problems]:
+    """`raw` as `schema`, with the problems every file kind shares (None if it is not one).
+
+    Not a mapping, a key given twice, and the schema's own: mission and study files
+    word them alike. `what` names the file kind ("a mission is a mapping of keys").
+    """
+    problems = Problems(shown, doc)
+    if not isinstance(raw, dict):
+        problems.add("", f"a {what} is a mapping of keys (got {describe(raw)})")
+        return None, problems
+    for key_path, where in doc.duplicate_keys:
+        problems.found.append(Problem(shown, *where, key_path, "key given twice"))
+    try:
+        return schema.model_validate(raw), problems
+    except ValidationError as exc:
+        problems.add_validation(exc)
+        return None, problems

@@ -9,7 +9,6 @@ hotspot ids, nearest-claim matching) are shared with `abc-levy-assign`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +18,6 @@ from scipy.spatial import cKDTree
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.avoidance import FinalStage
-from bee_gcs.optimiser.params import build_params
 from bee_gcs.optimiser.spatial import limit_step, nearest
 
 FloatArray = NDArray[np.float64]
@@ -173,16 +171,3 @@ class GreedyPlanner:
             _, idx = nearest(positions[spare], coverage.hotspots_xy[open_rows])
             goals[spare] = coverage.hotspots_xy[open_rows[idx]]
         return self._final(limit_step(goals, positions, self._final.max_step), positions, active)
-
-
-def make(
-    mission: Mission,
-    rng: np.random.Generator,
-    *,
-    levy_weight: float,
-    params: Mapping[str, float],
-) -> GreedyPlanner:
-    """The `greedy` planner; `rng` and `levy_weight` are unused (it is deterministic)."""
-    del rng, levy_weight
-    build_params(GreedyParams, params)
-    return GreedyPlanner(mission)

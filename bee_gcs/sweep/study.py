@@ -20,7 +20,7 @@ from bee_gcs.errors import MissionError, ParamsError, Problem, StudyError
 from bee_gcs.mission import Mission
 from bee_gcs.mission_file import load_mission
 from bee_gcs.mission_file.document import describe, read_document
-from bee_gcs.mission_file.problems import Problems
+from bee_gcs.mission_file.problems import Problems, validated
 from bee_gcs.optimiser import ALGORITHMS, make_planner
 from bee_gcs.sweep.families import FAMILIES, family_mission
 from bee_gcs.sweep.overrides import override
@@ -77,17 +77,9 @@ def load_study(path: str | Path) -> Study:
         raw, doc = read_document(Path(path), shown)
     except MissionError as exc:
         raise StudyError(list(exc.problems)) from exc
-    problems = Problems(shown, doc)
-    if not isinstance(raw, dict):
-        problems.add("", f"a study is a mapping of keys (got {describe(raw)})")
-        raise StudyError(problems.found)
-    for key_path, where in doc.duplicate_keys:
-        problems.found.append(Problem(shown, *where, key_path, "key given twice"))
-    try:
-        model = _Study.model_validate(raw)
-    except ValidationError as exc:
-        problems.add_validation(exc)
-        raise StudyError(problems.in_order()) from exc
+    model, problems = validated(raw, doc, shown, _Study, "study")
+    if model is None:
+        raise StudyError(problems.in_order())
     if model.grid is not None and model.cases is not None:
         problems.add("cases", "give a grid or a list of cases, not both")
     foreign: list[Problem] = []
