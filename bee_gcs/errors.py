@@ -33,6 +33,12 @@ from typing import TypeVar
 
 _T = TypeVar("_T")
 
+# The exit codes of the table above (README: exit codes).
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_ABORTED = 130
+
 
 class BeeGcsError(Exception):
     """Base of every error bee-gcs raises on purpose."""
