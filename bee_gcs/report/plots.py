@@ -1,15 +1,10 @@
-"""Heat maps and plots (matplotlib, headless), placements GeoJSON, tracks CSV and an index page."""
+"""Heat maps and plots: matplotlib, headless (Agg), PNG or any format of IMAGE_SUFFIXES."""
 
 from __future__ import annotations
 
-import csv
-import html
-import json
 import math
-import os
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -23,9 +18,9 @@ from matplotlib.patches import Circle
 from matplotlib.ticker import MaxNLocator
 from numpy.typing import NDArray
 
-from bee_gcs.coverage import BoolArray, CoverageState, FloatArray
-from bee_gcs.geo import Framed, cell_to_wgs84
+from bee_gcs.coverage import BoolArray, CoverageState
 from bee_gcs.metrics import covered_hotspots
+from bee_gcs.report.files import Track
 from bee_gcs.search_state import SearchState
 
 if TYPE_CHECKING:
@@ -176,71 +171,6 @@ def write_posterior(
         plt.close(fig)
 
 
-def placements_geojson(
-    coverage: CoverageState, frame: Framed, *, vehicle_ids: Sequence[int] | None = None
-) -> dict[str, Any]:
-    """One Point per covered hotspot, where the covering vehicle came closest to it."""
-    features = []
-    order = covered_hotspots(coverage)
-    if order.size:
-        lat, lon = cell_to_wgs84(frame, coverage.closest_xy[order])
-        h_lat, h_lon = cell_to_wgs84(frame, coverage.hotspots_xy[order])
-    for j, k in enumerate(order):
-        vehicle = int(coverage.covered_by[k])
-        features.append(
-            {
-                "type": "Feature",
-                "geometry": {
-                    "type": "Point",
-                    "coordinates": [round(float(lon[j]), 8), round(float(lat[j]), 8)],
-                },
-                "properties": {
-                    "hotspot": int(k),
-                    "weight": float(coverage.weights[k]),
-                    "vehicle": vehicle_ids[vehicle] if vehicle_ids is not None else vehicle,
-                    "t_s": round(float(coverage.covered_t_s[k]), 3),
-                    "step": int(coverage.covered_step[k]),
-                    "hotspot_lat": round(float(h_lat[j]), 8),
-                    "hotspot_lon": round(float(h_lon[j]), 8),
-                    "hotspot_xy": [float(v) for v in coverage.hotspots_xy[k]],
-                },
-            }
-        )
-    return {"type": "FeatureCollection", "features": features}
-
-
-def write_placements(
-    path: Path,
-    coverage: CoverageState,
-    frame: Framed,
-    *,
-    vehicle_ids: Sequence[int] | None = None,
-) -> None:
-    """Placements GeoJSON (RFC 7946: lon, lat)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    doc = placements_geojson(coverage, frame, vehicle_ids=vehicle_ids)
-    path.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
-
-
-# -- tracks ---------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Track:
-    """One vehicle's measured track: equal-length columns, one row per position sample."""
-
-    vehicle_id: int
-    t_s: FloatArray
-    xy: FloatArray  # (m, 2) cells
-    lat_deg: FloatArray
-    lon_deg: FloatArray
-    rel_alt_m: FloatArray
-    surveying: BoolArray  # the sample counted for coverage (at survey altitude)
-
-    def __len__(self) -> int:
-        return int(self.t_s.shape[0])
-
-
 _COLOURS = plt.get_cmap("tab10")
 
 
@@ -363,110 +293,3 @@ def plot_coverage(
     handles = [count_line, share_line, *markers]
     # On the twin axes, drawn last, so the legend sits above both plots.
     share.legend(handles=handles, loc="lower right", fontsize=7, framealpha=0.8)
-
-
-_CSV_COLUMNS = ("vehicle", "t_s", "lat_deg", "lon_deg", "rel_alt_m", "x", "y", "surveying")
-
-
-def write_tracks_csv(path: Path, tracks: Sequence[Track]) -> None:
-    """Every position sample of every vehicle, one row each, in mission time order per vehicle."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="", encoding="utf-8") as file:
-        out = csv.writer(file)
-        out.writerow(_CSV_COLUMNS)
-        for track in tracks:
-            for i in range(len(track)):
-                out.writerow(
-                    (
-                        track.vehicle_id,
-                        f"{track.t_s[i]:.3f}",
-                        f"{track.lat_deg[i]:.7f}",
-                        f"{track.lon_deg[i]:.7f}",
-                        f"{track.rel_alt_m[i]:.2f}",
-                        f"{track.xy[i, 0]:.3f}",
-                        f"{track.xy[i, 1]:.3f}",
-                        int(track.surveying[i]),
-                    )
-                )
-
-
-def write_index(
-    path: Path,
-    *,
-    title: str,
-    summary: Mapping[str, object],
-    tables: Mapping[str, tuple[Sequence[str], Sequence[Sequence[object]]]],
-    files: Sequence[tuple[str, str]],
-) -> list[str]:
-    """A self-contained index.html next to the report files; it opens from disk.
-
-    `files` are (file name, caption) pairs in the same folder: images are shown,
-    other files linked; names that do not exist are left out (returned), so the
-    page never references a missing file.
-    """
-    folder = path.parent
-    missing = [name for name, _ in files if not (folder / name).is_file()]
-    esc = html.escape
-    parts = [
-        "<!DOCTYPE html>",
-        '<html lang="en"><head><meta charset="utf-8">',
-        f"<title>{esc(title)}</title>",
-        "<style>body{font-family:sans-serif;margin:1.5em;max-width:1100px}"
-        "table{border-collapse:collapse;margin:0.5em 0 1.5em}"
-        "td,th{border:1px solid #ccc;padding:2px 8px;text-align:left;font-size:0.9em}"
-        "img{max-width:100%;border:1px solid #eee;margin:0.3em 0}"
-        "figure{margin:0 0 1.2em}</style>",
-        "</head><body>",
-        f"<h1>{esc(title)}</h1>",
-        "<table>",
-    ]
-    for key, value in summary.items():
-        parts.append(f"<tr><th>{esc(str(key))}</th><td>{esc(_cell(value))}</td></tr>")
-    parts.append("</table>")
-    for name, (header, rows) in tables.items():
-        parts.append(f"<h2>{esc(name)}</h2><table><tr>")
-        parts.extend(f"<th>{esc(h)}</th>" for h in header)
-        parts.append("</tr>")
-        for row in rows:
-            parts.append("<tr>" + "".join(f"<td>{esc(_cell(v))}</td>" for v in row) + "</tr>")
-        parts.append("</table>")
-    links = []
-    for name, caption in files:
-        if name in missing:
-            continue
-        href = esc(name, quote=True)
-        if os.path.splitext(name)[1].lower() == ".html":
-            parts.append(
-                f'<figure><iframe src="{href}" title="{esc(caption, quote=True)}" '
-                'style="width:100%;height:640px;border:1px solid #ccc"></iframe>'
-                f"<figcaption>{esc(caption)}</figcaption></figure>"
-            )
-        elif os.path.splitext(name)[1].lower() in (".png", ".svg", ".jpg"):
-            parts.append(
-                f'<figure><img src="{href}" alt="{esc(caption, quote=True)}">'
-                f"<figcaption>{esc(caption)}</figcaption></figure>"
-            )
-        else:
-            links.append(f'<li><a href="{href}">{esc(name)}</a>: {esc(caption)}</li>')
-    if links:
-        parts.append("<h2>Files</h2><ul>" + "".join(links) + "</ul>")
-    parts.append("</body></html>")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(parts) + "\n", encoding="utf-8")
-    return missing
-
-
-def _cell(value: object) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, float):
-        return _decimal(value)
-    if isinstance(value, (list, tuple)):
-        return ", ".join(_cell(v) for v in value)
-    return str(value)
-
-
-def _decimal(value: float) -> str:
-    """Every number of a page to the same 0.01, at least one decimal: 186.0, 7.5, 0.25."""
-    text = f"{value:.2f}".rstrip("0")
-    return text + "0" if text.endswith(".") else text
