@@ -1,7 +1,7 @@
 """Faults a test can inject: radio loss, latency, corruption, silence, crashes, GPS
 glitches, fast battery drain; an RC pilot taking over, silence on the way home, a
-MAVLink 1-only radio and a second vehicle claiming the same sysid. Seeded, so a run with
-the same seed fails the same way.
+MAVLink 1-only radio, a second vehicle claiming the same sysid, and the whole stub
+stalling (a descheduled process). Seeded, so a run with the same seed fails the same way.
 
 Faults are given on the command line (schedule) or at run time through the control
 channel; both end up as `Fault` values applied to one vehicle's `FaultState`.
@@ -26,6 +26,7 @@ KINDS = (
     "silence_on_return",
     "mavlink1",
     "duplicate",
+    "stall",  # the whole stub process, not one vehicle: fleet.py
 )
 
 
@@ -170,8 +171,8 @@ def parse_scheduled(kind: str, text: str) -> Fault:
         return Fault("silence_on_return", sysid=sysid, duration_s=_opt(parts, 1))
     if kind in ("mavlink1", "duplicate"):
         return Fault(kind, sysid=sysid, at_s=at_s)
-    if kind == "silence":
-        return Fault("silence", sysid=sysid, at_s=at_s, duration_s=parts[2])
+    if kind in ("silence", "stall"):
+        return Fault(kind, sysid=sysid, at_s=at_s, duration_s=parts[2])
     if kind == "crash":
         return Fault("crash", sysid=sysid, at_s=at_s)
     if kind == "gps_glitch":
@@ -194,6 +195,7 @@ _FORMS = {
     "silence_on_return": "SYSID[:D]",
     "mavlink1": "SYSID[:T]",
     "duplicate": "SYSID[:T]",
+    "stall": "0:T:D",
 }
 _FIELD_COUNTS = {
     "silence": (3,),
@@ -204,4 +206,5 @@ _FIELD_COUNTS = {
     "silence_on_return": (1, 2),
     "mavlink1": (1, 2),
     "duplicate": (1, 2),
+    "stall": (3,),
 }

@@ -13,6 +13,7 @@ import functools
 import heapq
 import itertools
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -88,6 +89,7 @@ class Fleet:
         self.endpoints: list[str] = []
         self._pending = sorted(config.faults, key=lambda f: f.at_s)
         self._duplicates_due: list[int] = []  # sysids a scheduled `duplicate` fault claims
+        self._stalls_due: list[float] = []  # sim seconds the whole loop is to stop for
         self._booting = list(self.vehicles)  # not yet ready (no position), for the log
         self._udp: list[asyncio.DatagramTransport] = []
         self._udp_links: list[dict[tuple[str, int], Link]] = [{} for _ in range(n)]
@@ -253,6 +255,12 @@ class Fleet:
             self._check_duplicate(fault.sysid)
             self._duplicates_due.append(fault.sysid)
             return
+        if fault.kind == "stall":
+            if fault.sysid != 0 or not math.isfinite(fault.duration_s) or fault.duration_s < 0:
+                raise ValueError("stall stops the whole stub: wants sysid 0 and a duration_s")
+            log.info("fault stall at %.1f s: the stub stops for %g s", self.sim_s, fault.duration_s)
+            self._stalls_due.append(fault.duration_s)
+            return
         targets = self.vehicles if fault.sysid == 0 else [self.by_sysid[fault.sysid]]
         log.info("fault %s on %s at %.1f s", fault.kind, fault.sysid or "all", self.sim_s)
         for v in targets:
@@ -352,6 +360,10 @@ class Fleet:
                 await self.spawn_duplicate(self._duplicates_due.pop(0))
             for v in vehicles:
                 v.stream(self.sim_s)
+            while self._stalls_due:
+                # As a descheduled process: nothing runs, not even the sockets. Beyond the
+                # backlog the loop does not catch up, so sim time falls behind for good.
+                time.sleep(self._stalls_due.pop(0) / cfg.speedup)  # noqa: ASYNC251
             next_step_wall = (DYNAMICS_DT_S - (target - self.sim_s)) / cfg.speedup
             await asyncio.sleep(max(wall_period, min(next_step_wall, MAX_WALL_PERIOD_S)))
 

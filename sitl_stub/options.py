@@ -133,6 +133,7 @@ _FAULT_FLAGS = (
         "SYSID[:T]",
         "at T a second vehicle claiming SYSID appears on the same connection",
     ),
+    ("--stall", "stall", "0:T:D", "at T the whole stub stops for D sim seconds (D/K wall)"),
 )
 
 
@@ -246,6 +247,8 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
     sysids = {sysid_of(args.sysid_base, i) for i in range(min(args.vehicles, MAX_SYSID))}
     for flag, kind, _, _ in _FAULT_FLAGS:
         for fault in getattr(args, kind):
+            if fault.sysid != 0 and kind == "stall":
+                raise UsageError(f"argument {flag}: stalls the whole stub: wants sysid 0")
             if fault.sysid != 0 and fault.sysid not in sysids:
                 raise UsageError(f"argument {flag}: no vehicle has sysid {fault.sysid}")
             if fault.sysid == 0 and kind == "duplicate":

@@ -49,6 +49,8 @@ ROOT = Path(__file__).resolve().parents[2]
         (["--silence-on-return", "1:2:3"], "--silence-on-return"),
         (["--mavlink1", "300"], "--mavlink1"),
         (["--duplicate-sysid", "0"], "--duplicate-sysid"),
+        (["--stall", "1:2:3"], "--stall"),
+        (["--stall", "0:2"], "--stall"),
         (["--log-level", "chatty"], "--log-level"),
         (["--gcs", "udpout:127.0.0.1:14550", "--listen", "tcp:127.0.0.1:0"], "--listen"),
         (["--vehicels", "2"], "--vehicels"),

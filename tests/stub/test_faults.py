@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import contextlib
 import math
+import time
 from collections.abc import AsyncIterator
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub.faults import Fault, parse_scheduled
-from sitl_stub.process import Stub, open_stub
+from sitl_stub.process import Stub, StubError, open_stub
 from tests.stub.conftest import HOME, Gcs, open_udp_gcs, sim_wait, wait_state
 
 M = mavlink2
@@ -132,10 +133,38 @@ async def test_scheduled_crash_flag_crashes_that_vehicle_only() -> None:
         assert not (await stub.query(1))["crashed"]
 
 
+async def test_a_stall_of_the_whole_stub_puts_its_clock_behind_for_good() -> None:
+    """A stall longer than the loop's backlog (1 s of sim time at 5x): the clock the
+    vehicles report falls behind wall time x speedup by about the stall, and stays so."""
+    async with px4(vehicles=2) as (gcs, stub):
+        offsets: list[float] = []  # our clock at each position's arrival, less the vehicle's
+        seen = [0]
+
+        def sampled(n: int) -> bool:
+            if gcs.counts[1]["GLOBAL_POSITION_INT"] > seen[0]:  # a new one: just arrived
+                seen[0] = gcs.counts[1]["GLOBAL_POSITION_INT"]
+                boot_ms = gcs.latest[1]["GLOBAL_POSITION_INT"].time_boot_ms
+                offsets.append(time.monotonic() * SPEEDUP - boot_ms / 1000.0)
+            return len(offsets) >= n
+
+        await gcs.wait_for(lambda: sampled(10))
+        baseline_s = min(offsets)
+        assert (await stub.fault(0, "stall", duration_s=3.0))["applied"] == "stall"
+        # The lowest of the last three: behind at each arrival, not one late packet.
+        await gcs.wait_for(lambda: sampled(13) and min(offsets[-3:]) - baseline_s > 2.5)
+        n = len(offsets)
+        await gcs.wait_for(lambda: sampled(n + 10))
+        assert min(offsets[n:]) - baseline_s > 2.5, (baseline_s, offsets)
+        assert (await stub.stats())["lag_events"] >= 1
+        with pytest.raises(StubError, match="sysid 0"):
+            await stub.fault(1, "stall", duration_s=1.0)
+
+
 def test_scheduled_fault_flags_parse_to_faults() -> None:
     assert parse_scheduled("silence", "3:10:5") == Fault(
         "silence", sysid=3, at_s=10.0, duration_s=5.0
     )
+    assert parse_scheduled("stall", "0:10:2.5") == Fault("stall", at_s=10.0, duration_s=2.5)
     assert parse_scheduled("gps_glitch", "1:2:3:40") == Fault(
         "gps_glitch", sysid=1, at_s=2.0, duration_s=3.0, offset_m=40.0
     )
