@@ -99,6 +99,9 @@ class VehicleState:
     home_lon_deg: float | None = None
     last_heard_s: float | None = None  # mission time of the last message
     position_t_s: float | None = None  # mission time of the last GLOBAL_POSITION_INT
+    # ...and the vehicle's own clock in it: seconds since its boot (time_boot_ms), None
+    # if it sends none. Real autopilots wrap it after 49.7 days; the stub sends sim time.
+    vehicle_clock_s: float | None = None
     link: LinkQuality = LinkQuality()
 
     def age_s(self, now_s: float) -> float:

@@ -19,6 +19,7 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs import found, metrics
+from bee_gcs.flight import lag
 from bee_gcs.flight.failsafes import Orders
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link.router import Router
@@ -75,6 +76,10 @@ class Member:
     # gaps seen (when the gap ended, its length), mission seconds.
     stream_mark: tuple[float, int] = (0.0, 0)
     stream_gaps: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=16))
+    # How far behind its own clock its telemetry arrives (lag.py), and the lag last
+    # warned about (watch.py).
+    telemetry_lag: lag.LagState = field(default_factory=lag.initial)
+    lag_warned_s: float = 0.0
     idle_steps: int = 0  # planning steps spent at an unchanged setpoint without new coverage
     flight_time_s: float = 0.0  # mission seconds armed
     covered_xy: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
@@ -174,6 +179,7 @@ class Flight:
         # Late ticks of the GCS itself: (mission time, mission seconds late).
         self.stalls: deque[tuple[float, float]] = deque(maxlen=_STALLS_KEPT)
         self.swarm_silent = False  # every vehicle fell silent at once (watch.py)
+        self.lag_warnings = 0  # warnings of telemetry behind the vehicles' clock (watch.py)
         self.abort = asyncio.Event()
         # Set when the operator sends every vehicle home over MQTT: (mode, what they said).
         self.operator_stop: tuple[str, str] | None = None
@@ -192,12 +198,16 @@ class Flight:
         if state.last_heard_s is None:
             return float("inf")
         t_s = self.clock.now_s() if now_s is None else now_s
+        return max(0.0, t_s - state.last_heard_s - self.stalled_since(state.last_heard_s))
+
+    def stalled_since(self, t_s: float) -> float:
+        """Mission seconds the GCS itself stalled (its tick came late) after `t_s`."""
         stalled_s = 0.0
         for at_s, late_s in reversed(self.stalls):  # newest first; they are in time order
-            if at_s <= state.last_heard_s:
+            if at_s <= t_s:
                 break
             stalled_s += late_s
-        return max(0.0, t_s - state.last_heard_s - stalled_s)
+        return stalled_s
 
     def silent(self, state: VehicleState, now_s: float | None = None) -> bool:
         """Not heard for longer than the mission's link-lost time (our own stalls aside)."""

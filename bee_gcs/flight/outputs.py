@@ -217,6 +217,7 @@ def _gcs_stats(f: Flight) -> dict[str, float | None]:
         sent = [m.link.setpoints_sent - f.setpoints_at_start.get(m.sysid, 0) for m in f.members]
         rate = round(float(np.mean(sent)) / span_s, 3) if span_s > 0 else None
     lateness = f.router.tick_lateness_s
+    lags = [m.telemetry_lag.max_s for m in f.members if m.telemetry_lag.clock_s is not None]
     return {
         "time_to_airborne_s": None if f.airborne_t_s is None else round(f.airborne_t_s, 3),
         "setpoint_rate_hz": rate,  # per vehicle, mission time, during the survey
@@ -226,4 +227,8 @@ def _gcs_stats(f: Flight) -> dict[str, float | None]:
         # Ticks of the GCS late by more than 0.25 s (mission): it could not hold --speedup.
         "stalls": len(f.stalls),
         "stalled_s": round(sum(late_s for _, late_s in f.stalls), 3),
+        # Telemetry behind the vehicles' own clock (flight/lag.py; None: no clock heard),
+        # the largest over every vehicle, mission seconds; and the warnings of it.
+        "telemetry_lag_max_s": None if not lags else round(max(lags), 3),
+        "telemetry_lag_warnings": f.lag_warnings,
     }

@@ -11,6 +11,11 @@ none. It also keeps the two records the judgement needs from our own side:
 - gaps in our own setpoint stream to each vehicle: the only evidence that lets
   PX4 dropping out of OFFBOARD be our fault (and so mended automatically).
 
+From the vehicles' side it follows how far behind their own clock their telemetry
+arrives (lag.py) and warns when that grows past a second: at a --speedup the
+vehicles' host cannot hold, or a link that holds telemetry back. That changes no
+judgement: a vehicle whose frames keep coming is not silent.
+
 `until` is the wait every phase uses: a condition on one vehicle's state,
 re-checked on each of its frames and on every tick, that gives up as soon as
 the vehicle is out of our command.
@@ -24,7 +29,7 @@ import logging
 import time
 from collections.abc import Callable
 
-from bee_gcs.flight import actions
+from bee_gcs.flight import actions, lag
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import LAPSE_S, LAPSE_WINDOW_S, commanded, judge
 from bee_gcs.model import VehicleState
@@ -33,8 +38,12 @@ log = logging.getLogger(__name__)
 
 # A tick later than this (mission seconds) is the GCS stalling, not jitter.
 _STALL_S = 0.25
-# Stalls are warned about at most this often (mission seconds).
+# Stalls, and telemetry lag, are warned about at most this often (mission seconds).
 _STALL_WARN_EVERY_S = 60.0
+_NAMED = 10  # vehicles named in a warning; the rest are counted
+# A lag is warned about once it has lasted this long (mission seconds), so that vehicles
+# falling behind together (one host) are named in one warning.
+_LAG_SETTLE_S = 1.0
 
 
 def tick_s(f: Flight) -> float:
@@ -48,6 +57,8 @@ async def watch(f: Flight) -> None:
     async with asyncio.TaskGroup() as tg:
         due_wall_s = time.monotonic()
         warned_s, unwarned = -_STALL_WARN_EVERY_S, 0
+        lag_warned_s = -_STALL_WARN_EVERY_S
+        behind_since_s: float | None = None  # when a vehicle not yet warned about fell behind
         while True:
             due_wall_s += f.clock.wall_s(period_s)
             await asyncio.sleep(max(0.0, due_wall_s - time.monotonic()))
@@ -69,6 +80,18 @@ async def watch(f: Flight) -> None:
                     len(f.stalls),
                     worst_s,
                 )
+            behind = _step_lags(f)
+            if not behind:
+                behind_since_s = None
+            elif behind_since_s is None:
+                behind_since_s = now_s
+            if (
+                behind_since_s is not None
+                and now_s - behind_since_s >= _LAG_SETTLE_S
+                and now_s - lag_warned_s >= _STALL_WARN_EVERY_S
+            ):
+                lag_warned_s, behind_since_s = now_s, None
+                _warn_lag(f, behind)
             grace_s = _swarm_silence_grace(f, now_s)
             for m in f.members:
                 judge_one(f, m, now_s, tg, grace_s=grace_s)
@@ -117,6 +140,51 @@ def _swarm_silence_grace(f: Flight, now_s: float) -> float:
             link_lost_s,
         )
     return link_lost_s
+
+
+def _step_lags(f: Flight) -> list[Member]:
+    """Step each vehicle's telemetry lag on its latest position; those newly behind."""
+    behind = []
+    for m in f.members:
+        s = m.link.state
+        if s.position_t_s is not None and s.vehicle_clock_s is not None:
+            m.telemetry_lag = lag.step(
+                m.telemetry_lag,
+                arrived_s=s.position_t_s,
+                vehicle_clock_s=s.vehicle_clock_s,
+                stalled_since=f.stalled_since,
+            )
+        lag_s = m.telemetry_lag.lag_s
+        if lag_s < lag.WARN_S:
+            m.lag_warned_s = 0.0  # caught up: falling behind again is news again
+        elif lag_s > m.lag_warned_s + lag.WARN_S:
+            behind.append(m)
+    return behind
+
+
+def _warn_lag(f: Flight, behind: list[Member]) -> None:
+    """One warning for every vehicle newly behind its own clock, worded for the speedup."""
+    for m in behind:
+        m.lag_warned_s = m.telemetry_lag.lag_s
+    f.lag_warnings += 1
+    named = ", ".join(str(m.sysid) for m in behind[:_NAMED])
+    if len(behind) > _NAMED:
+        named += f" and {len(behind) - _NAMED} more"
+    if f.clock.speedup > 1.0:
+        why = (
+            f"at --speedup {f.clock.speedup:g} the vehicles' host cannot keep up (or the "
+            "link delays it); lower --speedup"
+        )
+    else:
+        why = "the link is delaying it (a radio buffering?): the plan uses positions that old"
+    log.warning(
+        "%d of %d vehicles (%s): telemetry up to %.1f s (mission) behind their own clock: %s",
+        len(behind),
+        len(f.members),
+        named,
+        max(m.telemetry_lag.lag_s for m in behind),
+        why,
+    )
 
 
 def _record_stream(m: Member, now_s: float) -> None:

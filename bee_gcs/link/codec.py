@@ -127,6 +127,13 @@ def message_id(name: str) -> int:
     return int(getattr(mavlink, f"MAVLINK_MSG_ID_{name}"))
 
 
+def boot_clock_s(msg: Any) -> float | None:
+    """The sender's own clock in a time-stamped message (`time_boot_ms`), seconds since
+    its boot: 32 bits of milliseconds, so it wraps after 49.7 days. None for 0 (unset)."""
+    ms = int(msg.time_boot_ms)
+    return None if ms == 0 else ms * 1e-3
+
+
 def tracking_geo(msg: Any) -> tuple[float, float, float, float] | None:
     """CAMERA_TRACKING_GEO_STATUS to (lat_deg, lon_deg, alt_m, h_acc_m); None without a
     position (tracking not active, lat/lon 0 or out of range). Unknown alt/h_acc: NaN."""

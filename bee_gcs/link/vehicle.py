@@ -269,6 +269,7 @@ class VehicleLink(VehicleCommands):
         if m.hdg != 0xFFFF:
             d["heading_deg"] = m.hdg * 0.01
         d["position_t_s"] = d["last_heard_s"]
+        d["vehicle_clock_s"] = mav.boot_clock_s(m)
 
     def _on_sys_status(self, m: Any) -> None:
         if m.battery_remaining >= 0:

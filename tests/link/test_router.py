@@ -124,6 +124,22 @@ async def test_mode_and_arming_confirmed_from_heartbeat(router: Router, wire: Wi
         await link.set_mode("RTL", params=CommandParams(timeout_s=0.1, retries=0))
 
 
+async def test_the_vehicles_own_clock_is_recorded_with_its_position(
+    router: Router, wire: Wire
+) -> None:
+    fake = await wire.vehicle(1)
+    await joined(router, fake)
+    link = router.vehicles[1]
+    # Seconds since its boot, near the 32-bit wrap too; 0 is a sender that fills none in.
+    for boot_ms, clock_s in ((0xFFFFFF00, 0xFFFFFF00 / 1000.0), (0, None), (5_250, 5.25)):
+        fake.send(mavlink.MAVLink_global_position_int_message(boot_ms, 1, 2, 3, 4, 5, 6, 7, 8))
+        state = await link.wait_for(
+            lambda s, c=clock_s: s.lat_deg is not None and s.vehicle_clock_s == c,
+            timeout_s=DEADLINE_S,
+        )
+        assert state.position_t_s is not None
+
+
 async def test_px4_mode_numbers(router: Router, wire: Wire) -> None:
     fake = await wire.vehicle(2, autopilot=mavlink.MAV_AUTOPILOT_PX4)
     await joined(router, fake)
