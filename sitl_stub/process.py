@@ -11,6 +11,7 @@ import contextlib
 import itertools
 import json
 import os
+import random
 import socket
 import sys
 from collections.abc import AsyncIterator, Sequence
@@ -19,27 +20,55 @@ from pathlib import Path
 from typing import IO, Any
 
 _ROOT = str(Path(__file__).resolve().parent.parent)  # so the child imports this sitl_stub
+_LOWEST_PICKED = 20000  # free_udp_ports: above the well-known and most registered services
 
 
 def free_udp_ports(n: int) -> list[int]:
-    """`n` different loopback UDP ports free a moment ago, for `gcs="udpout:..."`.
+    """`n` different loopback UDP ports, free now, for `gcs="udpout:..."` and a later bind.
 
-    Held open together while they are picked, so none repeats (two one-at-a-time
-    picks can return the same port).
+    Taken below the kernel's ephemeral range: a port from it (bind to port 0) can be
+    handed to the next socket that binds to port 0, such as the stub's own vehicle
+    sockets, before the test binds it. Held open together while picked, so none repeats.
     """
-    with contextlib.ExitStack() as stack:
-        sockets = [
-            stack.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM)) for _ in range(n)
-        ]
-        for s in sockets:
-            s.bind(("127.0.0.1", 0))
-        return [int(s.getsockname()[1]) for s in sockets]
+    return _free_ports(n, socket.SOCK_DGRAM)
 
 
 def free_udp_port() -> int:
-    """One loopback UDP port free a moment ago (see `free_udp_ports`)."""
-    (port,) = free_udp_ports(1)
+    """One loopback UDP port free now (see `free_udp_ports`)."""
+    (port,) = _free_ports(1, socket.SOCK_DGRAM)
     return port
+
+
+def free_tcp_port() -> int:
+    """One loopback TCP port free now, below the range outgoing connections take ports from."""
+    (port,) = _free_ports(1, socket.SOCK_STREAM)
+    return port
+
+
+def _free_ports(n: int, kind: socket.SocketKind) -> list[int]:
+    low = _ephemeral_low()
+    rng = random.Random()  # not the run's seed: which free port it is changes nothing
+    with contextlib.ExitStack() as stack:
+        ports: list[int] = []
+        while len(ports) < n:
+            port = rng.randrange(_LOWEST_PICKED, low)
+            s = stack.enter_context(socket.socket(socket.AF_INET, kind))
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            ports.append(port)
+        return ports
+
+
+def _ephemeral_low() -> int:
+    """The first port the kernel hands out for port 0 (Linux: ip_local_port_range)."""
+    try:
+        text = Path("/proc/sys/net/ipv4/ip_local_port_range").read_text(encoding="ascii")
+        low = int(text.split()[0])
+    except (OSError, ValueError, IndexError):
+        low = 32768  # Linux's default; other systems use 49152 and up
+    return max(low, _LOWEST_PICKED + 1024)
 
 
 class StubError(RuntimeError):

@@ -15,7 +15,6 @@ import argparse
 import asyncio
 import json
 import logging
-import socket
 import statistics
 import sys
 import threading
@@ -31,15 +30,10 @@ sys.path.insert(0, str(ROOT / "tools"))
 from bench_fly import run_one  # noqa: E402
 
 from bee_gcs.map.settings import MapSettings  # noqa: E402
+from sitl_stub.process import free_tcp_port  # noqa: E402
 from tests.map.browser import js, open_browser, screenshot, wait_until  # noqa: E402
 
 log = logging.getLogger("bench_map")
-
-
-def _free_tcp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def watch(url: str, n: int, stop: threading.Event, index: int) -> list[float]:
@@ -80,7 +74,7 @@ def main() -> int:
     without = asyncio.run(run_one(args.vehicles, **common))
     print(json.dumps(without), flush=True)
 
-    port = _free_tcp_port()
+    port = free_tcp_port()
     settings = MapSettings(port=port, rate_hz=2.0)
     frame_times: list[list[float]] = []
 

@@ -62,13 +62,6 @@ def tls_files(directory: Path) -> tuple[Path, Path, Path]:
     return ca, cert, key
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
-
-
 @dataclass
 class Broker:
     """mosquitto on 127.0.0.1:port from a generated config; stop/start keep the port."""

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.mqtt.broker import Broker, free_port
+from sitl_stub.process import free_tcp_port
+from tests.mqtt.broker import Broker
 
 
 @pytest.fixture
@@ -20,9 +21,9 @@ def make_broker(tmp_path: Path) -> Iterator[Callable[..., Broker]]:
     ) -> Broker:
         b = Broker(
             tmp_path / f"broker{len(made)}",
-            port or free_port(),
+            port or free_tcp_port(),
             users or {},
-            tls_port=free_port() if tls else None,
+            tls_port=free_tcp_port() if tls else None,
         )
         made.append(b)
         return b

@@ -16,11 +16,11 @@ import pytest
 
 from bee_gcs.commands import DetectionCommand, RejoinCommand, RtlCommand
 from bee_gcs.mqtt import CoverageSnapshot, MqttParams, SwarmSnapshot, VehicleSnapshot
+from sitl_stub.process import free_tcp_port
 from tests.mqtt.broker import (
     MISSION,
     Broker,
     eventually,
-    free_port,
     listening,
     make_bridge,
     running,
@@ -289,7 +289,7 @@ async def test_broker_killed_and_restarted_publishing_resumes(broker: Broker) ->
 async def test_broker_down_at_start_does_not_block_and_connects_later(
     make_broker: Callable[..., Broker],
 ) -> None:
-    broker = make_broker(port=free_port())
+    broker = make_broker(port=free_tcp_port())
     bridge = make_bridge(broker)
     async with running(bridge) as task:
         bridge.update(snapshot(t_s=3.0))  # returns at once with no broker

@@ -5,7 +5,6 @@ from __future__ import annotations
 import asyncio
 import json
 import shutil
-import socket
 from pathlib import Path
 
 import aiomqtt
@@ -13,6 +12,7 @@ import pytest
 
 from bee_gcs.mission import Mission
 from bee_gcs.replay import ReplayOptions, replay
+from sitl_stub.process import free_tcp_port
 
 from .logs import two_vehicle_flight
 from .test_truth import write_truth
@@ -20,17 +20,10 @@ from .test_truth import write_truth
 pytestmark = pytest.mark.slow
 
 
-def _free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
-
-
 async def test_replay_publishes_vehicle_states_and_covered_events(
     tmp_path: Path, hand_mission: Mission
 ) -> None:
-    port = _free_tcp_port()
+    port = free_tcp_port()
     conf = tmp_path / "mosquitto.conf"
     conf.write_text(f"listener {port} 127.0.0.1\nallow_anonymous true\n")
     broker = await asyncio.create_subprocess_exec(

@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 from bee_gcs.geo import cell_to_wgs84, wgs84_to_cell
 from bee_gcs.mission import Mission
 from bee_gcs.replay import ReplayOptions, replay
-from sitl_stub.process import free_udp_port, open_stub
+from sitl_stub.process import free_tcp_port, free_udp_port, open_stub
 
 from .logs import ARMED, GUIDED, _Capture
 
@@ -83,9 +83,7 @@ async def test_a_tlog_written_by_pymavlink_logging(tmp_path: Path, hand_mission:
 
     (Over TCP: pymavlink's UDP classes do not write their logfile.)
     """
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
+    port = free_tcp_port()
     tlog = tmp_path / "pymavlink.tlog"
     conn = mavutil.mavlink_connection(f"tcpin:127.0.0.1:{port}")
     conn.setup_logfile(str(tlog))

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import asyncio
 import signal
+import socket
 import sys
+from pathlib import Path
 
 import pytest
 
-from sitl_stub.process import StubError, free_udp_port, open_stub
+from sitl_stub.process import StubError, free_udp_port, free_udp_ports, open_stub
 from tests.stub.conftest import HOME, open_tcp_gcs, open_udp_gcs
 
 
@@ -22,6 +24,16 @@ async def test_open_stub_yields_one_udp_endpoint_per_vehicle_and_they_heartbeat(
         await gcs.wait_for(lambda: all(gcs.latest[s].get("HEARTBEAT") for s in (7, 8, 9)))
         # Each vehicle speaks from the source address the stub announced.
         assert {f"{k[0]}:{k[1]}" for k in gcs._where.values()} == {ep for _, ep in stub.vehicles}
+
+
+def test_picked_ports_cannot_be_handed_out_to_a_socket_bound_to_port_0() -> None:
+    # A test picks a port, starts the stub (whose vehicle sockets bind to port 0), then
+    # binds the port: a pick from the ephemeral range could be taken in between.
+    low = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    ports = free_udp_ports(50)
+    assert len(set(ports)) == 50 and all(p < low for p in ports)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", ports[0]))  # and each one is free to bind
 
 
 async def test_tcp_listen_gives_each_vehicle_its_own_port() -> None:
