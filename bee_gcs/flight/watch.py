@@ -176,7 +176,10 @@ def _warn_lag(f: Flight, behind: list[Member]) -> None:
             "link delays it); lower --speedup"
         )
     else:
-        why = "the link is delaying it (a radio buffering?): the plan uses positions that old"
+        why = (
+            "the link is delaying it (a radio buffering?), so the plan uses positions that "
+            "old; or the simulated vehicles' host runs slower than real time"
+        )
     log.warning(
         "%d of %d vehicles (%s): telemetry up to %.1f s (mission) behind their own clock: %s",
         len(behind),

@@ -96,7 +96,7 @@ def test_a_clock_that_does_not_move_is_no_new_sample() -> None:
     ("speedup", "why"),
     [
         (4.0, "at --speedup 4 the vehicles' host cannot keep up (or the link delays it)"),
-        (1.0, "the link is delaying it (a radio buffering?): the plan uses positions that old"),
+        (1.0, "the link is delaying it (a radio buffering?), so the plan uses positions that old"),
     ],
 )
 def test_the_warning_names_the_vehicles_behind_and_why(

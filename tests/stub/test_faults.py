@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import math
 import time
@@ -158,6 +159,14 @@ async def test_a_stall_of_the_whole_stub_puts_its_clock_behind_for_good() -> Non
         assert (await stub.stats())["lag_events"] >= 1
         with pytest.raises(StubError, match="sysid 0"):
             await stub.fault(1, "stall", duration_s=1.0)
+
+
+async def test_a_stall_scheduled_on_the_command_line() -> None:
+    async with px4("--stall", "0:2:3") as (_, stub), asyncio.timeout(10):
+        while (stats := await stub.stats())["sim_s"] < 2.5:  # noqa: ASYNC110
+            await asyncio.sleep(0.05)
+    # At sim time 2 s it stopped for 3 s of sim time, and did not catch them up.
+    assert stats["wall_s"] * SPEEDUP - stats["sim_s"] > 2.4 and stats["lag_events"] >= 1, stats
 
 
 def test_scheduled_fault_flags_parse_to_faults() -> None:
