@@ -16,7 +16,7 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs import metrics, report
-from bee_gcs.flight.context import Flight
+from bee_gcs.flight.context import Flight, Member
 from bee_gcs.link.tlog import TlogWriter, clock_marker_frame
 from bee_gcs.model import LandedState, MissionClock
 
@@ -36,6 +36,7 @@ class VehicleOutcome:
     failsafes: tuple[str, ...]
     link_quality_pct: float
     battery_pct: float | None
+    telemetry_lag_max_s: float | None  # behind its own clock, at most (None: sent none)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -48,6 +49,7 @@ class VehicleOutcome:
             "failsafes": list(self.failsafes),
             "link_quality_pct": round(self.link_quality_pct, 2),
             "battery_pct": self.battery_pct,
+            "telemetry_lag_max_s": _rounded(self.telemetry_lag_max_s),
         }
 
 
@@ -132,6 +134,7 @@ def outcome(f: Flight) -> FlightOutcome:
                 failsafes=tuple(m.failsafes),
                 link_quality_pct=s.link.quality_pct,
                 battery_pct=s.battery_pct,
+                telemetry_lag_max_s=_lag_max_s(m),
             )
         )
     return FlightOutcome(
@@ -217,7 +220,7 @@ def _gcs_stats(f: Flight) -> dict[str, float | None]:
         sent = [m.link.setpoints_sent - f.setpoints_at_start.get(m.sysid, 0) for m in f.members]
         rate = round(float(np.mean(sent)) / span_s, 3) if span_s > 0 else None
     lateness = f.router.tick_lateness_s
-    lags = [m.telemetry_lag.max_s for m in f.members if m.telemetry_lag.clock_s is not None]
+    lags = [lag_s for m in f.members if (lag_s := _lag_max_s(m)) is not None]
     return {
         "time_to_airborne_s": None if f.airborne_t_s is None else round(f.airborne_t_s, 3),
         "setpoint_rate_hz": rate,  # per vehicle, mission time, during the survey
@@ -229,6 +232,15 @@ def _gcs_stats(f: Flight) -> dict[str, float | None]:
         "stalled_s": round(sum(late_s for _, late_s in f.stalls), 3),
         # Telemetry behind the vehicles' own clock (flight/lag.py; None: no clock heard),
         # the largest over every vehicle, mission seconds; and the warnings of it.
-        "telemetry_lag_max_s": None if not lags else round(max(lags), 3),
+        "telemetry_lag_max_s": _rounded(max(lags, default=None)),
         "telemetry_lag_warnings": f.lag_warnings,
     }
+
+
+def _lag_max_s(m: Member) -> float | None:
+    """The most its telemetry arrived behind its own clock; None if it sent no clock."""
+    return None if m.telemetry_lag.clock_s is None else m.telemetry_lag.max_s
+
+
+def _rounded(value_s: float | None) -> float | None:
+    return None if value_s is None else round(value_s, 3)

@@ -146,3 +146,4 @@ async def test_a_stub_stalled_past_its_backlog_is_warned_about_and_nobody_is_los
     (run,) = read_metrics(tmp_path)["runs"]
     assert run["gcs"]["telemetry_lag_max_s"] >= 0.8 * stall_s, run["gcs"]
     assert run["gcs"]["telemetry_lag_warnings"] >= 1, run["gcs"]
+    assert all(v["telemetry_lag_max_s"] >= 0.8 * stall_s for v in run["vehicles"]), run
