@@ -13,9 +13,11 @@ from pymavlink.generator.mavcrc import x25crc
 
 from bee_gcs.link import codec
 from bee_gcs.link.codec import Codec, Frame, FrameKind
+from bee_gcs.link.codec.fast import FAST_MESSAGES
+from bee_gcs.link.codec.frames import frame_of
 
 # The fast messages, and two that always go to pymavlink (a char array; not in the table).
-_TYPES = [mavlink.mavlink_map[codec.message_id(name)] for name in codec._FAST_MESSAGES] + [
+_TYPES = [mavlink.mavlink_map[codec.message_id(name)] for name in FAST_MESSAGES] + [
     mavlink.MAVLink_statustext_message,
     mavlink.MAVLink_command_long_message,
 ]
@@ -87,7 +89,7 @@ def _reference() -> Any:
 
 def _reference_decode(mav: Any, data: bytes) -> list[Frame]:
     parsed = mav.parse_buffer(data)
-    return [] if parsed is None else [codec._frame(m) for m in parsed]
+    return [] if parsed is None else [frame_of(m) for m in parsed]
 
 
 def _comparable(frame: Frame) -> tuple[Any, ...]:
