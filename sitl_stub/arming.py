@@ -5,7 +5,7 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub import modes
-from sitl_stub.autopilots import Behaviour
+from sitl_stub.dialect import Behaviour
 from sitl_stub.state import VehicleState
 
 M = mavlink2

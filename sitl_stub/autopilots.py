@@ -6,124 +6,17 @@ behaviour in vehicle.py reads them and never branches on the autopilot's name.
 
 from __future__ import annotations
 
-import enum
 import math
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-
-class Behaviour(enum.Enum):
-    """What a flight mode makes the vehicle do."""
-
-    HOLD = "hold"  # hold a point (stop where it is, or where DO_REPOSITION says)
-    GUIDED = "guided"  # follow SET_POSITION_TARGET_* setpoints
-    TAKEOFF = "takeoff"  # climb to the takeoff altitude, then hold
-    RTL = "rtl"  # climb, fly home, land
-    LAND = "land"  # descend where it is
-
-
-@dataclass(frozen=True)
-class ModeSpec:
-    name: str
-    custom_mode: int
-    behaviour: Behaviour
-    armable: bool
-    needs_position: bool
-    needs_rc: bool = False  # PX4's manual modes: only with an RC link
-    retraces: bool = False  # ArduCopter's SMART_RTL: home along the path it flew
-    title: str = ""  # what the autopilot calls it in STATUSTEXT (default: name)
-
-    @property
-    def said(self) -> str:
-        return self.title or self.name
-
-
-# A failsafe action: the modes to try in turn (the first the vehicle accepts wins; LAND
-# is the last resort). Empty: no action, a warning only.
-Action = tuple[str, ...]
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    name: str
-    default: float
-    mav_type: int  # MAV_PARAM_TYPE_*
-
-
-@dataclass(frozen=True)
-class Tunables:
-    """The dialect's parameters translated into one vocabulary (SI units, actions)."""
-
-    gcs_timeout_s: float
-    gcs_action: Action
-    battery_low_pct: float
-    battery_low_action: Action
-    battery_critical_pct: float
-    battery_critical_action: Action
-    battery_capacity_mah: float
-    fence_enabled: bool
-    fence_radius_m: float
-    fence_alt_max_m: float
-    fence_action: Action
-    rtl_alt_m: float
-    rtl_descend_alt_m: float  # PX4 descends to this before landing; ArduPilot loiters
-    rtl_loiter_s: float
-    rtl_speed_m_s: float
-    cruise_speed_m_s: float
-    max_speed_m_s: float
-    climb_m_s: float
-    descent_m_s: float
-    land_speed_m_s: float
-    land_slow_below_m: float
-    takeoff_alt_m: float
-    disarm_preflight_s: float
-    disarm_after_land_s: float
-    disarm_when_land_mode_completes: bool
-    offboard_loss_s: float
-    offboard_loss_action: Action
-    velocity_setpoint_timeout_s: float
-
+from sitl_stub.dialect import Action, Behaviour, Dialect, ModeSpec, ParamSpec, Tunables
 
 _INT8 = mavlink2.MAV_PARAM_TYPE_INT8
 _INT16 = mavlink2.MAV_PARAM_TYPE_INT16
 _INT32 = mavlink2.MAV_PARAM_TYPE_INT32
 _REAL32 = mavlink2.MAV_PARAM_TYPE_REAL32
-
-
-@dataclass(frozen=True)
-class Dialect:
-    name: str
-    autopilot: int  # MAV_AUTOPILOT_*
-    modes: tuple[ModeSpec, ...]
-    boot_mode: str
-    hold_mode: str
-    pilot_mode: str  # what an RC pilot who takes over switches to
-    rtl_mode: str
-    land_mode: str
-    takeoff_mode: str | None  # None: NAV_TAKEOFF climbs in the current mode (ArduCopter)
-    takeoff_needs_armed: bool
-    takeoff_alt_is_amsl: bool  # PX4 reads NAV_TAKEOFF param7 as AMSL
-    takeoff_modes: tuple[str, ...]  # modes in which NAV_TAKEOFF is accepted
-    guided_needs_stream: bool  # PX4: OFFBOARD only while setpoints stream
-    setpoints_only_in_guided: bool  # ArduPilot ignores setpoints outside GUIDED
-    default_streams_hz: Mapping[int, float]  # per link, from boot
-    refused: int  # MAV_RESULT for "not now" (arming, mode change, takeoff)
-    unknown_mode: int  # MAV_RESULT for a mode that does not exist
-    set_mode_ack_command: int  # command field of the ACK answering a SET_MODE message
-    params: tuple[ParamSpec, ...]
-    params_bytewise: bool  # PX4 sends int params as their bytes in the float field
-    tunables: Callable[[Mapping[str, float]], Tunables]
-    sysid_param: str
-    fence_enable_param: str | None  # what MAV_CMD_DO_FENCE_ENABLE switches
-    sends_ekf_status: bool
-    gcs_alive_on_any_message: bool  # ArduPilot: any packet from the GCS resets FS_GCS
-    flight_sw_version: int
-    capabilities: int
-    prearm_prefix: str
-    text: Mapping[str, str]  # event -> STATUSTEXT
-    failsafe_suffix: str  # appended to a failsafe's text, with the mode it chose
 
 
 def _px4_mode(main: int, sub: int = 0) -> int:
@@ -481,17 +374,3 @@ PX4 = Dialect(
 )
 
 DIALECTS = {d.name: d for d in (ARDUPILOT, PX4)}
-
-
-def mode_by_name(dialect: Dialect, name: str) -> ModeSpec:
-    for mode in dialect.modes:
-        if mode.name == name:
-            return mode
-    raise KeyError(name)
-
-
-def mode_by_custom(dialect: Dialect, custom_mode: int) -> ModeSpec | None:
-    for mode in dialect.modes:
-        if mode.custom_mode == custom_mode:
-            return mode
-    return None

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub import arming, modes, telemetry
-from sitl_stub.autopilots import Behaviour
+from sitl_stub.dialect import Behaviour
 from sitl_stub.link import Link
 from sitl_stub.state import VehicleState
 

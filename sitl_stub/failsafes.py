@@ -1,7 +1,7 @@
 """The autopilot's own failsafes: GCS link lost, battery low and critical, geofence,
 PX4's offboard signal lost; and the battery drain that feeds them.
 
-The dialect's parameters choose each action (see `autopilots.Tunables`); a failsafe
+The dialect's parameters choose each action (see `dialect.Tunables`); a failsafe
 switches mode with `reason` set, which `query()["failsafe"]` reports.
 """
 
@@ -12,7 +12,7 @@ import math
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub import modes
-from sitl_stub.autopilots import Action, Behaviour, mode_by_name
+from sitl_stub.dialect import Action, Behaviour, mode_by_name
 from sitl_stub.state import VehicleState
 
 M = mavlink2

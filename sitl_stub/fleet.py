@@ -21,9 +21,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sitl_stub import dynamics
-from sitl_stub.autopilots import DIALECTS, mode_by_name
+from sitl_stub.autopilots import DIALECTS
 from sitl_stub.camera import Camera
 from sitl_stub.config import MAX_SYSID, FleetConfig, sysid_of
+from sitl_stub.dialect import mode_by_name
 from sitl_stub.faults import Fault, FaultState
 from sitl_stub.link import Link
 from sitl_stub.transport import TcpProtocol, UdpProtocol, socket_host, split_url

@@ -12,7 +12,7 @@ import math
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub import dynamics
-from sitl_stub.autopilots import Behaviour, mode_by_custom, mode_by_name
+from sitl_stub.dialect import Behaviour, mode_by_custom, mode_by_name
 from sitl_stub.state import Ned, VehicleState
 
 M = mavlink2

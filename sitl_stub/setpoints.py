@@ -8,7 +8,7 @@ import math
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub import modes
-from sitl_stub.autopilots import Behaviour
+from sitl_stub.dialect import Behaviour
 from sitl_stub.link import Link
 from sitl_stub.state import Ned, VehicleState
 

@@ -12,8 +12,8 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from sitl_stub.autopilots import Dialect, ModeSpec, ParamSpec, Tunables, mode_by_name
 from sitl_stub.camera import Camera
+from sitl_stub.dialect import Dialect, ModeSpec, ParamSpec, Tunables, mode_by_name
 from sitl_stub.faults import FaultState
 from sitl_stub.link import Link
 from sitl_stub.world import BootParams, World

@@ -12,7 +12,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub.arming import prearm_failure
-from sitl_stub.autopilots import Behaviour
+from sitl_stub.dialect import Behaviour
 from sitl_stub.state import VehicleState
 
 M = mavlink2

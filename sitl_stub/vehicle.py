@@ -26,9 +26,9 @@ from sitl_stub import (
     setpoints,
     telemetry,
 )
-from sitl_stub.autopilots import Behaviour
 from sitl_stub.camera import COMPID as CAMERA_COMPID
 from sitl_stub.camera import Camera
+from sitl_stub.dialect import Behaviour
 from sitl_stub.link import Link
 from sitl_stub.state import VehicleState
 

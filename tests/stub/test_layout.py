@@ -7,7 +7,6 @@ from pathlib import Path
 import grimp
 
 STUB = Path(__file__).resolve().parents[2] / "sitl_stub"
-TABLES = {"autopilots.py"}  # data tables may be longer
 MAX_LINES = 400
 
 
@@ -27,6 +26,6 @@ def test_the_stub_never_imports_the_gcs() -> None:
     assert graph.find_shortest_chain(importer="sitl_stub", imported="bee_gcs") is None
 
 
-def test_no_stub_module_is_over_400_lines_except_tables() -> None:
+def test_no_stub_module_is_over_400_lines() -> None:
     sizes = {p.name: len(p.read_text().splitlines()) for p in STUB.glob("*.py")}
-    assert {name: n for name, n in sizes.items() if n > MAX_LINES and name not in TABLES} == {}
+    assert {name: n for name, n in sizes.items() if n > MAX_LINES} == {}
