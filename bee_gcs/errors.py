@@ -10,7 +10,7 @@ translated where they enter, chained with `from exc`. What each layer raises:
 | optimiser (make_planner) | ParamsError naming algorithm.params.KNOB | 2 |
 | cli flags, output paths | InputError, OutputPathError | 2 |
 | link (URLs, transports) | ConnectionUrlError (bad URL), LinkError (cannot open) | 2 / 1 |
-| link (commands) | CommandRejectedError, CommandTimeoutError (both CommandError) | 1 |
+| link (commands, parameters) | CommandRejectedError, CommandTimeoutError, ParamRejectedError | 1 |
 | link (waits, signing, identity) | LinkTimeoutError, SigningError, SysidConflictError | 1 |
 | link/tlog, replay | LogError: a log with nothing usable in it | 2 |
 | replay --strict | MissionMismatchError: the log does not fit the mission | 2 |
@@ -155,6 +155,16 @@ class CommandTimeoutError(CommandError):
         self.tries = tries
         sent = "" if tries is None else f" (sent {tries} times)"
         super().__init__(vehicle_id, command, f"no answer within {timeout_s:.3g} s{sent}")
+
+
+class ParamRejectedError(CommandError):
+    """A PARAM_SET the vehicle answered with another value (it kept its own, or clamped ours)."""
+
+    def __init__(self, vehicle_id: int, name: str, wanted: float, held: float) -> None:
+        self.name = name
+        self.wanted = wanted
+        self.held = held
+        super().__init__(vehicle_id, f"set {name}", f"refused: still {held:g} (wanted {wanted:g})")
 
 
 class LinkTimeoutError(LinkError, TimeoutError):

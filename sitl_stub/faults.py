@@ -1,6 +1,7 @@
 """Faults a test can inject: radio loss, latency, corruption, silence, crashes, GPS
 glitches, fast battery drain; an RC pilot taking over, silence on the way home, a
-MAVLink 1-only radio, a second vehicle claiming the same sysid, and the whole stub
+MAVLink 1-only radio, a second vehicle claiming the same sysid, parameters that cannot
+be set (every PARAM_SET answered with the value kept), and the whole stub
 stalling (a descheduled process). Seeded, so a run with the same seed fails the same way.
 
 Faults are given on the command line (schedule) or at run time through the control
@@ -26,6 +27,7 @@ KINDS = (
     "silence_on_return",
     "mavlink1",
     "duplicate",
+    "params_locked",
     "stall",  # the whole stub process, not one vehicle: fleet.py
 )
 
@@ -73,6 +75,7 @@ class FaultState:
     pilot_until_s: float = math.inf
     silence_on_return_s: float | None = None  # armed: silent this long once it returns
     mavlink1: bool = False
+    params_locked: bool = False  # every PARAM_SET answered with the value kept
     dropped_in: int = 0
     dropped_out: int = 0
     corrupted: int = 0
@@ -100,6 +103,8 @@ class FaultState:
             self.silence_on_return_s = fault.duration_s
         elif fault.kind == "mavlink1":
             self.mavlink1 = True
+        elif fault.kind == "params_locked":
+            self.params_locked = True
 
     def silence_now(self, now_s: float) -> None:
         """Start an armed `silence_on_return` (the vehicle calls this as it turns home)."""
@@ -169,7 +174,7 @@ def parse_scheduled(kind: str, text: str) -> Fault:
         return Fault("pilot", sysid=sysid, at_s=at_s, duration_s=_opt(parts, 2))
     if kind == "silence_on_return":
         return Fault("silence_on_return", sysid=sysid, duration_s=_opt(parts, 1))
-    if kind in ("mavlink1", "duplicate"):
+    if kind in ("mavlink1", "duplicate", "params_locked"):
         return Fault(kind, sysid=sysid, at_s=at_s)
     if kind in ("silence", "stall"):
         return Fault(kind, sysid=sysid, at_s=at_s, duration_s=parts[2])
@@ -195,6 +200,7 @@ _FORMS = {
     "silence_on_return": "SYSID[:D]",
     "mavlink1": "SYSID[:T]",
     "duplicate": "SYSID[:T]",
+    "params_locked": "SYSID[:T]",
     "stall": "0:T:D",
 }
 _FIELD_COUNTS = {
@@ -206,5 +212,6 @@ _FIELD_COUNTS = {
     "silence_on_return": (1, 2),
     "mavlink1": (1, 2),
     "duplicate": (1, 2),
+    "params_locked": (1, 2),
     "stall": (3,),
 }

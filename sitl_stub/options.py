@@ -133,6 +133,12 @@ _FAULT_FLAGS = (
         "SYSID[:T]",
         "at T a second vehicle claiming SYSID appears on the same connection",
     ),
+    (
+        "--params-locked",
+        "params_locked",
+        "SYSID[:T]",
+        "from T the vehicle refuses every PARAM_SET, echoing the value it keeps",
+    ),
     ("--stall", "stall", "0:T:D", "at T the whole stub stops for D sim seconds (D/K wall)"),
 )
 

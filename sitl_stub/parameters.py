@@ -74,10 +74,13 @@ def on_param_request_read(v: VehicleState, link: Link, msg: mavlink2.MAVLink_mes
     link.send(param_value(v, name))
 
 
-def on_param_set(v: VehicleState, _link: Link, msg: mavlink2.MAVLink_message) -> None:
+def on_param_set(v: VehicleState, link: Link, msg: mavlink2.MAVLink_message) -> None:
     name = _param_id(msg.param_id)
     spec = v.param_specs.get(name)
     if spec is None:
+        return
+    if v.faults.params_locked:
+        link.send(param_value(v, name))  # as PX4 answers a set it refuses: the value kept
         return
     value = _decode(msg.param_value, msg.param_type, v.dialect.params_bytewise)
     if spec.mav_type != M.MAV_PARAM_TYPE_REAL32:
@@ -85,5 +88,5 @@ def on_param_set(v: VehicleState, _link: Link, msg: mavlink2.MAVLink_message) ->
     v.params[name] = value
     _changed(v)
     # Everyone listening learns the new value, as the real ones broadcast it.
-    for link in v.links:
-        link.send(param_value(v, name))
+    for each in v.links:
+        each.send(param_value(v, name))

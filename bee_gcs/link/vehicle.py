@@ -27,6 +27,7 @@ from bee_gcs.link.modes import (
     custom_mode_of,
     mode_name,
 )
+from bee_gcs.link.parameters import ParamValue, VehicleParameters
 from bee_gcs.link.statustext import StatustextChunks
 from bee_gcs.model import (
     Autopilot,
@@ -45,6 +46,7 @@ __all__ = [  # with the mode tables the flight and replay take from here
     "TELEMETRY_MESSAGES",
     "UNUSED_MESSAGES",
     "CommandParams",
+    "ParamValue",
     "Peer",
     "VehicleLink",
     "custom_mode_of",
@@ -88,7 +90,7 @@ class Peer:
     address: str = ""
 
 
-class VehicleLink(VehicleCommands):
+class VehicleLink(VehicleCommands, VehicleParameters):
     """Our MAVLink session with one vehicle (sysid, autopilot component)."""
 
     def __init__(
@@ -119,6 +121,9 @@ class VehicleLink(VehicleCommands):
         self._acks: dict[int, asyncio.Queue[int]] = {}
         self._locks: dict[int, asyncio.Lock] = {}
         self._waiters: list[_Waiter] = []
+        self.params_heard = {}
+        self._param_waiters = {}
+        self._param_locks = {}
         self.peer: Peer | None = None
         self.setpoint: GlobalSetpoint | None = None  # latest-value slot, streamed by the router
         self.setpoints_sent = 0
@@ -137,6 +142,7 @@ class VehicleLink(VehicleCommands):
             "VFR_HUD": self._on_vfr_hud,
             "COMMAND_ACK": self._on_command_ack,
             "STATUSTEXT": self._on_statustext,
+            "PARAM_VALUE": self.on_param_value,
         }
         self._unhandled: set[str] = set()
         self._estimator_heard = False

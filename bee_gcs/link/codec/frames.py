@@ -33,6 +33,8 @@ MAV_RESULT_IN_PROGRESS = mavlink.MAV_RESULT_IN_PROGRESS
 EKF_POS_HORIZ_ABS = mavlink.EKF_POS_HORIZ_ABS
 EKF_PRED_POS_HORIZ_ABS = mavlink.EKF_PRED_POS_HORIZ_ABS
 ESTIMATOR_POS_HORIZ_ABS = mavlink.ESTIMATOR_POS_HORIZ_ABS
+MAV_CMD_DO_CHANGE_SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED
+MAV_PARAM_TYPE_REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 
 V2_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sysid, compid, msgid
 V2_MAGIC = 0xFD
@@ -85,6 +87,58 @@ def command_name(command: int) -> str:
     """MAV_CMD code to its name, e.g. 400 -> 'COMPONENT_ARM_DISARM'."""
     entry = mavlink.enums["MAV_CMD"].get(command)
     return f"MAV_CMD({command})" if entry is None else entry.name.removeprefix("MAV_CMD_")
+
+
+def param_type_name(mav_type: int) -> str:
+    """MAV_PARAM_TYPE code to its name, e.g. 6 -> 'INT32'."""
+    entry = mavlink.enums["MAV_PARAM_TYPE"].get(mav_type)
+    return f"TYPE({mav_type})" if entry is None else entry.name.removeprefix("MAV_PARAM_TYPE_")
+
+
+def param_to_wire(value: float, mav_type: int, *, bytewise: bool) -> float:
+    """A parameter's value as PARAM_SET / PARAM_VALUE carry it: floats as they are, integers
+    cast (ArduPilot, PARAM_ENCODE_C_CAST) or as their bytes (PX4, PARAM_ENCODE_BYTEWISE)."""
+    if mav_type == mavlink.MAV_PARAM_TYPE_REAL32:
+        return float(struct.unpack("<f", struct.pack("<f", value))[0])
+    if not bytewise:
+        return float(round(value))
+    return float(struct.unpack("<f", _int_bytes(round(value), mav_type))[0])
+
+
+def param_from_wire(raw: float, mav_type: int, *, bytewise: bool) -> float:
+    """The value a PARAM_VALUE means (the inverse of `param_to_wire`)."""
+    if mav_type == mavlink.MAV_PARAM_TYPE_REAL32 or not bytewise:
+        return float(raw)
+    signed = mav_type in _SIGNED_TYPES
+    width = _INT_WIDTHS.get(mav_type, 4)
+    data = struct.pack("<f", raw)[:width]
+    return float(int.from_bytes(data, "little", signed=signed))
+
+
+def param_id(raw: bytes | str) -> str:
+    """A PARAM_VALUE's `param_id` as text (16 characters, NUL-padded when shorter)."""
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return raw.split("\x00", 1)[0]
+
+
+_INT_WIDTHS = {
+    mavlink.MAV_PARAM_TYPE_UINT8: 1,
+    mavlink.MAV_PARAM_TYPE_INT8: 1,
+    mavlink.MAV_PARAM_TYPE_UINT16: 2,
+    mavlink.MAV_PARAM_TYPE_INT16: 2,
+    mavlink.MAV_PARAM_TYPE_UINT32: 4,
+    mavlink.MAV_PARAM_TYPE_INT32: 4,
+}
+_SIGNED_TYPES = frozenset(
+    {mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_INT32}
+)
+
+
+def _int_bytes(value: int, mav_type: int) -> bytes:
+    """An integer parameter's bytes in the float field, zero-padded (PX4's bytewise)."""
+    width = _INT_WIDTHS.get(mav_type, 4)
+    return value.to_bytes(width, "little", signed=mav_type in _SIGNED_TYPES).ljust(4, b"\x00")
 
 
 def message_id(name: str) -> int:

@@ -221,6 +221,36 @@ class Codec:
             )
         )
 
+    def param_request_read(self, *, target_system: int, target_component: int, name: str) -> bytes:
+        return self._pack(
+            mavlink.MAVLink_param_request_read_message(
+                target_system=target_system,
+                target_component=target_component,
+                param_id=name.encode(),
+                param_index=-1,
+            )
+        )
+
+    def param_set(
+        self,
+        *,
+        target_system: int,
+        target_component: int,
+        name: str,
+        wire_value: float,
+        mav_type: int,
+    ) -> bytes:
+        """PARAM_SET with the value already encoded for the autopilot (`param_to_wire`)."""
+        return self._pack(
+            mavlink.MAVLink_param_set_message(
+                target_system=target_system,
+                target_component=target_component,
+                param_id=name.encode(),
+                param_value=wire_value,
+                param_type=mav_type,
+            )
+        )
+
     def position_target_global(
         self,
         *,
