@@ -178,7 +178,7 @@ class LawnmowerPlanner:
         reached = np.hypot(d[:, 0], d[:, 1]) <= self._final.max_step + _REACHED
         if self._stuck is not None:
             if self._stuck.shape[0] < positions.shape[0]:
-                self._stuck = np.full(positions.shape, np.nan)
+                self._stuck = np.full((positions.shape[0], 2), np.nan)
             # Inside a search area a lane can run into a hole or a notch, where the final stage
             # stops the vehicle: a vehicle that did not move since the last step is as far as
             # that lane goes.
