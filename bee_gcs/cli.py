@@ -268,9 +268,13 @@ def _fly(args: argparse.Namespace) -> int:
         outcome = asyncio.run(fly(mission, options))
     except ParamsError as exc:
         raise InputError(str(mission.problem(exc.field, exc.message))) from exc
-    print(f"flight complete: {outcome}")
+    if outcome.goal_met:
+        print(f"flight complete: {outcome}")
+    else:
+        print(f"flight incomplete ({outcome.status}): {outcome}")
     print(f"outputs in {options.out_dir}")
-    return EXIT_OK
+    # The mission's goal not met is a failed mission, whatever brought everyone home.
+    return EXIT_OK if outcome.goal_met else EXIT_FAILED
 
 
 def _replay(args: argparse.Namespace) -> int:

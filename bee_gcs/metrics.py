@@ -155,6 +155,55 @@ def cover_all_phrase(survey_s: float | None, mission_s: float | None) -> str:
     return f"all in {survey_s:.1f} s of survey ({mission_s:.1f} s of mission)"
 
 
+@dataclass(frozen=True)
+class SearchTally:
+    """A searching run counted as its closing line, its heat map and its map count it:
+    estimates resolved (a detection attributed, or given up) apart from the detections,
+    never their sum; and, with a truth, the true hotspots found and placed."""
+
+    estimates: int
+    resolved: BoolArray  # (estimates,) a detection attributed to it, or given up
+    detections: int
+    detections_placed: int  # detection rows a pass covered
+    n_true: int | None = None  # None: no truth known
+    found: int = 0
+    placed: int = 0
+
+    @property
+    def remaining(self) -> int:
+        return self.estimates - int(np.count_nonzero(self.resolved))
+
+    def phrase(self) -> str:
+        """`placed 17/18 true hotspots (17 found); estimates: 12/20 resolved, 8 remain`."""
+        if self.n_true is not None:
+            what = f"placed {self.placed}/{self.n_true} true hotspots ({self.found} found)"
+        else:
+            what = f"{self.detections} hotspots detected, {self.detections_placed} with a sensor"
+        resolved = int(np.count_nonzero(self.resolved))
+        remain = "remains" if self.remaining == 1 else "remain"
+        return f"{what}; estimates: {resolved}/{self.estimates} resolved, {self.remaining} {remain}"
+
+
+def search_tally(coverage: CoverageState, found: FoundState | None = None) -> SearchTally:
+    """The tally of a searching coverage (its `search` is set); `found` adds the truth."""
+    search = present(coverage.search, "the coverage's search state")
+    detection_rows = search.row_detection
+    tally = SearchTally(
+        estimates=int(search.est_xy.shape[0]),
+        resolved=search.est_resolved | (search.unfound < ABANDON_BELOW),
+        detections=int(np.count_nonzero(detection_rows)),
+        detections_placed=int(np.count_nonzero(coverage.covered & detection_rows)),
+    )
+    if found is None:
+        return tally
+    return replace(
+        tally,
+        n_true=found.truth.count,
+        found=int(np.count_nonzero(found.found)),
+        placed=int(np.count_nonzero(found.placed)),
+    )
+
+
 def document(mission: str, algorithm: str, runs: Sequence[RunMetrics]) -> dict[str, Any]:
     """The whole metrics JSON document."""
     done = [r for r in runs if r.steps_to_cover_all is not None]

@@ -42,6 +42,7 @@ LAPSE_WINDOW_S = 5.0
 COMMANDED = frozenset({"ground", "takeoff", "plan", "returning"})
 PILOT = "pilot"
 FAILSAFE_PREFIX = "autopilot failsafe: "
+BATTERY_NOTE = "< reserve: going home"  # in the failsafe of a vehicle sent home at its reserve
 
 
 class Act(Enum):
@@ -147,7 +148,7 @@ def judge(
     ):
         return Verdict(
             "returning",
-            f"battery {state.battery_pct:.0f}% < reserve: going home",
+            f"battery {state.battery_pct:.0f}% {BATTERY_NOTE}",
             act=Act.SEND_HOME,
         )
     return None

@@ -55,10 +55,11 @@ class VehicleOutcome:
 
 @dataclass(frozen=True)
 class FlightOutcome:
-    """How a flight ended."""
+    """How a flight ended: `completed` only when the mission's goal was met (DESIGN.md)."""
 
     mission: str
-    status: str  # completed | failed | aborted
+    # completed | stalled | battery | no vehicle left | time limit | step limit | failed | aborted
+    status: str
     phase: str
     reason: str
     covered: int
@@ -68,6 +69,13 @@ class FlightOutcome:
     out_dir: Path
     survey_time_to_cover_all_s: float | None = None  # as in metrics.json (DESIGN.md)
     mission_time_to_cover_all_s: float | None = None
+    search: metrics.SearchTally | None = None  # a searching flight counts by this
+    # The posterior mass still unfound at the end (issue 19's `residual_p`), when known.
+    residual_p: float | None = None
+
+    @property
+    def goal_met(self) -> bool:
+        return self.status == "completed"
 
     def __str__(self) -> str:
         down = sum(v.landed == "on_ground" and not v.armed for v in self.vehicles)
@@ -76,11 +84,17 @@ class FlightOutcome:
             for v in self.vehicles
             if not (v.landed == "on_ground" and not v.armed)
         )
-        cover = metrics.cover_all_phrase(
-            self.survey_time_to_cover_all_s, self.mission_time_to_cover_all_s
-        )
+        if self.search is not None:
+            counted = self.search.phrase()
+            if self.residual_p is not None:
+                counted += f"; residual probability {self.residual_p:.2f}"
+        else:
+            cover = metrics.cover_all_phrase(
+                self.survey_time_to_cover_all_s, self.mission_time_to_cover_all_s
+            )
+            counted = f"covered {self.covered}/{self.n_hotspots} hotspots, {cover}"
         return (
-            f"{self.reason}: covered {self.covered}/{self.n_hotspots} hotspots, {cover}; "
+            f"{self.reason}: {counted}; "
             f"flight {self.duration_s:.0f} s (mission time); {down}/{len(self.vehicles)} "
             f"vehicles down{others}"
         )
@@ -147,6 +161,7 @@ def outcome(f: Flight) -> FlightOutcome:
         duration_s=f.clock.now_s(),
         vehicles=tuple(vehicles),
         out_dir=f.options.out_dir,
+        search=None if f.coverage.search is None else metrics.search_tally(f.coverage, f.found),
     )
 
 

@@ -239,7 +239,8 @@ async def _phases(f: Flight, planner: Planner) -> None:
             limits.max_flight_time_s,
             limits.max_steps,
         )
-        f.reason = await survey(f, planner)
+        end = await survey(f, planner)
+        f.status, f.reason = end.status, end.reason
         log.info("survey over: %s", f.reason)
     finally:
         # Whatever ended the survey (or the take-off), the vehicles come home; on the

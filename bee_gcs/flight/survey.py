@@ -9,6 +9,7 @@ step, and watches that the plan still advances.
 from __future__ import annotations
 
 import asyncio
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -16,6 +17,7 @@ from bee_gcs import coverage as cov
 from bee_gcs import found, metrics
 from bee_gcs.flight import detections
 from bee_gcs.flight.context import Flight
+from bee_gcs.flight.failsafes import BATTERY_NOTE
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.model import GlobalSetpoint
 from bee_gcs.optimiser import Planner
@@ -30,7 +32,16 @@ _STILL_CELLS = 0.5
 STALL_STEPS = 8
 
 
-async def survey(f: Flight, planner: Planner) -> str:
+@dataclass(frozen=True)
+class SurveyEnd:
+    """Why the survey ended: the flight's status (DESIGN.md: `completed` only when the
+    mission's goal was met) and the reason in words."""
+
+    status: str  # completed | stalled | battery | no vehicle left | time limit | step limit
+    reason: str
+
+
+async def survey(f: Flight, planner: Planner) -> SurveyEnd:
     """Why the survey ended; the return phase takes over from whatever it leaves."""
     mission, limits = f.mission, f.mission.limits
     tick_s = 1.0 / mission.rates.telemetry_hz
@@ -56,15 +67,17 @@ async def survey(f: Flight, planner: Planner) -> str:
         )
         active = np.array([m.role == "plan" for m in f.members])
         if f.found is not None and f.found.all_placed:
-            return "every true hotspot has a sensor"
+            return SurveyEnd("completed", "every true hotspot has a sensor")
         if f.found is None and f.coverage.all_covered:
-            return "all hotspots covered"
+            return SurveyEnd("completed", "all hotspots covered")
         if now_s - start_s >= limits.max_flight_time_s:
-            return f"flight time limit ({limits.max_flight_time_s:g} s) reached"
+            return SurveyEnd(
+                "time limit", f"flight time limit ({limits.max_flight_time_s:g} s) reached"
+            )
         if f.step >= limits.max_steps:
-            return f"step limit ({limits.max_steps}) reached"
+            return SurveyEnd("step limit", f"step limit ({limits.max_steps}) reached")
         if not active.any():
-            return "no vehicle left in the plan"
+            return _no_vehicle_left(f)
         reached = np.linalg.norm(positions - setpoints, axis=1) <= _REACHED_CELLS
         if f.paused:
             continue  # holding where the pause found them
@@ -76,7 +89,14 @@ async def survey(f: Flight, planner: Planner) -> str:
             covered_at_plan = f.coverage.n_covered
             stalled = _watch_progress(f, before, setpoints, reached, active, now_s, progressed)
             if stalled:
-                return stalled
+                return SurveyEnd("stalled", stalled)
+
+
+def _no_vehicle_left(f: Flight) -> SurveyEnd:
+    """Every vehicle left the plan: `battery` when each of them went home at its reserve."""
+    if f.members and all(any(BATTERY_NOTE in why for why in m.failsafes) for m in f.members):
+        return SurveyEnd("battery", "no vehicle left in the plan: every one at its battery reserve")
+    return SurveyEnd("no vehicle left", "no vehicle left in the plan")
 
 
 async def _plan(

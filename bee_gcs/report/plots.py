@@ -18,8 +18,8 @@ from matplotlib.patches import Circle
 from matplotlib.ticker import MaxNLocator
 from numpy.typing import NDArray
 
-from bee_gcs.coverage import BoolArray, CoverageState
-from bee_gcs.metrics import covered_hotspots
+from bee_gcs.coverage import BoolArray, CoverageState, FloatArray
+from bee_gcs.metrics import covered_hotspots, search_tally
 from bee_gcs.report.files import Track
 from bee_gcs.search_state import SearchState
 
@@ -82,8 +82,7 @@ def plot_heatmap(
         extent=(-0.5, size_x - 0.5, -0.5, size_y - 0.5),
         interpolation="nearest",
     )
-    xy = coverage.hotspots_xy
-    for mask, style, label in _hotspot_classes(coverage, covered_runs, n_runs):
+    for xy, mask, style, label in _hotspot_classes(coverage, covered_runs, n_runs):
         if mask.any():  # no legend entry for a class nothing falls in
             ax.scatter(xy[mask, 0], xy[mask, 1], s=30, label=f"{label} ({mask.sum()})", **style)
     _grid_axes(ax, coverage, title=title)
@@ -92,20 +91,40 @@ def plot_heatmap(
 
 _COVERED: dict[str, Any] = {"c": "#3ddc84", "edgecolors": "white", "linewidths": 0.6}
 _SOME_RUNS: dict[str, Any] = {"c": "#ffd166", "edgecolors": "#00bfff", "linewidths": 1.0}
+_RESOLVED: dict[str, Any] = {
+    "c": "#aaaaaa",
+    "edgecolors": "white",
+    "linewidths": 0.6,
+    "marker": "s",
+}
 _MISSED: dict[str, Any] = {"facecolors": "none", "edgecolors": "#00bfff", "linewidths": 1.2}
 
 
 def _hotspot_classes(
     coverage: CoverageState, covered_runs: NDArray[np.int64] | None, n_runs: int
-) -> list[tuple[BoolArray, dict[str, Any], str]]:
+) -> list[tuple[FloatArray, BoolArray, dict[str, Any], str]]:
+    """Points, which of them, their style and legend label."""
+    xy = coverage.hotspots_xy
+    if coverage.search is not None and (covered_runs is None or n_runs <= 1):
+        # A search counts estimates and detections apart, as its closing line does.
+        tally = search_tally(coverage)
+        placed = coverage.covered & coverage.search.row_detection
+        unplaced = ~coverage.covered & coverage.search.row_detection
+        est = coverage.search.est_xy
+        return [
+            (est, tally.resolved, _RESOLVED, "estimate resolved"),
+            (est, ~tally.resolved, _MISSED, "estimate unresolved"),
+            (xy, placed, _COVERED, "detected, sensor placed"),
+            (xy, unplaced, _SOME_RUNS, "detected, no sensor"),
+        ]
     if covered_runs is None or n_runs <= 1:
         covered = coverage.covered
-        return [(covered, _COVERED, "covered"), (~covered, _MISSED, "not covered")]
+        return [(xy, covered, _COVERED, "covered"), (xy, ~covered, _MISSED, "not covered")]
     runs = np.asarray(covered_runs)
     return [
-        (runs >= n_runs, _COVERED, f"covered in all {n_runs} runs"),
-        ((runs > 0) & (runs < n_runs), _SOME_RUNS, "covered in some runs"),
-        (runs == 0, _MISSED, "covered in no run"),
+        (xy, runs >= n_runs, _COVERED, f"covered in all {n_runs} runs"),
+        (xy, (runs > 0) & (runs < n_runs), _SOME_RUNS, "covered in some runs"),
+        (xy, runs == 0, _MISSED, "covered in no run"),
     ]
 
 

@@ -117,3 +117,30 @@ def test_the_index_page_rounds_every_number_alike(tmp_path: Path) -> None:
     for shown in ("<td>186.0</td>", "<td>7.5</td>", "<td>0.25</td>", "<td>180.5</td>"):
         assert shown in text
     assert "7.50049" not in text
+
+
+def test_a_search_counts_estimates_and_detections_apart(ax: Axes) -> None:
+    """Never their sum: each estimate resolved or not, each detection placed or not, as the
+    closing line of `fly` counts them (metrics.search_tally)."""
+    from bee_gcs.metrics import search_tally
+    from bee_gcs.mission_file import load_mission
+
+    mission = load_mission(Path(__file__).parents[2] / "missions" / "search-uncertain.yaml")
+    state = cov.for_mission(mission)
+    x, y = mission.hotspots[0].x, mission.hotspots[0].y
+    state = cov.with_detection(state, x + 0.5, y)  # resolves estimate 0
+    state = cov.with_detection(state, 50.0, 2.0)  # nobody listed it
+    start, end = np.array([[x + 0.5, y - 1.0]]), np.array([[x + 0.5, y + 1.0]])
+    state = cov.advance(state, start, end, t_s=1.0, step=1, active=np.ones(1, bool))
+    report.plot_heatmap(ax, state)
+    assert _labels(ax) == [
+        "estimate resolved (1)",
+        f"estimate unresolved ({len(mission.hotspots) - 1})",
+        "detected, sensor placed (1)",
+        "detected, no sensor (1)",
+    ]
+    tally = search_tally(state)
+    assert tally.phrase() == (
+        f"2 hotspots detected, 1 with a sensor; estimates: 1/{len(mission.hotspots)} resolved, "
+        f"{len(mission.hotspots) - 1} remain"
+    )
