@@ -28,7 +28,7 @@ from bee_gcs.errors import (
     MissionFailedError,
     ParamsError,
 )
-from bee_gcs.map.settings import MapSettings, check_bindable, make_settings
+from bee_gcs.map.settings import MapSettings, check_bindable, make_settings, page_urls
 from bee_gcs.mission import Mission
 from bee_gcs.mission_file import load_mission
 from bee_gcs.optimiser import ALGORITHMS
@@ -253,7 +253,8 @@ def _fly(args: argparse.Namespace) -> int:
         mission = replace(mission, mqtt=replace(mission.mqtt, url=args.mqtt))
     map_settings = _map_settings(args, mission)
     if map_settings is not None and map_settings.port != 0:
-        print(f"map: {map_settings.url()}", flush=True)
+        for url in page_urls(map_settings):
+            print(f"map: {url}", flush=True)
     options = FlyOptions(
         connect=tuple(args.connect),
         sitl=args.sitl,
@@ -301,8 +302,9 @@ def _replay(args: argparse.Namespace) -> int:
     if map_settings is not None and summary.timeline is not None:
         from bee_gcs.replay.timeline import serve_timeline
 
-        def ready(url: str) -> None:
-            print(f"map: {url} (Ctrl-C to stop)", flush=True)
+        def ready(urls: list[str]) -> None:
+            for url in urls:
+                print(f"map: {url} (Ctrl-C to stop)", flush=True)
 
         # Ctrl-C closes the map; the replay itself is complete, so that is a normal end.
         with suppress(KeyboardInterrupt):

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import hmac
 import json
 import logging
 from collections.abc import AsyncIterator, Awaitable, Callable, Mapping
@@ -22,12 +21,12 @@ from typing import Any, Protocol
 from aiohttp import WSMsgType, web
 
 from bee_gcs.map.feed import MapFeed
-from bee_gcs.map.settings import MapSettings
+from bee_gcs.map.guard import MapGuard, content_security_policy, secure_headers
+from bee_gcs.map.settings import MapSettings, page_urls
 from bee_gcs.map.tiles import MbTiles
 
 log = logging.getLogger(__name__)
 
-COOKIE = "bee_gcs_map_token"
 _ROLE = web.RequestKey("role", str)
 Json = dict[str, Any]
 # Validates and carries out one command; returns its ack (id, command, accepted, reason).
@@ -75,23 +74,30 @@ class MapServer:
         self._sockets: set[web.WebSocketResponse] = set()
         self._mission_doc = json.dumps({**self._mission(), "replay": self._is_replay()})
         self._runner: web.AppRunner | None = None
+        self._guard = MapGuard(settings, port=settings.port)
+        self._policy = content_security_policy(settings)
 
     # -- lifecycle ----------------------------------------------------------------------------
 
     async def start(self) -> None:
         app = web.Application(middlewares=[self._authorise])
+        app.on_response_prepare.append(self._headers)
         app.router.add_get("/", self._index)
         app.router.add_get("/mission.json", self._mission_json)
         app.router.add_get("/timeline.json", self._timeline_json)
         app.router.add_get("/ws", self._websocket)
         app.router.add_get("/static/{name:.+}", self._static)
-        app.router.add_get("/tiles/{z:\\d+}/{x:\\d+}/{y:\\d+}", self._tile)
+        # 2^30 tiles a side is past any imagery: longer numbers are not a route at all.
+        app.router.add_get("/tiles/{z:\\d{1,2}}/{x:\\d{1,10}}/{y:\\d{1,10}}", self._tile)
         self._runner = web.AppRunner(app, handle_signals=False, access_log=None)
         await self._runner.setup()
         site = web.TCPSite(self._runner, self.settings.host, self.settings.port)
         await site.start()
         self.port = int(self._runner.addresses[0][1])
-        log.info("map at %s", self.url())
+        if self.settings.port == 0:
+            self._guard = MapGuard(self.settings, port=self.port)
+        for url in self.urls(with_token=False):
+            log.info("map at %s", url)
 
     async def close(self) -> None:
         """Tell every page the flight is over (so it stops reconnecting), then stop."""
@@ -108,6 +114,10 @@ class MapServer:
     def url(self, *, with_token: bool = False) -> str:
         return replace(self.settings, port=self.port).url(with_token=with_token)
 
+    def urls(self, *, with_token: bool = True) -> list[str]:
+        """Where the page opens, from this machine or (bound to every interface) from others."""
+        return page_urls(replace(self.settings, port=self.port), with_token=with_token)
+
     async def run(self) -> None:
         """Publish the latest frame to every page at the map rate, until cancelled."""
         period_s = 1.0 / self.settings.rate_hz
@@ -123,34 +133,18 @@ class MapServer:
 
     # -- authorisation ------------------------------------------------------------------------
 
-    def _role(self, request: web.Request) -> str:
-        """operator, viewer, or "" (refused)."""
-        token = self.settings.token
-        if token is None:
-            return "operator"
-        offered = (
-            request.query.get("token")
-            or request.cookies.get(COOKIE)
-            or request.headers.get("Authorization", "").removeprefix("Bearer ").strip()
-        )
-        if offered and hmac.compare_digest(offered.encode(), token.encode()):
-            return "operator"
-        return "viewer" if self.settings.viewers else ""
-
     @web.middleware
     async def _authorise(
         self, request: web.Request, handler: Callable[[web.Request], Awaitable[web.StreamResponse]]
     ) -> web.StreamResponse:
-        role = self._role(request)
-        if not role:
-            return web.Response(status=401, text="401: a valid map token is required\n")
-        request[_ROLE] = role
-        response = await handler(request)
-        token = self.settings.token
-        if token is not None and role == "operator" and request.query.get("token"):
-            # Assets and the WebSocket then carry the token without it in every URL.
-            response.set_cookie(COOKIE, token, httponly=True, samesite="Strict")
-        return response
+        verdict = self._guard.judge(request)
+        if verdict.refusal is not None:
+            return verdict.refusal
+        request[_ROLE] = verdict.role
+        return await handler(request)
+
+    async def _headers(self, request: web.Request, response: web.StreamResponse) -> None:
+        secure_headers(response, self._policy)
 
     # -- handlers -----------------------------------------------------------------------------
 
@@ -188,16 +182,15 @@ class MapServer:
         if self._tiles is None:
             raise web.HTTPNotFound()
         z, x, y = (int(request.match_info[k]) for k in ("z", "x", "y"))
+        if not self._tiles.covers(z, x, y):
+            raise web.HTTPNotFound()
         data = await asyncio.to_thread(self._tiles.tile, z, x, y)
         if data is None:
             raise web.HTTPNotFound()
         return web.Response(body=data, content_type=self._tiles.content_type)
 
     async def _websocket(self, request: web.Request) -> web.StreamResponse:
-        origin = request.headers.get("Origin")
-        if origin is not None and origin != f"{request.scheme}://{request.host}":
-            log.warning("map: refused a WebSocket from origin %s", origin)
-            return web.Response(status=403, text="403: cross-origin WebSocket refused\n")
+        # Host, Origin and token were checked for this upgrade as for every request.
         ws = web.WebSocketResponse(heartbeat=10.0, max_msg_size=64 * 1024)
         await ws.prepare(request)
         role = request[_ROLE]

@@ -9,10 +9,13 @@ import socket
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import psutil
+
 from bee_gcs.errors import MapConfigError
 
 TOKEN_ENV = "BEE_GCS_MAP_TOKEN"
 DEFAULT_HOST = "127.0.0.1"
+WILDCARD_HOSTS = ("0.0.0.0", "::")  # every interface: the page is reached at their addresses
 
 
 @dataclass(frozen=True)
@@ -36,11 +39,35 @@ class MapSettings:
     def loopback(self) -> bool:
         return is_loopback(self.host)
 
-    def url(self, *, with_token: bool = True) -> str:
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        shown = "127.0.0.1" if self.host in ("0.0.0.0", "::") else host
+    def url(self, *, with_token: bool = True, host: str | None = None) -> str:
+        """The page's address at `host` (default: the bound one; a wildcard: this machine)."""
+        shown = host or ("127.0.0.1" if self.host in WILDCARD_HOSTS else self.host)
+        if ":" in shown:
+            shown = f"[{shown}]"
         query = f"/?token={self.token}" if with_token and self.token else "/"
         return f"http://{shown}:{self.port}{query}"
+
+
+def page_urls(settings: MapSettings, *, with_token: bool = True) -> list[str]:
+    """Where the page opens: bound to every interface, one URL per address others reach it at.
+
+    127.0.0.1 is useless on another machine; it is given only when this machine has no
+    other address.
+    """
+    if settings.host not in WILDCARD_HOSTS:
+        return [settings.url(with_token=with_token)]
+    families = {socket.AF_INET} if settings.host == "0.0.0.0" else {socket.AF_INET, socket.AF_INET6}
+    found: list[str] = []
+    for addresses in psutil.net_if_addrs().values():
+        for address in addresses:
+            if address.family not in families:
+                continue
+            ip = ipaddress.ip_address(address.address.split("%", 1)[0])
+            # Link-local IPv6 needs a zone in the URL, which browsers do not take.
+            if not (ip.is_loopback or ip.is_link_local or ip.is_unspecified):
+                found.append(str(ip))
+    hosts = sorted(set(found), key=lambda a: (":" in a, ipaddress.ip_address(a))) or ["127.0.0.1"]
+    return [settings.url(with_token=with_token, host=host) for host in hosts]
 
 
 def is_loopback(host: str) -> bool:

@@ -14,6 +14,7 @@ _CONTENT_TYPES = {
     "jpeg": "image/jpeg",
     "webp": "image/webp",
 }
+_MAX_ZOOM = 30  # a tile then spans 4 cm at the equator; the route takes no larger zoom
 
 
 class MbTiles:
@@ -33,13 +34,28 @@ class MbTiles:
                 "map.mbtiles", f"{path}: only raster tiles (png, jpg, webp) are served (got {fmt})"
             )
         self.content_type = _CONTENT_TYPES[fmt]
-        self.min_zoom = int(meta.get("minzoom", 0))
-        self.max_zoom = int(meta.get("maxzoom", 22))
+        # The file's own zoom range (its metadata, else its tiles): no other zoom is looked up.
+        low, high = self._db.execute(
+            "SELECT MIN(zoom_level), MAX(zoom_level) FROM tiles"
+        ).fetchone()
+        try:
+            self.min_zoom = max(0, int(meta.get("minzoom", low or 0)))
+            self.max_zoom = min(_MAX_ZOOM, int(meta.get("maxzoom", high or 0)))
+        except ValueError as exc:
+            raise MapConfigError(
+                "map.mbtiles", f"{path}: zoom metadata is not a number ({exc})"
+            ) from exc
         self.attribution = str(meta.get("attribution", ""))
         self._lock = threading.Lock()
 
+    def covers(self, z: int, x: int, y: int) -> bool:
+        """Within the file's zoom range and the 2^z x 2^z tiles of that zoom."""
+        return self.min_zoom <= z <= self.max_zoom and 0 <= x < 1 << z and 0 <= y < 1 << z
+
     def tile(self, z: int, x: int, y: int) -> bytes | None:
-        """The tile's bytes, or None where the file has none."""
+        """The tile's bytes, or None where the file has none (or could not: outside its range)."""
+        if not self.covers(z, x, y):
+            return None
         tms_row = (1 << z) - 1 - y
         with self._lock:
             row = self._db.execute(

@@ -75,9 +75,9 @@ async def serve_timeline(
     mission: Mission,
     frames: Sequence[Json],
     *,
-    ready: Callable[[str], None],
+    ready: Callable[[list[str]], None],
 ) -> None:
-    """Serve the replay's map until cancelled (Ctrl-C); `ready` gets the page's URL."""
+    """Serve the replay's map until cancelled (Ctrl-C); `ready` gets the page's URLs."""
     async with open_map_server(settings, ReplayMapSource(mission, list(frames))) as server:
-        ready(server.url(with_token=True))
+        ready(server.urls())
         await asyncio.Event().wait()

@@ -272,8 +272,11 @@
 
   function updateRow(tr, v, colour) {
     const c = tr.cells;
-    c[0].innerHTML = `<span class="swatch" style="background:${colour}"></span>`;
-    c[0].append(document.createTextNode(v.key));
+    // Built node by node: the page's CSP takes no inline style attributes.
+    const sw = document.createElement("span");
+    sw.className = "swatch";
+    sw.style.background = colour;
+    c[0].replaceChildren(sw, document.createTextNode(v.key));
     c[1].textContent = v.role;
     c[1].title = v.role;
     c[2].textContent = v.mode + (v.armed ? "" : " (disarmed)");
@@ -425,7 +428,8 @@
 
   function connect(delayMs) {
     const proto = location.protocol === "https:" ? "wss:" : "ws:";
-    const ws = new WebSocket(`${proto}//${location.host}/ws${location.search}`);
+    // The token, if one is needed, is in the page's cookie: never in a URL.
+    const ws = new WebSocket(`${proto}//${location.host}/ws`);
     state.ws = ws;
     ws.onopen = () => { el("link").textContent = "online"; el("link").className = "chip online"; delayMs = 500; };
     ws.onclose = () => {
@@ -518,12 +522,12 @@
     el("link").textContent = "report";
     applyFrame(window.BEE_STATIC.frame);
   } else {
-    fetch("mission.json" + location.search)
+    fetch("mission.json")
       .then((r) => r.json())
       .then((doc) => {
         drawMission(doc);
         if (!doc.replay) return connect(500);
-        return fetch("timeline.json" + location.search).then((r) => r.json()).then(startReplay);
+        return fetch("timeline.json").then((r) => r.json()).then(startReplay);
       });
   }
 })();
