@@ -240,10 +240,11 @@ def _default_out_dir(mission: Mission) -> Path:
 
 
 def _fly(args: argparse.Namespace) -> int:
-    from bee_gcs.flight import FlyOptions, fly
+    from bee_gcs.flight import FLIGHT_FILES, FlyOptions, fly
 
     if args.out is not None:
-        check_output_dir("--out", args.out)
+        # Two flights in one folder would append to one tlog and overwrite the metrics.
+        check_output_dir("--out", args.out, not_holding=FLIGHT_FILES)
     mission = load_mission(args.mission)
     if args.out is None:
         check_output_dir("--out (default)", _default_out_dir(mission).parent)

@@ -7,7 +7,7 @@ for defaults it fills in) before it loads logs or connects to anything:
 
     check_output_file("--json", args.json)
     check_output_file("--heatmap", args.heatmap, suffixes=report.IMAGE_SUFFIXES)
-    check_output_dir("--out", out_dir)
+    check_output_dir("--out", out_dir, not_holding=FLIGHT_FILES)  # not an earlier flight's
 
 Each raises OutputPathError (an InputError: exit 2). Nothing is left behind:
 the probes that prove a place writable are removed again.
@@ -47,10 +47,16 @@ def check_output_file(flag: str, path: Path, *, suffixes: Collection[str] = ()) 
     _check_creatable(flag, path, path.parent)
 
 
-def check_output_dir(flag: str, path: Path) -> None:
-    """`path` is a directory that can be written into, or one that can be created."""
+def check_output_dir(flag: str, path: Path, *, not_holding: Collection[str] = ()) -> None:
+    """`path` is a directory that can be written into, or one that can be created;
+    with `not_holding`, one that holds none of those names (an earlier run's outputs)."""
     if path.exists() and not path.is_dir():
         raise OutputPathError(flag, path, "is a file; a directory is wanted")
+    held = sorted(name for name in not_holding if (path / name).exists())
+    if held:
+        raise OutputPathError(
+            flag, path, f"holds an earlier run already ({', '.join(held)}); give a new folder"
+        )
     _check_creatable(flag, path, path)
 
 

@@ -10,7 +10,7 @@
 """
 
 from bee_gcs.flight.context import FlyOptions
-from bee_gcs.flight.outputs import FlightOutcome, VehicleOutcome
+from bee_gcs.flight.outputs import FLIGHT_FILES, FlightOutcome, VehicleOutcome
 from bee_gcs.flight.run import fly
 
-__all__ = ["FlightOutcome", "FlyOptions", "VehicleOutcome", "fly"]
+__all__ = ["FLIGHT_FILES", "FlightOutcome", "FlyOptions", "VehicleOutcome", "fly"]

@@ -23,6 +23,8 @@ from bee_gcs.model import LandedState, MissionClock
 log = logging.getLogger(__name__)
 
 _FLIGHT_TIME_PERIOD_S = 0.25  # mission seconds between flight-time samples
+# What a flight leaves in its folder: a folder holding any of these holds a flight already.
+FLIGHT_FILES = ("flight.tlog", "sitl.log", "metrics.json", "heatmap.png", "placements.geojson")
 
 
 @dataclass(frozen=True)

@@ -74,3 +74,18 @@ async def test_a_search_that_misses_its_goal_exits_1_and_says_why(tmp_path: Path
     assert "; estimates: " in closing and " remain" in closing, said
     assert "hotspots, not all" not in closing, said
     assert said.splitlines()[1] == f"outputs in {out}"
+    await _the_folder_of_a_flight_is_not_flown_into_again(mission, out)
+
+
+async def _the_folder_of_a_flight_is_not_flown_into_again(mission: Path, out: Path) -> None:
+    """A second flight into it would append to its tlog and overwrite its metrics."""
+    before = {p.name: p.stat().st_size for p in out.iterdir()}
+    code, said, log = await run_gcs(
+        str(mission), "--sitl", "--speedup", "5", "--out", str(out), "--quiet"
+    )
+    assert code == 2, log
+    assert log.strip().splitlines() == [
+        f"bee-gcs: --out {out}: holds an earlier run already (flight.tlog, heatmap.png, "
+        "metrics.json, placements.geojson, sitl.log); give a new folder"
+    ]
+    assert {p.name: p.stat().st_size for p in out.iterdir()} == before
