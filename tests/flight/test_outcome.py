@@ -48,6 +48,10 @@ def write_search(folder: Path) -> tuple[Path, Path]:
     return mission_path, truth_path
 
 
+def sizes(folder: Path) -> dict[str, int]:
+    return {p.name: p.stat().st_size for p in folder.iterdir()}
+
+
 async def run_gcs(*args: str) -> tuple[int, str, str]:
     gcs = await start_gcs(*args)
     async with asyncio.timeout(180):
@@ -79,8 +83,8 @@ async def test_a_search_that_misses_its_goal_exits_1_and_says_why(tmp_path: Path
 
 async def _the_folder_of_a_flight_is_not_flown_into_again(mission: Path, out: Path) -> None:
     """A second flight into it would append to its tlog and overwrite its metrics."""
-    before = {p.name: p.stat().st_size for p in out.iterdir()}
-    code, said, log = await run_gcs(
+    before = sizes(out)
+    code, _, log = await run_gcs(
         str(mission), "--sitl", "--speedup", "5", "--out", str(out), "--quiet"
     )
     assert code == 2, log
@@ -88,4 +92,4 @@ async def _the_folder_of_a_flight_is_not_flown_into_again(mission: Path, out: Pa
         f"bee-gcs: --out {out}: holds an earlier run already (flight.tlog, heatmap.png, "
         "metrics.json, placements.geojson, sitl.log); give a new folder"
     ]
-    assert {p.name: p.stat().st_size for p in out.iterdir()} == before
+    assert sizes(out) == before
