@@ -18,7 +18,7 @@ translated where they enter, chained with `from exc`. What each layer raises:
 | commands (parse_command) | CommandRejected naming the field (sent back as an ack) | - |
 | flight | MissionFailedError (metrics still written), AbortedError (Ctrl-C) | 1 / 130 |
 | sweep (the study file, its missions) | StudyError, a MissionError | 2 |
-| sweep (running) | SweepRunError: a run raised on its worker (rows kept) | 1 |
+| sweep (running) | a run failed or timed out: its row records why, the others go on | 1 |
 
 Pure code (optimiser, coverage, mission, geo) raises nothing at run time on a
 validated Mission: what could fail there is refused by the layer that reads the
@@ -87,12 +87,12 @@ class StudyError(MissionError):
     """A sweep's study file with problems (its missions' own included), all reported at once."""
 
 
-class SweepRunError(BeeGcsError):
-    """A run of a sweep that raised on its worker: exit 1; the rows already written stay."""
+class RunTimeoutError(BeeGcsError):
+    """A simulated run still flying at its deadline (a sweep's `run_timeout_s`)."""
 
-    def __init__(self, key: str, what: str, reason: str) -> None:
-        self.key = key
-        super().__init__(f"run {key} ({what}) failed: {reason}; rows written so far are kept")
+    def __init__(self, steps: int) -> None:
+        self.steps = steps
+        super().__init__(f"timed out after {steps} planning steps")
 
 
 class MissionMismatchError(MissionError):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -9,7 +10,7 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs import found as fnd
-from bee_gcs.errors import present
+from bee_gcs.errors import RunTimeoutError, present
 from bee_gcs.metrics import RunMetrics, advance_tracks, initial_tracks, run_metrics, search_fields
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser import Planner, make_planner
@@ -39,6 +40,7 @@ def run_once(
     planner: Planner | None = None,
     keep_posterior: bool = False,
     idle_stop: int | None = None,
+    stop_at: float | None = None,
 ) -> SimulatedRun:
     """Fly one seeded run until every hotspot is covered (searching: every true one has a
     sensor) or the step cap is hit.
@@ -48,7 +50,8 @@ def run_once(
     (`planner`, else `make_planner(algorithm)`) sees the coverage only, never
     the truth. With `idle_stop`, the run also ends once no vehicle has moved
     for that many steps in a row (every planner holds when it has nothing left
-    to do, so the rest of the cap would change nothing).
+    to do, so the rest of the cap would change nothing). With `stop_at` (a
+    `time.monotonic()` value), RunTimeoutError once a step starts past it.
     """
     rng = np.random.default_rng(seed)
     if planner is None:
@@ -75,6 +78,8 @@ def run_once(
     cap = max_steps if max_steps is not None else mission.limits.max_steps
     idle = 0
     for step in range(1, cap + 1):
+        if stop_at is not None and time.monotonic() > stop_at:
+            raise RunTimeoutError(step - 1)
         setpoints = planner.step(positions, coverage, active)
         idle = idle + 1 if np.array_equal(setpoints, positions) else 0
         t_s = step * mission.step_period_s

@@ -6,13 +6,13 @@ import argparse
 import logging
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from bee_gcs.display import stderr_console
-from bee_gcs.errors import InputError
+from bee_gcs.errors import EXIT_FAILED, EXIT_OK, InputError
 from bee_gcs.output_paths import check_output_dir
 from bee_gcs.sweep.engine import local_workers, plan, run_sweep
 from bee_gcs.sweep.report import write_report
@@ -78,20 +78,40 @@ def run(args: argparse.Namespace) -> int:
     todo = plan(study, table, resume=args.resume)
     n = local_workers(args.workers)
     where = args.scheduler or f"a local cluster of {n} worker process{'es' if n > 1 else ''}"
+    again = f" ({todo.redo_failed} failed before, run again)" if todo.redo_failed else ""
     print(
-        f"study {study.name}: {todo.total} runs, {todo.done} done, {len(todo.todo)} to run"
+        f"study {study.name}: {todo.total} runs, {todo.done} done, {len(todo.todo)} to run{again}"
         f" on {where}",
         file=sys.stderr,
     )
-    with _progress(len(todo.todo)) as advance:
+    if todo.removed:
+        print(
+            f"{todo.removed} bad or partial files in {table.runs_dir} removed (their runs are"
+            " run again)",
+            file=sys.stderr,
+        )
+    with _progress(len(todo.todo)) as bar:
         result = run_sweep(
-            todo.todo, table, workers=args.workers, scheduler=args.scheduler, on_row=advance
+            todo.todo,
+            table,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            on_ready=bar.start,
+            on_row=bar.advance,
         )
     rate = result.written / result.running_s if result.running_s > 0 else 0.0
     print(
         f"ran {result.written} runs in {result.running_s:.1f} s ({rate:.2f} runs/s, the"
         f" cluster's start-up not counted); results in {table.runs_dir}"
     )
+    for line in result.failed:
+        print(f"run {line}", file=sys.stderr)
+    if result.failed:
+        print(
+            f"{len(result.failed)} of {result.written} runs failed ({result.timed_out} timed"
+            " out): each is a row with its error, listed in the report; --resume runs them again",
+            file=sys.stderr,
+        )
     keys = {spec.key for spec in study.runs}
     others = len(table.done_keys() - keys)
     if others:
@@ -101,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     print(f"report: {write_report(table.read(keys), out)}")
-    return 0
+    return EXIT_FAILED if result.failed else EXIT_OK
 
 
 def _quiet_dask() -> None:
@@ -117,9 +137,38 @@ def _quiet_dask() -> None:
             logging.getLogger(name).setLevel(logging.WARNING)
 
 
+class _Progress:
+    """Runs done, runs/s and ETA, counted from the cluster being ready, as the closing line."""
+
+    def __init__(self, total: int, progress: Any, task: Any, console: Any) -> None:
+        self._total = total
+        self._progress = progress
+        self._task = task
+        self._console = console
+        self._started = time.perf_counter()
+        self._done = 0
+
+    def start(self) -> None:
+        self._started = time.perf_counter()
+        self._progress.start_task(self._task)
+
+    def advance(self) -> None:
+        self._done += 1
+        rate = self._done / max(time.perf_counter() - self._started, 1e-9)
+        self._progress.update(self._task, advance=1, rate=f"{rate:.2f}")
+        done, total = self._done, self._total
+        if (
+            not self._console.is_terminal
+            and total
+            and done * 10 // total > (done - 1) * 10 // total
+        ):
+            left = (total - done) / rate
+            print(f"{done}/{total} runs, {rate:.2f} runs/s, ETA {left:.0f} s", file=sys.stderr)
+
+
 @contextmanager
-def _progress(total: int) -> Iterator[Callable[[], None]]:
-    """Runs done, runs/s and ETA: a live bar on a terminal, a line per tenth otherwise."""
+def _progress(total: int) -> Iterator[_Progress]:
+    """A live bar on a terminal, a line per tenth otherwise."""
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -131,8 +180,6 @@ def _progress(total: int) -> Iterator[Callable[[], None]]:
     )
 
     console = stderr_console()  # the log handler's: log lines scroll above the bar
-    started = time.perf_counter()
-    done = [0]
     with Progress(
         TextColumn("runs"),
         BarColumn(),
@@ -145,20 +192,6 @@ def _progress(total: int) -> Iterator[Callable[[], None]]:
         console=console,
         disable=not console.is_terminal,
     ) as progress:
-        task = progress.add_task("runs", total=total, rate="-")
-
-        def advance() -> None:
-            done[0] += 1
-            rate = done[0] / max(time.perf_counter() - started, 1e-9)
-            progress.update(task, advance=1, rate=f"{rate:.2f}")
-            if (
-                not console.is_terminal
-                and total
-                and done[0] * 10 // total > (done[0] - 1) * 10 // total
-            ):
-                left = (total - done[0]) / rate
-                print(
-                    f"{done[0]}/{total} runs, {rate:.2f} runs/s, ETA {left:.0f} s", file=sys.stderr
-                )
-
-        yield advance
+        # Not started until the cluster is: its start-up is no part of the rate.
+        task = progress.add_task("runs", total=total, rate="-", start=False)
+        yield _Progress(total, progress, task, console)

@@ -21,6 +21,7 @@ from bee_gcs.sweep.stats import (
     PLACE,
     Group,
     groups,
+    is_failure,
     metric_of,
     parameter_paths,
     source_of,
@@ -71,16 +72,41 @@ def summary(
     claims = levy_claims(found) + baseline_claims(found) if metric == COVER else []
     if claims:
         lines += ["", "## The paper's claims", "", *claims]
+    return lines + failures(rows)
+
+
+def failures(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """A section listing every run that failed or timed out, with its error."""
+    bad = sorted((r for r in rows if is_failure(r)), key=lambda r: str(r["key"]))
+    if not bad:
+        return []
+    timed_out = sum(r.get("status") == "timeout" for r in bad)
+    lines = [
+        "",
+        f"## Failed runs ({len(bad)}, {timed_out} timed out)",
+        "",
+        "Counted in *failed*, left out of every median; `--resume` runs them again.",
+        "",
+        "| key | missions | algorithm | seed | status | error |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in bad:
+        error = str(r.get("error") or "").replace("|", "\\|").replace("\n", " ")
+        cells = [r["key"], source_of(r), r["algorithm"], r["seed"], r["status"], error[:200]]
+        lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     return lines
 
 
 def group_table(found: Sequence[Group]) -> list[str]:
     paths = [p for p, _ in found[0].values] if found else []
+    # Only a study with failed runs has the column: a clean report reads as it did.
+    show_failed = any(g.failed for g in found)
     head = [
         "missions",
         "algorithm",
         *paths,
         "completed",
+        *(["failed"] if show_failed else []),
         "median steps",
         "IQR",
         "95 % CI",
@@ -94,6 +120,7 @@ def group_table(found: Sequence[Group]) -> list[str]:
             g.algorithm,
             *(_value(v) for _, v in g.values),
             f"{g.completed}/{g.runs}",
+            *([str(g.failed)] if show_failed else []),
         ]
         if s is None:
             cells += ["—", "—", "—", "—"]

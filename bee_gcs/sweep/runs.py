@@ -1,4 +1,8 @@
-"""One run of a sweep: its specification, its key, and `execute(spec) -> row` (run on a worker)."""
+"""One run of a sweep: its specification, its key, and `execute(spec) -> row` (run on a worker).
+
+A run that raises or outlives its timeout is a row too: its identifiers, its
+`status` and its `error`, and no metrics.
+"""
 
 from __future__ import annotations
 
@@ -12,9 +16,11 @@ from typing import Any
 import numpy as np
 
 from bee_gcs import __version__
+from bee_gcs.errors import RunTimeoutError
 from bee_gcs.metrics import dumps
 from bee_gcs.mission import Mission
 from bee_gcs.simulate import run_once
+from bee_gcs.sweep.table import FAILED, OK, TIMEOUT
 
 PARAM_PREFIX = "param."
 
@@ -32,6 +38,10 @@ class RunSpec:
     parameters: tuple[tuple[str, Any], ...]  # (path, value), the study's `set` included
     seed: int
     keep_visits: bool = False
+    timeout_s: float | None = None  # wall seconds the run may take on its worker
+
+    def describe(self) -> str:
+        return f"{self.mission.name}, {self.algorithm}, seed {self.seed}"
 
 
 def mission_content(mission: Mission) -> dict[str, Any]:
@@ -70,10 +80,45 @@ def run_key(
 
 
 def execute(spec: RunSpec) -> dict[str, Any]:
-    """Fly the run and return its row: identifiers, parameters, every metric, the run's JSON."""
+    """Fly the run and return its row: identifiers, parameters, every metric, the run's JSON.
+
+    A run that raises, or is still flying at its timeout (checked every planning
+    step), returns its failure row instead.
+    """
     started = time.perf_counter()
-    run = run_once(spec.mission, seed=spec.seed, algorithm=spec.algorithm)
+    stop_at = None if spec.timeout_s is None else time.monotonic() + spec.timeout_s
+    try:
+        run = run_once(spec.mission, seed=spec.seed, algorithm=spec.algorithm, stop_at=stop_at)
+    except RunTimeoutError as exc:
+        return failure_row(spec, TIMEOUT, str(exc), time.perf_counter() - started)
+    except Exception as exc:  # a planner's bug fails its run, not the study
+        return failure_row(
+            spec, FAILED, f"{type(exc).__name__}: {exc}", time.perf_counter() - started
+        )
     metrics = run.metrics.to_json()
+    row = _identity(spec)
+    row["status"] = OK
+    for name, value in metrics.items():  # the contract's keys, then what a run adds
+        if name != "seed":
+            row[name] = json.dumps(value) if isinstance(value, dict) else value
+    row["metrics_json"] = dumps(metrics)
+    if spec.keep_visits:
+        row["grid_x"], row["grid_y"] = run.coverage.grid_shape
+        row["visits"] = np.asarray(run.coverage.visits, dtype=np.int32).ravel()
+    row["run_s"] = time.perf_counter() - started
+    return row
+
+
+def failure_row(spec: RunSpec, status: str, error: str, run_s: float | None) -> dict[str, Any]:
+    """The row of a run that failed (`status` FAILED or TIMEOUT): who it was and why."""
+    row = _identity(spec)
+    row["status"] = status
+    row["error"] = error
+    row["run_s"] = run_s
+    return row
+
+
+def _identity(spec: RunSpec) -> dict[str, Any]:
     row: dict[str, Any] = {
         "key": spec.key,
         "study": spec.study,
@@ -86,14 +131,6 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     }
     for path, value in spec.parameters:
         row[PARAM_PREFIX + path] = _column_value(value)
-    for name, value in metrics.items():  # the contract's keys, then what a run adds
-        if name != "seed":
-            row[name] = json.dumps(value) if isinstance(value, dict) else value
-    row["metrics_json"] = dumps(metrics)
-    if spec.keep_visits:
-        row["grid_x"], row["grid_y"] = run.coverage.grid_shape
-        row["visits"] = np.asarray(run.coverage.visits, dtype=np.int32).ravel()
-    row["run_s"] = time.perf_counter() - started
     return row
 
 

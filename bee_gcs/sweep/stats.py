@@ -43,6 +43,7 @@ class Group:
     steps: tuple[int, ...]  # of the completed runs, sorted
     times_s: tuple[float, ...]  # of the completed runs
     spread: Spread | None  # None when no run completed
+    failed: int = 0  # runs that raised or timed out (rows without metrics)
 
     @property
     def completed(self) -> int:
@@ -105,7 +106,8 @@ def groups(rows: Sequence[Mapping[str, Any]], metric: str = COVER) -> list[Group
     ordered = sorted(buckets.items(), key=lambda item: _order(item[0]))
     out = []
     for (source, algorithm, values), members in ordered:
-        reached = [_reached(r, metric) for r in members]
+        ran = [r for r in members if not is_failure(r)]
+        reached = [_reached(r, metric) for r in ran]
         done = [(s, t) for s, t in reached if s is not None]
         steps = tuple(sorted(int(s) for s, _ in done))
         out.append(
@@ -117,9 +119,15 @@ def groups(rows: Sequence[Mapping[str, Any]], metric: str = COVER) -> list[Group
                 steps=steps,
                 times_s=tuple(float(t) for _, t in done),
                 spread=spread(steps),
+                failed=len(members) - len(ran),
             )
         )
     return out
+
+
+def is_failure(row: Mapping[str, Any]) -> bool:
+    """A row of a run that raised or timed out (rows from before statuses finished)."""
+    return row.get("status") not in (None, "ok")
 
 
 def _reached(row: Mapping[str, Any], metric: str) -> tuple[Any, Any]:

@@ -51,6 +51,7 @@ class _Study(_Strict):
     cases: tuple[dict[str, Any], ...] | None = Field(default=None, min_length=1)
     seeds: Any = 1  # checked by _check_seeds, for one clear message instead of a union's three
     keep_visits: bool = False
+    run_timeout_s: float = Field(default=600.0, gt=0)
 
 
 @dataclass(frozen=True)
@@ -201,6 +202,7 @@ def _runs(
                                 parameters=parameters,
                                 seed=seed,
                                 keep_visits=model.keep_visits,
+                                timeout_s=model.run_timeout_s,
                             ),
                         )
     return tuple(runs.values())

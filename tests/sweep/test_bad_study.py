@@ -21,8 +21,10 @@ def nothing_runs(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*args: object, **kwargs: object) -> int:
         raise AssertionError("a bad study must not reach the cluster")
 
-    monkeypatch.setattr(engine, "run_sweep", refuse)
+    # The command first: importing it after engine is patched would take the patch as its
+    # original, and the undo would leave it there for the tests that follow.
     monkeypatch.setattr("bee_gcs.sweep.command.run_sweep", refuse)
+    monkeypatch.setattr(engine, "run_sweep", refuse)
 
 
 def _sweep(study: Path, out: Path, capsys: pytest.CaptureFixture[str]) -> list[str]:
@@ -91,4 +93,13 @@ cases:
     assert lines[1:] == [
         f"{study}:7:29: cases[1].algorithm.levy_weight: input should be greater than 0 (got -1)",
         f"{study}:7:47: cases[1].cover_radius: input should be a valid number (got 'big')",
+    ]
+
+
+def test_a_run_timeout_that_is_not_positive(
+    tmp_path: Path, write_study: Callable[[str], Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    study = write_study(f"name: bad\nmissions:\n  - file: {PAPER}\nrun_timeout_s: 0\n")
+    assert _sweep(study, tmp_path / "out", capsys) == [
+        f"{study}:4:16: run_timeout_s: input should be greater than 0 (got 0)"
     ]
