@@ -7,10 +7,15 @@ come from the router (`link/camera.py`, copies already folded); a report
 within its accuracy (at least `SAME_M`) of an earlier camera detection, from
 any vehicle and at any time, is the same hotspot seen again and is counted,
 not added: a hotspot is detected once however often it is flown over.
+
+`sources` says where a flight's detections can come from; a searching flight with
+none (no truth, no MQTT, no camera heard) could never find anything and is
+refused before take-off (`check_sources`, NoDetectionSourceError: exit 2).
 """
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import math
 
@@ -18,11 +23,73 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs import found
-from bee_gcs.flight.context import Flight
+from bee_gcs.errors import InputError
+from bee_gcs.flight.context import Flight, FlyOptions
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link.camera import SAME_M, CameraDetection
 
 log = logging.getLogger(__name__)
+
+# A camera's HEARTBEAT is 1 Hz: after pre-flight, this long (mission seconds) to hear one.
+_CAMERA_WAIT_S = 3.0
+_CAMERA_LOOKS = 30
+_OPTIONS = (
+    "give --truth FILE (the ground runs the camera model on the tracks; with --sitl the "
+    "stub's vehicles carry cameras that see it), fly vehicles whose cameras send "
+    "CAMERA_TRACKING_GEO_STATUS (docs/FLY.md), or --mqtt URL for the detections topic"
+)
+
+
+class NoDetectionSourceError(InputError):
+    """A searching flight nothing could ever detect a hotspot for."""
+
+
+def planned_sources(options: FlyOptions, *, mqtt: bool) -> list[str]:
+    """Where detections will come from besides real vehicles' cameras, known before connecting."""
+    found: list[str] = []
+    if options.truth is not None:
+        found.append(
+            "the stub's cameras (--sitl --truth)"
+            if options.sitl
+            else "the ground's camera model on the tracks (--truth) for vehicles without a camera"
+        )
+    elif options.sitl and "--truth" in options.sitl_args:
+        found.append("the stub's cameras")
+    if mqtt:
+        found.append("the MQTT detections topic")
+    return found
+
+
+def refuse_before_connecting(searching: bool, options: FlyOptions, *, mqtt: bool) -> None:
+    """With --sitl and no truth the stub has no camera: a search could find nothing."""
+    if searching and options.sitl and not planned_sources(options, mqtt=mqtt):
+        raise NoDetectionSourceError(
+            "this mission searches (uncertain estimates), but nothing could detect a "
+            f"hotspot: the stub has no camera without a truth; {_OPTIONS}"
+        )
+
+
+async def check_sources(f: Flight) -> None:
+    """After pre-flight: say where detections come from; a search with none is refused.
+
+    A real vehicle's camera is known only by its HEARTBEAT: given a few seconds to be
+    heard before a search that nothing else feeds is refused (before take-off).
+    """
+    cameras = f.router.camera.cameras
+    planned = planned_sources(f.options, mqtt=f.bridge is not None)
+    if f.coverage.search is not None and not planned and not f.options.sitl and not cameras:
+        for _ in range(_CAMERA_LOOKS):  # the router adds a camera as its HEARTBEAT comes
+            if cameras:
+                break
+            await asyncio.sleep(f.clock.wall_s(_CAMERA_WAIT_S / _CAMERA_LOOKS))
+        if not cameras:
+            raise NoDetectionSourceError(
+                "this mission searches (uncertain estimates), but nothing could detect a "
+                f"hotspot: no vehicle's camera was heard; {_OPTIONS}"
+            )
+    if cameras:
+        planned.append(f"the cameras heard on vehicles {sorted(cameras)}")
+    log.info("detections from: %s", "; ".join(planned) or "nowhere (no camera heard)")
 
 
 def detected(

@@ -22,7 +22,7 @@ import numpy as np
 
 from bee_gcs.display import Display
 from bee_gcs.errors import AbortedError, ConnectionUrlError, InputError, MissionFailedError
-from bee_gcs.flight import actions, identity, outputs, phases, views
+from bee_gcs.flight import actions, detections, identity, outputs, phases, views
 from bee_gcs.flight.context import Flight, FlyOptions
 from bee_gcs.flight.failsafes import commanded
 from bee_gcs.flight.operator import MapInbox, serve
@@ -40,6 +40,7 @@ from bee_gcs.mission import Mission
 from bee_gcs.model import MissionClock
 from bee_gcs.mqtt import MqttBridge
 from bee_gcs.optimiser import Planner, make_planner
+from bee_gcs.search_state import is_uncertain
 
 log = logging.getLogger(__name__)
 
@@ -64,8 +65,11 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
             _check_url(url, source="vehicles.connect")
     signing_key = _signing_key(mission)
     bridge = MqttBridge.from_mission(mission)  # a bad mqtt.url fails here, before anything
+    searching = options.truth is not None or is_uncertain(mission)
+    detections.refuse_before_connecting(searching, options, mqtt=bridge is not None)
     options.out_dir.mkdir(parents=True, exist_ok=True)
     clock = MissionClock(speedup=options.speedup)
+    refused: InputError | None = None
     with TlogWriter(options.out_dir / "flight.tlog") as tlog:
         outputs.write_clock_marker(tlog, clock, gcs_sysid=mission.link.gcs_sysid)
         router = Router(_router_params(mission, signing_key), clock=clock, tlog=tlog)
@@ -86,6 +90,9 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
             f.finish("failed", exc.reason, phase=exc.phase)
         except AbortedError as exc:
             f.finish("aborted", str(exc))
+        except InputError as exc:  # found out once connected (no camera to search with)
+            f.finish("refused", str(exc))
+            refused = exc
         except BaseException as exc:
             f.finish("failed", f"internal error: {exc!r}")
             raise
@@ -96,6 +103,8 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
         # Nothing but our own clock marker: no log worth keeping.
         (options.out_dir / "flight.tlog").unlink(missing_ok=True)
         log.error("no vehicle was heard: no flight.tlog kept; see %s", options.out_dir)
+    if refused is not None:
+        raise refused
     if outcome.status == "failed":
         raise MissionFailedError(outcome.phase, outcome.reason)
     if outcome.status == "aborted":
@@ -115,7 +124,7 @@ def _leaf(group: BaseExceptionGroup[BaseException]) -> BaseException:
             leaves.append(exc)
 
     walk(group)
-    for wanted in (AbortedError, MissionFailedError):
+    for wanted in (AbortedError, MissionFailedError, InputError):
         for exc in leaves:
             if isinstance(exc, wanted):
                 return exc
@@ -230,6 +239,7 @@ async def _phases(f: Flight, planner: Planner) -> None:
     t, limits = f.mission.timeouts, f.mission.limits
     await phases.timed(f, "connect", t.connect_s, phases.connect)
     await phases.timed(f, "preflight", t.preflight_s, phases.preflight)
+    await detections.check_sources(f)
     try:
         await phases.timed(f, "takeoff", t.takeoff_s, phases.takeoff)
         f.airborne_t_s = f.clock.now_s()

@@ -12,7 +12,9 @@ import pytest
 
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.mission_file import load_mission
+from sitl_stub.process import free_udp_port, open_stub
 from tests.flight.helpers import read_metrics
+from tests.flight.test_fly import home_of
 from tests.flight.test_operator import start_gcs
 
 pytestmark = pytest.mark.slow
@@ -68,6 +70,7 @@ async def test_a_search_that_misses_its_goal_exits_1_and_says_why(tmp_path: Path
         "--quiet",
     )  # fmt: skip
     assert code == 1, log
+    assert "detections from: the stub's cameras (--sitl --truth)" in log, log
     (run,) = read_metrics(out)["runs"]
     assert run["status"] == "time limit", run["reason"]
     closing = said.splitlines()[0]
@@ -93,3 +96,40 @@ async def _the_folder_of_a_flight_is_not_flown_into_again(mission: Path, out: Pa
         "metrics.json, placements.geojson, sitl.log); give a new folder"
     ]
     assert sizes(out) == before
+
+
+_NO_SOURCE = "this mission searches (uncertain estimates), but nothing could detect a hotspot"
+_OPTIONS = "give --truth FILE"
+
+
+async def test_a_search_the_stub_could_find_nothing_in_is_refused(tmp_path: Path) -> None:
+    """No truth, no MQTT: the stub's vehicles carry no camera, nothing could be found."""
+    mission, _ = write_search(tmp_path)
+    out = tmp_path / "flight"
+    code, _, log = await run_gcs(str(mission), "--sitl", "--out", str(out), "--quiet")
+    assert code == 2, log
+    (line,) = log.strip().splitlines()
+    assert line.startswith(f"bee-gcs: {_NO_SOURCE}: the stub has no camera"), line
+    assert _OPTIONS in line and "--mqtt URL" in line and "cameras" in line, line
+    assert not out.exists()
+
+
+async def test_a_search_with_no_camera_heard_is_refused_before_take_off(tmp_path: Path) -> None:
+    """Real vehicles (here the stub over --connect): a camera is known only once heard."""
+    mission_path, _ = write_search(tmp_path)
+    mission = load_mission(mission_path)
+    port = free_udp_port()
+    async with open_stub(
+        vehicles=2, speedup=5.0, fast_boot=True, home=home_of(mission),
+        gcs=f"udpout:127.0.0.1:{port}",
+    ) as stub:  # fmt: skip
+        code, _, log = await run_gcs(
+            str(mission_path), "--connect", f"udpin:127.0.0.1:{port}", "--out",
+            str(tmp_path / "flight"), "--quiet",
+        )  # fmt: skip
+        truth = [await stub.query(sysid) for sysid in stub.sysids]
+    assert code == 2, log
+    assert f"bee-gcs: {_NO_SOURCE}: no vehicle's camera was heard; {_OPTIONS}" in log, log
+    assert "phase takeoff" not in log and not any(v["armed"] for v in truth), truth
+    (run,) = read_metrics(tmp_path / "flight")["runs"]
+    assert run["status"] == "refused" and run["phase"] == "preflight", run
