@@ -157,6 +157,16 @@ def _parser() -> argparse.ArgumentParser:
         help="true hotspots (GeoJSON Points): recompute found and placed from the tracks",
     )
 
+    truth = sub.add_parser(
+        "truth",
+        help="draw where the hotspots really are, for --truth",
+        description="Draw a truth from the mission's estimates (as simulate does for the seed) "
+        "and write it as GeoJSON for fly/simulate/replay --truth.",
+    )
+    truth.add_argument("mission", type=Path, metavar="MISSION.yaml")
+    truth.add_argument("--seed", type=_non_negative_int, help="seed (default: the mission's)")
+    truth.add_argument("--out", type=Path, required=True, metavar="FILE.geojson")
+
     from bee_gcs.sweep.command import add_parser as add_sweep
 
     add_sweep(sub)
@@ -313,6 +323,22 @@ def _replay(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _truth(args: argparse.Namespace) -> int:
+    from bee_gcs.truth import draw_truth, truth_geojson, truth_rng
+
+    check_output_file("--out", args.out)
+    mission = load_mission(args.mission)
+    seed = mission.seed if args.seed is None else args.seed
+    truth = draw_truth(mission, truth_rng(seed))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(truth_geojson(truth, mission), encoding="utf-8")
+    print(
+        f"{args.out}: {truth.count} true hotspots of {len(mission.hotspots)} estimates, seed "
+        f"{seed} (the truth `simulate --seed {seed}` draws)"
+    )
+    return EXIT_OK
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from bee_gcs.simulate_command import run
 
@@ -328,7 +354,13 @@ def _sweep(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     _configure_logging(args.verbose)
-    handlers = {"simulate": _simulate, "fly": _fly, "replay": _replay, "sweep": _sweep}
+    handlers = {
+        "simulate": _simulate,
+        "fly": _fly,
+        "replay": _replay,
+        "sweep": _sweep,
+        "truth": _truth,
+    }
     try:
         return handlers[args.command](args)
     except MissionError as exc:

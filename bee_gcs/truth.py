@@ -13,6 +13,8 @@ others'. `simulate` draws from `numpy.random.default_rng([seed, TRUTH_STREAM])`,
 a stream of its own: the planner's stream (`default_rng(seed)`) is the same
 as without uncertainty. With every sigma 0 and p_exists 1 the truth is the list.
 
+`truth_geojson(truth, mission)` writes what `load_truth` reads (`bee-gcs truth`).
+
 `load_truth(path, mission)`: a GeoJSON FeatureCollection of Points
 ([lon, lat]) with an optional `weight` (default 1) and an optional `estimate`
 (index of the listed hotspot it is, or null for one nobody listed). Without
@@ -34,7 +36,7 @@ from numpy.typing import NDArray
 
 from bee_gcs.area import Area
 from bee_gcs.errors import MissionError, Problem
-from bee_gcs.geo import wgs84_to_cell
+from bee_gcs.geo import cell_to_wgs84, wgs84_to_cell
 from bee_gcs.mission import Mission
 
 FloatArray = NDArray[np.float64]
@@ -99,6 +101,23 @@ def draw_truth(mission: Mission, rng: np.random.Generator) -> Truth:
         weight=np.asarray(weight, dtype=np.float64),
         estimate=np.asarray(estimate, dtype=np.int64),
     )
+
+
+def truth_geojson(truth: Truth, mission: Mission) -> str:
+    """The truth as a GeoJSON FeatureCollection of Points [lon, lat], each with its
+    `weight` and `estimate` (the listed hotspot it is, null for an unlisted one)."""
+    lat, lon = cell_to_wgs84(mission, truth.xy)
+    features = [
+        {
+            "type": "Feature",
+            "properties": {"weight": float(w), "estimate": None if e < 0 else int(e)},
+            "geometry": {"type": "Point", "coordinates": [float(b), float(a)]},
+        }
+        for a, b, w, e in zip(
+            np.atleast_1d(lat), np.atleast_1d(lon), truth.weight, truth.estimate, strict=True
+        )
+    ]
+    return json.dumps({"type": "FeatureCollection", "features": features}, indent=1) + "\n"
 
 
 def load_truth(path: Path, mission: Mission) -> Truth:

@@ -9,7 +9,6 @@ never imports bee_gcs.
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 from collections.abc import AsyncIterator
 from datetime import UTC, datetime
@@ -20,6 +19,7 @@ from bee_gcs.errors import MissionFailedError
 from bee_gcs.flight.context import Flight
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.search_state import detect_radius_m
+from bee_gcs.truth import truth_geojson
 from sitl_stub.process import Stub, StubError, open_stub
 
 log = logging.getLogger(__name__)
@@ -94,17 +94,8 @@ def _camera_args(f: Flight) -> tuple[str, ...]:
     truth = f.options.truth
     if truth is None:
         return ()
-    lat, lon = cell_to_wgs84(f.mission, truth.xy)
-    features = [
-        {
-            "type": "Feature",
-            "properties": {"weight": float(w)},
-            "geometry": {"type": "Point", "coordinates": [float(b), float(a)]},
-        }
-        for a, b, w in zip(np.atleast_1d(lat), np.atleast_1d(lon), truth.weight, strict=True)
-    ]
     path = f.options.out_dir / "truth.geojson"
-    path.write_text(json.dumps({"type": "FeatureCollection", "features": features}), "utf-8")
+    path.write_text(truth_geojson(truth, f.mission), "utf-8")
     sensing = f.mission.sensing
     return (
         "--truth",
