@@ -11,6 +11,7 @@ translated where they enter, chained with `from exc`. What each layer raises:
 | cli flags, output paths | InputError, OutputPathError | 2 |
 | link (URLs, transports) | ConnectionUrlError (bad URL), LinkError (cannot open) | 2 / 1 |
 | link (commands, parameters) | CommandRejectedError, CommandTimeoutError, ParamRejectedError | 1 |
+| link (fence, rally plans) | PlanRejectedError, PlanTimeoutError, PlanMismatchError | 1 |
 | link (waits, signing, identity) | LinkTimeoutError, SigningError, SysidConflictError | 1 |
 | link/tlog, replay | LogError: a log with nothing usable in it | 2 |
 | replay --strict | MissionMismatchError: the log does not fit the mission | 2 |
@@ -165,6 +166,40 @@ class ParamRejectedError(CommandError):
         self.wanted = wanted
         self.held = held
         super().__init__(vehicle_id, f"set {name}", f"refused: still {held:g} (wanted {wanted:g})")
+
+
+class PlanError(LinkError):
+    """A geofence or rally plan that did not get onto a vehicle as sent."""
+
+    def __init__(self, vehicle_id: int, plan: str, message: str) -> None:
+        self.vehicle_id = vehicle_id
+        self.plan = plan
+        super().__init__(f"vehicle {vehicle_id}: {plan}: {message}")
+
+
+class PlanRejectedError(PlanError):
+    """A MISSION_ACK with a result other than ACCEPTED (e.g. NO_SPACE, UNSUPPORTED_FRAME)."""
+
+    def __init__(self, vehicle_id: int, plan: str, result: str) -> None:
+        self.result = result
+        super().__init__(vehicle_id, plan, f"rejected ({result})")
+
+
+class PlanTimeoutError(PlanError):
+    """The vehicle stopped answering a plan transfer (each step sent `tries` times)."""
+
+    def __init__(self, vehicle_id: int, plan: str, step: str, tries: int) -> None:
+        self.step = step
+        self.tries = tries
+        super().__init__(vehicle_id, plan, f"no answer to {step} (sent {tries} times)")
+
+
+class PlanMismatchError(PlanError):
+    """A plan read back from the vehicle that differs from the one uploaded."""
+
+    def __init__(self, vehicle_id: int, plan: str, difference: str) -> None:
+        self.difference = difference
+        super().__init__(vehicle_id, plan, f"read back differs: {difference}")
 
 
 class LinkTimeoutError(LinkError, TimeoutError):

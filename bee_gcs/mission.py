@@ -55,6 +55,7 @@ class SearchArea:
 
     exterior: tuple[tuple[float, float], ...]
     holes: tuple[tuple[tuple[float, float], ...], ...] = ()
+    fence: tuple[tuple[float, float], ...] = ()  # the exterior widened by the geofence margin
 
 
 @dataclass(frozen=True)
@@ -104,6 +105,10 @@ class Safety:
     reserve_battery_pct: Percent = 25.0  # in flight: go home below this
     on_abort: Literal["rtl", "land"] = "rtl"
     geofence_margin_cells: NonNegative = 0.0
+    # The geofence and rally points each vehicle is given before arming (bee_gcs/fence.py).
+    geofence: bool = True
+    geofence_margin_m: NonNegative = 10.0  # the inclusion polygon: the area widened by this
+    ceiling_m: Positive = 120.0  # above home: the fence's altitude limit, over the return bands
 
 
 @dataclass(frozen=True)

@@ -94,10 +94,12 @@ _ARDU_PARAMS = (
     ParamSpec("PILOT_TKOFF_ALT", 0, _REAL32),
     ParamSpec("DISARM_DELAY", 10, _INT8),
     ParamSpec("FENCE_ENABLE", 0, _INT8),
+    ParamSpec("FENCE_TYPE", 7, _INT8),
     ParamSpec("FENCE_ACTION", 1, _INT8),
     ParamSpec("FENCE_RADIUS", 300, _REAL32),
     ParamSpec("FENCE_ALT_MAX", 100, _REAL32),
     ParamSpec("GUID_TIMEOUT", 3, _REAL32),
+    ParamSpec("RALLY_INCL_HOME", 1, _INT8),
 )
 
 # Real PX4 defaults.
@@ -126,6 +128,7 @@ _PX4_PARAMS = (
     ParamSpec("GF_ACTION", 2, _INT32),
     ParamSpec("GF_MAX_HOR_DIST", 0, _REAL32),
     ParamSpec("GF_MAX_VER_DIST", 0, _REAL32),
+    ParamSpec("RTL_TYPE", 0, _INT32),
 )
 
 # ArduCopter's FS_GCS_ENABLE, BATT_FS_LOW_ACT and BATT_FS_CRT_ACT, FENCE_ACTION values
@@ -148,6 +151,8 @@ _ARDU_FS_GCS: dict[int, Action] = {
 }
 # The battery values are the GCS ones but for 1, which is LAND.
 _ARDU_FS_BATT: dict[int, Action] = {**_ARDU_FS_GCS, 1: _LAND}
+# FENCE_TYPE bits (AC_Fence.h): the altitude ceiling, the circle about home, the polygons.
+_FENCE_ALT_MAX, _FENCE_CIRCLE, _FENCE_POLYGON = 1, 2, 4
 _ARDU_FENCE: dict[int, Action] = {
     0: (),
     1: _RTL,
@@ -187,6 +192,7 @@ _PX4_BATT_EMERGENCY: dict[int, Action] = {0: (), 1: _RETURN, 2: _PX4_LAND, 3: _P
 
 
 def _ardupilot_tunables(p: Mapping[str, float]) -> Tunables:
+    fence_type = int(p["FENCE_TYPE"])
     capacity = max(p["BATT_CAPACITY"], 1.0)
     wpnav = p["WPNAV_SPEED"] / 100.0
     return Tunables(
@@ -198,10 +204,13 @@ def _ardupilot_tunables(p: Mapping[str, float]) -> Tunables:
         battery_critical_action=_ARDU_FS_BATT.get(int(p["BATT_FS_CRT_ACT"]), ()),
         battery_capacity_mah=capacity,
         fence_enabled=p["FENCE_ENABLE"] != 0,
-        fence_radius_m=p["FENCE_RADIUS"],
-        fence_alt_max_m=p["FENCE_ALT_MAX"],
+        fence_polygons=fence_type & _FENCE_POLYGON != 0,
+        fence_radius_m=p["FENCE_RADIUS"] if fence_type & _FENCE_CIRCLE else math.inf,
+        fence_alt_max_m=p["FENCE_ALT_MAX"] if fence_type & _FENCE_ALT_MAX else math.inf,
         fence_action=_ARDU_FENCE.get(int(p["FENCE_ACTION"]), _RTL),
         rtl_alt_m=p["RTL_ALT"] / 100.0,
+        rtl_to_rally=True,
+        rtl_rally_or_home=p["RALLY_INCL_HOME"] != 0,
         rtl_descend_alt_m=0.0,
         rtl_loiter_s=p["RTL_LOIT_TIME"] / 1000.0,
         rtl_speed_m_s=(p["RTL_SPEED"] / 100.0) or wpnav,
@@ -233,10 +242,14 @@ def _px4_tunables(p: Mapping[str, float]) -> Tunables:
         battery_critical_action=_PX4_BATT_EMERGENCY.get(low_act, ()),
         battery_capacity_mah=max(p["BAT1_CAPACITY"], 1.0),
         fence_enabled=p["GF_MAX_HOR_DIST"] > 0 or p["GF_MAX_VER_DIST"] > 0,
+        fence_polygons=True,  # a fence uploaded is a fence checked, no parameter needed
         fence_radius_m=p["GF_MAX_HOR_DIST"] or math.inf,
         fence_alt_max_m=p["GF_MAX_VER_DIST"] or math.inf,
         fence_action=_PX4_GF.get(int(p["GF_ACTION"]), ()),
         rtl_alt_m=p["RTL_RETURN_ALT"],
+        # RTL_TYPE 0: the closest safe point, home or rally; 3: a rally point only if any.
+        rtl_to_rally=int(p["RTL_TYPE"]) in (0, 3),
+        rtl_rally_or_home=int(p["RTL_TYPE"]) == 0,
         rtl_descend_alt_m=p["RTL_DESCEND_ALT"],
         rtl_loiter_s=0.0,
         rtl_speed_m_s=p["MPC_XY_CRUISE"],

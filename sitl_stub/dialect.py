@@ -61,10 +61,13 @@ class Tunables:
     battery_critical_action: Action
     battery_capacity_mah: float
     fence_enabled: bool
+    fence_polygons: bool  # the mission protocol's fence shapes count (ArduPilot FENCE_TYPE 4)
     fence_radius_m: float
     fence_alt_max_m: float
     fence_action: Action
     rtl_alt_m: float
+    rtl_to_rally: bool  # RTL goes to the nearest rally point if there is one
+    rtl_rally_or_home: bool  # ...or home, if that is nearer (ArduPilot RALLY_INCL_HOME)
     rtl_descend_alt_m: float  # PX4 descends to this before landing; ArduPilot loiters
     rtl_loiter_s: float
     rtl_speed_m_s: float

@@ -51,7 +51,8 @@ def check(v: VehicleState, now_s: float) -> None:
         v.battery_stage = 1
         if flying:
             _failsafe_to(v, tun.battery_low_action, "battery_low", M.MAV_SEVERITY_WARNING)
-    if flying and tun.fence_enabled:
+    polygons = tun.fence_polygons and v.fence_shapes
+    if flying and (tun.fence_enabled or (polygons and v.dialect.fence_enable_param is None)):
         _check_fence(v)
     if (
         v.mode.behaviour is Behaviour.GUIDED
@@ -71,6 +72,10 @@ def _check_fence(v: VehicleState) -> None:
     home = v.home_or_boot_ned
     outside = math.hypot(n - home[0], e - home[1]) > tun.fence_radius_m
     outside = outside or -d > tun.fence_alt_max_m
+    if tun.fence_polygons and v.fence_shapes:
+        inclusions = [s for s in v.fence_shapes if s.inclusion]
+        outside = outside or any(not s.contains(n, e) for s in inclusions)
+        outside = outside or any(s.contains(n, e) for s in v.fence_shapes if not s.inclusion)
     if outside and not v.fence_breached:
         v.fence_breached = True
         if tun.fence_action:

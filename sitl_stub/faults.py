@@ -1,7 +1,8 @@
 """Faults a test can inject: radio loss, latency, corruption, silence, crashes, GPS
 glitches, fast battery drain; an RC pilot taking over, silence on the way home, a
 MAVLink 1-only radio, a second vehicle claiming the same sysid, parameters that cannot
-be set (every PARAM_SET answered with the value kept), and the whole stub
+be set (every PARAM_SET answered with the value kept), plan items lost or a fence
+stored wrong (mission_protocol.py), and the whole stub
 stalling (a descheduled process). Seeded, so a run with the same seed fails the same way.
 
 Faults are given on the command line (schedule) or at run time through the control
@@ -28,6 +29,8 @@ KINDS = (
     "mavlink1",
     "duplicate",
     "params_locked",
+    "mission_drop",
+    "mission_corrupt",
     "stall",  # the whole stub process, not one vehicle: fleet.py
 )
 
@@ -76,6 +79,9 @@ class FaultState:
     silence_on_return_s: float | None = None  # armed: silent this long once it returns
     mavlink1: bool = False
     params_locked: bool = False  # every PARAM_SET answered with the value kept
+    mission_drop: bool = False  # the first arrival of every plan item is lost
+    mission_dropped: set[int] = field(default_factory=set)
+    mission_corrupt: bool = False  # a fence is stored with one vertex moved
     dropped_in: int = 0
     dropped_out: int = 0
     corrupted: int = 0
@@ -105,6 +111,10 @@ class FaultState:
             self.mavlink1 = True
         elif fault.kind == "params_locked":
             self.params_locked = True
+        elif fault.kind == "mission_drop":
+            self.mission_drop = True
+        elif fault.kind == "mission_corrupt":
+            self.mission_corrupt = True
 
     def silence_now(self, now_s: float) -> None:
         """Start an armed `silence_on_return` (the vehicle calls this as it turns home)."""
@@ -174,7 +184,7 @@ def parse_scheduled(kind: str, text: str) -> Fault:
         return Fault("pilot", sysid=sysid, at_s=at_s, duration_s=_opt(parts, 2))
     if kind == "silence_on_return":
         return Fault("silence_on_return", sysid=sysid, duration_s=_opt(parts, 1))
-    if kind in ("mavlink1", "duplicate", "params_locked"):
+    if kind in ("mavlink1", "duplicate", "params_locked", "mission_drop", "mission_corrupt"):
         return Fault(kind, sysid=sysid, at_s=at_s)
     if kind in ("silence", "stall"):
         return Fault(kind, sysid=sysid, at_s=at_s, duration_s=parts[2])
@@ -201,6 +211,8 @@ _FORMS = {
     "mavlink1": "SYSID[:T]",
     "duplicate": "SYSID[:T]",
     "params_locked": "SYSID[:T]",
+    "mission_drop": "SYSID[:T]",
+    "mission_corrupt": "SYSID[:T]",
     "stall": "0:T:D",
 }
 _FIELD_COUNTS = {
@@ -213,5 +225,7 @@ _FIELD_COUNTS = {
     "mavlink1": (1, 2),
     "duplicate": (1, 2),
     "params_locked": (1, 2),
+    "mission_drop": (1, 2),
+    "mission_corrupt": (1, 2),
     "stall": (3,),
 }

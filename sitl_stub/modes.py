@@ -51,6 +51,7 @@ def set_mode(v: VehicleState, name: str, *, reason: str | None = None) -> int:
     if mode.behaviour is Behaviour.RTL:
         v.rtl_phase = "return" if mode.retraces else "climb"
         v.rtl_phase_at_s = v.now_s
+        v.rtl_target_ned = rtl_target(v)
     if mode.behaviour is Behaviour.GUIDED and not d.guided_needs_stream:
         v.guided_pos = v.guided_vel = None
     apply_behaviour(v)
@@ -142,9 +143,20 @@ def write_land(v: VehicleState) -> None:
     write_setpoint(v, dynamics.POSITION, pos=v.hold_ned, descent_m_s=_descent_m_s(v, -d))
 
 
+def rtl_target(v: VehicleState) -> Ned:
+    """Home, or the nearest rally point (ArduPilot AP_Rally; PX4 RTL_TYPE), chosen as RTL
+    starts: each vehicle with a rally point of its own lands there."""
+    home = v.home_or_boot_ned
+    if not (v.tun.rtl_to_rally and v.rally_ned):
+        return home
+    n, e, _ = v.world.pos[v.i]
+    choices = [*v.rally_ned, home] if v.tun.rtl_rally_or_home else list(v.rally_ned)
+    return min(choices, key=lambda p: math.hypot(p[0] - n, p[1] - e))
+
+
 def write_rtl(v: VehicleState) -> None:
     n, e, d = v.world.pos[v.i]
-    home = v.home_or_boot_ned
+    home = v.rtl_target_ned or v.home_or_boot_ned
     tun = v.tun
     if not v.in_air:
         write_setpoint(v, dynamics.IDLE, pos=(n, e, 0.0))
@@ -183,7 +195,7 @@ def record_path(v: VehicleState) -> None:
 
 def rtl_progress(v: VehicleState) -> None:
     n, e, d = v.world.pos[v.i]
-    home = v.home_or_boot_ned
+    home = v.rtl_target_ned or v.home_or_boot_ned
     tun = v.tun
     phase = v.rtl_phase
     nxt = phase

@@ -139,6 +139,18 @@ _FAULT_FLAGS = (
         "SYSID[:T]",
         "from T the vehicle refuses every PARAM_SET, echoing the value it keeps",
     ),
+    (
+        "--mission-drop",
+        "mission_drop",
+        "SYSID[:T]",
+        "from T the first arrival of every plan item (MISSION_ITEM_INT) is lost",
+    ),
+    (
+        "--mission-corrupt",
+        "mission_corrupt",
+        "SYSID[:T]",
+        "from T a fence upload is accepted but stored with its second item 11 m north",
+    ),
     ("--stall", "stall", "0:T:D", "at T the whole stub stops for D sim seconds (D/K wall)"),
 )
 

@@ -16,6 +16,7 @@ from sitl_stub.camera import Camera
 from sitl_stub.dialect import Dialect, ModeSpec, ParamSpec, Tunables, mode_by_name
 from sitl_stub.faults import FaultState
 from sitl_stub.link import Link
+from sitl_stub.plans import PlanItem, Shape, Upload
 from sitl_stub.world import BootParams, World
 
 M = mavlink2
@@ -91,6 +92,14 @@ class VehicleState:
         self.gcs_lost = False
         self.battery_stage = 0  # 0 ok, 1 low handled, 2 critical handled
         self.fence_breached = False
+        # The mission protocol's plans (FENCE, RALLY), the upload under way, the last
+        # upload's (type, source, last seq, result), and what the plans mean in NED.
+        self.plans: dict[int, tuple[PlanItem, ...]] = {}
+        self.upload: Upload | None = None
+        self.last_upload: tuple[int, tuple[int, int], int, int] | None = None
+        self.fence_shapes: tuple[Shape, ...] = ()
+        self.rally_ned: tuple[Ned, ...] = ()
+        self.rtl_target_ned: Ned | None = None  # where RTL goes (home or a rally point)
 
         self.last_command: tuple[int, tuple[float, ...], int] | None = None
         self.after_ack: list[int] = []  # message ids to send after the current ACK
@@ -173,4 +182,7 @@ class VehicleState:
                 None if self.setpoint_at_s == -math.inf else self.now_s - self.setpoint_at_s
             ),
             "params": dict(self.params),
+            "fence_items": len(self.plans.get(M.MAV_MISSION_TYPE_FENCE, ())),
+            "rally_items": len(self.plans.get(M.MAV_MISSION_TYPE_RALLY, ())),
+            "fence_breached": self.fence_breached,
         }

@@ -20,6 +20,7 @@ from sitl_stub import (
     commands,
     dynamics,
     failsafes,
+    mission_protocol,
     modes,
     parameters,
     pilot,
@@ -86,6 +87,7 @@ class Vehicle(VehicleState):
             self.statustext(M.MAV_SEVERITY_INFO, self.dialect.text["ekf_ok"])
             log.debug("vehicle %d ready: GPS fix and position at %.1f s", self.sysid, now_s)
         pilot.tick(self, now_s)
+        mission_protocol.tick(self)
         failsafes.drain_battery(self, dt_s)
         vn, ve, _ = self.world.vel[self.i]
         if self.in_air and not self.yaw_from_setpoint and vn * vn + ve * ve > 1.0:
@@ -235,5 +237,12 @@ _DISPATCH: dict[str, Callable[[VehicleState, Link, mavlink2.MAVLink_message], No
     "PARAM_REQUEST_LIST": parameters.on_param_request_list,
     "PARAM_REQUEST_READ": parameters.on_param_request_read,
     "PARAM_SET": parameters.on_param_set,
+    "MISSION_COUNT": mission_protocol.on_mission_count,
+    "MISSION_ITEM_INT": mission_protocol.on_mission_item_int,
+    "MISSION_REQUEST_LIST": mission_protocol.on_mission_request_list,
+    "MISSION_REQUEST_INT": mission_protocol.on_mission_request_int,
+    "MISSION_REQUEST": mission_protocol.on_mission_request,
+    "MISSION_CLEAR_ALL": mission_protocol.on_mission_clear_all,
+    "MISSION_ACK": mission_protocol.on_mission_ack,
     "BAD_DATA": _on_bad_data,
 }

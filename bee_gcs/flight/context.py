@@ -61,7 +61,7 @@ class Member:
     link: VehicleLink
     clock: MissionClock
     # ground | takeoff | plan | returning | lost (ours, silent) | pilot |
-    # "autopilot failsafe: MODE" | quarantined | down (failsafes.py decides).
+    # "autopilot failsafe: MODE" | quarantined | refused | down (failsafes.py decides).
     role: str = "ground"
     failsafes: list[str] = field(default_factory=list)
     # What we told it (failsafes.Orders): the mode we last commanded, whether we armed
@@ -164,6 +164,10 @@ class Flight:
         # Hotspots the vehicles' cameras detected (cells), and reports of one seen again.
         self.camera_hotspots: list[tuple[float, float]] = []
         self.camera_seen_again = 0
+        # Each vehicle's landing spot (cells) and return altitude (m), given before arming
+        # (flight/plans.py; None and () without a geofence).
+        self.landing_xy: np.ndarray | None = None
+        self.return_alt_m: tuple[float, ...] = ()
         self.step = 0
         self.paused = False
         self.status = "completed"

@@ -41,6 +41,7 @@ LAPSE_WINDOW_S = 5.0
 # Roles in which the GCS commands the vehicle.
 COMMANDED = frozenset({"ground", "takeoff", "plan", "returning"})
 PILOT = "pilot"
+REFUSED = "refused"  # not armed: it would not hold what it must keep to without us
 FAILSAFE_PREFIX = "autopilot failsafe: "
 BATTERY_NOTE = "< reserve: going home"  # in the failsafe of a vehicle sent home at its reserve
 
@@ -182,7 +183,7 @@ def _heard_again(state: VehicleState, orders: Orders) -> Verdict:
 
 def _released(role: str, state: VehicleState) -> Verdict | None:
     """A vehicle out of our hands: only its role string follows what it does."""
-    if role == "quarantined":
+    if role in ("quarantined", REFUSED):
         return None
     now = "down" if state.on_ground and not state.armed else authority(state.autopilot, state.mode)
     if now == role:

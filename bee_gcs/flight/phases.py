@@ -24,7 +24,7 @@ from bee_gcs.errors import (
     CommandTimeoutError,
     MissionFailedError,
 )
-from bee_gcs.flight import actions
+from bee_gcs.flight import actions, plans
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import commanded
 from bee_gcs.flight.watch import tick_s, until
@@ -81,10 +81,13 @@ def _heard(f: Flight) -> list[VehicleLink]:
 
 
 async def preflight(f: Flight) -> str:
-    """Telemetry at the mission's rates, then until every vehicle may take off."""
+    """Telemetry at the mission's rates, until every vehicle may take off; then each
+    one's geofence and rally point, read back (a vehicle that does not hold them as sent
+    is not armed)."""
     async with asyncio.TaskGroup() as tg:
         for m in f.members:
             tg.create_task(_prepare(f, m), name=f"vehicle[{m.sysid}].preflight")
+    await plans.hand_over(f)
     if not any(m.role == "ground" for m in f.members):
         raise MissionFailedError("preflight", "no vehicle left to fly: " + roles(f))
     return "ready"

@@ -71,6 +71,14 @@ ESTIMATOR_MESSAGE = {Autopilot.ARDUPILOT: "EKF_STATUS_REPORT"}
 UNUSED_MESSAGES = {Autopilot.PX4: ("ATTITUDE", "LOCAL_POSITION_NED", "VFR_HUD")}
 
 _STATUSTEXT_KEPT = 8
+# The mission protocol's answers, for the plan transfer under way (link/plans.py).
+_PLAN_MESSAGES = (
+    "MISSION_REQUEST_INT",
+    "MISSION_REQUEST",
+    "MISSION_COUNT",
+    "MISSION_ITEM_INT",
+    "MISSION_ACK",
+)
 
 
 @dataclass
@@ -144,6 +152,10 @@ class VehicleLink(VehicleCommands, VehicleParameters):
             "STATUSTEXT": self._on_statustext,
             "PARAM_VALUE": self.on_param_value,
         }
+        for name in _PLAN_MESSAGES:
+            self._dispatch[name] = self._on_plan_message
+        self.plan_inbox: asyncio.Queue[Any] | None = None  # a plan transfer's (link/plans.py)
+        self.plan_lock = asyncio.Lock()
         self._unhandled: set[str] = set()
         self._estimator_heard = False
 
@@ -156,6 +168,10 @@ class VehicleLink(VehicleCommands, VehicleParameters):
             self._state = replace(self._state, **self._dirty)
             self._dirty = {}
         return self._state
+
+    @property
+    def clock(self) -> MissionClock:
+        return self._clock
 
     @property
     def autopilot(self) -> Autopilot:
@@ -319,6 +335,14 @@ class VehicleLink(VehicleCommands, VehicleParameters):
         if queue.full():
             queue.get_nowait()  # keep the newest answers
         queue.put_nowait(int(m.result))
+
+    def _on_plan_message(self, m: Any) -> None:
+        queue = self.plan_inbox
+        if queue is None or m.target_system not in (0, self._gcs_sysid):
+            return  # no transfer of ours under way, or another ground station's
+        if queue.full():
+            queue.get_nowait()  # keep the newest answers
+        queue.put_nowait(m)
 
     def _on_statustext(self, m: Any) -> None:
         text = m.text if isinstance(m.text, str) else bytes(m.text).decode(errors="replace")

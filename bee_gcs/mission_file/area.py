@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree
@@ -62,6 +62,12 @@ class CheckedArea:
 
     value: SearchArea
     shape: Polygon
+
+    def fenced(self, margin_cells: float) -> SearchArea:
+        """The area with its geofence: the exterior widened by `margin_cells` (mitred
+        corners, so a square stays a square of four vertices)."""
+        widened = Polygon(self.shape.exterior).buffer(margin_cells, join_style="mitre")
+        return replace(self.value, fence=_open_ring(orient(widened).exterior.coords))
 
     def why_not_inside(self, x: float, y: float) -> str | None:
         """Why cell (x, y) is not in the area (boundary included), or None."""

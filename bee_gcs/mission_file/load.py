@@ -76,7 +76,9 @@ def _checked(m: Any, p: Path, shown: str, doc: Document, problems: Problems) -> 
         m,
         path=shown,
         hotspots=tuple(h for _, h in hotspots),
-        search_area=None if area is None else area.value,
+        search_area=(
+            None if area is None else area.fenced(m.safety.geofence_margin_m / grid.cell_m)
+        ),
         locations=MappingProxyType(dict(doc.locations)),
     )
     return mission
@@ -142,6 +144,13 @@ def _check_links(m: Any, problems: Problems) -> None:
             "safety.reserve_battery_pct",
             f"must be below safety.min_battery_pct ({m.safety.min_battery_pct:g}) "
             f"(got {m.safety.reserve_battery_pct:g})",
+        )
+    lowest_ceiling_m = m.survey_altitude_m + max(m.safety.min_separation_m, 1.0)
+    if m.safety.ceiling_m < lowest_ceiling_m:
+        problems.add(
+            "safety.ceiling_m",
+            f"must be at least one separation above survey_altitude_m "
+            f"({lowest_ceiling_m:g} m; got {m.safety.ceiling_m:g})",
         )
     if m.mqtt.url is not None and not _MQTT_URL.match(m.mqtt.url):
         problems.add(

@@ -39,9 +39,11 @@ async def fly_with_stub(
     speedup: float = 10.0,
     extra_args: tuple[str, ...] = (),
     during: Any = None,
+    after: Any = None,
     tcp: bool = False,
 ) -> tuple[FlightOutcome, list[dict[str, Any]]]:
-    """Fly `mission` against a stub subprocess; `during(stub)` runs alongside the flight."""
+    """Fly `mission` against a stub subprocess; `during(stub)` runs alongside the flight,
+    `after(stub)` once it is over (the stub still running)."""
     port = free_udp_port()
     where: dict[str, str] = (
         {"listen": "tcp:127.0.0.1:0"} if tcp else {"gcs": f"udpout:127.0.0.1:{port}"}
@@ -65,6 +67,8 @@ async def fly_with_stub(
             flight = tg.create_task(fly(mission, options), name="test.fly")
             if during is not None:
                 tg.create_task(during(stub), name="test.during")
+        if after is not None:
+            await after(stub)
         truth = [await stub.query(sysid) for sysid in stub.sysids]
     return flight.result(), truth
 

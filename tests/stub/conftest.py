@@ -40,6 +40,7 @@ class Gcs:
         self.acks: dict[int, list[Any]] = defaultdict(list)
         self.counts: dict[int, dict[str, int]] = defaultdict(lambda: defaultdict(int))
         self.params: dict[int, dict[str, float]] = defaultdict(dict)
+        self.missions: dict[int, list[Any]] = defaultdict(list)  # every MISSION_* message
         self._codecs: dict[Any, mavlink2.MAVLink] = {}
         self._sinks: dict[Any, _Sink] = {}
         self._where: dict[int, Any] = {}  # sysid -> key of the peer it speaks from
@@ -75,6 +76,8 @@ class Gcs:
                 self.texts[sysid].append(msg.text)
             elif name == "COMMAND_ACK":
                 self.acks[sysid].append(msg)
+            elif name.startswith("MISSION_"):
+                self.missions[sysid].append(msg)
             elif name == "PARAM_VALUE":
                 self.params[sysid][msg.param_id] = msg.param_value
         # Wake every waiter; each re-checks its own condition.

@@ -14,8 +14,9 @@ genuine one look old): a frame with a good signature but a timestamp not newer
 than its stream's last (a replay) is rejected as REPLAYED and counted apart.
 
 Rooms: `frames` (Frame, the wire constants, the dialect's tables), `peer` (the
-Codec) and `fast` (the common telemetry decoded and setpoints packed without
-pymavlink's parser, with the same results).
+Codec), `plans` (the mission protocol's frames, for geofence and rally plans) and
+`fast` (the common telemetry decoded and setpoints packed without pymavlink's
+parser, with the same results).
 """
 
 from bee_gcs.link.codec.frames import (
@@ -57,6 +58,19 @@ from bee_gcs.link.codec.frames import (
     tracking_geo,
 )
 from bee_gcs.link.codec.peer import Codec
+from bee_gcs.link.codec.plans import (
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    MAV_CMD_NAV_RALLY_POINT,
+    MAV_FRAME_GLOBAL_INT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_MISSION_ACCEPTED,
+    MAV_MISSION_INVALID_SEQUENCE,
+    MAV_MISSION_TYPE_FENCE,
+    MAV_MISSION_TYPE_RALLY,
+    mission_result_name,
+    mission_type_name,
+)
 
 __all__ = [
     "BIT_REVERSED",
@@ -69,11 +83,20 @@ __all__ = [
     "MAV_CMD_COMPONENT_ARM_DISARM",
     "MAV_CMD_DO_CHANGE_SPEED",
     "MAV_CMD_DO_SET_MODE",
+    "MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
+    "MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION",
     "MAV_CMD_NAV_LAND",
+    "MAV_CMD_NAV_RALLY_POINT",
     "MAV_CMD_NAV_RETURN_TO_LAUNCH",
     "MAV_CMD_NAV_TAKEOFF",
     "MAV_CMD_SET_MESSAGE_INTERVAL",
     "MAV_COMP_ID_AUTOPILOT1",
+    "MAV_FRAME_GLOBAL_INT",
+    "MAV_FRAME_GLOBAL_RELATIVE_ALT_INT",
+    "MAV_MISSION_ACCEPTED",
+    "MAV_MISSION_INVALID_SEQUENCE",
+    "MAV_MISSION_TYPE_FENCE",
+    "MAV_MISSION_TYPE_RALLY",
     "MAV_MODE_FLAG_CUSTOM_MODE_ENABLED",
     "MAV_MODE_FLAG_SAFETY_ARMED",
     "MAV_PARAM_TYPE_REAL32",
@@ -88,6 +111,8 @@ __all__ = [
     "command_name",
     "crc_extras",
     "message_id",
+    "mission_result_name",
+    "mission_type_name",
     "param_from_wire",
     "param_id",
     "param_to_wire",

@@ -23,6 +23,7 @@ from bee_gcs.link.codec.frames import (
     frame_of,
     replayed,
 )
+from bee_gcs.link.codec.plans import PlanFrames
 
 # Position only: ignore velocity, acceleration, yaw and yaw rate (ArduPilot's 0x0DF8).
 _POSITION_ONLY_MASK = (
@@ -53,8 +54,11 @@ class _Capture:
         self.frame = bytes(frame)
 
 
-class Codec:
-    """MAVLink encoder and decoder for one peer. Not thread-safe; one per peer."""
+class Codec(PlanFrames):
+    """MAVLink encoder and decoder for one peer. Not thread-safe; one per peer.
+
+    The mission protocol's encoders come from `PlanFrames` (codec/plans.py).
+    """
 
     def __init__(
         self,
