@@ -77,7 +77,7 @@ class FlightMapSource:
 
     def frame(self) -> Json | None:
         f = self._f
-        return frame(f.mission, snapshot(f), coverage=f.coverage)
+        return frame(f.mission, snapshot(f), coverage=f.coverage, found=f.found)
 
     def timeline(self) -> list[Json] | None:
         return None

@@ -14,7 +14,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bee_gcs.coverage import CoverageState
+from bee_gcs.found import FoundState
 from bee_gcs.geo import cell_to_wgs84
+from bee_gcs.metrics import search_tally
 from bee_gcs.mission import Mission
 from bee_gcs.mqtt.payloads import SwarmSnapshot, VehicleSnapshot
 
@@ -64,11 +66,13 @@ def frame(
     swarm: SwarmSnapshot,
     *,
     coverage: CoverageState | None,
+    found: FoundState | None = None,
     heat: bool = True,
 ) -> Json:
     """One update: vehicles, hotspots as they stand, detections, coverage and posterior layers.
 
-    `heat=False` leaves the layers out (a replay timeline carries them in some frames only).
+    `found` (a truth is known) lets a searching frame count true hotspots; `heat=False`
+    leaves the layers out (a replay timeline carries them in some frames only).
     """
     doc: Json = {
         "t_s": round(swarm.t_s, 2),
@@ -82,14 +86,33 @@ def frame(
         {"lat": ll[0], "lon": ll[1], "weight": float(w), "covered": bool(c)}
         for ll, w, c in zip(hotspots, coverage.weights, coverage.covered, strict=True)
     ]
-    doc["coverage"] = {"covered": coverage.n_covered, "total": coverage.n_hotspots}
     search = coverage.search
+    doc["coverage"] = (
+        {"covered": coverage.n_covered, "total": coverage.n_hotspots}
+        if search is None
+        else _tally(coverage, found)
+    )
     doc["detections"] = [] if search is None else _latlon(mission, search.detections_xy)
     if heat:
         doc["heat"] = heat_layer(coverage.visits)
         if search is not None:
             doc["posterior"] = heat_layer(search.posterior_grid())
     return doc
+
+
+def _tally(coverage: CoverageState, found: FoundState | None) -> Json:
+    """A search counted as fly's closing line counts it: never estimates plus detections."""
+    tally = search_tally(coverage, found)
+    return {
+        "estimates": tally.estimates,
+        "estimates_resolved": tally.estimates - tally.remaining,
+        "detections": tally.detections,
+        "detections_placed": tally.detections_placed,
+        "n_true": tally.n_true,
+        "found": tally.found,
+        "placed": tally.placed,
+        "text": tally.phrase(),
+    }
 
 
 def heat_layer(grid: NDArray[Any], *, scale_max: float | None = None) -> Json:
@@ -126,6 +149,7 @@ def _vehicle(v: VehicleSnapshot) -> Json:
         "mode": v.mode,
         "armed": v.armed,
         "role": v.role,
+        "link_pct": _round(v.link_pct, 0),
         "link_age_s": _round(v.age_s, 1),
         "setpoint": None if sp is None else [_round(sp.lat_deg, 7), _round(sp.lon_deg, 7)],
     }

@@ -45,7 +45,10 @@ class Timeline:
 
     def _frame(self, state: LogReplay, *, heat: bool) -> Json:
         state.swarm.flush()
-        return frame(self.mission, state.snapshot(), coverage=state.swarm.coverage, heat=heat)
+        swarm = state.swarm
+        return frame(
+            self.mission, state.snapshot(), coverage=swarm.coverage, found=swarm.found, heat=heat
+        )
 
 
 class ReplayMapSource:

@@ -43,6 +43,7 @@
     trails: L.layerGroup().addTo(map),
     setpoints: L.layerGroup().addTo(map),
     vehicles: L.layerGroup().addTo(map),
+    ids: L.layerGroup().addTo(map),
   };
   let heatOverlay = null;
   let posteriorOverlay = null;
@@ -53,6 +54,7 @@
     "detections": layers.detections,
     "trails": layers.trails,
     "setpoints": layers.setpoints,
+    "vehicle ids": layers.ids,
   }, { collapsed: true }).addTo(map);
 
   function colourOf(role) {
@@ -112,19 +114,55 @@
         .addTo(layers.estimates);
     }
     map.fitBounds(L.latLngBounds(doc.corners), { padding: [12, 12] });
-    drawLegend();
+    drawLegend(doc.estimates.some((e) => e.sigma_m > 0 || e.p_exists < 1));
   }
 
-  function drawLegend() {
+  // What every mark on the map is; the search's own marks only where there is a search.
+  const SYMBOLS = [
+    ["vehicle", "vehicle, pointing along its heading (colour: its role)", false],
+    ["id", "its sysid, beside it", false],
+    ["trail", "its trail (last 60 positions)", false],
+    ["setpoint", "dashed line to its current setpoint", false],
+    ["launch", "launch point", false],
+    ["open", "hotspot, no sensor yet", false],
+    ["placed", "hotspot, sensor placed", false],
+    ["estimate", "estimate and its 1-sigma circle", true],
+    ["detection", "detection (ring)", true],
+    ["coverage", "heat: coverage, entries per cell", false],
+    ["posterior", "heat: posterior, a listed hotspot still unfound here", true],
+  ];
+
+  function legendEntry(name, symbol, text) {
+    const item = document.createElement("span");
+    item.className = "entry";
+    item.dataset.symbol = name;
+    item.append(symbol, text);
+    return item;
+  }
+
+  function drawLegend(searching) {
+    state.legendSearching = searching;
     const legend = el("legend");
     legend.textContent = "";
+    const heading = (text) => {
+      const h = document.createElement("h3");
+      h.textContent = text;
+      legend.append(h);
+    };
+    heading("on the map");
+    for (const [name, text, searchOnly] of SYMBOLS) {
+      if (searchOnly && !searching) continue;
+      const sym = document.createElement("span");
+      sym.className = "sym sym-" + name;
+      if (name === "id") sym.textContent = "3";
+      legend.append(legendEntry(name, sym, text));
+    }
+    heading("roles (vehicle colour)");
     for (const [role, colour] of ROLE_COLOURS) {
-      const item = document.createElement("span");
       const sw = document.createElement("span");
       sw.className = "swatch";
       sw.style.background = colour;
-      item.append(sw, role);
-      legend.append(item);
+      legend.append(legendEntry("role", sw, role));
     }
   }
 
@@ -135,7 +173,7 @@
     state.lastFrame = frame;
     el("phase").textContent = frame.phase;
     el("clock").textContent = "t " + fmtClock(frame.t_s);
-    if (frame.coverage) el("coverage").textContent = `covered ${frame.coverage.covered}/${frame.coverage.total}`;
+    if (frame.coverage) showCount(frame.coverage);
     const seen = new Set();
     for (const v of frame.vehicles) {
       seen.add(v.key);
@@ -152,6 +190,21 @@
     state.frameTimesMs.push(dt);
     if (state.frameTimesMs.length > 1000) state.frameTimesMs.shift();
     performance.measure("bee-frame", { start: t0, duration: dt });
+  }
+
+  function showCount(coverage) {
+    const chip = el("coverage");
+    if (coverage.text === undefined) {
+      chip.textContent = `covered ${coverage.covered}/${coverage.total} hotspots`;
+      chip.title = "hotspots a vehicle has passed over (sensor placed)";
+      return;
+    }
+    // A search: counted as fly's closing line counts it, never estimates plus detections.
+    chip.textContent = coverage.text;
+    chip.title = coverage.n_true === null
+      ? "hotspots the cameras detected, those with a sensor, and the experts' estimates resolved (a detection attributed, or given up)"
+      : "true hotspots with a sensor and found, and the experts' estimates resolved (a detection attributed, or given up)";
+    if (!state.legendSearching) drawLegend(true);
   }
 
   function drawLayers(frame) {
@@ -174,7 +227,7 @@
   function updateVehicle(v) {
     let entry = state.vehicles.get(v.key);
     if (!entry) {
-      entry = { points: [], marker: null, trail: null, setpoint: null, line: null, row: makeRow(v) };
+      entry = { points: [], marker: null, label: null, trail: null, setpoint: null, line: null, row: makeRow(v) };
       state.vehicles.set(v.key, entry);
     }
     entry.view = v;
@@ -190,10 +243,18 @@
         entry.marker = L.polygon(tri, { renderer: canvas, weight: 1, color: "#000", fillOpacity: 0.9 })
           .bindTooltip("").addTo(layers.vehicles);
         entry.marker.on("click", () => selectVehicle(v.key));
+        const text = document.createElement("span");
+        text.textContent = v.key;
+        // Up and right of the triangle, clear of its trail behind it.
+        entry.label = L.marker([v.lat, v.lon], {
+          icon: L.divIcon({ className: "vehicle-id", html: text, iconSize: null, iconAnchor: [-7, 16] }),
+          interactive: false, keyboard: false,
+        }).addTo(layers.ids);
         entry.trail = L.polyline(entry.points, { renderer: canvas, weight: 1.5, opacity: 0.55, interactive: false })
           .addTo(layers.trails);
       } else {
         entry.marker.setLatLngs(tri);
+        entry.label.setLatLng([v.lat, v.lon]);
         entry.trail.setLatLngs(entry.points);
       }
       entry.marker.setStyle({ fillColor: colour });
@@ -221,7 +282,7 @@
   }
 
   function removeVehicle(key, entry) {
-    for (const layer of [entry.marker, entry.trail, entry.setpoint, entry.line]) {
+    for (const layer of [entry.marker, entry.label, entry.trail, entry.setpoint, entry.line]) {
       if (layer) layer.remove();
     }
     entry.row.remove();
@@ -239,13 +300,13 @@
   function makeRow(v) {
     const tr = document.createElement("tr");
     tr.dataset.key = v.key;
-    for (const cls of ["id", "role", "mode", "batt", "alt", "age"]) {
+    for (const cls of ["id", "role", "mode", "alt", "batt", "link", "age"]) {
       const td = document.createElement("td");
       td.className = cls;
       tr.append(td);
     }
     const actions = document.createElement("td");
-    actions.className = "operator-only";
+    actions.className = "actions operator-only";
     for (const [label, command] of [["RTL", "rtl"], ["Land", "land"], ["Rejoin", "rejoin"]]) {
       const b = document.createElement("button");
       b.textContent = label;
@@ -279,10 +340,19 @@
     c[0].replaceChildren(sw, document.createTextNode(v.key));
     c[1].textContent = v.role;
     c[1].title = v.role;
-    c[2].textContent = v.mode + (v.armed ? "" : " (disarmed)");
-    c[3].textContent = fmt(v.battery_pct, 0);
-    c[4].textContent = fmt(v.rel_alt_m, 1);
-    c[5].textContent = v.link_age_s === null ? "-" : v.link_age_s.toFixed(1) + " s";
+    // Disarmed goes on a line of its own: a long mode string grows the row, never the table.
+    c[2].textContent = v.mode;
+    c[2].title = v.mode + (v.armed ? ", armed" : ", disarmed");
+    if (!v.armed) {
+      const note = document.createElement("span");
+      note.className = "disarmed";
+      note.textContent = "disarmed";
+      c[2].append(note);
+    }
+    c[3].textContent = fmt(v.rel_alt_m, 1);
+    c[4].textContent = fmt(v.battery_pct, 0);
+    c[5].textContent = fmt(v.link_pct, 0);
+    c[6].textContent = fmt(v.link_age_s, 1);
   }
 
   function selectVehicle(key) {
