@@ -184,6 +184,12 @@ class Flight:
         self.stalls: deque[tuple[float, float]] = deque(maxlen=_STALLS_KEPT)
         self.swarm_silent = False  # every vehicle fell silent at once (watch.py)
         self.lag_warnings = 0  # warnings of telemetry behind the vehicles' clock (watch.py)
+        # Gaps in our setpoint streams (watch.py): per vehicle, the pauses of the swarm's
+        # stream they make up, the longest, and when the last one ended (mission seconds).
+        self.setpoint_gaps = 0
+        self.setpoint_pauses = 0
+        self.setpoint_gap_max_s = 0.0
+        self.setpoint_gap_last_s = -np.inf
         self.abort = asyncio.Event()
         # Set when the operator sends every vehicle home over MQTT: (mode, what they said).
         self.operator_stop: tuple[str, str] | None = None

@@ -74,6 +74,8 @@ class FlightOutcome:
     search: metrics.SearchTally | None = None  # a searching flight counts by this
     # The posterior mass still unfound at the end (issue 19's `residual_p`), when known.
     residual_p: float | None = None
+    setpoint_pauses: int = 0  # the swarm's setpoint stream paused (watch.py)
+    setpoint_gap_max_s: float = 0.0
 
     @property
     def goal_met(self) -> bool:
@@ -86,6 +88,13 @@ class FlightOutcome:
             for v in self.vehicles
             if not (v.landed == "on_ground" and not v.armed)
         )
+        paused = ""
+        if self.setpoint_pauses:
+            paused = (
+                f"; setpoint stream paused {self.setpoint_pauses} "
+                f"{'time' if self.setpoint_pauses == 1 else 'times'} "
+                f"(up to {self.setpoint_gap_max_s:.1f} s)"
+            )
         if self.search is not None:
             counted = self.search.phrase()
             if self.residual_p is not None:
@@ -98,7 +107,7 @@ class FlightOutcome:
         return (
             f"{self.reason}: {counted}; "
             f"flight {self.duration_s:.0f} s (mission time); {down}/{len(self.vehicles)} "
-            f"vehicles down{others}"
+            f"vehicles down{others}{paused}"
         )
 
 
@@ -164,6 +173,8 @@ def outcome(f: Flight) -> FlightOutcome:
         vehicles=tuple(vehicles),
         out_dir=f.options.out_dir,
         search=None if f.coverage.search is None else metrics.search_tally(f.coverage, f.found),
+        setpoint_pauses=f.setpoint_pauses,
+        setpoint_gap_max_s=f.setpoint_gap_max_s,
     )
 
 
@@ -251,6 +262,11 @@ def _gcs_stats(f: Flight) -> dict[str, float | None]:
         # the largest over every vehicle, mission seconds; and the warnings of it.
         "telemetry_lag_max_s": _rounded(max(lags, default=None)),
         "telemetry_lag_warnings": f.lag_warnings,
+        # Our own setpoint stream stopping (watch.py): the swarm's pauses, every vehicle's
+        # gaps in them, and the longest gap, mission seconds.
+        "setpoint_pauses": f.setpoint_pauses,
+        "setpoint_gaps": f.setpoint_gaps,
+        "setpoint_gap_max_s": round(f.setpoint_gap_max_s, 3),
     }
 
 

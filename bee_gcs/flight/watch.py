@@ -41,6 +41,8 @@ _STALL_S = 0.25
 # Stalls, and telemetry lag, are warned about at most this often (mission seconds).
 _STALL_WARN_EVERY_S = 60.0
 _NAMED = 10  # vehicles named in a warning; the rest are counted
+# Setpoint-stream gaps ending within this many mission seconds of the last are one pause.
+_PAUSE_QUIET_S = LAPSE_WINDOW_S
 # A lag is warned about once it has lasted this long (mission seconds), so that vehicles
 # falling behind together (one host) are named in one warning.
 _LAG_SETTLE_S = 1.0
@@ -93,15 +95,16 @@ async def watch(f: Flight) -> None:
                 lag_warned_s, behind_since_s = now_s, None
                 _warn_lag(f, behind)
             grace_s = _swarm_silence_grace(f, now_s)
-            for m in f.members:
-                judge_one(f, m, now_s, tg, grace_s=grace_s)
+            gaps = [(m, judge_one(f, m, now_s, tg, grace_s=grace_s)) for m in f.members]
+            _tell_stream_gaps(f, [(m, gap_s) for m, gap_s in gaps if gap_s is not None], now_s)
 
 
 def judge_one(
     f: Flight, m: Member, now_s: float, tg: asyncio.TaskGroup, *, grace_s: float = 0.0
-) -> None:
-    """One vehicle, one tick: update our stream record, judge, act."""
-    _record_stream(m, now_s)
+) -> float | None:
+    """One vehicle, one tick: update our stream record, judge, act; the length of the gap
+    in our setpoint stream to it that ended now, if one did."""
+    gap_s = _record_stream(m, now_s)
     state = m.link.state
     verdict = judge(
         m.role,
@@ -113,6 +116,41 @@ def judge_one(
     )
     if verdict is not None:
         actions.apply(f, m, verdict, now_s, tg)
+    return gap_s
+
+
+def _tell_stream_gaps(f: Flight, gaps: list[tuple[Member, float]], now_s: float) -> None:
+    """One line per pause of the swarm's setpoint stream, not one per vehicle per gap.
+
+    A GCS that falls behind its clock (a slow machine at a --speedup) stops every
+    vehicle's stream at once, again and again: gaps ending within `_PAUSE_QUIET_S` of
+    the last one are the same pause. Each vehicle's gap is logged at DEBUG.
+    """
+    if not gaps:
+        return
+    for m, gap_s in gaps:
+        log.debug("vehicle %d: no setpoint sent for %.1f s", m.sysid, gap_s)
+    f.setpoint_gaps += len(gaps)
+    worst_s = max(gap_s for _, gap_s in gaps)
+    f.setpoint_gap_max_s = max(f.setpoint_gap_max_s, worst_s)
+    new_pause = now_s - f.setpoint_gap_last_s > _PAUSE_QUIET_S
+    f.setpoint_gap_last_s = now_s
+    if not new_pause:
+        return
+    f.setpoint_pauses += 1
+    named = ", ".join(str(m.sysid) for m, _ in gaps[:_NAMED])
+    if len(gaps) > _NAMED:
+        named += f" and {len(gaps) - _NAMED} more"
+    log.info(
+        "setpoint stream paused (pause %d): no setpoint sent for up to %.1f s to %d of %d "
+        "vehicles (%s); gaps within %g s of it are this pause (each at -v)",
+        f.setpoint_pauses,
+        worst_s,
+        len(gaps),
+        len(f.members),
+        named,
+        _PAUSE_QUIET_S,
+    )
 
 
 def _swarm_silence_grace(f: Flight, now_s: float) -> float:
@@ -190,18 +228,21 @@ def _warn_lag(f: Flight, behind: list[Member]) -> None:
     )
 
 
-def _record_stream(m: Member, now_s: float) -> None:
-    """Note the gaps in our own setpoint stream to `m` (only while it should stream)."""
+def _record_stream(m: Member, now_s: float) -> float | None:
+    """Note the gaps in our own setpoint stream to `m` (only while it should stream);
+    the length of one that ended now."""
     sent = m.link.setpoints_sent
     if m.link.setpoint is None:
         m.stream_mark = (now_s, sent)  # not meant to stream: no gap
-        return
+        return None
     mark_s, mark_sent = m.stream_mark
+    gap_s = None
     if sent != mark_sent:
         if now_s - mark_s >= LAPSE_S:
-            m.stream_gaps.append((now_s, now_s - mark_s))
-            log.info("vehicle %d: no setpoint sent for %.1f s", m.sysid, now_s - mark_s)
+            gap_s = now_s - mark_s
+            m.stream_gaps.append((now_s, gap_s))
         m.stream_mark = (now_s, sent)
+    return gap_s
 
 
 async def until(f: Flight, m: Member, predicate: Callable[[VehicleState], bool]) -> bool:

@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
+import signal
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -15,7 +18,7 @@ from bee_gcs.mission_file import load_mission
 from sitl_stub.process import free_udp_port, open_stub
 from tests.flight.helpers import read_metrics
 from tests.flight.test_fly import home_of
-from tests.flight.test_operator import start_gcs
+from tests.flight.test_operator import start_gcs, wait_for_line
 
 pytestmark = pytest.mark.slow
 
@@ -65,11 +68,20 @@ async def run_gcs(*args: str) -> tuple[int, str, str]:
 async def test_a_search_that_misses_its_goal_exits_1_and_says_why(tmp_path: Path) -> None:
     mission, truth = write_search(tmp_path)
     out = tmp_path / "flight"
-    code, said, log = await run_gcs(
+    gcs = await start_gcs(
         str(mission), "--sitl", "--speedup", "5", "--truth", str(truth), "--out", str(out),
         "--quiet",
     )  # fmt: skip
+    early = await wait_for_line(gcs, "phase survey")
+    # The GCS stalls once (a slow machine): every vehicle's setpoint stream stops together.
+    gcs.send_signal(signal.SIGSTOP)
+    await asyncio.sleep(0.4)  # 2 s of mission time at 5x
+    gcs.send_signal(signal.SIGCONT)
+    async with asyncio.timeout(180):
+        said_b, rest = await gcs.communicate()
+    code, said, log = gcs.returncode, said_b.decode(), "".join(early) + rest.decode()
     assert code == 1, log
+    _one_line_per_pause_of_the_swarm(log, said, read_metrics(out)["runs"][0]["gcs"])
     assert "detections from: the stub's cameras (--sitl --truth)" in log, log
     (run,) = read_metrics(out)["runs"]
     assert run["status"] == "time limit", run["reason"]
@@ -82,6 +94,17 @@ async def test_a_search_that_misses_its_goal_exits_1_and_says_why(tmp_path: Path
     assert "hotspots, not all" not in closing, said
     assert said.splitlines()[1] == f"outputs in {out}"
     await _the_folder_of_a_flight_is_not_flown_into_again(mission, out)
+
+
+def _one_line_per_pause_of_the_swarm(log: str, said: str, gcs: dict[str, Any]) -> None:
+    """Not one line per vehicle per gap: those are at DEBUG; the count goes to the end."""
+    assert not re.search(r"vehicle \d+: no setpoint sent", log), log
+    pauses = [line for line in log.splitlines() if "setpoint stream paused (pause" in line]
+    assert len(pauses) == gcs["setpoint_pauses"] >= 1, log
+    assert any("to 2 of 2 vehicles (1, 2)" in line for line in pauses), pauses
+    assert gcs["setpoint_gaps"] >= 2 and gcs["setpoint_gap_max_s"] >= 0.5, gcs
+    times = "time" if len(pauses) == 1 else "times"
+    assert f"; setpoint stream paused {len(pauses)} {times} (up to " in said, said
 
 
 async def _the_folder_of_a_flight_is_not_flown_into_again(mission: Path, out: Path) -> None:
