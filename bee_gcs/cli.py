@@ -63,11 +63,13 @@ _positive_float = _number(float, low=0, strict=True)
 class _Parser(argparse.ArgumentParser):
     """Flag errors as one line and a pointer to --help, not the whole usage block."""
 
+    commands: dict[str, _Parser]  # the top parser's subcommands
+
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: {message}\ntry '{self.prog} --help'\n")
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser() -> _Parser:
     parser = _Parser(
         prog="bee-gcs",
         description="Ground-control station for UAV swarms placing sensors at ecological hotspots.",
@@ -170,6 +172,7 @@ def _parser() -> argparse.ArgumentParser:
     from bee_gcs.sweep.command import add_parser as add_sweep
 
     add_sweep(sub)
+    parser.commands = sub.choices
     return parser
 
 
@@ -351,8 +354,17 @@ def _sweep(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The arguments; an unknown flag is the subcommand's error, pointing to its --help."""
+    parser = _parser()
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:
+        parser.commands[args.command].error(f"unrecognized arguments: {' '.join(unknown)}")
+    return args
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    args = _parse(argv)
     _configure_logging(args.verbose)
     handlers = {
         "simulate": _simulate,

@@ -33,7 +33,8 @@ class Track:
 def placements_geojson(
     coverage: CoverageState, frame: Framed, *, vehicle_ids: Sequence[int] | None = None
 ) -> dict[str, Any]:
-    """One Point per covered hotspot, where the covering vehicle came closest to it."""
+    """One Point per covered hotspot, where the covering vehicle came closest to it;
+    its `t_s` is on the mission clock (DESIGN.md), as `mission_time_to_cover_all_s`."""
     features = []
     order = covered_hotspots(coverage)
     if order.size:

@@ -124,3 +124,14 @@ def test_flag_errors_are_one_line_and_a_pointer_to_help() -> None:
         "bee-gcs simulate: argument --runs: not a whole number (got 'zero')",
         "try 'bee-gcs simulate --help'",
     ]
+
+
+def test_an_unknown_flag_points_to_its_subcommands_help(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    with pytest.raises(SystemExit) as exited:
+        main(["fly", "missions/small-sitl.yaml", "--bogus"])
+    assert exited.value.code == 2
+    assert capsys.readouterr().err == (
+        "bee-gcs fly: unrecognized arguments: --bogus\ntry 'bee-gcs fly --help'\n"
+    )
