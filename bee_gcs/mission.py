@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Annotated, Literal
 
-from annotated_types import Ge, Gt, Le, MinLen
+from annotated_types import Ge, Gt, Le, Lt, MinLen
 
 from bee_gcs.errors import Problem
 from bee_gcs.geo import Origin
@@ -59,10 +59,47 @@ class SearchArea:
 
 
 @dataclass(frozen=True)
+class Servo:
+    """`release: servo`: MAV_CMD_DO_SET_SERVO of this output to this pulse width."""
+
+    channel: Annotated[int, Ge(1), Le(16)]
+    pwm: Annotated[int, Ge(500), Le(2500)]
+
+
+@dataclass(frozen=True)
+class Payload:
+    """The sensors each vehicle carries, and how one is released over a hotspot."""
+
+    sensors: Annotated[int, Ge(1)]
+    release: Literal["gripper", "servo"] = "gripper"  # MAV_CMD_DO_GRIPPER or DO_SET_SERVO
+    drop_altitude_m: Positive = 8.0  # above the launch point, as survey_altitude_m
+    dwell_s: NonNegative = 2.0  # held within drop_tolerance_m before the release
+    drop_tolerance_m: Positive = 3.0
+    servo: Servo | None = None  # required with release: servo
+
+
+@dataclass(frozen=True)
+class Battery:
+    """One battery's flight time; sorties end home with `reserve` of it left, then a swap."""
+
+    endurance_s: Positive
+    reserve: Annotated[float, Ge(0), Lt(1)] = 0.25  # the fraction kept for landing and margin
+    swap_s: NonNegative = 180.0  # on the ground between sorties: battery and sensors
+    confirm_swap: bool = False  # wait for the operator's `reloaded` as well
+
+    @property
+    def usable_s(self) -> float:
+        """Seconds of one sortie, the reserve left out."""
+        return self.endurance_s * (1.0 - self.reserve)
+
+
+@dataclass(frozen=True)
 class Vehicles:
     count: Annotated[int, Gt(0)]
     connect: Annotated[tuple[str, ...], MinLen(1)] = ("udpin:0.0.0.0:14550",)
     sysids: tuple[int, ...] | None = None  # None: the first `count` sysids heard
+    payload: Payload | None = None  # None: nothing is released; a pass places a sensor
+    battery: Battery | None = None  # None: the whole job in one flight (limits)
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 from types import MappingProxyType
@@ -9,7 +10,7 @@ from typing import Any
 
 from bee_gcs.errors import MissionError
 from bee_gcs.geo import Origin
-from bee_gcs.mission import Grid, Hotspot, Mission
+from bee_gcs.mission import Battery, Grid, Hotspot, Mission
 from bee_gcs.mission_file.area import CheckedArea, checked_area
 from bee_gcs.mission_file.document import Document, read_document
 from bee_gcs.mission_file.hotspots import (
@@ -63,6 +64,7 @@ def _checked(m: Any, p: Path, shown: str, doc: Document, problems: Problems) -> 
     if area is not None:
         _check_inside(area, m.start if start_ok else None, hotspots, problems)
     _check_links(m, problems)
+    _check_sorties(m, grid, m.start if start_ok else None, hotspots, problems)
     hotspots_field = "hotspots" if m.hotspots is not None else "hotspots_file"
     oversized = too_big(
         grid.size_x, grid.size_y, m.vehicles.count, len(hotspots), hotspots_field=hotspots_field
@@ -116,6 +118,47 @@ def _check_inside(
         why = area.why_not_inside(h.x, h.y)
         if why:
             problems.add(field_path, f"{why} (x={h.x:g}, y={h.y:g})")
+
+
+def _check_sorties(
+    m: Any,
+    grid: Grid,
+    start: tuple[float, float] | None,
+    hotspots: list[tuple[str, Hotspot]],
+    problems: Problems,
+) -> None:
+    """The payload's release fits its keys, and every hotspot is within a sortie's reach."""
+    payload, battery = m.vehicles.payload, m.vehicles.battery
+    if payload is not None:
+        if payload.release == "servo" and payload.servo is None:
+            problems.add(
+                "vehicles.payload.servo", "release: servo needs servo: {channel, pwm} (got none)"
+            )
+        if payload.release == "gripper" and payload.servo is not None:
+            problems.add("vehicles.payload.servo", "servo is for release: servo (got gripper)")
+        if payload.drop_altitude_m > m.survey_altitude_m:
+            problems.add(
+                "vehicles.payload.drop_altitude_m",
+                f"must be at most survey_altitude_m ({m.survey_altitude_m:g})"
+                f" (got {payload.drop_altitude_m:g})",
+            )
+    if battery is None or start is None:
+        return
+    usable_s = build(Battery, battery).usable_s
+    dwell_s = payload.dwell_s if payload is not None else 0.0
+    speed = m.cruise_speed_mps
+    reach_m = max(usable_s - dwell_s, 0.0) * speed / 2.0
+    for field_path, h in hotspots:
+        away_m = math.hypot(h.x - start[0], h.y - start[1]) * grid.cell_m
+        if away_m > reach_m:
+            problems.add(
+                field_path,
+                f"{away_m:,.0f} m from the launch point, out of a sortie's reach: out and back"
+                f" at {speed:g} m/s with the {dwell_s:g} s dwell takes"
+                f" {2.0 * away_m / speed + dwell_s:,.0f} s, more than the {usable_s:,.0f} s of"
+                f" vehicles.battery (endurance {battery.endurance_s:g} s less the"
+                f" {battery.reserve:.0%} reserve), which reach {reach_m:,.0f} m",
+            )
 
 
 def _check_links(m: Any, problems: Problems) -> None:

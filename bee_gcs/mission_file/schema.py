@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, get_type_hints
+from typing import Any, get_args, get_type_hints
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
@@ -84,9 +84,12 @@ def derive(cls: type, form: FileForm | None = None) -> type[BaseModel]:
             continue
         kind = hints[f.name]
         factory = f.default_factory
-        if dataclasses.is_dataclass(kind):
-            kind = derive(kind)  # type: ignore[arg-type]
+        section = _section(kind)
+        if section is kind:
+            kind = derive(section)
             factory = kind if factory is not dataclasses.MISSING else factory
+        elif section is not None:
+            kind = derive(section) | None  # an optional section: absent means off
         if f.default is not dataclasses.MISSING:
             default: Any = f.default
         elif factory is not dataclasses.MISSING:
@@ -108,8 +111,21 @@ def build(cls: type, model: BaseModel, **given: Any) -> Any:
         if f.name in values or f.name in form.not_in_file:
             continue
         value = getattr(model, form.spelled.get(f.name, f.name))
-        values[f.name] = build(hints[f.name], value) if isinstance(value, BaseModel) else value
+        section = _section(hints[f.name])
+        if isinstance(value, BaseModel) and section is not None:
+            value = build(section, value)
+        values[f.name] = value
     return cls(**values)
+
+
+def _section(kind: Any) -> type | None:
+    """The dataclass a field holds: `kind` itself, or X of an optional `X | None`."""
+    if dataclasses.is_dataclass(kind) and isinstance(kind, type):
+        return kind
+    members = [a for a in get_args(kind) if a is not type(None)]
+    if len(members) == 1 and dataclasses.is_dataclass(members[0]) and isinstance(members[0], type):
+        return members[0]
+    return None
 
 
 MISSION_FILE = derive(Mission)

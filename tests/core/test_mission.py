@@ -13,7 +13,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from bee_gcs.errors import MissionError
-from bee_gcs.mission import Sensing
+from bee_gcs.mission import Battery, Payload, Sensing, Servo
 from bee_gcs.mission_file import load_mission, sizes
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -317,3 +317,24 @@ def test_any_document_loads_or_is_one_located_line_per_problem(
         assert exc.problems
         for line in str(exc).splitlines():
             assert re.match(rf"^{re.escape(str(path))}(:\d+:\d+)?: ", line), line
+
+
+def test_payload_and_battery_load_as_the_sortie_values(tmp_path: Path) -> None:
+    path = tmp_path / "sorties.yaml"
+    path.write_text(
+        "name: sorties\ngrid: {size: [100, 100]}\nstart: [50, 0]\nhotspots: [{x: 20, y: 40}]\n"
+        "vehicles:\n  count: 2\n"
+        "  payload: {sensors: 4, release: servo, servo: {channel: 9, pwm: 1100}}\n"
+        "  battery: {endurance_s: 1200, swap_s: 90, confirm_swap: true}\n",
+        encoding="utf-8",
+    )
+    vehicles = load_mission(path).vehicles
+    assert vehicles.payload == Payload(sensors=4, release="servo", servo=Servo(9, 1100))
+    assert vehicles.battery == Battery(endurance_s=1200.0, swap_s=90.0, confirm_swap=True)
+    assert vehicles.battery.usable_s == 900.0
+
+
+def test_missions_without_sorties_have_neither_payload_nor_battery() -> None:
+    for path in EXAMPLES:
+        vehicles = load_mission(path).vehicles
+        assert (vehicles.payload, vehicles.battery) == (None, None), path
