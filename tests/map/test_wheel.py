@@ -52,6 +52,9 @@ def fresh_venv(where: Path, wheel: Path) -> Path:
         check=True,
         capture_output=True,
         timeout=300,
+        # A PYTHONPATH at a source tree shows pip its bee_gcs.egg-info (the build above
+        # writes one there): "already installed", and nothing would be.
+        env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"},
     )
     site = subprocess.run(
         [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
