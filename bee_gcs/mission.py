@@ -146,6 +146,14 @@ class Safety:
     geofence: bool = True
     geofence_margin_m: NonNegative = 10.0  # the inclusion polygon: the area widened by this
     ceiling_m: Positive = 120.0  # above home: the fence's altitude limit, over the return bands
+    # Preflight, each vehicle's own failsafe parameters (flight/vehicle_params.py): set
+    # what is missing, refuse to arm a vehicle that lacks them, or leave them be.
+    vehicle_params: Literal["ensure", "check", "ignore"] = "ensure"
+    restore_params: bool = False  # put the values `ensure` changed back at a clean end
+    # Whole seconds without our heartbeat before a vehicle's own failsafe brings it home
+    # (FS_GCS_TIMEOUT, COM_DL_LOSS_T at most this).
+    gcs_loss_s: Annotated[int, Ge(1), Le(300)] = 5
+    rc_fitted: bool = False  # PX4: an RC link is fitted (else COM_RC_IN_MODE 4)
 
 
 @dataclass(frozen=True)

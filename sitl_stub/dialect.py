@@ -112,7 +112,7 @@ class Dialect:
     sysid_param: str
     fence_enable_param: str | None  # what MAV_CMD_DO_FENCE_ENABLE switches
     sends_ekf_status: bool
-    gcs_alive_on_any_message: bool  # ArduPilot: any packet from the GCS resets FS_GCS
+    gcs_sysid_param: str | None  # ArduPilot: only this sysid's heartbeats hold off FS_GCS
     flight_sw_version: int
     capabilities: int
     prearm_prefix: str

@@ -87,7 +87,6 @@ class VehicleState:
         self.rc_present = False  # an RC pilot has been heard (faults: pilot)
         self.pilot_return_mode: str | None = None  # the pilot hands back to this mode
         self.gcs_seen = False
-        self.gcs_sysids: set[int] = set()
         self.gcs_heartbeat_at_s = -math.inf
         self.gcs_lost = False
         self.battery_stage = 0  # 0 ok, 1 low handled, 2 critical handled
@@ -159,6 +158,8 @@ class VehicleState:
             "east_m": e,
             "local_ned_m": [n - b[0], e - b[1], d - b[2]],
             "vel_ned_m_s": list(self.world.vel[self.i]),
+            "speed_limit_m_s": float(self.world.setpoint.max_speed_h_m_s[self.i]),
+            "changed_speed_m_s": self.target_speed_m_s,
             "home_lat_deg": home_lat,
             "home_lon_deg": home_lon,
             "battery_pct": self.battery_pct,

@@ -52,8 +52,6 @@ class Vehicle(VehicleState):
         """Act on one decoded message from `link`."""
         self.now_s = now_s
         name = msg.get_type()
-        if self.dialect.gcs_alive_on_any_message and msg.get_srcSystem() in self.gcs_sysids:
-            _gcs_alive(self)
         handler = _DISPATCH.get(name)
         if handler is None:
             if name not in self.unknown_logged:
@@ -213,8 +211,13 @@ def _on_bad_data(v: VehicleState, link: Link, msg: mavlink2.MAVLink_message) -> 
 
 
 def _on_heartbeat(v: VehicleState, _link: Link, msg: mavlink2.MAVLink_message) -> None:
-    if msg.type == M.MAV_TYPE_GCS:
-        v.gcs_sysids.add(msg.get_srcSystem())
+    param = v.dialect.gcs_sysid_param
+    if param is not None:
+        # ArduPilot counts only SYSID_MYGCS's heartbeats, whatever type they say
+        # (GCS_MAVLINK::handle_heartbeat): another station keeps no failsafe at bay.
+        if msg.get_srcSystem() == int(v.params[param]):
+            _gcs_alive(v)
+    elif msg.type == M.MAV_TYPE_GCS:
         _gcs_alive(v)
 
 

@@ -63,6 +63,19 @@ async def set_mode(m: Member, name: str) -> None:
         m.commanded_mode = previous
         m.settle_until_s = m.clock.now_s() + _UNCONFIRMED_SETTLE_S
         raise
+    if m.cruise_speed_m_s is not None and not m.link.state.on_ground:
+        await change_speed(m, m.cruise_speed_m_s)  # a mode change forgets the last one
+
+
+async def change_speed(m: Member, speed_m_s: float) -> None:
+    """MAV_CMD_DO_CHANGE_SPEED, acknowledged; if refused, the vehicle keeps its own speed."""
+    m.cruise_speed_m_s = speed_m_s
+    try:
+        await m.link.change_speed(speed_m_s)
+    except CommandError as exc:
+        log.info("%s: it flies at its own speed (%s)", exc, m.link.state.mode)
+        return
+    log.info("vehicle %d: %g m/s in %s", m.sysid, speed_m_s, m.link.state.mode)
 
 
 async def arm(m: Member) -> None:

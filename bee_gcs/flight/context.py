@@ -21,6 +21,7 @@ from bee_gcs import coverage as cov
 from bee_gcs import found, metrics
 from bee_gcs.flight import lag
 from bee_gcs.flight.failsafes import Orders
+from bee_gcs.flight.vehicle_params import ParamChange
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link.router import Router
 from bee_gcs.link.vehicle import VehicleLink
@@ -85,6 +86,9 @@ class Member:
     covered_xy: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
     action: asyncio.Task[None] | None = None
     bridge: MqttBridge | None = None
+    params_changed: list[ParamChange] = field(default_factory=list)  # by preflight's audit
+    # The mission's cruise speed once it is airborne: said again after each mode we command.
+    cruise_speed_m_s: float | None = None
 
     @property
     def sysid(self) -> int:

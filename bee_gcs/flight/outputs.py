@@ -17,6 +17,7 @@ import numpy as np
 from bee_gcs import coverage as cov
 from bee_gcs import metrics, report
 from bee_gcs.flight.context import Flight, Member
+from bee_gcs.flight.vehicle_params import ParamChange
 from bee_gcs.link.tlog import TlogWriter, clock_marker_frame
 from bee_gcs.model import LandedState, MissionClock
 
@@ -39,6 +40,7 @@ class VehicleOutcome:
     link_quality_pct: float
     battery_pct: float | None
     telemetry_lag_max_s: float | None  # behind its own clock, at most (None: sent none)
+    params_changed: tuple[ParamChange, ...] = ()  # by preflight's audit (flight/audit.py)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -52,6 +54,7 @@ class VehicleOutcome:
             "link_quality_pct": round(self.link_quality_pct, 2),
             "battery_pct": self.battery_pct,
             "telemetry_lag_max_s": _rounded(self.telemetry_lag_max_s),
+            "params_changed": [c.to_json() for c in self.params_changed],
         }
 
 
@@ -160,6 +163,7 @@ def outcome(f: Flight) -> FlightOutcome:
                 link_quality_pct=s.link.quality_pct,
                 battery_pct=s.battery_pct,
                 telemetry_lag_max_s=_lag_max_s(m),
+                params_changed=tuple(m.params_changed),
             )
         )
     return FlightOutcome(

@@ -24,7 +24,7 @@ from bee_gcs.errors import (
     CommandTimeoutError,
     MissionFailedError,
 )
-from bee_gcs.flight import actions, plans
+from bee_gcs.flight import actions, audit, plans
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import commanded
 from bee_gcs.flight.watch import tick_s, until
@@ -109,7 +109,9 @@ async def _prepare(f: Flight, m: Member) -> None:
         except CommandError as exc:
             # PX4 streams most of these anyway; a refusal is not fatal, silence below is.
             log.info("%s", exc)
-    await until(f, m, lambda s: not not_ready(f, s))
+    await audit.audit(f, m)
+    if commanded(m.role):
+        await until(f, m, lambda s: not not_ready(f, s))
 
 
 def not_ready(f: Flight, s: VehicleState) -> list[str]:
@@ -185,6 +187,7 @@ async def _launch(f: Flight, m: Member) -> None:
         return
     link.setpoint = here
     m.role = "plan"
+    await actions.change_speed(m, f.mission.cruise_speed_mps)
     log.info("vehicle %d at %.0f m", m.sysid, link.state.rel_alt_m or 0.0)
 
 

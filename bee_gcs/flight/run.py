@@ -22,7 +22,7 @@ import numpy as np
 
 from bee_gcs.display import Display
 from bee_gcs.errors import AbortedError, ConnectionUrlError, InputError, MissionFailedError
-from bee_gcs.flight import actions, detections, identity, outputs, phases, views
+from bee_gcs.flight import actions, audit, detections, identity, outputs, phases, views
 from bee_gcs.flight.context import Flight, FlyOptions
 from bee_gcs.flight.failsafes import commanded
 from bee_gcs.flight.operator import MapInbox, serve
@@ -259,6 +259,9 @@ async def _phases(f: Flight, planner: Planner) -> None:
             f.phase = "return"
             await actions.come_home(f, mode="rtl")
     await phases.wait_down(f, timeout_s=t.return_s, phase="return")
+    if f.mission.safety.restore_params:
+        f.phase = "restore"
+        await audit.restore(f)
     f.phase = "done"
 
 

@@ -206,6 +206,15 @@ class VehicleCommands:
         """MAV_CMD_NAV_TAKEOFF to `rel_alt_m` above home (ArduPilot GUIDED)."""
         await self.command(mav.MAV_CMD_NAV_TAKEOFF, param7=rel_alt_m, params=params)
 
+    async def change_speed(self, speed_m_s: float, *, params: CommandParams | None = None) -> None:
+        """MAV_CMD_DO_CHANGE_SPEED: ground speed (param1 1) `speed_m_s`, throttle as it is.
+
+        Both autopilots drop it at the next mode change: say it again after each one.
+        """
+        await self.command(
+            mav.MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=speed_m_s, param3=-1.0, params=params
+        )
+
     async def request_interval(
         self, message: str, rate_hz: float, *, params: CommandParams | None = None
     ) -> None:

@@ -91,11 +91,10 @@ async def test_pilot_takes_one_vehicle_mid_survey(autopilot: str, tmp_path: Path
             await stub.fault(2, "pilot")  # sticks centred: it holds where it is
         await until(lambda: stub.query(2), lambda t: t["mode"] == mode, timeout_s=30)
 
-    # Their own GCS failsafes off, so that its mode at the end is the pilot's alone.
-    off = ("FS_GCS_ENABLE=0",) if autopilot == "ardupilot" else ("NAV_DLL_ACT=0",)
-    outcome, truth = await fly_with_stub(
-        mission, tmp_path, autopilot=autopilot, during=pilot, extra_args=("--param", *off)
-    )
+    # Their own GCS failsafes left off (at the defaults), so that its mode at the end is
+    # the pilot's alone.
+    mission = replace(mission, safety=replace(mission.safety, vehicle_params="ignore"))
+    outcome, truth = await fly_with_stub(mission, tmp_path, autopilot=autopilot, during=pilot)
     assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
     v2 = next(v for v in outcome.vehicles if v.sysid == 2)
     assert v2.role == "pilot", v2

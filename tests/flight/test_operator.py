@@ -76,27 +76,41 @@ async def test_sigint_brings_everyone_down_and_exits_130(signals: int, tmp_path:
         assert "RTL sent" in run["reason"]
 
 
-async def test_gcs_killed_vehicles_fail_safe_home(tmp_path: Path) -> None:
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+async def test_gcs_killed_vehicles_fail_safe_home(autopilot: str, tmp_path: Path) -> None:
+    """kill -9 mid-survey, the stub at the autopilots' own defaults (ArduCopter
+    FS_GCS_ENABLE 0, PX4 NAV_DLL_ACT 0, which would leave them hovering): every vehicle
+    comes home and lands by itself, because preflight set its failsafes."""
     mission = load_mission(SMALL)
     port = free_udp_port()
     async with open_stub(
-        vehicles=mission.vehicles.count, gcs=f"udpout:127.0.0.1:{port}", speedup=10.0,
-        fast_boot=True, home=home_of(mission),
-        extra_args=("--param", "FS_GCS_ENABLE=1"),  # off by default, as on a real ArduCopter
+        vehicles=mission.vehicles.count, autopilot=autopilot, gcs=f"udpout:127.0.0.1:{port}",
+        speedup=5.0, fast_boot=True, home=home_of(mission),
     ) as stub:  # fmt: skip
         gcs = await start_gcs(
-            str(SMALL), "--connect", f"udpin:127.0.0.1:{port}", "--speedup", "10",
+            str(SMALL), "--connect", f"udpin:127.0.0.1:{port}", "--speedup", "5",
             "--out", str(tmp_path), "--quiet",
         )  # fmt: skip
         await wait_surveying(stub, 1)
         gcs.kill()
         await gcs.wait()
+        killed_s = (await stub.query(1))["sim_time_s"]
+        homeward = {"RTL", "AUTO.RTL"}
+        turned = await until(
+            lambda: asyncio.gather(*(stub.query(s) for s in stub.sysids)),
+            lambda truths: all(t["mode"] in homeward for t in truths),
+            every_s=0.1,
+        )
+        # Within FS_GCS_TIMEOUT / COM_DL_LOSS_T (safety.gcs_loss_s, 5 s) and a few seconds.
+        assert max(t["sim_time_s"] for t in turned) - killed_s < mission.safety.gcs_loss_s + 3.0
+        assert all(t["failsafe"] in ("gcs", "offboard_lost") for t in turned), turned
         truth = await until(
             lambda: asyncio.gather(*(stub.query(s) for s in stub.sysids)),
             lambda truths: all(t["landed"] and not t["armed"] for t in truths),
+            timeout_s=120.0,
             every_s=0.2,
         )
-    assert all(t["mode"] in ("RTL", "LAND") for t in truth), truth
+    assert all(t["mode"] in ("RTL", "LAND", "AUTO.RTL", "AUTO.LAND") for t in truth), truth
     # They came home: back at their launch points.
     assert all(abs(t["north_m"]) < 3.0 for t in truth), truth
 
