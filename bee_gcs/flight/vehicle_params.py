@@ -78,7 +78,7 @@ def at_least(name: str, floor: float, *, why: str) -> Need:
     return Need(name, floor, f"at least {floor:g}", why, lambda held: held >= floor)
 
 
-_LOST = "what the vehicle does when our link is lost (we died): come home"
+_LOST = "our link lost (we died, say): it comes home by itself"
 
 
 def _ardupilot(mission: Mission, _slot: Slot) -> list[Need]:

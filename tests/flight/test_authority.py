@@ -129,21 +129,23 @@ async def test_ardupilot_battery_failsafe_is_not_fought(tmp_path: Path) -> None:
     assert truth[2]["mode"] in ("SMART_RTL", "RTL", "LAND"), truth[2]
 
 
-async def test_px4_hold_on_losing_our_setpoints_is_not_fought(tmp_path: Path) -> None:
+async def test_px4_return_on_losing_our_setpoints_is_not_fought(tmp_path: Path) -> None:
+    """COM_OBL_RC_ACT as preflight leaves it (3, Return): the vehicle's own way home."""
     mission = small_mission(vehicles=2)
 
     async def deafen(stub: Stub) -> None:
         await wait_surveying(stub, 1)
         await stub.fault(1, "loss", in_pct=100.0)  # our setpoints stop reaching it
         await until(lambda: stub.query(1), lambda t: t["mode"] != "OFFBOARD", timeout_s=30)
-        await stub.fault(1, "loss", in_pct=0.0)  # heard again: its Hold is still its own
+        await stub.fault(1, "loss", in_pct=0.0)  # heard again: its Return is still its own
 
     outcome, truth = await fly_with_stub(mission, tmp_path, autopilot="px4", during=deafen)
     assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
     v1 = next(v for v in outcome.vehicles if v.sysid == 1)
-    assert v1.role == "autopilot failsafe: AUTO.LOITER", v1
+    assert v1.role in ("autopilot failsafe: AUTO.RTL", "down"), v1
+    assert any("AUTO.RTL, not commanded by the GCS" in f for f in v1.failsafes), v1.failsafes
     assert not any("back into OFFBOARD" in f for f in v1.failsafes), v1.failsafes
-    assert truth[0]["mode"] == "AUTO.LOITER" and truth[0]["armed"], truth[0]
+    assert truth[0]["mode"] in ("AUTO.RTL", "AUTO.LAND"), truth[0]
 
 
 async def test_px4_out_of_offboard_after_our_own_stall_is_brought_back(tmp_path: Path) -> None:
@@ -220,13 +222,19 @@ async def test_a_gcs_stall_longer_than_link_lost_loses_nobody(tmp_path: Path) ->
     """A speedup the machine cannot hold for a moment: warned about, no vehicle lost."""
     mission = small_mission(vehicles=2)
 
+    # The vehicles' own GCS-loss failsafes wait longer than the stall (their 5 s default
+    # would rightly bring them home: we were gone that long).
+    mission = replace(mission, safety=replace(mission.safety, gcs_loss_s=10))
+
     async def stall(stub: Stub) -> None:
         await wait_surveying(stub, 1)
         # 0.5 s of wall time at 10x: 5 s of mission time, past link_lost_s (3 s). The
         # GCS is starved (this test runs in its event loop); the vehicles were fine.
         time.sleep(0.5)  # noqa: ASYNC251
 
-    outcome, _ = await fly_with_stub(mission, tmp_path, during=stall)
+    outcome, _ = await fly_with_stub(
+        mission, tmp_path, during=stall, extra_args=("--param", "FS_GCS_TIMEOUT=10")
+    )
     assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
     assert not any("link lost" in f for v in outcome.vehicles for f in v.failsafes)
     (run,) = read_metrics(tmp_path)["runs"]

@@ -9,6 +9,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bee_gcs.errors import CommandTimeoutError, ParamRejectedError
+from bee_gcs.link import codec as mav
 from bee_gcs.link.router import Router, RouterParams
 from bee_gcs.link.transport import open_transport
 from bee_gcs.link.vehicle import CommandParams
@@ -71,3 +72,15 @@ async def test_a_set_the_vehicle_refuses_names_what_it_kept() -> None:
         await router.vehicles[2].set_param(
             "FS_GCS_ENABLE", 1, mav_type=mavlink.MAV_PARAM_TYPE_INT8, params=_QUICK
         )
+
+
+@pytest.mark.parametrize("mav_type", [mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_INT32])
+@pytest.mark.parametrize("value", [0, 3, -1, 127])
+def test_integer_parameters_round_trip_in_both_encodings(mav_type: int, value: int) -> None:
+    for bytewise in (False, True):
+        wire = mav.param_to_wire(value, mav_type, bytewise=bytewise)
+        assert mav.param_from_wire(wire, mav_type, bytewise=bytewise) == value
+    assert mav.param_to_wire(10, mavlink.MAV_PARAM_TYPE_INT32, bytewise=True) < 1e-40  # PX4's
+    assert mav.param_to_wire(0.1, mavlink.MAV_PARAM_TYPE_REAL32, bytewise=True) == pytest.approx(
+        0.1
+    )

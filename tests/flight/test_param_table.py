@@ -1,0 +1,58 @@
+"""The tables of what each autopilot's parameters must hold (pure: no vehicle)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from bee_gcs.flight import vehicle_params as vp
+from bee_gcs.model import Autopilot
+from tests.flight.helpers import small_mission
+
+
+def _table(autopilot: Autopilot, **safety: object) -> dict[str, vp.Need]:
+    m = small_mission()
+    m = replace(m, safety=replace(m.safety, **safety), link=replace(m.link, gcs_sysid=200))
+    return {n.name: n for n in vp.needs(m, vp.Slot(autopilot, index=0, sysid=1))}
+
+
+def test_the_defaults_of_both_autopilots_are_refused_and_what_is_set_is_accepted() -> None:
+    defaults = {
+        Autopilot.ARDUPILOT: {"FS_GCS_ENABLE": 0, "SYSID_MYGCS": 255, "BATT_FS_LOW_ACT": 0},
+        Autopilot.PX4: {"NAV_DLL_ACT": 0, "COM_DL_LOSS_T": 10, "COM_OBL_RC_ACT": 0},
+    }
+    for autopilot, held in defaults.items():
+        table = _table(autopilot)
+        for name, value in held.items():
+            assert not table[name].accepts(value), name
+        for need in table.values():
+            assert need.accepts(need.set_to), need.name
+    assert _table(Autopilot.ARDUPILOT)["SYSID_MYGCS"].set_to == 200  # link.gcs_sysid
+
+
+@pytest.mark.parametrize("landing_in_place", [5, 7])
+def test_a_gcs_failsafe_that_lands_where_it_is_does_not_do(landing_in_place: int) -> None:
+    assert not _table(Autopilot.ARDUPILOT)["FS_GCS_ENABLE"].accepts(landing_in_place)
+
+
+def test_timeouts_follow_gcs_loss_s_and_rc_rows_only_without_rc() -> None:
+    ap = _table(Autopilot.ARDUPILOT, gcs_loss_s=3)["FS_GCS_TIMEOUT"]
+    assert ap.accepts(3) and not ap.accepts(5) and not ap.accepts(0)
+    assert {"COM_RC_IN_MODE", "NAV_RCL_ACT"} <= set(_table(Autopilot.PX4))
+    assert not {"COM_RC_IN_MODE", "NAV_RCL_ACT"} & set(_table(Autopilot.PX4, rc_fitted=True))
+    assert _table(Autopilot.UNKNOWN) == {}
+
+
+def test_a_later_row_function_replaces_a_row_per_vehicle(monkeypatch: pytest.MonkeyPatch) -> None:
+    def band(_m: object, slot: vp.Slot) -> list[vp.Need]:
+        return [vp.at_least("RTL_ALT", 3000 + 500 * slot.index, why="its own band")]
+
+    monkeypatch.setitem(vp.TABLES, Autopilot.ARDUPILOT, (*vp.TABLES[Autopilot.ARDUPILOT], band))
+    m = small_mission()
+    rows = [
+        {n.name: n for n in vp.needs(m, vp.Slot(Autopilot.ARDUPILOT, index=i, sysid=i + 1))}
+        for i in range(2)
+    ]
+    assert [r["RTL_ALT"].set_to for r in rows] == [3000, 3500]
+    assert len(rows[0]) == len(_table(Autopilot.ARDUPILOT))
