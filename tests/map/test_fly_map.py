@@ -124,6 +124,11 @@ def test_operator_map_follows_the_flight_and_commands_it(tmp_path: Path) -> None
                 timeout_s=90,
                 what="the survey",
             )
+            # Hold the swarm at once (a pause is taken only during the survey, which at 4x on a
+            # loaded machine may be over in a few wall seconds), then add a hotspot by clicking
+            # on the map and send one vehicle home.
+            page.find_element(By.ID, "cmd-pause").click()
+            ack_of(page, "pause")
             screenshot(page, "fly-survey")
 
             def vehicle_points() -> list[dict[str, Any]]:
@@ -133,14 +138,6 @@ def test_operator_map_follows_the_flight_and_commands_it(tmp_path: Path) -> None
                 samples.extend(points)
                 return points
 
-            start = {v["key"]: (v["lat"], v["lon"]) for v in vehicle_points()}
-            wait_until(
-                lambda: all((v["lat"], v["lon"]) != start[v["key"]] for v in vehicle_points()),
-                what="every vehicle to move",
-            )
-            # Hold the swarm, then add a hotspot by clicking on the map and send one vehicle home.
-            page.find_element(By.ID, "cmd-pause").click()
-            ack_of(page, "pause")
             total = js(page, "return window.beeMap.lastFrame.coverage.total")
             target = js(
                 page,
@@ -167,8 +164,13 @@ def test_operator_map_follows_the_flight_and_commands_it(tmp_path: Path) -> None
                 By.CSS_SELECTOR, '#vehicles tr[data-key="2"] button[data-command="rtl"]'
             ).click()
             ack_of(page, "rtl")
+            start = {v["key"]: (v["lat"], v["lon"]) for v in vehicle_points()}
             page.find_element(By.ID, "cmd-resume").click()
             ack_of(page, "resume")
+            wait_until(
+                lambda: all((v["lat"], v["lon"]) != start[v["key"]] for v in vehicle_points()),
+                what="every vehicle to move",
+            )
             screenshot(page, "fly-commanded")
             wait_until(
                 lambda: (
