@@ -36,7 +36,18 @@ class VehicleRow:
     to_setpoint_m: float | None
 
 
-Snapshot = Callable[[], tuple[str, float, list[VehicleRow]]]
+@dataclass(frozen=True)
+class Header:
+    """The swarm's line above the rows: phase, mission clock, what is covered."""
+
+    phase: str
+    t_s: float  # the mission clock: seconds since the mission started
+    covered_fraction: float
+    measured: str  # what the fraction is of: "hotspots covered", "true hotspots placed", ...
+    counted: str  # `covered 5/20 hotspots`, or a search's tally (metrics.SearchTally)
+
+
+Snapshot = Callable[[], tuple[Header, list[VehicleRow]]]
 
 
 @functools.cache
@@ -54,9 +65,12 @@ def _num(value: float | None, fmt: str) -> str:
     return "-" if value is None else format(value, fmt)
 
 
-def table(phase: str, covered_fraction: float, rows: list[VehicleRow]) -> Group:
-    """The live view: one row per vehicle and a coverage progress bar."""
-    t = Table(title=f"phase: {phase}", expand=False)
+def table(header: Header, rows: list[VehicleRow]) -> Group:
+    """The live view: one row per vehicle, the mission clock, what is covered and a bar."""
+    t = Table(
+        title=f"phase: {header.phase}   mission clock {header.t_s:.0f} s   {header.counted}",
+        expand=False,
+    )
     for name in (
         "sysid",
         "role",
@@ -83,21 +97,21 @@ def table(phase: str, covered_fraction: float, rows: list[VehicleRow]) -> Group:
         )
     bar = Table.grid(padding=(0, 1))
     bar.add_row(
-        "hotspots covered",
-        ProgressBar(total=1.0, completed=covered_fraction, width=40),
-        f"{100 * covered_fraction:.0f}%",
+        header.measured,
+        ProgressBar(total=1.0, completed=header.covered_fraction, width=40),
+        f"{100 * header.covered_fraction:.0f}%",
     )
     return Group(t, bar)
 
 
-def status_line(phase: str, covered_fraction: float, rows: list[VehicleRow]) -> str:
+def status_line(header: Header, rows: list[VehicleRow]) -> str:
     """One plain line for logs."""
     vehicles = " ".join(
         f"[{r.sysid} {r.mode} {'A' if r.armed else 'D'} {_num(r.rel_alt_m, '.0f')}m "
         f"{_num(r.battery_pct, '.0f')}%]"
         for r in rows
     )
-    return f"{phase} covered {100 * covered_fraction:.0f}% {vehicles}"
+    return f"{header.phase} t={header.t_s:.0f}s {header.counted} {vehicles}"
 
 
 class Display:

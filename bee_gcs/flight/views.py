@@ -6,15 +6,16 @@ import asyncio
 
 import numpy as np
 
-from bee_gcs.display import VehicleRow
+from bee_gcs.display import Header, VehicleRow
 from bee_gcs.flight.context import Flight
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.map.frames import Json, frame, mission_doc
+from bee_gcs.metrics import search_tally
 from bee_gcs.mqtt import CoverageSnapshot, MqttBridge, SwarmSnapshot, VehicleSnapshot
 
 
-def rows(f: Flight) -> tuple[str, float, list[VehicleRow]]:
-    """What the display shows: phase, coverage fraction, one row per vehicle."""
+def rows(f: Flight) -> tuple[Header, list[VehicleRow]]:
+    """What the display shows: phase, mission clock and coverage, one row per vehicle."""
     out = []
     now_s = f.clock.now_s()
     links = [m.link for m in f.members] or list(f.router.vehicles.values())
@@ -40,8 +41,23 @@ def rows(f: Flight) -> tuple[str, float, list[VehicleRow]]:
                 to_setpoint_m=distance_m,
             )
         )
-    n = max(f.coverage.n_hotspots, 1)
-    return f.phase, f.coverage.n_covered / n, out
+    return header(f, now_s), out
+
+
+def header(f: Flight, now_s: float) -> Header:
+    """A search is counted as its closing line counts it, never estimates plus detections."""
+    c = f.coverage
+    if c.search is None:
+        n = max(c.n_hotspots, 1)
+        counted = f"covered {c.n_covered}/{c.n_hotspots} hotspots"
+        return Header(f.phase, now_s, c.n_covered / n, "hotspots covered", counted)
+    tally = search_tally(c, f.found)
+    if tally.n_true is not None:
+        fraction, measured = tally.placed / max(tally.n_true, 1), "true hotspots placed"
+    else:
+        resolved = tally.estimates - tally.remaining
+        fraction, measured = resolved / max(tally.estimates, 1), "estimates resolved"
+    return Header(f.phase, now_s, fraction, measured, tally.phrase())
 
 
 def snapshot(f: Flight) -> SwarmSnapshot:

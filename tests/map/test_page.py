@@ -236,7 +236,8 @@ def test_the_top_bar_counts_a_search_as_the_closing_line_does(
 
 def test_the_side_table_names_its_columns_as_the_terminal_does() -> None:
     mission = load_mission(ROOT / "missions" / "small-sitl.yaml")
-    terminal = [c.header for c in display.table("survey", 0.0, []).renderables[0].columns]
+    header = display.Header("survey", 0.0, 0.0, "hotspots covered", "covered 0/6 hotspots")
+    terminal = [c.header for c in display.table(header, []).renderables[0].columns]
     with (
         serving_in_thread(MapSettings(port=0), StillSource(mission, surveying(mission))) as server,
         open_browser() as page,
