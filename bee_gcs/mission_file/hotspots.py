@@ -47,15 +47,16 @@ def inline_entries(
                 f"a hotspot is {{x, y, weight}} or {{lat, lon, weight}} (got {describe(item)})",
             )
             continue
+        schema = WGS84_HOTSPOT if "lat" in item or "lon" in item else CELL_HOTSPOT
         try:
-            if "lat" in item or "lon" in item:
+            if schema is WGS84_HOTSPOT:
                 w = WGS84_HOTSPOT.model_validate(item)
                 x, y = cell_of(origin, grid, w.lat, w.lon)  # type: ignore[attr-defined]
                 yield field_path, build(Hotspot, w, x=x, y=y), False
             else:
                 yield field_path, build(Hotspot, CELL_HOTSPOT.model_validate(item)), True
         except ValidationError as exc:
-            problems.add_validation(exc, (prefix, i))
+            problems.add_validation(exc, (prefix, i), schema=schema)
 
 
 def geojson_entries(path: Path, origin: Origin, grid: Grid, problems: Problems) -> Iterator[Entry]:

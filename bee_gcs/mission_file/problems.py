@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any, TypeVar
+import difflib
+from collections.abc import Mapping, Sequence
+from typing import Any, TypeVar, get_args
 
 from pydantic import BaseModel, ValidationError
 
 from bee_gcs.errors import Problem
 from bee_gcs.mission import nearest_location
 from bee_gcs.mission_file.document import Document, describe
+
+# How alike an unknown key and a known one must be to suggest it (difflib's ratio).
+_CLOSE = 0.75
 
 
 def path_str(loc: tuple[str | int, ...]) -> str:
@@ -23,15 +27,42 @@ def path_str(loc: tuple[str | int, ...]) -> str:
     return out
 
 
-def _pydantic_message(error: Mapping[str, Any]) -> str:
+def _pydantic_message(error: Mapping[str, Any], known: Sequence[str] = ()) -> str:
     kind = error["type"]
     if kind == "missing":
         return "required field is missing"
     if kind == "extra_forbidden":
-        return f"unknown key (got {describe(error['loc'][-1])})"
+        key = error["loc"][-1]
+        close = difflib.get_close_matches(str(key), known, n=1, cutoff=_CLOSE)
+        hint = f", did you mean {close[0]!r}?" if close else ""
+        return f"unknown key{hint} (got {describe(key)})"
     msg = str(error["msg"])
     msg = msg[0].lower() + msg[1:] if msg else msg
     return f"{msg} (got {describe(error.get('input'))})"
+
+
+def known_keys(schema: type[BaseModel], loc: Sequence[str | int]) -> list[str]:
+    """The keys `schema` allows in the mapping at `loc` (list indices pass through)."""
+    current: Any = schema
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        model = _model_in(current)
+        if model is None or part not in model.model_fields:
+            return []
+        current = model.model_fields[part].annotation
+    model = _model_in(current)
+    return list(model.model_fields) if model is not None else []
+
+
+def _model_in(annotation: Any) -> type[BaseModel] | None:
+    """The model a field's type holds (itself, optional, in a tuple), if any."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in get_args(annotation):
+        if (found := _model_in(arg)) is not None:
+            return found
+    return None
 
 
 class Problems:
@@ -48,13 +79,20 @@ class Problems:
         line, column = where or nearest_location(self.doc.locations, field_path)
         self.found.append(Problem(self.path, line, column, field_path, message))
 
-    def add_validation(self, exc: ValidationError, prefix: tuple[str | int, ...] = ()) -> None:
-        """One problem per pydantic error, under the field path `prefix`."""
+    def add_validation(
+        self,
+        exc: ValidationError,
+        prefix: tuple[str | int, ...] = (),
+        *,
+        schema: type[BaseModel] | None = None,
+    ) -> None:
+        """One problem per pydantic error, under the field path `prefix`; with the
+        `schema` that failed, an unknown key close to a known one says which."""
         for error in exc.errors():
             loc = prefix + tuple(error["loc"])
-            self.add(
-                path_str(loc), _pydantic_message(error), at_key=error["type"] == "extra_forbidden"
-            )
+            unknown = error["type"] == "extra_forbidden"
+            known = known_keys(schema, error["loc"][:-1]) if unknown and schema else []
+            self.add(path_str(loc), _pydantic_message(error, known), at_key=unknown)
 
     def in_order(self) -> list[Problem]:
         """The problems in file order."""
@@ -81,5 +119,5 @@ def validated(
     try:
         return schema.model_validate(raw), problems
     except ValidationError as exc:
-        problems.add_validation(exc)
+        problems.add_validation(exc, schema=schema)
         return None, problems
