@@ -172,7 +172,8 @@ class Flight:
         # (flight/plans.py; None and () without a geofence).
         self.landing_xy: np.ndarray | None = None
         self.return_alt_m: tuple[float, ...] = ()
-        self.step = 0
+        self.step = 0  # planner steps in the survey (`planning_steps`)
+        self.early_steps = 0  # of them, planned before the step period was up
         self.paused = False
         self.status = "completed"
         self.reason = ""

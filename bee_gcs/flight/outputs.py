@@ -192,6 +192,7 @@ def write_outputs(f: Flight) -> FlightOutcome:
         "reason": result.reason,
         "duration_s": round(result.duration_s, 3),
         "planning_steps": f.step,
+        "early_planning_steps": f.early_steps,
         "vehicles": [v.to_json() for v in result.vehicles],
         "ignored_sysids": {str(k): v for k, v in f.router.ignored_sysids.items()},
         "gcs": _gcs_stats(f),

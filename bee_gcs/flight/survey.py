@@ -82,6 +82,9 @@ async def survey(f: Flight, planner: Planner) -> SurveyEnd:
         if f.paused:
             continue  # holding where the pause found them
         if now_s >= next_plan_s or bool(reached[active].all()):
+            # Every vehicle there before the period is up: planned early. Each plan starts
+            # a new period, so `planning_steps` runs ahead of the metrics' steps (periods).
+            f.early_steps += now_s < next_plan_s
             before = setpoints
             setpoints = await _plan(f, planner, positions, active)
             next_plan_s = now_s + mission.step_period_s

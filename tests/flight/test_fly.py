@@ -108,6 +108,9 @@ async def test_paper_mission_completes(autopilot: str, tmp_path: Path) -> None:
         < run["steps_to_cover_all"] * period_s
     )
     assert run["mission_time_to_cover_all_s"] == run["time_to_cover_all_s"] > survey_s
+    # Plans, not periods: a plan is due once a period, or sooner when every vehicle is there.
+    early, plans = run["early_planning_steps"], run["planning_steps"]
+    assert early <= plans <= early + run["steps_to_cover_all"] + 1, (early, plans)
     # The summary fly prints gives both times, in replay's words.
     mission_s = run["mission_time_to_cover_all_s"]
     assert (
