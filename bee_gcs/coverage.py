@@ -150,6 +150,22 @@ def for_mission(
     return replace(state, search=initial_search(mission, n))
 
 
+def search_done(state: CoverageState) -> str:
+    """Why a searching survey may end now, '' while it may not (docs/ALGORITHM.md).
+
+    Only once every detection has its sensor, and then `all_found` when nothing
+    can remain (residual 0) or `confident` when the probability that a hotspot,
+    listed or unlisted, remains undetected is below 1 - confidence.
+    """
+    search = state.search
+    if search is None or not np.all(state.covered[search.row_detection]):
+        return ""
+    residual = search.residual_p
+    if residual <= 0.0:
+        return "all_found"
+    return "confident" if residual < 1.0 - search.confidence else ""
+
+
 def closest_points(starts: FloatArray, ends: FloatArray, points: FloatArray) -> FloatArray:
     """For every segment i and point k, the closest point of segment i to point k: (n, k, 2)."""
     d = ends - starts  # (n, 2)
@@ -216,15 +232,15 @@ def advance(
 def with_detection(state: CoverageState, x: float, y: float) -> CoverageState:
     """A hotspot detected at (x, y): attributed to an estimate, and a row to place a sensor at.
 
-    It is attributed to the unresolved estimate that most probably holds it
-    (posterior still-unfound times its Gaussian density at the point), unless
-    an unlisted hotspot is likelier: one spread uniformly over the area. The
-    row takes the estimate's weight, 1 for an unlisted hotspot.
+    It is attributed to the unresolved estimate that most probably holds it,
+    unless an unlisted hotspot is likelier (`search_state.attribute`), and every
+    estimate's existence is updated by Bayes on it. The row takes the
+    estimate's weight, 1 for an unlisted hotspot.
     """
     search = state.search
     if search is None:
         return with_hotspot(state, x, y, 1.0)
-    est = attribute(search, np.array([x, y], dtype=np.float64))
+    est, p_exists = attribute(search, np.array([x, y], dtype=np.float64))
     resolved = search.est_resolved.copy()
     weight = 1.0
     if est >= 0:
@@ -236,6 +252,7 @@ def with_detection(state: CoverageState, x: float, y: float) -> CoverageState:
         search=replace(
             present(grown.search, "the grown coverage's search state"),
             est_resolved=resolved,
+            est_p_exists=p_exists,
             detections_xy=np.vstack([search.detections_xy, [[x, y]]]),
             detections_estimate=np.append(search.detections_estimate, est),
             row_detection=np.append(search.row_detection, True)[: grown.n_hotspots],

@@ -253,8 +253,25 @@ def covered_hotspots(coverage: CoverageState) -> NDArray[np.int64]:
 # ---------------------------------------------------------------------------
 
 
-def search_fields(found: FoundState, coverage: CoverageState) -> dict[str, Any]:
-    """n_true, found, placed, unlisted_found, false_estimates_abandoned, time to place all..."""
+# The planner ended these surveys itself; a true hotspot then left unfound was given up on.
+_GAVE_UP = ("confident", "all_found", "stalled")
+
+
+def stop_fields(coverage: CoverageState, stop_reason: str) -> dict[str, Any]:
+    """residual_p and stop_reason of a run that searched (no truth needed)."""
+    search = present(coverage.search, "the coverage's search state")
+    return {"residual_p": _round_p(search.residual_p), "stop_reason": stop_reason}
+
+
+def _round_p(p: float) -> float:
+    """A probability to 6 significant digits: a residual of 1e-9 stays readable, not 0."""
+    return float(f"{p:.6g}")
+
+
+def search_fields(found: FoundState, coverage: CoverageState, stop_reason: str) -> dict[str, Any]:
+    """n_true, found, placed, unlisted_found, false_estimates_abandoned, time to place all,
+    residual_p, stop_reason and true_abandoned (true hotspots unfound when the planner ended
+    the survey itself: confident, all_found or stalled)."""
     truth = found.truth
     search = present(coverage.search, "the coverage's search state")
     real = np.zeros(search.est_xy.shape[0], dtype=np.bool_)
@@ -273,6 +290,8 @@ def search_fields(found: FoundState, coverage: CoverageState) -> dict[str, Any]:
             _round(float(np.nanmax(found.placed_t_s, initial=0.0))) if done else None
         ),
         "area_swept_fraction": _round(search.swept_fraction),
+        **stop_fields(coverage, stop_reason),
+        "true_abandoned": (int(np.count_nonzero(~found.found)) if stop_reason in _GAVE_UP else 0),
     }
 
 

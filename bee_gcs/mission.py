@@ -50,6 +50,18 @@ class Sensing:
 
 
 @dataclass(frozen=True)
+class SearchGoal:
+    """How a search ends: how many hotspots the list may lack, how sure the operator wants to be.
+
+    The survey of a searching mission ends once the probability that any hotspot,
+    listed or not, remains undetected is below 1 - confidence (docs/MISSION.md).
+    """
+
+    unlisted_expected: NonNegative = 0.0  # hotspots the experts may have missed (a Poisson mean)
+    confidence: Annotated[float, Gt(0), Lt(1)] = 0.95
+
+
+@dataclass(frozen=True)
 class SearchArea:
     """The polygon setpoints stay inside, in grid cells, with holes (no-fly zones)."""
 
@@ -203,6 +215,7 @@ class Mission:
     map: MapSection = field(default_factory=MapSection)
     seed: Annotated[int, Ge(0)] = 0
     sensing: Sensing = field(default_factory=Sensing)
+    search: SearchGoal = field(default_factory=SearchGoal)
     search_area: SearchArea | None = None  # None: the whole grid
     locations: Mapping[str, tuple[int, int]] = field(
         default_factory=lambda: MappingProxyType({}), compare=False, repr=False

@@ -1,9 +1,10 @@
 """Where the listed hotspots may still be: Bayes over the passes that saw nothing. Pure numpy.
 
 Each estimate j is a prior: it exists with probability `p_j` (the mission's
-`p_exists`) and, if it does, lies at N(mu_j, sigma_j^2 I) (cells, truncated to
-the search area). The density is carried by a lattice of weighted support
-points (`support_points`), or by mu_j alone when sigma_j is 0.
+`p_exists`) and, if it does, lies at N(mu_j, sigma_j^2 I) (cells, conditioned
+on the search area: the whole Gaussian inside it, its tails included). The
+density is carried by a lattice of weighted support points (`support_points`),
+or by mu_j alone when sigma_j is 0.
 
 A *pass* over a point is a vehicle's footprint (`detect_radius` about its
 flown segment) coming over it: the segment is within the radius and that
@@ -29,8 +30,10 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
-# The lattice reaches this many sigma: beyond 4 sigma lies 0.03 % of a 2-D Gaussian.
-_REACH_SIGMAS = 4.0
+# The lattice reaches this many sigma: beyond lies exp(-6.5^2 / 2) = 7e-10 of a 2-D Gaussian,
+# far below any confidence an operator can ask for. At 4 sigma (0.03 %) twenty estimates
+# would have hidden 0.6 % of probability where the stopping rule never looks.
+_REACH_SIGMAS = 6.5
 _SPACING_MIN = 0.5
 # A sigma below this (cells) is an exact position.
 _EXACT_SIGMA = 1e-9
@@ -44,11 +47,12 @@ def support_points(
 ) -> tuple[FloatArray, IntArray, FloatArray, FloatArray]:
     """Support points (P, 2), their estimate (P,), prior masses (P,; 1 per estimate), reach (P,).
 
-    A square lattice about mu_j out to `_REACH_SIGMAS` sigma_j, spaced h =
+    A square lattice about mu_j out to `_REACH_SIGMAS` sigma_j (the whole
+    Gaussian but 7e-10 of it), spaced h =
     sigma_j / 1.5 but at most half the footprint `radius` (and at least
     `_SPACING_MIN` cells), each point weighted by the Gaussian density; points
     outside the area (`inside` is False) are dropped and the rest renormalised
-    (the prior truncated to the area). An exact estimate, or one whose every
+    (the prior conditioned on the area). An exact estimate, or one whose every
     point is outside, is its centre.
 
     A point stands for the h x h square about it, so a pass rules its mass out
@@ -135,3 +139,18 @@ def unfound_probability(p_exists: FloatArray, left: FloatArray) -> FloatArray:
         out = num / (1.0 - p_exists + num)
     result: FloatArray = np.where(num > 0.0, out, 0.0)
     return result
+
+
+def residual_probability(unfound: FloatArray, unlisted_left: float) -> float:
+    """P(some hotspot, listed or not, is still undetected) from the listed posteriors and
+    the unlisted ones' expected count still undetected.
+
+    The listed estimates are independent; the unlisted hotspots are a Poisson
+    process (mean `unlisted_expected` over the area), so the count of them still
+    undetected is Poisson with mean `unlisted_left`, whatever was detected: the
+    chance none is left is exp(-unlisted_left).
+    """
+    none_left = float(np.prod(1.0 - np.asarray(unfound, dtype=np.float64))) * np.exp(
+        -max(unlisted_left, 0.0)
+    )
+    return float(min(max(1.0 - none_left, 0.0), 1.0))

@@ -36,8 +36,8 @@ class SearchState:
     est_xy: FloatArray  # (k, 2) the listed estimates
     est_weight: FloatArray  # (k,)
     est_sigma: FloatArray  # (k,) cells
-    est_p_exists: FloatArray  # (k,)
-    est_resolved: BoolArray  # (k,) a detection was attributed to it
+    est_p_exists: FloatArray  # (k,) the prior of existence, updated by each detection (attribute)
+    est_resolved: BoolArray  # (k,) a detection was attributed to it (its likeliest hotspot)
     support_xy: FloatArray  # (P, 2) posterior support points (bee_gcs.posterior)
     support_owner: IntArray  # (P,) estimate of each
     support_prior: FloatArray  # (P,) prior mass, 1 per estimate
@@ -49,35 +49,34 @@ class SearchState:
     in_area: BoolArray  # (size_y, size_x) cell centres inside the search area
     detect_radius: float  # cells
     p_detect: float
+    unlisted_expected: float  # Poisson mean of the hotspots nobody listed, over the area
+    confidence: float  # the survey ends once residual_p < 1 - confidence
     detections_xy: FloatArray  # (d, 2) where hotspots were detected
     detections_estimate: IntArray  # (d,) estimate each was attributed to, -1 for none
     row_detection: BoolArray  # (rows,) which coverage rows are detections
 
     @property
     def unfound(self) -> FloatArray:
-        """P(estimate j is real and still unfound | everything seen), 0 once resolved."""
-        p = posterior.unfound_probability(self.est_p_exists, self._left())
-        result: FloatArray = np.where(self.est_resolved, 0.0, p)
-        return result
+        """P(estimate j is real and still unfound | everything seen and detected)."""
+        return posterior.unfound_probability(self.est_p_exists, self.left())
 
-    def _left(self) -> FloatArray:
+    def left(self) -> FloatArray:
         """S_j: each estimate's prior mass not yet ruled out."""
         k = self.est_xy.shape[0]
         left: FloatArray = np.bincount(self.support_owner, self.support_left, k).astype(float)
         return left
 
-    def _scale(self) -> FloatArray:
-        """p_j / (1 - p_j + p_j S_j): prior mass left to posterior probability, 0 once resolved."""
-        left = self._left()
+    def scale(self) -> FloatArray:
+        """p_j / (1 - p_j + p_j S_j): prior mass left to posterior probability."""
+        left = self.left()
         p = self.est_p_exists
         with np.errstate(invalid="ignore", divide="ignore"):
-            scale = np.where(left > 0.0, p / (1.0 - p + p * left), 0.0)
-        result: FloatArray = np.where(self.est_resolved, 0.0, scale)
-        return result
+            scale: FloatArray = np.where(left > 0.0, p / (1.0 - p + p * left), 0.0)
+        return scale
 
     def support_mass(self) -> FloatArray:
         """Posterior mass of each support point: P(its estimate is real, unfound and there)."""
-        result: FloatArray = self.support_left * self._scale()[self.support_owner]
+        result: FloatArray = self.support_left * self.scale()[self.support_owner]
         return result
 
     def posterior_grid(self) -> FloatArray:
@@ -91,8 +90,8 @@ class SearchState:
         gy, gx = np.mgrid[0:size_y, 0:size_x].astype(np.float64)
         seen = (1.0 - self.p_detect) ** self.passes * self.in_area
         grid = np.zeros((size_y, size_x))
-        left = self._left()
-        for j, scale in enumerate(self._scale().tolist()):
+        left = self.left()
+        for j, scale in enumerate(self.scale().tolist()):
             if scale <= 0.0 or left[j] <= 0.0:
                 continue
             (x, y), sigma = self.est_xy[j], float(self.est_sigma[j])
@@ -109,6 +108,35 @@ class SearchState:
                 grid += scale * left[j] * here / max(float(here.sum()), 1e-300)
         return grid
 
+    def unlisted_grid(self) -> FloatArray:
+        """(size_y, size_x): expected unlisted hotspots in the cell and still undetected.
+
+        The prior spreads `unlisted_expected` evenly over the cell centres of the
+        area; each pass over a centre that saw nothing scales it by 1 - p_detect.
+        """
+        cells = max(1, int(np.count_nonzero(self.in_area)))
+        grid: FloatArray = (
+            self.unlisted_expected / cells * (1.0 - self.p_detect) ** self.passes * self.in_area
+        )
+        return grid
+
+    @property
+    def unlisted_left(self) -> float:
+        """Expected number of unlisted hotspots still undetected."""
+        if self.unlisted_expected <= 0.0:
+            return 0.0
+        return float(self.unlisted_grid().sum())
+
+    @property
+    def residual_p(self) -> float:
+        """P(some hotspot, listed or unlisted, remains undetected in the area | all seen)."""
+        return posterior.residual_probability(self.unfound, self.unlisted_left)
+
+    @property
+    def confident(self) -> bool:
+        """Whether the search may end: residual_p below 1 - confidence."""
+        return self.residual_p < 1.0 - self.confidence
+
     @property
     def swept_fraction(self) -> float:
         """Share of the search area's cells some footprint has passed over."""
@@ -121,6 +149,7 @@ def is_uncertain(mission: Mission) -> bool:
     s = mission.sensing
     return (
         any(h.sigma_m > 0.0 or h.p_exists < 1.0 for h in mission.hotspots)
+        or mission.search.unlisted_expected > 0.0
         or s.p_detect < 1.0
         or (s.detect_radius_m is not None and s.detect_radius_m != detect_radius_m(mission))
     )
@@ -159,6 +188,8 @@ def initial_search(mission: Mission, n: int) -> SearchState:
         in_area=area.contains(centres).reshape(size_y, size_x),
         detect_radius=radius,
         p_detect=float(mission.sensing.p_detect),
+        unlisted_expected=float(mission.search.unlisted_expected),
+        confidence=float(mission.search.confidence),
         detections_xy=np.zeros((0, 2)),
         detections_estimate=np.zeros(0, dtype=np.int64),
         row_detection=np.zeros(mu.shape[0], dtype=np.bool_),
@@ -209,15 +240,38 @@ def cell_passes(
     return passes, seen_all
 
 
-def attribute(search: SearchState, z: FloatArray) -> int:
-    open_est = np.flatnonzero(~search.est_resolved)
-    if open_est.size == 0:
-        return -1
+def attribute(search: SearchState, z: FloatArray) -> tuple[int, FloatArray]:
+    """The estimate a detection at z is most probably (-1: an unlisted hotspot), and each
+    estimate's updated existence prior.
+
+    By Bayes, the detection is estimate j's hotspot with probability w_j in
+    proportion to P(j real and unfound) times j's posterior density at z, that
+    is p_j / (1 - p_j + p_j S_j) times its prior Gaussian at z (the passes over z
+    scale every hypothesis alike), against an unlisted hotspot's
+    max(unlisted_expected, 1) per cell (at least one, so that a detection no
+    estimate explains stays unlisted). No hypothesis is thrown away: each
+    estimate's P(real and unfound) becomes (1 - w_j) of what it was, written
+    back as the existence prior that gives it, so two estimates close together
+    both stay searched until the evidence says otherwise.
+    """
+    k = search.est_xy.shape[0]
+    p = search.est_p_exists
+    if k == 0:
+        return -1, p
     # Exact estimates are densities of a cell's width, so a detection at one attributes to it.
-    sigma = np.maximum(search.est_sigma[open_est], 0.5)
-    d_sq = np.sum((search.est_xy[open_est] - z) ** 2, axis=1)
+    sigma = np.maximum(search.est_sigma, 0.5)
+    d_sq = np.sum((search.est_xy - z) ** 2, axis=1)
     density = np.exp(-0.5 * d_sq / sigma**2) / (2.0 * np.pi * sigma**2)
-    score = search.unfound[open_est] * density
-    unlisted = 1.0 / max(1, int(np.count_nonzero(search.in_area)))
-    best = int(np.argmax(score))
-    return int(open_est[best]) if score[best] > unlisted else -1
+    score = search.scale() * density
+    unlisted = max(search.unlisted_expected, 1.0) / max(1, int(np.count_nonzero(search.in_area)))
+    w = score / (float(score.sum()) + unlisted)
+    before = search.unfound
+    after = (1.0 - w) * before
+    left = search.left()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        odds = after / ((1.0 - after) * left)
+        updated = np.where(after >= before, p, np.nan_to_num(odds / (1.0 + odds), nan=0.0))
+    open_score = np.where(search.est_resolved, 0.0, score)
+    best = int(np.argmax(open_score))
+    est = best if open_score[best] > unlisted else -1
+    return est, np.clip(updated, 0.0, 1.0)

@@ -26,6 +26,8 @@ class SimulatedRun:
     found: fnd.FoundState | None = None  # when searching: the truth and what was found of it
     # With keep_posterior: the search state after every step (immutable values, shared not copied).
     searches: tuple[SearchState, ...] = ()
+    # Why a searching run ended (docs/DESIGN.md: runs[].stop_reason); '' when it did not search.
+    stop_reason: str = ""
 
 
 def run_once(
@@ -42,16 +44,18 @@ def run_once(
     idle_stop: int | None = None,
     stop_at: float | None = None,
 ) -> SimulatedRun:
-    """Fly one seeded run until every hotspot is covered (searching: every true one has a
-    sensor) or the step cap is hit.
+    """Fly one seeded run until every hotspot is covered or the step cap is hit; a searching
+    run until the stopping rule holds (`coverage.search_done`: the probability that a
+    hotspot remains undetected is below 1 - confidence) or the cap is hit.
 
     The run searches when the mission is uncertain or `truth` is given; without
-    `truth` one is drawn from the estimates (`bee_gcs.truth`). The planner
-    (`planner`, else `make_planner(algorithm)`) sees the coverage only, never
-    the truth. With `idle_stop`, the run also ends once no vehicle has moved
-    for that many steps in a row (every planner holds when it has nothing left
-    to do, so the rest of the cap would change nothing). With `stop_at` (a
-    `time.monotonic()` value), RunTimeoutError once a step starts past it.
+    `truth` one is drawn from the estimates (`bee_gcs.truth`). Neither the
+    planner (`planner`, else `make_planner(algorithm)`) nor the end of the run
+    sees the truth: it only scores the run. With `idle_stop`, the run also ends
+    (`stalled`) once no vehicle has moved for that many steps in a row (every
+    planner holds when it has nothing left to do, so the rest of the cap would
+    change nothing). With `stop_at` (a `time.monotonic()` value),
+    RunTimeoutError once a step starts past it.
     """
     rng = np.random.default_rng(seed)
     if planner is None:
@@ -77,6 +81,7 @@ def run_once(
     history = [positions]
     cap = max_steps if max_steps is not None else mission.limits.max_steps
     idle = 0
+    reason = "budget" if searching else ""
     for step in range(1, cap + 1):
         if stop_at is not None and time.monotonic() > stop_at:
             raise RunTimeoutError(step - 1)
@@ -104,11 +109,15 @@ def run_once(
         history.append(positions)
         if keep_posterior and coverage.search is not None:
             posteriors.append(coverage.search)
-        if coverage.all_covered if found is None else found.all_placed:
+        if found is None and coverage.all_covered:
+            break
+        if found is not None and cov.search_done(coverage):
+            reason = cov.search_done(coverage)
             break
         if idle_stop is not None and idle >= idle_stop:
+            reason = "stalled" if searching else reason
             break
-    extra = None if found is None else search_fields(found, coverage)
+    extra = None if found is None else search_fields(found, coverage, reason)
     # The first setpoint goes out at t = 0; there is no connect or take-off before it.
     metrics = run_metrics(
         cov.listed_only(coverage),
@@ -124,6 +133,7 @@ def run_once(
         tracks_xy=np.stack(history),
         found=found,
         searches=tuple(posteriors),
+        stop_reason=reason,
     )
 
 

@@ -9,9 +9,12 @@ standard normals the offset (N(0, sigma^2) per axis, sigma = `sigma_m` in
 cells); an offset that leaves the search area is drawn again (up to 100
 times, then the point is projected into the area). Every estimate consumes its
 draws whether or not it exists, so one estimate's prior does not shift the
-others'. `simulate` draws from `numpy.random.default_rng([seed, TRUTH_STREAM])`,
-a stream of its own: the planner's stream (`default_rng(seed)`) is the same
-as without uncertainty. With every sigma 0 and p_exists 1 the truth is the list.
+others'. With `search.unlisted_expected` U > 0, a Poisson(U) count of
+unlisted hotspots (weight 1) follows, each uniform over the search area
+(uniform over the grid, drawn again until inside). `simulate` draws from
+`numpy.random.default_rng([seed, TRUTH_STREAM])`, a stream of its own: the
+planner's stream (`default_rng(seed)`) is the same as without uncertainty.
+With every sigma 0 and p_exists 1 the truth is the list.
 
 `truth_geojson(truth, mission)` writes what `load_truth` reads (`bee-gcs truth`).
 
@@ -96,6 +99,18 @@ def draw_truth(mission: Mission, rng: np.random.Generator) -> Truth:
             xy.append(point[0])
             weight.append(h.weight)
             estimate.append(j)
+    u = mission.search.unlisted_expected
+    grid_max = np.array([mission.grid.size_x - 1, mission.grid.size_y - 1], dtype=np.float64)
+    for _ in range(int(rng.poisson(u)) if u > 0.0 else 0):
+        for _ in range(_REDRAWS):
+            candidate = rng.uniform(0.0, 1.0, (1, 2)) * grid_max
+            if area.contains(candidate)[0]:
+                break
+        else:
+            candidate = area.project(candidate)
+        xy.append(candidate[0])
+        weight.append(1.0)
+        estimate.append(-1)
     return Truth(
         xy=np.asarray(xy, dtype=np.float64).reshape(-1, 2),
         weight=np.asarray(weight, dtype=np.float64),

@@ -177,6 +177,9 @@ class Flight:
         self.paused = False
         self.status = "completed"
         self.reason = ""
+        # Why a searching survey ended (confident, all_found, budget, stalled; '' until it did;
+        # operator when the operator ended it first): runs[].stop_reason.
+        self.stop_reason = ""
         self.end_phase = ""
         self.hard_abort = False
         self.airborne_t_s: float | None = None

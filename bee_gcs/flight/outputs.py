@@ -179,6 +179,7 @@ def outcome(f: Flight) -> FlightOutcome:
         search=None if f.coverage.search is None else metrics.search_tally(f.coverage, f.found),
         setpoint_pauses=f.setpoint_pauses,
         setpoint_gap_max_s=f.setpoint_gap_max_s,
+        residual_p=None if f.coverage.search is None else f.coverage.search.residual_p,
     )
 
 
@@ -209,8 +210,13 @@ def write_outputs(f: Flight) -> FlightOutcome:
     }
     if f.bridge is not None:
         extra["mqtt"] = dataclasses.asdict(f.bridge.stats)
-    if f.found is not None:
-        extra.update(metrics.search_fields(f.found, f.coverage))
+    if f.coverage.search is not None:
+        # The survey never ended by itself: the operator ended the flight, or it failed.
+        stop = f.stop_reason or ("operator" if f.abort.is_set() else "failed")
+        if f.found is not None:
+            extra.update(metrics.search_fields(f.found, f.coverage, stop))
+        else:
+            extra.update(metrics.stop_fields(f.coverage, stop))
     run = metrics.run_metrics(
         cov.listed_only(f.coverage),
         f.tracks,

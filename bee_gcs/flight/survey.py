@@ -66,18 +66,22 @@ async def survey(f: Flight, planner: Planner) -> SurveyEnd:
             if m.role == "plan" and m.link.state.position_t_s is not None
         )
         active = np.array([m.role == "plan" for m in f.members])
-        if f.found is not None and f.found.all_placed:
-            return SurveyEnd("completed", "every true hotspot has a sensor")
-        if f.found is None and f.coverage.all_covered:
+        search = f.coverage.search
+        if search is None and f.coverage.all_covered:
             return SurveyEnd("completed", "all hotspots covered")
+        # A search ends by its own posterior, never by a truth the ground may hold.
+        done = cov.search_done(f.coverage)
+        if done:
+            why = _DONE_WHY[done].format(p=search.residual_p if search else 0.0)
+            return _ended(f, done, SurveyEnd("completed", why))
         if now_s - start_s >= limits.max_flight_time_s:
-            return SurveyEnd(
-                "time limit", f"flight time limit ({limits.max_flight_time_s:g} s) reached"
-            )
+            why = f"flight time limit ({limits.max_flight_time_s:g} s) reached"
+            return _ended(f, "budget", SurveyEnd("time limit", why))
         if f.step >= limits.max_steps:
-            return SurveyEnd("step limit", f"step limit ({limits.max_steps}) reached")
+            why = f"step limit ({limits.max_steps}) reached"
+            return _ended(f, "budget", SurveyEnd("step limit", why))
         if not active.any():
-            return _no_vehicle_left(f)
+            return _ended(f, "budget", _no_vehicle_left(f))
         reached = np.linalg.norm(positions - setpoints, axis=1) <= _REACHED_CELLS
         if f.paused:
             continue  # holding where the pause found them
@@ -92,7 +96,7 @@ async def survey(f: Flight, planner: Planner) -> SurveyEnd:
             covered_at_plan = f.coverage.n_covered
             stalled = _watch_progress(f, before, setpoints, reached, active, now_s, progressed)
             if stalled:
-                return SurveyEnd("stalled", stalled)
+                return _ended(f, "stalled", SurveyEnd("stalled", stalled))
 
 
 def _no_vehicle_left(f: Flight) -> SurveyEnd:
@@ -100,6 +104,19 @@ def _no_vehicle_left(f: Flight) -> SurveyEnd:
     if f.members and all(any(BATTERY_NOTE in why for why in m.failsafes) for m in f.members):
         return SurveyEnd("battery", "no vehicle left in the plan: every one at its battery reserve")
     return SurveyEnd("no vehicle left", "no vehicle left in the plan")
+
+
+_DONE_WHY = {
+    "all_found": "every hotspot found: none can remain",
+    "confident": "confident: P(a hotspot remains undetected) = {p:.3g}",
+}
+
+
+def _ended(f: Flight, stop_reason: str, end: SurveyEnd) -> SurveyEnd:
+    """The survey's end; when searching, its stop_reason is noted (runs[].stop_reason)."""
+    if f.coverage.search is not None:
+        f.stop_reason = stop_reason
+    return end
 
 
 async def _plan(

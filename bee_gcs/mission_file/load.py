@@ -98,8 +98,12 @@ def _hotspots(
     else:
         entries = list(geojson_entries(p.parent / m.hotspots_file, origin, grid, problems))
     hotspots = checked_hotspots(entries, problems, in_grid)
-    if not entries and not problems.found:
-        problems.add("hotspots", "a mission needs at least one hotspot (got none)")
+    if not entries and not problems.found and m.search.unlisted_expected <= 0.0:
+        # With hotspots expected that nobody listed, an empty list is a pure search of the area.
+        problems.add(
+            "hotspots",
+            "a mission needs at least one hotspot, or search.unlisted_expected > 0 (got none)",
+        )
     return hotspots
 
 

@@ -160,7 +160,8 @@ class SearchPlanner:
     def _release(self, live: BoolArray, active: BoolArray) -> None:
         """Bees whose source was resolved or abandoned, or who left the plan, are routed again."""
         working = self._mode == _WORK
-        lapsed = working & ~live[np.maximum(self._source, 0)]
+        # Working bees have a source (>= 0); the appended False only keeps the index in range.
+        lapsed = working & ~np.append(live, False)[self._source]
         # Scouts are routed again every step: a detection to place takes them off scouting.
         back = lapsed | ~active | (self._mode == _SCOUT)
         self._mode[back] = _ROUTE

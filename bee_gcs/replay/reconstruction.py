@@ -6,8 +6,9 @@ covered events out. docs/REPLAY.md states which samples count and why.
 
 Given a truth (`replay --truth`), the same tracks also find and place the true
 hotspots through `found.advance`, exactly as `simulate` does: a detection
-becomes a row of the coverage (`coverage.with_detection`), and the accounting
-ends when every true hotspot has its sensor.
+becomes a row of the coverage (`coverage.with_detection`). A search's
+accounting ends where fly's survey does: once its stopping rule holds
+(`coverage.search_done`), whatever the truth.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ class Reconstruction:
         self.survey_start_s: float | None = None
         self.all_surveying_s: float | None = None  # the first tick with every vehicle up
         self.covered_events: list[tuple[float, int, int]] = []  # (t_s, hotspot, sysid)
+        self.stop_reason = ""  # searching: the stopping rule's reason once the log met it
 
     def add_vehicle(self, sysid: int) -> int:
         """A new vehicle, not yet placed; its coverage index."""
@@ -98,7 +100,7 @@ class Reconstruction:
     def _account(self, t_s: float, ends: np.ndarray, surveying: np.ndarray) -> None:
         """One tick of fly's `_account`: each vehicle's segment since the last tick.
 
-        Once every hotspot is covered (with a truth: every true one has its sensor)
+        Once every hotspot is covered (searching: once the stopping rule holds)
         nothing more is accounted: there fly's survey ends.
         """
         finite = np.all(np.isfinite(ends), axis=1)
@@ -128,8 +130,11 @@ class Reconstruction:
         self.positions = np.where(finite[:, None], ends, self.positions)
 
     def _done(self) -> bool:
-        if self.found is not None:
-            return self.found.truth.count > 0 and self.found.all_placed
+        if self.coverage.search is not None:
+            # Before the first survey sample nothing was searched, whatever the prior says.
+            if self.survey_start_s is not None and not self.stop_reason:
+                self.stop_reason = cov.search_done(self.coverage)
+            return bool(self.stop_reason)
         return self.coverage.all_covered and self.coverage.n_hotspots > 0
 
     def _find(

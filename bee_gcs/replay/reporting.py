@@ -127,9 +127,13 @@ def run_metrics(state: LogReplay, source: dict[str, Any]) -> metrics.RunMetrics:
         "ignored_sysids": {str(k): n for k, n in sorted(state.ignored_sysids.items())},
     }
     found = state.swarm.found
+    # The log says nothing of why fly ended: only that the tracks met the stopping rule.
+    stop = state.swarm.stop_reason or "unknown"
     if found is not None:
-        extra |= metrics.search_fields(found, full)
+        extra |= metrics.search_fields(found, full, stop)
         extra["true_hotspots"] = _true_hotspots(state, found)
+    elif full.search is not None:
+        extra |= metrics.stop_fields(full, stop)
     return metrics.run_metrics(
         c,
         tracks,

@@ -140,7 +140,11 @@ def test_a_detection_resolves_the_estimate_it_most_probably_is() -> None:
     found = cov.with_detection(state, 12.0, 21.0)
     assert found.search is not None
     assert found.search.est_resolved.tolist() == [True, False]
-    assert found.search.unfound[0] == 0.0
+    # By Bayes, not by fiat: it is estimate 0's hotspot against one unlisted hotspot anywhere
+    # (1 in 1600 cells); if it is not, estimate 0 is still real and unfound.
+    density = np.exp(-0.5 * 5.0 / 9.0) / (2.0 * np.pi * 9.0)
+    assert found.search.unfound[0] == pytest.approx(1.0 - density / (density + 1.0 / 1600), 1e-3)
+    assert found.search.unfound[1] == pytest.approx(1.0)
     assert found.n_hotspots == 3 and found.search.row_detection.tolist() == [False, False, True]
     assert found.weights[2] == 2.0
     far = cov.with_detection(found, 35.0, 2.0)
@@ -250,23 +254,23 @@ def test_simulate_truth_flag_writes_the_search_fields_and_the_posterior(tmp_path
 
     src = Path(__file__).resolve().parents[2] / "missions" / "paper-20-hotspots.yaml"
     text = re.sub(r"(\{x: [^}]*)weight: ", r"\1sigma_m: 20, weight: ", src.read_text("utf-8"))
+    text += "search: {unlisted_expected: 1, confidence: 0.99}\n"
     mission_path = tmp_path / "m.yaml"
     mission_path.write_text(text, encoding="utf-8")
     mission = load_mission(mission_path)
-    h = mission.hotspots
-    truth = _truth_file(
-        tmp_path / "truth.geojson",
-        mission,
-        [_point(mission, h[0].x + 1.0, h[0].y, estimate=0), _point(mission, 90.0, 95.0)],
-    )
+    points = [_point(mission, h.x + 1.0, h.y, estimate=j) for j, h in enumerate(mission.hotspots)]
+    truth = _truth_file(tmp_path / "truth.geojson", mission, [*points, _point(mission, 90.0, 95.0)])
     out, png = tmp_path / "out.json", tmp_path / "heat.png"
     argv = ["simulate", str(mission_path), "--truth", str(truth), "--json", str(out)]
     argv += ["--algorithm", "abc-search"]
     assert main([*argv, "--heatmap", str(png), "--max-steps", "400"]) == 0
     doc = json.loads(out.read_text())
     run = doc["runs"][0]
-    assert run["n_true"] == 2 and run["placed"] == 2 and run["unlisted_found"] == 1
+    assert run["n_true"] == 21 and run["placed"] == 21 and run["unlisted_found"] == 1
     assert run["n_hotspots"] == 20
+    # The survey ended by its own posterior (an unlisted hotspot may remain), not by the truth.
+    assert run["stop_reason"] == "confident" and run["true_abandoned"] == 0
+    assert 0.0 < run["residual_p"] < 0.01
     assert doc["summary"]["placed_all"] == 1
     assert (tmp_path / "heat.posterior.png").read_bytes()[:4] == b"\x89PNG"
 
