@@ -244,15 +244,18 @@ def attribute(search: SearchState, z: FloatArray) -> tuple[int, FloatArray]:
     """The estimate a detection at z is most probably (-1: an unlisted hotspot), and each
     estimate's updated existence prior.
 
-    By Bayes, the detection is estimate j's hotspot with probability w_j in
-    proportion to P(j real and unfound) times j's posterior density at z, that
-    is p_j / (1 - p_j + p_j S_j) times its prior Gaussian at z (the passes over z
-    scale every hypothesis alike), against an unlisted hotspot's
-    max(unlisted_expected, 1) per cell (at least one, so that a detection no
-    estimate explains stays unlisted). No hypothesis is thrown away: each
-    estimate's P(real and unfound) becomes (1 - w_j) of what it was, written
-    back as the existence prior that gives it, so two estimates close together
-    both stay searched until the evidence says otherwise.
+    A detection no open estimate explains better than an unlisted hotspot
+    would (max(unlisted_expected, 1) spread over the cells: at least one, so
+    that a find far from every estimate stays unlisted whatever the mission
+    expected) is unlisted and changes no estimate. Otherwise, by Bayes, it is
+    estimate j's hotspot with probability w_j in proportion to P(j real and
+    unfound) times j's posterior density at z, that is p_j / (1 - p_j + p_j
+    S_j) times its prior Gaussian at z (the passes over z scale every
+    hypothesis alike), against `unlisted_expected` per cell for an unlisted
+    one. No hypothesis is thrown away: each estimate's P(real and unfound)
+    becomes (1 - w_j) of what it was, written back as the existence prior that
+    gives it, so two estimates close together both stay searched until the
+    evidence says which was found.
     """
     k = search.est_xy.shape[0]
     p = search.est_p_exists
@@ -263,15 +266,17 @@ def attribute(search: SearchState, z: FloatArray) -> tuple[int, FloatArray]:
     d_sq = np.sum((search.est_xy - z) ** 2, axis=1)
     density = np.exp(-0.5 * d_sq / sigma**2) / (2.0 * np.pi * sigma**2)
     score = search.scale() * density
-    unlisted = max(search.unlisted_expected, 1.0) / max(1, int(np.count_nonzero(search.in_area)))
-    w = score / (float(score.sum()) + unlisted)
+    cells = max(1, int(np.count_nonzero(search.in_area)))
+    open_score = np.where(search.est_resolved, 0.0, score)
+    best = int(np.argmax(open_score))
+    if open_score[best] <= max(search.unlisted_expected, 1.0) / cells:
+        return -1, p
+    w = score / (float(score.sum()) + search.unlisted_expected / cells)
     before = search.unfound
     after = (1.0 - w) * before
     left = search.left()
     with np.errstate(invalid="ignore", divide="ignore"):
         odds = after / ((1.0 - after) * left)
         updated = np.where(after >= before, p, np.nan_to_num(odds / (1.0 + odds), nan=0.0))
-    open_score = np.where(search.est_resolved, 0.0, score)
-    best = int(np.argmax(open_score))
-    est = best if open_score[best] > unlisted else -1
+    est = best
     return est, np.clip(updated, 0.0, 1.0)

@@ -92,6 +92,9 @@ def frame(
         if search is None
         else _tally(coverage, found)
     )
+    if search is not None:
+        # The stopping rule's measure: the survey ends once it is below 1 - confidence.
+        doc["coverage"]["residual_p"] = float(f"{search.residual_p:.4g}")
     doc["detections"] = [] if search is None else _latlon(mission, search.detections_xy)
     if heat:
         doc["heat"] = heat_layer(coverage.visits)

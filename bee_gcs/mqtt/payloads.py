@@ -131,6 +131,8 @@ class CoverageSnapshot:
     weighted_covered: float
     weighted_total: float
     elapsed_s: float  # mission seconds since the survey (or the flight) started
+    # Searching: P(a hotspot remains undetected), the stopping rule's measure (issue 19).
+    residual_p: float | None = None
 
     @classmethod
     def of(cls, state: CoverageState, *, elapsed_s: float) -> CoverageSnapshot:
@@ -140,6 +142,7 @@ class CoverageSnapshot:
             weighted_covered=state.weighted_covered,
             weighted_total=float(state.weights.sum()),
             elapsed_s=elapsed_s,
+            residual_p=None if state.search is None else state.search.residual_p,
         )
 
 
@@ -236,6 +239,8 @@ def coverage_payload(c: CoverageSnapshot, *, t_s: float, wall_s: float) -> bytes
             "weighted_covered": _round(c.weighted_covered, 4),
             "weighted_total": _round(c.weighted_total, 4),
             "elapsed_s": _round(c.elapsed_s, 3),
+            # Only when searching, so a non-searching flight's payload is what it was.
+            **({} if c.residual_p is None else {"residual_p": float(f"{c.residual_p:.4g}")}),
         }
     )
 

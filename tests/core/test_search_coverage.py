@@ -140,16 +140,31 @@ def test_a_detection_resolves_the_estimate_it_most_probably_is() -> None:
     found = cov.with_detection(state, 12.0, 21.0)
     assert found.search is not None
     assert found.search.est_resolved.tolist() == [True, False]
-    # By Bayes, not by fiat: it is estimate 0's hotspot against one unlisted hotspot anywhere
-    # (1 in 1600 cells); if it is not, estimate 0 is still real and unfound.
-    density = np.exp(-0.5 * 5.0 / 9.0) / (2.0 * np.pi * 9.0)
-    assert found.search.unfound[0] == pytest.approx(1.0 - density / (density + 1.0 / 1600), 1e-3)
+    # No hotspot nobody listed is expected and estimate 1 is far: it is estimate 0's.
+    assert found.search.unfound[0] == pytest.approx(0.0, abs=1e-9)
     assert found.search.unfound[1] == pytest.approx(1.0)
     assert found.n_hotspots == 3 and found.search.row_detection.tolist() == [False, False, True]
     assert found.weights[2] == 2.0
     far = cov.with_detection(found, 35.0, 2.0)
     assert far.search is not None and far.search.detections_estimate.tolist() == [0, -1]
     assert cov.listed_only(far).n_hotspots == 2
+
+
+def test_a_detection_between_two_estimates_leaves_both_searched_by_bayes() -> None:
+    # Two real estimates 6 cells apart and a find half-way: either may be it. The old rule
+    # declared the likelier found, and the other's hotspot went unsearched if it was the other.
+    mission = replace(
+        _mission(),
+        hotspots=(Hotspot(10.0, 20.0, sigma_m=30.0), Hotspot(16.0, 20.0, sigma_m=30.0)),
+    )
+    found = cov.with_detection(cov.for_mission(mission), 12.9, 20.0)
+    assert found.search is not None
+    unfound = found.search.unfound
+    assert found.search.est_resolved.tolist() == [True, False]
+    # w is 0.47 / 0.53 for the likelier: what remains of each is 1 - w, and one is surely left.
+    assert unfound.sum() == pytest.approx(1.0, abs=1e-6)
+    assert 0.4 < unfound[0] < 0.5 < unfound[1] < 0.6
+    assert found.search.residual_p == pytest.approx(1.0 - np.prod(1.0 - unfound))
 
 
 def test_truth_drawing_is_reproducible_by_seed_and_follows_the_prior() -> None:

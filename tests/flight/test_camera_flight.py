@@ -78,7 +78,7 @@ async def test_the_paper_mission_with_sigma_30_m_by_the_stubs_cameras(tmp_path: 
     outcome = await asyncio.wait_for(fly(mission, options), timeout=300.0)
     assert outcome.status == "completed", outcome
     (run,) = read_metrics(out)["runs"]
-    assert run["reason"] == "every true hotspot has a sensor"
+    assert run["stop_reason"] in ("all_found", "confident") and run["true_abandoned"] == 0
     assert run["n_true"] == run["found"] == run["placed"] == 20
     # Found by the cameras (every vehicle's HEARTBEAT heard), not by the ground's model.
     assert run["camera"]["vehicles"] == [1, 2, 3, 4, 5]

@@ -49,7 +49,9 @@ async def test_the_paper_mission_with_sigma_30_m_places_every_true_hotspot(tmp_p
         outcome = await asyncio.wait_for(fly(mission, options), timeout=240.0)
     assert outcome.status == "completed", outcome
     (run,) = read_metrics(tmp_path)["runs"]
-    assert run["reason"] == "every true hotspot has a sensor"
+    # It ends by its own posterior: every estimate found, nothing can remain.
+    assert run["stop_reason"] in ("all_found", "confident") and run["residual_p"] < 0.05
+    assert run["true_abandoned"] == 0
     assert run["n_true"] == run["found"] == run["placed"] == 20
     assert run["steps_to_place_all"] is not None and run["time_to_place_all_s"] > 0
     assert run["n_hotspots"] == 20  # the listed estimates, as without a truth

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +12,7 @@ import pytest
 
 from bee_gcs.cli import main
 from bee_gcs.geo import cell_to_wgs84
-from bee_gcs.mission import Mission
+from bee_gcs.mission import Mission, SearchGoal
 from bee_gcs.replay import ReplayOptions, replay
 
 from .logs import two_vehicle_flight
@@ -80,17 +81,32 @@ async def test_a_moved_an_unlisted_and_an_unflown_true_hotspot(
         {"x": 8, "y": 15, "estimate": None},  # nobody listed it; vehicle 2 flies over it
         {"x": 3, "y": 10, "estimate": None},  # 5 cells from both lines: never seen
     ]
-    run = await _run(
-        tmp_path, hand_mission, write_truth(tmp_path / "t.geojson", hand_mission, points)
-    )
+    # The experts say they may have missed one: the short flight never becomes sure.
+    mission = replace(hand_mission, search=SearchGoal(unlisted_expected=1.0, confidence=0.99))
+    run = await _run(tmp_path, mission, write_truth(tmp_path / "t.geojson", mission, points))
     assert (run["n_true"], run["found"], run["placed"], run["unlisted_found"]) == (4, 3, 3, 1)
     found = [(h["found_by"], h["placed_by"]) for h in run["true_hotspots"]]
     assert found == [(1, 1), (1, 1), (2, 2), (None, None)]
     # Vehicle 1 reaches x = 11 (within 1.5 cells of (12, 6)) at the sample of t = 11.5.
     assert run["true_hotspots"][1]["found_t_s"] == pytest.approx(12.0)
     assert run["time_to_place_all_s"] is None and run["steps_to_place_all"] is None
-    # Accounting did not stop when the listed hotspots were covered: the truth was not done.
+    # Accounting did not stop when the listed hotspots were covered: the search was not done.
     assert run["path_length_m"] == pytest.approx([190.0, 190.0], abs=0.05)
+    assert run["stop_reason"] == "unknown" and run["residual_p"] > 0.01
+
+
+async def test_the_accounting_ends_where_the_stopping_rule_holds_whatever_the_truth(
+    tmp_path: Path, hand_mission: Mission
+) -> None:
+    # The list says exact and real; the truth has estimate 1 two cells off, beyond a perfect
+    # camera's footprint. Once every exact position was passed the mission's own model says
+    # nothing can remain, and fly's survey would have ended there: so does replay's accounting.
+    points = [{"x": 5, "y": 5, "estimate": 0}, {"x": 12, "y": 6, "estimate": 1}]
+    run = await _run(
+        tmp_path, hand_mission, write_truth(tmp_path / "t.geojson", hand_mission, points)
+    )
+    assert run["stop_reason"] == "all_found" and run["residual_p"] == 0.0
+    assert run["found"] < run["n_true"] and run["true_abandoned"] == run["n_true"] - run["found"]
 
 
 async def test_without_truth_nothing_of_it_appears(tmp_path: Path, hand_mission: Mission) -> None:

@@ -199,8 +199,10 @@
       chip.title = "hotspots a vehicle has passed over (sensor placed)";
       return;
     }
-    // A search: counted as fly's closing line counts it, never estimates plus detections.
-    chip.textContent = coverage.text;
+    // A search: counted as fly's closing line counts it, never estimates plus detections;
+    // and how likely a hotspot still hides (the survey ends below 1 - confidence).
+    const residual = coverage.residual_p === undefined ? "" : `; residual ${(100 * coverage.residual_p).toPrecision(2)} %`;
+    chip.textContent = coverage.text + residual;
     chip.title = coverage.n_true === null
       ? "hotspots the cameras detected, those with a sensor, and the experts' estimates resolved (a detection attributed, or given up)"
       : "true hotspots with a sensor and found, and the experts' estimates resolved (a detection attributed, or given up)";
