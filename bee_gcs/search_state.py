@@ -44,7 +44,7 @@ class SearchState:
     support_reach: FloatArray  # (P,) a pass this close rules the point's square out
     support_left: FloatArray  # (P,) prior mass times (1 - p_detect)^passes
     support_in_view: BoolArray  # (n, P) in a vehicle's footprint on its last segment
-    passes: IntArray  # (size_y, size_x) passes over each cell centre
+    passes: IntArray  # (size_y, size_x) passes over each whole cell (cell_passes)
     cell_in_view: BoolArray  # (n, size_y, size_x)
     in_area: BoolArray  # (size_y, size_x) cell centres inside the search area
     detect_radius: float  # cells
@@ -83,7 +83,7 @@ class SearchState:
         """(size_y, size_x): probability a listed hotspot is in the cell and still unfound.
 
         Each estimate's Gaussian evaluated at the cell centres (an exact one in
-        its nearest cell), times (1 - p_detect)^(passes over the centre), scaled
+        its nearest cell), times (1 - p_detect)^(passes over the cell), scaled
         by its posterior: a picture of the same posterior as the support points.
         """
         size_y, size_x = self.passes.shape
@@ -216,7 +216,14 @@ def look(search: SearchState, starts: FloatArray, ends: FloatArray, mask: BoolAr
 def cell_passes(
     search: SearchState, starts: FloatArray, ends: FloatArray, mask: BoolArray
 ) -> tuple[IntArray, BoolArray]:
-    """Passes over cell centres, computed in each segment's bounding box only."""
+    """Passes over cells, computed in each segment's bounding box only.
+
+    A footprint passes over a cell when it covers the whole 1 x 1 square: its
+    four corners are within the radius of the segment (the footprint swept
+    along a segment is convex). A centre within the radius is not enough: a
+    hotspot in the cell's corner could lie outside, and the unlisted prior
+    (`unlisted_grid`) would be written off where the camera did not look.
+    """
     passes = search.passes.copy()
     in_view = search.cell_in_view
     if in_view.shape[0] != starts.shape[0]:
@@ -232,9 +239,13 @@ def cell_passes(
         y1 = min(size_y - 1, int(np.ceil(max(s[0, 1], e[0, 1]) + r)))
         if x1 < x0 or y1 < y0:
             continue
-        gy, gx = np.mgrid[y0 : y1 + 1, x0 : x1 + 1]
-        pts = np.column_stack((gx.ravel(), gy.ravel())).astype(np.float64)
-        seen = (posterior.segment_distances(s, e, pts)[0] <= r).reshape(gy.shape)
+        # The corners of cells x0..x1, y0..y1: a lattice of half-integers one wider each way,
+        # clipped to the grid's centres (no hotspot lies beyond the outermost ones).
+        gy, gx = np.mgrid[y0 : y1 + 2, x0 : x1 + 2].astype(np.float64) - 0.5
+        gx, gy = np.clip(gx, 0.0, size_x - 1.0), np.clip(gy, 0.0, size_y - 1.0)
+        pts = np.column_stack((gx.ravel(), gy.ravel()))
+        ok = (posterior.segment_distances(s, e, pts)[0] <= r).reshape(gy.shape)
+        seen = ok[:-1, :-1] & ok[1:, :-1] & ok[:-1, 1:] & ok[1:, 1:]
         seen_all[i, y0 : y1 + 1, x0 : x1 + 1] = seen
         passes[y0 : y1 + 1, x0 : x1 + 1] += seen & ~in_view[i, y0 : y1 + 1, x0 : x1 + 1]
     return passes, seen_all

@@ -201,6 +201,9 @@ def _account(f: Flight, positions: np.ndarray, now_s: float) -> None:
         # Steps in the metrics are nominal step periods since the first survey sample,
         # as in replay (and as the unit of time in simulate); re-plans are `planning_steps`.
         step = 1 + int((now_s - f.first_survey_sample_s) // f.mission.step_period_s)
+        # The cameras' finds first: this tick's segment may place a sensor at them, for the
+        # truth's accounting as for the coverage's detection rows (the survey may end on it).
+        detections.take_camera(f, step)
         if f.found is not None and f.coverage.search is not None:
             # The detector model runs for the vehicles whose camera we have not heard.
             cameras = np.array([m.sysid in f.router.camera.cameras for m in f.members])
@@ -221,7 +224,6 @@ def _account(f: Flight, positions: np.ndarray, now_s: float) -> None:
                 by = f.members[int(f.found.found_by[i])].sysid
                 x, y = f.found.truth.xy[i].tolist()
                 detections.detected(f, x, y, source=f"vehicle {by} (ground model)", sysid=by)
-        detections.take_camera(f, step)
         before = f.coverage.covered
         f.coverage = cov.advance(
             f.coverage, starts, positions, t_s=now_s, step=step, active=surveying
