@@ -15,7 +15,7 @@ from bee_gcs import found as fnd
 from bee_gcs import posterior
 from bee_gcs.errors import MissionError
 from bee_gcs.geo import cell_to_wgs84
-from bee_gcs.mission import Grid, Hotspot, Mission, Sensing, Vehicles
+from bee_gcs.mission import Grid, Hotspot, Mission, SearchGoal, Sensing, Vehicles
 from bee_gcs.search_state import is_uncertain
 from bee_gcs.simulate import run_once
 from bee_gcs.truth import Truth, draw_truth, listed_truth, load_truth, truth_rng
@@ -328,3 +328,28 @@ def test_a_vehicle_with_a_camera_finds_by_its_reports_not_by_the_model() -> None
     assert k == 0 and again.found_by[0] == 0 and again.found_t_s[0] == 2.0
     far, k = fnd.with_find(state, np.array([20.0, 20.0]), within=3.0, vehicle=0, t_s=3.0, step=3)
     assert k == -1 and far is state
+
+
+def test_a_pass_rules_out_a_cell_only_when_the_footprint_covers_all_of_it() -> None:
+    # A segment along y = 20 with a 3-cell footprint: rows 18..22 have their far corners 2.5
+    # away and are passed; rows 17 and 23 have their centres 3 away, in the footprint, but
+    # their far corners 3.5 away: a hotspot there could be unseen, so they are not passed.
+    state = cov.for_mission(_mission())
+    moved = cov.advance(state, np.array([[5.0, 20.0]]), np.array([[35.0, 20.0]]), t_s=1, step=1)
+    assert moved.search is not None
+    passes = moved.search.passes[:, 20]
+    assert passes[18:23].tolist() == [1, 1, 1, 1, 1]
+    assert passes[17] == passes[23] == 0  # centres 3 away: in the footprint, corners not
+
+
+def test_an_unlisted_hotspot_is_expected_where_the_camera_has_not_covered_a_cell() -> None:
+    mission = replace(_mission(), search=SearchGoal(unlisted_expected=2.0, confidence=0.9))
+    state = cov.for_mission(mission)
+    assert state.search is not None
+    assert state.search.unlisted_left == pytest.approx(2.0)
+    # Nothing found yet and two real estimates: a hotspot surely remains.
+    assert state.search.residual_p == pytest.approx(1.0)
+    moved = cov.advance(state, np.array([[0.0, 2.0]]), np.array([[39.0, 2.0]]), t_s=1, step=1)
+    assert moved.search is not None
+    # Rows 0..4 of 40 are covered with a perfect camera: an eighth of the prior is gone.
+    assert moved.search.unlisted_left == pytest.approx(2.0 * 35.0 / 40.0)
