@@ -13,7 +13,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from bee_gcs.errors import MissionError
-from bee_gcs.mission import Battery, Payload, Sensing, Servo
+from bee_gcs.mission import Battery, Payload, SearchGoal, Sensing, Servo
 from bee_gcs.mission_file import load_mission, sizes
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -30,7 +30,8 @@ def _a_16_gib_machine(monkeypatch: pytest.MonkeyPatch) -> None:
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
 def test_every_example_mission_loads(path: Path) -> None:
     mission = load_mission(path)
-    assert mission.hotspots
+    # A pure search lists none: it expects hotspots nobody listed.
+    assert mission.hotspots or mission.search.unlisted_expected > 0
     assert mission.vehicles.count >= 1
 
 
@@ -237,8 +238,12 @@ def test_a_mission_without_the_new_keys_means_what_it_meant(path: Path) -> None:
     if path.stem == "search-uncertain":
         assert mission.search_area is not None and mission.sensing.p_detect < 1
         return
+    if path.stem == "pure-search":
+        assert not mission.hotspots and mission.search.unlisted_expected == 2
+        return
     assert mission.search_area is None
     assert mission.sensing == Sensing()
+    assert mission.search == SearchGoal()
     assert all(h.sigma_m == 0 and h.p_exists == 1 for h in mission.hotspots)
 
 
