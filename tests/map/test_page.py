@@ -227,7 +227,11 @@ def test_the_top_bar_counts_a_search_as_the_closing_line_does(
     ):
         open_page(server, page)
         bar = js(page, "return document.getElementById('coverage').textContent")
+        residual = js(page, "return document.getElementById('residual').textContent")
         screenshot(page, f"page-top-bar-truth-{with_truth}")
+    # Beside the count, how likely a hotspot still hides (the stopping rule's measure): 18
+    # estimates real and unfound, so surely one.
+    assert still["coverage"]["residual_p"] == 1.0 and residual == "residual 100 %", residual
     # 20 estimates and 2 detections are 22 rows: never a count of them.
     assert bar == closing, (bar, closing)
     assert bar.startswith(expected) and "22" not in bar

@@ -200,9 +200,14 @@
       return;
     }
     // A search: counted as fly's closing line counts it, never estimates plus detections;
-    // and how likely a hotspot still hides (the survey ends below 1 - confidence).
-    const residual = coverage.residual_p === undefined ? "" : `; residual ${(100 * coverage.residual_p).toPrecision(2)} %`;
-    chip.textContent = coverage.text + residual;
+    // beside it, how likely a hotspot still hides (the survey ends below 1 - confidence).
+    chip.textContent = coverage.text;
+    if (coverage.residual_p !== undefined) {
+      const residual = el("residual");
+      residual.hidden = false;
+      const pct = 100 * coverage.residual_p;
+      residual.textContent = `residual ${pct >= 10 ? pct.toFixed(0) : pct.toPrecision(2)} %`;
+    }
     chip.title = coverage.n_true === null
       ? "hotspots the cameras detected, those with a sensor, and the experts' estimates resolved (a detection attributed, or given up)"
       : "true hotspots with a sensor and found, and the experts' estimates resolved (a detection attributed, or given up)";
