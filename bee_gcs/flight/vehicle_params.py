@@ -13,9 +13,11 @@ fence) adds its own function there. docs/FLY.md shows the same tables. Pure: no 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from bee_gcs.fence import return_bands
 from bee_gcs.mission import Mission
 from bee_gcs.model import Autopilot
 
@@ -60,7 +62,10 @@ def one_of(name: str, choices: dict[int, str], *, set_to: int, why: str) -> Need
 
 
 def exactly(name: str, value: float, *, why: str) -> Need:
-    return Need(name, value, f"{value:g}", why, lambda held: held == value)
+    # To a thousandth: a float parameter comes back at float32 precision.
+    return Need(
+        name, value, f"{value:g}", why, lambda held: math.isclose(held, value, abs_tol=1e-3)
+    )
 
 
 def at_most(name: str, limit: float, *, set_to: float | None = None, why: str) -> Need:
@@ -74,14 +79,15 @@ def at_most(name: str, limit: float, *, set_to: float | None = None, why: str) -
     )
 
 
-def at_least(name: str, floor: float, *, why: str) -> Need:
-    return Need(name, floor, f"at least {floor:g}", why, lambda held: held >= floor)
-
-
 _LOST = "our link lost (we died, say): it comes home by itself"
+_BAND = "its own return altitude band (fence.return_bands): no two come home at one height"
 
 
-def _ardupilot(mission: Mission, _slot: Slot) -> list[Need]:
+def _band_m(mission: Mission, slot: Slot) -> float:
+    return return_bands(mission, mission.vehicles.count)[slot.index]
+
+
+def _ardupilot(mission: Mission, slot: Slot) -> list[Need]:
     s = mission.safety
     home = {1: "RTL", 3: "SmartRTL or RTL", 6: "DO_LAND_START or RTL"}
     return [
@@ -104,15 +110,11 @@ def _ardupilot(mission: Mission, _slot: Slot) -> list[Need]:
             set_to=2,
             why="a low battery brings it home, with or without us",
         ),
-        at_least(
-            "RTL_ALT",
-            round(mission.survey_altitude_m * 100),
-            why="centimetres: the way home no lower than the survey flew",
-        ),
+        exactly("RTL_ALT", round(_band_m(mission, slot) * 100), why="centimetres: " + _BAND),
     ]
 
 
-def _px4(mission: Mission, _slot: Slot) -> list[Need]:
+def _px4(mission: Mission, slot: Slot) -> list[Need]:
     s = mission.safety
     rows = [
         one_of("NAV_DLL_ACT", {2: "Return"}, set_to=2, why=_LOST),
@@ -130,11 +132,7 @@ def _px4(mission: Mission, _slot: Slot) -> list[Need]:
             why="what it does when our setpoints stop: without RC, Position lands it where it is",
         ),
         one_of("GF_ACTION", {3: "Return"}, set_to=3, why="a fence breach brings it home"),
-        at_least(
-            "RTL_RETURN_ALT",
-            mission.survey_altitude_m,
-            why="metres: the way home no lower than the survey flew",
-        ),
+        exactly("RTL_RETURN_ALT", _band_m(mission, slot), why="metres: " + _BAND),
     ]
     if not s.rc_fitted:
         rows += [

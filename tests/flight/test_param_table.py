@@ -44,9 +44,23 @@ def test_timeouts_follow_gcs_loss_s_and_rc_rows_only_without_rc() -> None:
     assert _table(Autopilot.UNKNOWN) == {}
 
 
+def test_each_vehicle_returns_in_its_own_band() -> None:
+    m = small_mission()  # survey at 30 m, bands one min_separation_m (5 m) apart
+    for autopilot, name, scale in (
+        (Autopilot.ARDUPILOT, "RTL_ALT", 100),
+        (Autopilot.PX4, "RTL_RETURN_ALT", 1),
+    ):
+        got = [
+            {n.name: n for n in vp.needs(m, vp.Slot(autopilot, index=i, sysid=i + 1))}[name]
+            for i in range(3)
+        ]
+        assert [n.set_to for n in got] == [30 * scale, 35 * scale, 40 * scale]
+        assert not got[1].accepts(30 * scale)  # another's band will not do
+
+
 def test_a_later_row_function_replaces_a_row_per_vehicle(monkeypatch: pytest.MonkeyPatch) -> None:
     def band(_m: object, slot: vp.Slot) -> list[vp.Need]:
-        return [vp.at_least("RTL_ALT", 3000 + 500 * slot.index, why="its own band")]
+        return [vp.exactly("RTL_ALT", 6000 + 1000 * slot.index, why="a band of its own")]
 
     monkeypatch.setitem(vp.TABLES, Autopilot.ARDUPILOT, (*vp.TABLES[Autopilot.ARDUPILOT], band))
     m = small_mission()
@@ -54,5 +68,5 @@ def test_a_later_row_function_replaces_a_row_per_vehicle(monkeypatch: pytest.Mon
         {n.name: n for n in vp.needs(m, vp.Slot(Autopilot.ARDUPILOT, index=i, sysid=i + 1))}
         for i in range(2)
     ]
-    assert [r["RTL_ALT"].set_to for r in rows] == [3000, 3500]
+    assert [r["RTL_ALT"].set_to for r in rows] == [6000, 7000]
     assert len(rows[0]) == len(_table(Autopilot.ARDUPILOT))
