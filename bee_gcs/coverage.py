@@ -73,6 +73,9 @@ class CoverageState:
     last_cell: IntArray  # (n, 2) cell (ix, iy) each vehicle was last in, -1 before its first sample
     cover_radius: float
     search: SearchState | None = None  # None: exact estimates, the rows are the hotspots
+    # A payload (issue 20): a row is covered by a sensor's release (`with_release`) only,
+    # never by a pass; `all_covered` is then every hotspot with a sensor released.
+    release_only: bool = False
 
     @property
     def n_hotspots(self) -> int:
@@ -145,6 +148,8 @@ def for_mission(
         cover_radius=mission.cover_radius,
         n_vehicles=n,
     )
+    if mission.vehicles.payload is not None:
+        state = replace(state, release_only=True)
     if not (is_uncertain(mission) if searching is None else searching):
         return state
     return replace(state, search=initial_search(mission, n))
@@ -198,7 +203,7 @@ def advance(
     covered_t_s = state.covered_t_s.copy()
     closest_xy = state.closest_xy.copy()
 
-    open_idx = np.flatnonzero(~covered)
+    open_idx = np.flatnonzero(~covered) if not state.release_only else np.zeros(0, np.int64)
     vehicles = np.flatnonzero(mask)
     if open_idx.size and vehicles.size:
         pts = state.hotspots_xy[open_idx]
@@ -226,6 +231,28 @@ def advance(
         visits=visits,
         last_cell=last_cell,
         search=search,
+    )
+
+
+def with_release(
+    state: CoverageState, row: int, *, vehicle: int, xy: FloatArray, t_s: float, step: int
+) -> CoverageState:
+    """A sensor released by `vehicle` at `xy` (cells) over hotspot `row`: the row is covered,
+    `closest_xy` the drop point. A row covered already is left as it was."""
+    if state.covered[row]:
+        return state
+    covered, covered_by = state.covered.copy(), state.covered_by.copy()
+    covered_step, covered_t_s = state.covered_step.copy(), state.covered_t_s.copy()
+    closest_xy = state.closest_xy.copy()
+    covered[row], covered_by[row], covered_step[row], covered_t_s[row] = True, vehicle, step, t_s
+    closest_xy[row] = np.asarray(xy, dtype=np.float64).reshape(2)
+    return replace(
+        state,
+        covered=covered,
+        covered_by=covered_by,
+        covered_step=covered_step,
+        covered_t_s=covered_t_s,
+        closest_xy=closest_xy,
     )
 
 

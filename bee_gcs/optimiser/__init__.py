@@ -3,7 +3,10 @@
 Every algorithm module exposes `NAME` and a factory
 `make(mission, rng, *, levy_weight: float, params: Mapping[str, float]) -> Planner`
 (`pso.make_levy` for `pso-levy`), imported only when asked for, so one
-module's import error cannot take the others down.
+module's import error cannot take the others down. With `vehicles.payload` or
+`vehicles.battery` set, the planner is wrapped in `sortie_planner` and is a
+`SortiePlanner` (knobs `colony` and `sortie_*` are its own; `colony` goes to the
+wrapped planner too when that has one).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import numpy as np
 
 from bee_gcs.errors import ParamsError
 from bee_gcs.mission import Mission
-from bee_gcs.optimiser.planner import Planner
+from bee_gcs.optimiser.planner import Planner, SortiePlanner
 
 # Name -> (module, factory); the first is the default.
 _FACTORIES = {
@@ -32,7 +35,7 @@ _FACTORIES = {
 ALGORITHMS: tuple[str, ...] = tuple(_FACTORIES)
 DEFAULT_ALGORITHM = ALGORITHMS[0]
 
-__all__ = ["ALGORITHMS", "DEFAULT_ALGORITHM", "Planner", "make_planner"]
+__all__ = ["ALGORITHMS", "DEFAULT_ALGORITHM", "Planner", "SortiePlanner", "make_planner"]
 
 
 def make_planner(
@@ -71,5 +74,18 @@ def make_planner(
             f"set it as algorithm.levy_weight (got {knobs['levy_weight']!r})",
         )
     make = getattr(importlib.import_module(factory[0]), factory[1])
-    planner: Planner = make(mission, rng, levy_weight=float(weight), params=knobs)
-    return planner
+    if mission.vehicles.payload is None and mission.vehicles.battery is None:
+        planner: Planner = make(mission, rng, levy_weight=float(weight), params=knobs)
+        return planner
+    from bee_gcs.optimiser import sortie_planner
+
+    mine, theirs = sortie_planner.knobs_of(knobs)
+    try:
+        inner: Planner = make(mission, rng, levy_weight=float(weight), params=theirs)
+    except ParamsError as exc:
+        # `colony` is the sortie planner's ablation; a wrapped planner without one ignores it.
+        if exc.field != "algorithm.params.colony":
+            raise
+        theirs.pop("colony")
+        inner = make(mission, rng, levy_weight=float(weight), params=theirs)
+    return sortie_planner.make(mission, inner, rng, levy_weight=float(weight), params=mine)

@@ -43,7 +43,7 @@ def build_plan(
         tour.append(here)
         left.remove(here)
     if len(tour) <= _TOUR_2OPT_MAX:
-        tour = _two_opt_tour(tour, d, from_centre)
+        tour = two_opt_tour(tour, d, from_centre)
     runs = _split(tour, d, from_centre, len(vehicles))
     src = Plan([[] for _ in range(n)], [0.0] * n)
     # Each run goes to the vehicle (and is flown from the end) that reaches it soonest overall.
@@ -63,7 +63,7 @@ def build_plan(
     return src
 
 
-def _two_opt_tour(tour: list[int], d: list[list[float]], from_start: list[float]) -> list[int]:
+def two_opt_tour(tour: list[int], d: list[list[float]], from_start: list[float]) -> list[int]:
     """First-improvement 2-opt of an open tour that starts from a fixed point."""
     improved = True
     passes = 0
