@@ -149,7 +149,9 @@ def outcome(f: Flight) -> FlightOutcome:
             # A disarmed multirotor is on the ground, whatever the last (1 Hz)
             # EXTENDED_SYS_STATE still said.
             landed = LandedState.ON_GROUND
-        if f.silent(s):
+        if f.silent(s) and m.role != "down":
+            # Silent in the air: where it is, nobody knows. One seen down while heard is
+            # down, however soon its link went (the stub stops before the outputs).
             landed = LandedState.UNKNOWN
         vehicles.append(
             VehicleOutcome(

@@ -1,6 +1,6 @@
 """The watch's own records, over a real `Flight` and real links, no network: silence
 less our own stalls, a whole swarm falling silent at once at a speedup, our own
-setpoint gaps."""
+setpoint gaps; and what the outcome makes of a vehicle silent at the end."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from bee_gcs.flight.context import Member
+from bee_gcs.flight.outputs import outcome
 from bee_gcs.flight.watch import _record_stream, _swarm_silence_grace
 from bee_gcs.model import GlobalSetpoint
 from tests.flight.helpers import a_flight, small_mission
@@ -62,3 +63,14 @@ def test_gaps_in_our_setpoint_stream_are_ours_only_while_we_mean_to_stream(
     m.link.setpoint = None  # no longer meant to stream
     _record_stream(m, 50.0)
     assert m.lapse_s(50.0, window_s=5.0) == 0.0  # it ended 9.9 s ago, and none goes on
+
+
+def test_a_vehicle_seen_down_stays_down_when_its_link_goes_after(tmp_path: Path) -> None:
+    """The closing line's `N/N vehicles down`: the stub stopping before the outputs are
+    written is no vehicle of unknown whereabouts; a silent one still in the air is."""
+    f = a_flight(tmp_path, speedup=10.0)
+    for m in f.members:
+        heard_at(m, -60.0)  # silent for a minute
+    f.members[0].role, f.members[1].role = "down", "lost"
+    vehicles = outcome(f).vehicles
+    assert [v.landed for v in vehicles] == ["on_ground", "unknown"], vehicles
