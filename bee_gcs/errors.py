@@ -12,7 +12,7 @@ translated where they enter, chained with `from exc`. What each layer raises:
 | link (URLs, transports) | ConnectionUrlError (bad URL), LinkError (cannot open) | 2 / 1 |
 | link (commands, parameters) | CommandRejectedError, CommandTimeoutError, ParamRejectedError | 1 |
 | link (fence, rally plans) | PlanRejectedError, PlanTimeoutError, PlanMismatchError | 1 |
-| link (waits, signing, identity) | LinkTimeoutError, SigningError, SysidConflictError | 1 |
+| link (waits, joining, identity) | LinkTimeoutError, VehicleTypeError, SysidConflictError | 1 |
 | link/tlog, replay | LogError: a log with nothing usable in it | 2 |
 | replay --strict | MissionMismatchError: the log does not fit the mission | 2 |
 | mqtt, map settings | MqttConfigError, MapConfigError: rejected before take-off | 2 |
@@ -211,16 +211,16 @@ class LinkTimeoutError(LinkError, TimeoutError):
         super().__init__(f"vehicle {vehicle_id}: not as awaited within {timeout_s:.3g} s")
 
 
-class SigningError(LinkError):
-    """Signing is on, and a vehicle speaks only MAVLink 1 (signing needs MAVLink 2)."""
+class VehicleTypeError(LinkError):
+    """An autopilot of a type the mission does not fly (its modes are not a multirotor's)."""
 
-    def __init__(self, sysid: int, source: str) -> None:
+    def __init__(self, sysid: int, source: str, type_name: str, allowed: tuple[str, ...]) -> None:
         self.sysid = sysid
         self.source = source
+        self.type_name = type_name
         super().__init__(
-            f"sysid {sysid} on {source} speaks only MAVLink 1, and signing needs MAVLink 2: "
-            "refused (set the vehicle to MAVLink 2, e.g. ArduPilot SERIALn_PROTOCOL 2, "
-            "or fly that link unsigned)"
+            f"sysid {sysid} on {source} is a {type_name}, which this mission does not fly: "
+            f"refused (vehicles.allowed_types is {', '.join(allowed)})"
         )
 
 

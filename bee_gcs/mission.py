@@ -70,6 +70,34 @@ class SearchArea:
     fence: tuple[tuple[float, float], ...] = ()  # the exterior widened by the geofence margin
 
 
+# The vehicles' MAV_TYPEs by name (MAV_TYPE_ in lower case, without the prefix): the
+# multirotors fly by default; another type (whose autopilot has other mode numbers) only
+# when the mission lists it. Never a ground station, gimbal, camera or other peripheral.
+VehicleType = Literal[
+    "quadrotor", "coaxial", "helicopter", "hexarotor", "octorotor", "tricopter",
+    "dodecarotor", "decarotor", "generic_multirotor",
+    "generic", "fixed_wing", "antenna_tracker", "airship", "free_balloon", "rocket",
+    "ground_rover", "surface_boat", "submarine", "flapping_wing", "kite", "parafoil",
+    "vtol_duorotor", "vtol_quadrotor", "vtol_tiltrotor", "vtol_gyrodyne", "ground_quadruped",
+]  # fmt: skip
+# What ArduCopter and PX4's multicopter firmware report for their frames.
+MULTIROTORS: tuple[VehicleType, ...] = (
+    "quadrotor", "hexarotor", "octorotor", "tricopter", "coaxial", "helicopter",
+    "dodecarotor", "decarotor", "generic_multirotor",
+)  # fmt: skip
+# Sysids 1..255 but the ground station's own (0 is the broadcast, never a vehicle).
+MAX_VEHICLES_PER_CONNECTION = 254
+
+
+def too_many_vehicles(count: int, connections: int) -> str:
+    most = MAX_VEHICLES_PER_CONNECTION * connections
+    carry = "1 connection carries" if connections == 1 else f"{connections} connections carry"
+    return (
+        f"more than {MAX_VEHICLES_PER_CONNECTION} vehicles on one connection: "
+        f"{carry} at most {most} (got {count})"
+    )
+
+
 @dataclass(frozen=True)
 class Servo:
     """`release: servo`: MAV_CMD_DO_SET_SERVO of this output to this pulse width."""
@@ -112,6 +140,7 @@ class Vehicles:
     sysids: tuple[int, ...] | None = None  # None: the first `count` sysids heard
     payload: Payload | None = None  # None: nothing is released; a pass places a sensor
     battery: Battery | None = None  # None: the whole job in one flight (limits)
+    allowed_types: Annotated[tuple[VehicleType, ...], MinLen(1)] = MULTIROTORS
 
 
 @dataclass(frozen=True)

@@ -6,8 +6,9 @@ import time
 from dataclasses import dataclass, field
 from enum import Enum
 
-# A vehicle id: its sysid, + this for each vehicle with the same sysid heard before it on
-# another connection, so that two networks' sysid 1 are vehicles 1 and 1001 (link.identity).
+# A vehicle id: its sysid, + this for each earlier connection (in the mission's or --connect's
+# order) with a vehicle of that sysid: two networks' sysid 1 are vehicles 1 and 1001
+# (link.identity).
 CONNECTION_ID_STRIDE = 1000
 
 

@@ -5,13 +5,14 @@ naming the sysid and both sources: nothing has flown, and which of the two
 would obey is a coin toss. In flight that vehicle is quarantined: role
 "quarantined", its setpoint slot emptied, no command sent to it again (not even
 RTL at the end: a command could reach either vehicle), the operator told, and
-its share re-planned to the others like any vehicle out of the plan. A signing
-flight that hears a MAVLink 1-only vehicle stops before take-off the same way.
+its share re-planned to the others like any vehicle out of the plan. An autopilot
+of a type the mission does not fly (`vehicles.allowed_types`) stops the flight
+before take-off the same way; later it is only kept out (the router never admits it).
 """
 
 from __future__ import annotations
 
-from bee_gcs.errors import MissionFailedError, SigningError
+from bee_gcs.errors import MissionFailedError, VehicleTypeError
 from bee_gcs.flight.context import Flight
 from bee_gcs.link.identity import IdentityConflict
 
@@ -29,8 +30,8 @@ async def watch(f: Flight) -> None:
         done = len(f.router.conflicts)
         if _before_takeoff(f):
             try:
-                f.router.check_signing()
-            except SigningError as exc:
+                f.router.check_types()
+            except VehicleTypeError as exc:
                 raise MissionFailedError(f.phase, str(exc)) from None
         await f.router.conflict_heard.wait()
 

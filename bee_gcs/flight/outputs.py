@@ -198,6 +198,7 @@ def write_outputs(f: Flight) -> FlightOutcome:
         "early_planning_steps": f.early_steps,
         "vehicles": [v.to_json() for v in result.vehicles],
         "ignored_sysids": {str(k): v for k, v in f.router.ignored_sysids.items()},
+        "signing_rejected": f.router.signing_rejected.counts(),
         "gcs": _gcs_stats(f),
     }
     camera = f.router.camera

@@ -69,6 +69,7 @@ async def connect(f: Flight) -> str:
         with contextlib.suppress(TimeoutError):  # a tick: one heard may have fallen silent
             async with asyncio.timeout(f.clock.wall_s(tick_s(f))):
                 await f.router.new_vehicle.wait()
+    f.router.fix_vehicle_ids()
     links = sorted(_heard(f), key=lambda link: link.vehicle_id)[:count]
     f.members = [Member(i, link, clock=f.clock, bridge=f.bridge) for i, link in enumerate(links)]
     for m in f.members:
@@ -252,7 +253,11 @@ def waiting_for(f: Flight, phase: str) -> str:
             else f"heard {len(heard)} of {f.mission.vehicles.count} vehicles"
         )
         silent = sorted(v.sysid for v in f.known() if f.silent(v.state))
-        return f"{missing} (heard {heard}{f'; silent since: {silent}' if silent else ''})"
+        rejected = f.router.signing_rejected.describe()
+        return (
+            f"{missing} (heard {heard}{f'; silent since: {silent}' if silent else ''})"
+            f"{f'; {rejected}' if rejected else ''}"
+        )
     parts = []
     for m in f.members:
         s = m.link.state

@@ -21,7 +21,13 @@ from collections.abc import Iterator
 import numpy as np
 
 from bee_gcs.display import Display
-from bee_gcs.errors import AbortedError, ConnectionUrlError, InputError, MissionFailedError
+from bee_gcs.errors import (
+    AbortedError,
+    ConnectionUrlError,
+    InputError,
+    MissionFailedError,
+    ParamsError,
+)
 from bee_gcs.flight import actions, audit, detections, identity, outputs, phases, views
 from bee_gcs.flight.context import Flight, FlyOptions
 from bee_gcs.flight.failsafes import commanded
@@ -30,13 +36,14 @@ from bee_gcs.flight.outputs import FlightOutcome
 from bee_gcs.flight.sitl import SITL_URL, open_sitl
 from bee_gcs.flight.survey import survey
 from bee_gcs.flight.watch import watch
+from bee_gcs.link import codec as mav
 from bee_gcs.link.router import Router, RouterParams
 from bee_gcs.link.signing import signing_key_from
 from bee_gcs.link.tlog import TlogWriter
 from bee_gcs.link.transport import open_transports, parse_url
 from bee_gcs.link.vehicle import CommandParams
 from bee_gcs.map.server import open_map_server
-from bee_gcs.mission import Mission
+from bee_gcs.mission import MAX_VEHICLES_PER_CONNECTION, Mission, too_many_vehicles
 from bee_gcs.model import MissionClock
 from bee_gcs.mqtt import MqttBridge
 from bee_gcs.optimiser import Planner, make_planner
@@ -63,6 +70,9 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
     if not options.connect and not options.sitl:
         for url in mission.vehicles.connect:
             _check_url(url, source="vehicles.connect")
+    _check_vehicles_fit(
+        mission, 1 if options.sitl else len(options.connect or mission.vehicles.connect)
+    )
     signing_key = _signing_key(mission)
     bridge = MqttBridge.from_mission(mission)  # a bad mqtt.url fails here, before anything
     searching = options.truth is not None or is_uncertain(mission)
@@ -152,9 +162,19 @@ def _signing_key(mission: Mission) -> bytes | None:
     return signing_key_from(value, source=f"link.signing_key_env: {name}")
 
 
+def _check_vehicles_fit(mission: Mission, connections: int) -> None:
+    """At most 254 vehicles a connection (sysids 1..255 but ours): refused before anything."""
+    count = mission.vehicles.count
+    if count > MAX_VEHICLES_PER_CONNECTION * connections:
+        raise ParamsError("vehicles.count", too_many_vehicles(count, connections))
+
+
 def _router_params(mission: Mission, signing_key: bytes | None) -> RouterParams:
+    allowed = mission.vehicles.allowed_types
     return RouterParams(
         gcs_sysid=mission.link.gcs_sysid,
+        allowed_types=frozenset(mav.mav_type(name) for name in allowed),
+        allowed_names=allowed,
         sysids=mission.vehicles.sysids,
         max_vehicles=mission.vehicles.count,
         heartbeat_hz=mission.rates.heartbeat_hz,

@@ -15,7 +15,8 @@ from __future__ import annotations
 import logging
 import math
 from collections import deque
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 
 log = logging.getLogger(__name__)
 
@@ -79,6 +80,14 @@ class CameraReports:
             self.dropped += 1
         self._queue.append(detection)
         return True
+
+    def renumber(self, ids: Mapping[int, int]) -> None:
+        """Vehicles given new ids (`ids`: old -> new), before the flight knows them."""
+        self.cameras = {ids.get(v, v) for v in self.cameras}
+        for kept in (self._queue, self._recent):
+            moved = [replace(d, vehicle_id=ids.get(d.vehicle_id, d.vehicle_id)) for d in kept]
+            kept.clear()
+            kept.extend(moved)
 
     def take(self) -> list[CameraDetection]:
         """Every detection not yet taken, oldest first."""

@@ -1,4 +1,5 @@
-"""Vehicle identity: (connection, sysid), and two sources claiming one sysid.
+"""Vehicle identity: (connection, sysid), its vehicle id, two sources claiming one
+sysid, and (with signing on) the sources whose frames are dropped unheard.
 
 Two connections (radios, networks) may each carry a sysid 1: they are two
 vehicles. On one connection a sysid belongs to one source. A second source
@@ -17,11 +18,15 @@ flashed with sysid 1), and is reported, never merged:
 
 from __future__ import annotations
 
+import logging
 from collections import Counter, deque
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, field
 
 from bee_gcs.errors import SysidConflictError
 from bee_gcs.model import CONNECTION_ID_STRIDE
+
+log = logging.getLogger(__name__)
 
 CONFLICT_WINDOW_S = 3.0  # mission seconds
 SEQUENCE_WINDOW = 64
@@ -29,14 +34,66 @@ _NEAR = 32  # a step forward this small continues a stream; this far behind is a
 _CONFIRM = 3
 
 
-def next_vehicle_id(claims: Counter[int], sysid: int) -> int:
-    """The id the flight shows a new vehicle by: its sysid if no other connection has a
-    vehicle with it yet, else 1000 + sysid for the second such vehicle, 2000 + sysid for
-    the third... `claims` counts the vehicles per sysid. One connection per vehicle (as
-    over TCP) keeps every id its sysid; two networks' sysid 1 are vehicles 1 and 1001."""
-    k = claims[sysid]
-    claims[sysid] += 1
-    return k * CONNECTION_ID_STRIDE + sysid
+def vehicle_ids(keys: Iterable[tuple[int, int]]) -> dict[tuple[int, int], int]:
+    """Each (connection, sysid)'s vehicle id, the id the flight shows it by: its sysid,
+    plus 1000 for each connection before its own (the mission's or `--connect`'s order)
+    with a vehicle of that sysid. Two networks' sysid 1 are vehicles 1 and 1001 whichever
+    is heard first; one connection per vehicle (as over TCP) keeps every id its sysid."""
+    ranks: Counter[int] = Counter()
+    ids = {}
+    for connection, sysid in sorted(keys):
+        ids[(connection, sysid)] = ranks[sysid] * CONNECTION_ID_STRIDE + sysid
+        ranks[sysid] += 1
+    return ids
+
+
+@dataclass
+class RejectedSource:
+    """What one source sent that signing rejected: frames, the sysids they claimed."""
+
+    frames: int = 0
+    sysids: set[int] = field(default_factory=set)
+    mavlink1: bool = False  # MAVLink 1 frames among them (which cannot be signed)
+
+
+class SigningRejects:
+    """Frames dropped because signing is on (unsigned, badly signed, replayed), per source.
+
+    They decide nothing: no vehicle joins, moves or is doubled by them, and no
+    protocol-version rule reads them. Counted here, and told once per source.
+    """
+
+    def __init__(self) -> None:
+        self.sources: dict[str, RejectedSource] = {}  # by "URL ADDRESS"
+
+    def drop(self, source: str, sysid: int, *, mavlink1: bool) -> None:
+        entry = self.sources.get(source)
+        if entry is None:
+            entry = self.sources[source] = RejectedSource()
+            log.warning(
+                "signing is on: dropping unsigned, badly signed and replayed frames from %s "
+                "(sysid %d%s), counted in metrics.json signing_rejected",
+                source,
+                sysid,
+                ", MAVLink 1" if mavlink1 else "",
+            )
+        entry.frames += 1
+        entry.sysids.add(sysid)
+        entry.mavlink1 |= mavlink1
+
+    def counts(self) -> dict[str, int]:
+        return {source: entry.frames for source, entry in sorted(self.sources.items())}
+
+    def describe(self) -> str:
+        """Why a vehicle may not have been heard: sources whose frames were all dropped."""
+        parts = []
+        for source, entry in sorted(self.sources.items()):
+            why = " (MAVLink 1 only? signing needs MAVLink 2)" if entry.mavlink1 else ""
+            parts.append(
+                f"{entry.frames} unsigned or badly signed frames from {source} "
+                f"claiming sysid {', '.join(map(str, sorted(entry.sysids)))} dropped{why}"
+            )
+        return "; ".join(parts)
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,14 @@ when signing); a vehicle is answered unicast at the peer its packets come
 from. Frames from sysids that are not ours are counted and ignored. A second
 source claiming a sysid on one connection is an `IdentityConflict`
 (`link/identity.py`): recorded, announced through `conflict_heard`, and its
-frames kept out of the vehicle's state. A vehicle's camera components (compid 100..105)
+frames kept out of the vehicle's state. With signing on, an unsigned, badly signed
+or replayed frame decides nothing (no join, move, conflict or version rule reads
+it): it is dropped and counted per source (`signing_rejected`). A vehicle joins
+with an autopilot HEARTBEAT of an allowed MAV_TYPE from a sysid that may be a
+vehicle (never 0, the broadcast, nor our own); another type is refused
+(`refused_types`). Vehicle ids follow the order of the connections
+(`identity.vehicle_ids`) until the flight fixes them. A vehicle's camera
+components (compid 100..105)
 feed `camera` (`link/camera.py`), never the state. The router also owns the two
 fixed-rate loops of the link: GCS HEARTBEAT and the setpoint stream (which
 also carries each vehicle's spaced resends).
@@ -22,19 +29,26 @@ from collections import Counter, deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from bee_gcs.errors import SigningError
+from bee_gcs.errors import VehicleTypeError
 from bee_gcs.link import codec as mav
 from bee_gcs.link.camera import CAMERA_COMPIDS, CameraDetection, CameraReports
 from bee_gcs.link.codec import Codec, Frame, FrameKind
-from bee_gcs.link.identity import CONFLICT_WINDOW_S, IdentityConflict, next_vehicle_id
+from bee_gcs.link.identity import (
+    CONFLICT_WINDOW_S,
+    IdentityConflict,
+    SigningRejects,
+    vehicle_ids,
+)
 from bee_gcs.link.tlog import TlogWriter
 from bee_gcs.link.transport import Address, Transport
 from bee_gcs.link.vehicle import CommandParams, Peer, VehicleLink
-from bee_gcs.model import MissionClock
+from bee_gcs.model import CONNECTION_ID_STRIDE, MissionClock
 
 log = logging.getLogger(__name__)
 
 _LATENESS_KEPT = 100_000
+# With signing on, what anyone without the key can send.
+_SIGNING_REJECTS = frozenset({FrameKind.BAD_SIGNATURE, FrameKind.REPLAYED})
 
 
 @dataclass(frozen=True)
@@ -46,14 +60,16 @@ class RouterParams:
     heartbeat_hz: float = 1.0
     setpoint_hz: float = 10.0
     signing_key: bytes | None = field(default=None, repr=False)  # never shown
+    allowed_types: frozenset[int] | None = None  # MAV_TYPEs that may be vehicles; None: any
+    allowed_names: tuple[str, ...] = ()  # the same, as the mission spells them (for errors)
     command: CommandParams = field(default_factory=CommandParams)
 
 
 class Router:
     """Every transport of the GCS, every peer behind them, one VehicleLink per (connection, sysid).
 
-    `vehicles` is keyed by vehicle id (`identity.next_vehicle_id`): the sysid,
-    unless another connection already has a vehicle with it.
+    `vehicles` is keyed by vehicle id (`identity.vehicle_ids`): the sysid, plus 1000
+    for each earlier connection with a vehicle of that sysid.
     """
 
     def __init__(
@@ -70,13 +86,15 @@ class Router:
         self.transports: list[Transport] = []
         self.vehicles: dict[int, VehicleLink] = {}  # by vehicle id
         self._links: dict[tuple[int, int], VehicleLink] = {}  # by (connection, sysid)
-        self._claims: Counter[int] = Counter()  # vehicles per sysid, over all connections
+        self._ids_fixed = False
+        self._streams: dict[int, dict[tuple[int, int, int], int]] = {}  # per connection
         self._peers: dict[tuple[int, Address], Peer] = {}
         self._connection: dict[int, int] = {}  # id(transport) -> its index
         self.conflicts: list[IdentityConflict] = []
-        self.conflict_heard = asyncio.Event()  # set on each conflict or signing refusal
+        self.conflict_heard = asyncio.Event()  # set on each conflict or refused type
         self.frames_from_conflicts = 0  # frames of a second source, kept out of the state
-        self.signing_refused: dict[str, int] = {}  # MAVLink 1 peer label -> sysid, with signing
+        self.signing_rejected = SigningRejects()
+        self.refused_types: dict[tuple[int, int], VehicleTypeError] = {}  # (connection, sysid)
         self.ignored_sysids: Counter[int] = Counter()
         self.ignored_components = 0
         self.camera = CameraReports()  # the vehicles' cameras' detections, for the flight
@@ -111,6 +129,7 @@ class Router:
                 compid=self.params.gcs_compid,
                 signing_key=self.params.signing_key,
                 link_id=connection,  # a distinct signing stream per connection
+                streams=self._streams.setdefault(connection, {}),
             )
 
             def send(frame: bytes, port: Transport = port, address: Address = address) -> None:
@@ -138,39 +157,27 @@ class Router:
     def _route(self, frame: Frame, peer: Peer) -> None:
         key = (peer.connection, frame.sysid)
         link = self._links.get(key)
+        if frame.kind in _SIGNING_REJECTS:
+            # Anyone can send these: they decide nothing, and only the vehicle's own
+            # count in its link quality.
+            self.signing_rejected.drop(peer.label, frame.sysid, mavlink1=frame.mavlink1)
+            if link is not None and peer is link.peer:
+                link.handle(frame)
+            return
         if link is None:
-            if frame.kind is not FrameKind.MESSAGE or not self._admit(frame):
+            if frame.kind is not FrameKind.MESSAGE or not self._admit(frame, peer):
                 if not self._may_join(frame.sysid):
                     self._ignore(frame)
-                elif (
-                    peer.codec.heard_mavlink1
-                    and peer.codec.signing
-                    and frame.compid == mav.MAV_COMP_ID_AUTOPILOT1
-                ):
-                    self._refuse_unsigned(peer, frame.sysid)
                 return
-            vid = next_vehicle_id(self._claims, frame.sysid)
-            link = VehicleLink(
-                frame.sysid,
-                clock=self._clock,
-                gcs_sysid=self.params.gcs_sysid,
-                command_params=self.params.command,
-                vehicle_id=vid,
-                connection=self.transports[peer.connection].url,
-            )
-            link.peer = peer
-            self._links[key] = link
-            self.vehicles[vid] = link
-            log.info("vehicle %d heard on %s", vid, peer.label)
-            self.new_vehicle.set()
+            link = self._join(key, peer)
         if frame.kind is FrameKind.MESSAGE and frame.compid in CAMERA_COMPIDS:
             self._camera(link, frame)  # its own sequence numbers: not the autopilot's state
             return
         if frame.kind is FrameKind.MESSAGE and frame.compid != link.compid:
             self.ignored_components += 1
             return
-        # Rejected frames (bad signature, CRC) count against the sysid from any source:
-        # a spoofer's are a warning sign. Only a decoded message can claim the sysid.
+        # CRC errors count against the sysid from any source (a noisy link is worth
+        # knowing). Only a decoded message can claim the sysid.
         if (
             frame.kind is FrameKind.MESSAGE
             and peer is not link.peer
@@ -181,6 +188,51 @@ class Router:
         link.handle(frame)
         if link.sequence_interleaved and link.conflict is None:
             self._conflict(link, peer, f"{peer.address} (a second sequence stream)")
+
+    def _join(self, key: tuple[int, int], peer: Peer) -> VehicleLink:
+        connection, sysid = key
+        link = VehicleLink(
+            sysid,
+            clock=self._clock,
+            gcs_sysid=self.params.gcs_sysid,
+            command_params=self.params.command,
+            vehicle_id=self._next_id(sysid),
+            connection=self.transports[connection].url,
+        )
+        link.peer = peer
+        self._links[key] = link
+        if not self._ids_fixed:
+            self._renumber()
+        self.vehicles[link.vehicle_id] = link
+        log.info("vehicle %d heard on %s", link.vehicle_id, peer.label)
+        self.new_vehicle.set()
+        return link
+
+    def _next_id(self, sysid: int) -> int:
+        """Once ids are fixed, a new vehicle's: after every vehicle of its sysid."""
+        return sum(s == sysid for _, s in self._links) * CONNECTION_ID_STRIDE + sysid
+
+    def _renumber(self) -> None:
+        """Every vehicle's id from the order of the connections, whichever was heard first."""
+        ids = vehicle_ids(self._links)
+        moved = {}
+        for key, link in self._links.items():
+            if link.vehicle_id != ids[key] and link.vehicle_id in self.vehicles:
+                moved[link.vehicle_id] = ids[key]
+                log.info(
+                    "vehicle %d is vehicle %d: ids follow the order of the connections",
+                    link.vehicle_id,
+                    ids[key],
+                )
+            link.renumber(ids[key])
+        self.vehicles = {link.vehicle_id: link for link in self._links.values()}
+        if moved:
+            self.camera.renumber(moved)
+
+    def fix_vehicle_ids(self) -> None:
+        """From now on no vehicle changes its id (the flight knows them): the connect
+        phase's end. A vehicle heard later takes the next free id of its sysid."""
+        self._ids_fixed = True
 
     def _camera(self, link: VehicleLink, frame: Frame) -> None:
         """A frame of the vehicle's camera (from any peer on its connection: a companion
@@ -231,10 +283,13 @@ class Router:
         log.error("%s", conflict, extra={"vehicle_id": link.vehicle_id})
         self.conflict_heard.set()
 
-    def _refuse_unsigned(self, peer: Peer, sysid: int) -> None:
-        if peer.label not in self.signing_refused:
-            self.signing_refused[peer.label] = sysid
-            log.error("%s", SigningError(sysid, peer.label))
+    def _refuse_type(self, peer: Peer, frame: Frame) -> None:
+        key = (peer.connection, frame.sysid)
+        if key not in self.refused_types:
+            name = mav.mav_type_name(int(frame.msg.type))
+            refusal = VehicleTypeError(frame.sysid, peer.label, name, self.params.allowed_names)
+            self.refused_types[key] = refusal
+            log.error("%s", refusal)
             self.conflict_heard.set()
 
     def _may_join(self, sysid: int) -> bool:
@@ -243,25 +298,35 @@ class Router:
         `sysids` are allowed on every connection; `max_vehicles` counts them all.
         """
         p = self.params
-        if sysid == p.gcs_sysid:
+        if sysid in (0, p.gcs_sysid):  # the broadcast sysid (to every vehicle), our own
             return False
         if p.sysids is not None:
             return sysid in p.sysids
         return p.max_vehicles is None or len(self.vehicles) < p.max_vehicles
 
-    def _admit(self, frame: Frame) -> bool:
-        """A new vehicle: an autopilot's HEARTBEAT from a sysid we expect."""
-        return _autopilot_heartbeat(frame) and self._may_join(frame.sysid)
+    def _admit(self, frame: Frame, peer: Peer) -> bool:
+        """A new vehicle: an autopilot's HEARTBEAT, of a type we fly, from a sysid we expect."""
+        if not (_autopilot_heartbeat(frame) and self._may_join(frame.sysid)):
+            return False
+        allowed = self.params.allowed_types
+        if allowed is not None and frame.msg.type not in allowed:
+            self._refuse_type(peer, frame)
+            return False
+        return True
 
     def _ignore(self, frame: Frame) -> None:
         if self.ignored_sysids[frame.sysid] == 0 and frame.kind is FrameKind.MESSAGE:
-            log.warning("ignoring sysid %d (not one of the mission's vehicles)", frame.sysid)
+            why = {
+                0: "the broadcast sysid, never a vehicle",
+                self.params.gcs_sysid: "the ground station's own, link.gcs_sysid",
+            }.get(frame.sysid, "not one of the mission's vehicles")
+            log.warning("ignoring sysid %d (%s)", frame.sysid, why)
         self.ignored_sysids[frame.sysid] += 1
 
-    def check_signing(self) -> None:
-        """SigningError if a MAVLink 1-only peer was heard while signing is on."""
-        for label, sysid in self.signing_refused.items():
-            raise SigningError(sysid, label)
+    def check_types(self) -> None:
+        """VehicleTypeError if an autopilot of a type the mission does not fly was heard."""
+        for refusal in self.refused_types.values():
+            raise refusal
 
     # -- fixed-rate loops ------------------------------------------------------------------
 

@@ -159,6 +159,11 @@ class VehicleLink(VehicleCommands, VehicleParameters):
         self._unhandled: set[str] = set()
         self._estimator_heard = False
 
+    def renumber(self, vehicle_id: int) -> None:
+        """The router's new id for this vehicle (before the flight knows it)."""
+        self.vehicle_id = vehicle_id
+        self._dirty["sysid"] = vehicle_id
+
     # -- state -----------------------------------------------------------------------------
 
     @property

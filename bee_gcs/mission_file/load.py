@@ -10,7 +10,14 @@ from typing import Any
 
 from bee_gcs.errors import MissionError
 from bee_gcs.geo import Origin
-from bee_gcs.mission import Battery, Grid, Hotspot, Mission
+from bee_gcs.mission import (
+    MAX_VEHICLES_PER_CONNECTION,
+    Battery,
+    Grid,
+    Hotspot,
+    Mission,
+    too_many_vehicles,
+)
 from bee_gcs.mission_file.area import CheckedArea, checked_area
 from bee_gcs.mission_file.document import Document, read_document
 from bee_gcs.mission_file.hotspots import (
@@ -174,6 +181,9 @@ def _check_links(m: Any, problems: Problems) -> None:
                 "not a connection URL like udpin:0.0.0.0:14550, udpout:HOST:PORT, "
                 f"tcp:HOST:PORT or serial:DEVICE:BAUD (got {url!r})",
             )
+    connections = len(m.vehicles.connect)
+    if m.vehicles.count > MAX_VEHICLES_PER_CONNECTION * connections:
+        problems.add("vehicles.count", too_many_vehicles(m.vehicles.count, connections))
     if m.vehicles.sysids is not None:
         ids = list(m.vehicles.sysids)
         if len(ids) != m.vehicles.count:
@@ -184,6 +194,11 @@ def _check_links(m: Any, problems: Problems) -> None:
         for i, s in enumerate(ids):
             if not 1 <= s <= 254:
                 problems.add(f"vehicles.sysids[{i}]", f"a sysid is 1..254 (got {s})")
+            elif s == m.link.gcs_sysid:
+                problems.add(
+                    f"vehicles.sysids[{i}]",
+                    f"is the ground station's own, link.gcs_sysid (got {s})",
+                )
         if len(set(ids)) != len(ids):
             problems.add("vehicles.sysids", f"sysids must differ (got {ids})")
     if m.safety.reserve_battery_pct >= m.safety.min_battery_pct:

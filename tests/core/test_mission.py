@@ -161,7 +161,9 @@ def test_a_large_mission_the_machine_holds_loads(tmp_path: Path) -> None:
     path = tmp_path / "large.yaml"
     path.write_text(
         "name: large\ngrid: {size: [5000, 5000]}\nstart: [0, 0]\n"
-        "hotspots:\n  - {x: 10, y: 10}\nvehicles: {count: 1000, connect: [udpin:0.0.0.0:14550]}\n",
+        "hotspots:\n  - {x: 10, y: 10}\nvehicles:\n  count: 1000\n"
+        "  connect: [udpin:0.0.0.0:14550, udpin:0.0.0.0:14551, udpin:0.0.0.0:14552,"
+        " udpin:0.0.0.0:14553]\n",
         encoding="utf-8",
     )
     assert load_mission(path).vehicles.count == 1000

@@ -35,15 +35,24 @@ async def test_a_mavlink1_vehicle_flies_the_small_mission(tmp_path: Path) -> Non
     assert one["mavlink1"] and one["rejected_v2"] == 0  # we never spoke MAVLink 2 to it
 
 
-async def test_signing_refuses_a_mavlink1_vehicle_before_takeoff(
+async def test_with_signing_a_mavlink1_vehicle_is_never_heard_and_connect_says_why(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    """Its unsigned frames decide nothing (anyone could send them): dropped and counted."""
     monkeypatch.setenv("BEE_TEST_KEY", _PASSPHRASE)
     mission = small_mission(vehicles=2)
     mission = replace(mission, link=LinkSettings(signing_key_env="BEE_TEST_KEY"))
-    reason, _ = await _refused(mission, tmp_path, "--signing-key", _PASSPHRASE, "--mavlink1", "2")
-    assert reason.startswith("connect: sysid 2 on udpin:127.0.0.1:")
-    assert "speaks only MAVLink 1, and signing needs MAVLink 2" in reason
+    mission = replace(mission, timeouts=replace(mission.timeouts, connect_s=20.0))
+    reason, truth = await _refused(
+        mission, tmp_path, "--signing-key", _PASSPHRASE, "--mavlink1", "2"
+    )
+    assert reason.startswith("connect: timed out after 20 s: heard 1 of 2 vehicles"), reason
+    assert re.search(
+        r"unsigned or badly signed frames from udpin:127\.0\.0\.1:\d+ 127\.0\.0\.1:\d+ "
+        r"claiming sysid 2 dropped \(MAVLink 1 only\? signing needs MAVLink 2\)",
+        reason,
+    ), reason
+    assert not any(t["armed"] for t in truth)
 
 
 async def test_the_stubs_duplicate_sysid_is_refused_before_takeoff(tmp_path: Path) -> None:

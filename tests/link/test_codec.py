@@ -1,6 +1,10 @@
+import typing
+
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from bee_gcs.link import codec as mav
 from bee_gcs.link.codec import Codec, FrameKind, command_name, result_name
+from bee_gcs.mission import VehicleType
 
 
 def test_round_trip_through_pymavlink_and_partial_frames() -> None:
@@ -47,3 +51,9 @@ def test_signing_rejects_unsigned_and_foreign_keys() -> None:
 def test_names() -> None:
     assert result_name(4) == "FAILED"
     assert command_name(176) == "DO_SET_MODE"
+
+
+def test_every_vehicle_type_a_mission_may_list_is_a_mav_type() -> None:
+    for name in typing.get_args(VehicleType):
+        assert mav.mav_type_name(mav.mav_type(name)) == name
+    assert mav.mav_type_name(mav.MAV_TYPE_GCS) == "gcs"

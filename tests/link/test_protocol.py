@@ -12,13 +12,13 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from bee_gcs.errors import CommandTimeoutError, SigningError
+from bee_gcs.errors import CommandTimeoutError
 from bee_gcs.link.codec import Codec, FrameKind
 from bee_gcs.link.router import Router, RouterParams
 from bee_gcs.link.statustext import StatustextChunks
 from bee_gcs.link.vehicle import CommandParams
 from bee_gcs.model import MissionClock
-from tests.link.fakes import DEADLINE_S, Wire, joined, open_wire, running
+from tests.link.fakes import DEADLINE_S, Wire, heard, joined, open_wire, running
 
 KEY = bytes(range(32))
 _COPTER = {"mav_type": mavlink.MAV_TYPE_QUADROTOR, "autopilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA}
@@ -50,7 +50,7 @@ async def test_mavlink1_spoken_until_the_vehicle_is_heard_speaking_mavlink2() ->
         assert _magic(fake.commands(mavlink.MAV_CMD_DO_SET_MODE)[-1:]) == {0xFD}
 
 
-async def test_signing_refuses_a_mavlink1_only_vehicle_with_a_clear_error() -> None:
+async def test_with_signing_an_unsigned_mavlink1_sender_is_dropped_and_counted() -> None:
     async with open_wire("udp") as wire, _router(wire, signing_key=KEY) as router:
         fake = await wire.vehicle(1, mavlink1=True)
         fake.heartbeat()
@@ -63,8 +63,28 @@ async def test_signing_refuses_a_mavlink1_only_vehicle_with_a_clear_error() -> N
                 router.new_vehicle.clear()
                 await router.new_vehicle.wait()
         assert 1 not in router.vehicles
-        with pytest.raises(SigningError, match=r"sysid 1 on udpin:127\.0\.0\.1:0 .* MAVLink 1"):
-            router.check_signing()
+        assert not router.conflicts and not router.refused_types  # it decided nothing
+        (entry,) = router.signing_rejected.sources.values()
+        assert entry.frames >= 1 and entry.sysids == {1} and entry.mavlink1
+        assert "MAVLink 1 only? signing needs MAVLink 2" in router.signing_rejected.describe()
+
+
+async def test_a_signed_frame_replayed_from_another_address_is_rejected() -> None:
+    async with open_wire("memory") as wire, _router(wire, signing_key=KEY) as router:
+        vehicle, stranger = await wire.source(), await wire.source()
+        (address,) = vehicle.initial_addresses
+        signer = Codec(sysid=1, compid=1, signing_key=KEY)
+        captured = signer.heartbeat(**_COPTER)
+        vehicle.send(captured, address)
+        vehicle.send(signer.heartbeat(**_COPTER), address)
+        await heard(router, 1)
+        link = router.vehicles[1]
+        await link.wait_for(lambda s: s.link.received >= 2, timeout_s=DEADLINE_S)
+        stranger.send(captured, address)  # as if caught on the air and sent again
+        vehicle.send(signer.heartbeat(**_COPTER), address)  # delivered after it (memory: FIFO)
+        await link.wait_for(lambda s: s.link.received >= 3, timeout_s=DEADLINE_S)
+        assert not router.conflicts and link.conflict is None
+        assert list(router.signing_rejected.counts().values()) == [1]
 
 
 def test_replayed_signed_frames_are_rejected_and_counted_apart() -> None:

@@ -76,6 +76,11 @@ class Frame:
     def type(self) -> str:
         return "" if self.msg is None else str(self.msg.get_type())
 
+    @property
+    def mavlink1(self) -> bool:
+        """A MAVLink 1 frame (which cannot be signed)."""
+        return self.raw[:1] == bytes([V1_MAGIC])
+
 
 def result_name(result: int) -> str:
     """MAV_RESULT code to its name, e.g. 4 -> 'FAILED'."""
@@ -139,6 +144,17 @@ def _int_bytes(value: int, mav_type: int) -> bytes:
     """An integer parameter's bytes in the float field, zero-padded (PX4's bytewise)."""
     width = _INT_WIDTHS.get(mav_type, 4)
     return value.to_bytes(width, "little", signed=mav_type in _SIGNED_TYPES).ljust(4, b"\x00")
+
+
+def mav_type(name: str) -> int:
+    """A MAV_TYPE by its name in lower case without the prefix, e.g. 'hexarotor' -> 13."""
+    return int(getattr(mavlink, f"MAV_TYPE_{name.upper()}"))
+
+
+def mav_type_name(number: int) -> str:
+    """A MAV_TYPE's name as the mission spells it, e.g. 1 -> 'fixed_wing'."""
+    entry = mavlink.enums["MAV_TYPE"].get(number)
+    return f"mav_type_{number}" if entry is None else entry.name.removeprefix("MAV_TYPE_").lower()
 
 
 def message_id(name: str) -> int:

@@ -15,7 +15,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from bee_gcs.errors import LinkError
 from bee_gcs.link.codec import fast
 from bee_gcs.link.codec.frames import (
-    V1_MAGIC,
     V2_MAGIC,
     V2_OVERHEAD,
     Frame,
@@ -67,13 +66,13 @@ class Codec(PlanFrames):
         compid: int = mavlink.MAV_COMP_ID_MISSIONPLANNER,
         signing_key: bytes | None = None,
         link_id: int = 0,
+        streams: dict[tuple[int, int, int], int] | None = None,
     ) -> None:
         self._out = _Capture()
         self._mav = mavlink.MAVLink(self._out, srcSystem=sysid, srcComponent=compid)
         self._mav.robust_parsing = True
         self._boot_monotonic_s = time.monotonic()
         self.mavlink2 = signing_key is not None  # what we send; switched on by the peer's
-        self.heard_mavlink1 = False
         self._replays: set[bytes] = set()
         if signing_key is not None:
             if len(signing_key) != 32:
@@ -84,6 +83,10 @@ class Codec(PlanFrames):
             signing.link_id = link_id & 0xFF
             signing.timestamp = int((time.time() - _SIGNING_EPOCH_UNIX_S) * 1e5)
             signing.allow_unsigned_callback = None  # unsigned frames are rejected
+            if streams is not None:
+                # Shared by every peer of a connection (as ArduPilot shares them over its
+                # channels): a frame replayed from another address is as old there too.
+                signing.stream_timestamps = streams
             # pymavlink calls self.check_signature: ours checks the signature first.
             self._mav.check_signature = self._check_signature
 
@@ -146,8 +149,6 @@ class Codec(PlanFrames):
         for f in frames:
             if f.kind is FrameKind.MESSAGE and f.raw[0] == V2_MAGIC:
                 self.mavlink2 = True
-            elif f.raw[:1] == bytes([V1_MAGIC]) and f.kind is not FrameKind.GARBAGE:
-                self.heard_mavlink1 = True  # with signing on, refused as unsigned
         if self._replays:
             frames = [replayed(f) if f.raw in self._replays else f for f in frames]
             self._replays.clear()
