@@ -45,6 +45,7 @@ class Stranger:
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind(("127.0.0.1", 0))
         self._to = ("127.0.0.1", port)
+        self.port = port  # the ground station's
         self.address = f"127.0.0.1:{self._sock.getsockname()[1]}"
         self._packers: dict[tuple[int, int, bytes | None], mavlink.MAVLink] = {}
 
@@ -160,6 +161,31 @@ def _options(out_dir: Path, *ports: int) -> FlyOptions:
     return FlyOptions(connect=connect, speedup=SPEEDUP, out_dir=out_dir, quiet=True)
 
 
+async def _fly_after(
+    stranger: Stranger,
+    frames: Callable[[], list[bytes]],
+    heard: str,
+    mission: Mission,
+    out_dir: Path,
+) -> tuple[FlightOutcome, list[dict[str, Any]]]:
+    """Fly with the stranger speaking throughout and heard (a log line matching `heard`)
+    before a stub, signed as the mission is, starts the mission's vehicles."""
+    port = stranger.port
+    async with speaking(stranger, frames):
+        with log_mentions(heard) as logged:
+            flight = asyncio.create_task(fly(mission, _options(out_dir, port)), name="test.fly")
+            try:
+                await until_logged(logged, flight)
+                signed = mission.link.signing_key_env is not None
+                vehicles = mission.vehicles.count
+                async with _stub(mission, port, signed=signed, vehicles=vehicles) as stub:
+                    outcome = await flight
+                    truth = [await stub.query(s) for s in stub.sysids]
+            finally:
+                flight.cancel()
+    return outcome, truth
+
+
 def _forgeries(stranger: Stranger, sysid: int) -> list[bytes]:
     """What a stranger without the key can send claiming `sysid`'s autopilot."""
     return [
@@ -183,16 +209,9 @@ async def test_unsigned_stranger_heard_first_cannot_refuse_a_signed_swarm(
     mission = _signed(small_mission(vehicles=2), monkeypatch)
     port = free_udp_port()
     stranger = Stranger(port)
-    async with speaking(stranger, lambda: _forgeries(stranger, 1)):
-        with log_mentions(re.escape(stranger.address)) as heard:
-            flight = asyncio.create_task(fly(mission, _options(tmp_path, port)), name="test.fly")
-            try:
-                await until_logged(heard, flight)  # the stranger spoke first
-                async with _stub(mission, port, signed=True, vehicles=2) as stub:
-                    outcome = await flight
-                    truth = [await stub.query(s) for s in stub.sysids]
-            finally:
-                flight.cancel()
+    outcome, truth = await _fly_after(
+        stranger, lambda: _forgeries(stranger, 1), re.escape(stranger.address), mission, tmp_path
+    )
     assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
     assert sorted(v.sysid for v in outcome.vehicles) == [1, 2]
     assert_all_down(truth)
@@ -256,16 +275,7 @@ async def test_sysid_zero_heartbeat_is_not_admitted(tmp_path: Path) -> None:
         )
         return [stranger.heartbeat(0), gcs]
 
-    async with speaking(stranger, frames):
-        with log_mentions(r"sysid 0\b|vehicle 0\b") as heard:
-            flight = asyncio.create_task(fly(mission, _options(tmp_path, port)), name="test.fly")
-            try:
-                await until_logged(heard, flight)
-                async with _stub(mission, port, vehicles=2) as stub:
-                    outcome = await flight
-                    truth = [await stub.query(s) for s in stub.sysids]
-            finally:
-                flight.cancel()
+    outcome, truth = await _fly_after(stranger, frames, r"sysid 0\b|vehicle 0\b", mission, tmp_path)
     assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
     assert sorted(v.sysid for v in outcome.vehicles) == [1, 2]
     assert_all_down(truth)
