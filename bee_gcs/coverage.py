@@ -73,8 +73,9 @@ class CoverageState:
     last_cell: IntArray  # (n, 2) cell (ix, iy) each vehicle was last in, -1 before its first sample
     cover_radius: float
     search: SearchState | None = None  # None: exact estimates, the rows are the hotspots
-    # A payload (issue 20): a row is covered by a sensor's release (`with_release`) only,
-    # never by a pass; `all_covered` is then every hotspot with a sensor released.
+    # A payload (issue 20): a hotspot is covered by a sensor's release (`with_release`) only,
+    # never by a pass; `all_covered` is then every hotspot with a sensor released. Searching,
+    # that is the detection rows; a listed estimate's row is still covered by a pass.
     release_only: bool = False
 
     @property
@@ -97,6 +98,16 @@ class CoverageState:
     @property
     def weighted_covered(self) -> float:
         return float(self.weights[self.covered].sum())
+
+    @property
+    def released_rows(self) -> BoolArray:
+        """Rows a release covers, never a pass (none without a payload)."""
+        if not self.release_only:
+            return np.zeros(self.n_hotspots, dtype=np.bool_)
+        if self.search is None:
+            return np.ones(self.n_hotspots, dtype=np.bool_)
+        rows: BoolArray = self.search.row_detection.copy()
+        return rows
 
     @property
     def listed(self) -> BoolArray:
@@ -203,7 +214,7 @@ def advance(
     covered_t_s = state.covered_t_s.copy()
     closest_xy = state.closest_xy.copy()
 
-    open_idx = np.flatnonzero(~covered) if not state.release_only else np.zeros(0, np.int64)
+    open_idx = np.flatnonzero(~covered & ~state.released_rows)
     vehicles = np.flatnonzero(mask)
     if open_idx.size and vehicles.size:
         pts = state.hotspots_xy[open_idx]

@@ -82,11 +82,13 @@ def advance(
     step: int,
     active: BoolArray | None = None,
     detecting: BoolArray | None = None,
+    by_pass: bool = True,
 ) -> tuple[FoundState, IntArray]:
     """Fly every active vehicle from `starts[i]` to `ends[i]`; also the hotspots found now.
 
     `detecting`: the vehicles the detector model runs for (default all; a vehicle
     with a camera of its own reports its finds through `with_find` instead).
+    `by_pass` False (a payload): a pass places nothing, a release does (`with_release`).
     """
     starts = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
     ends = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
@@ -114,7 +116,7 @@ def advance(
         state.placed_t_s.copy(),
         state.placed_by.copy(),
     )
-    todo = np.flatnonzero(found & ~placed)
+    todo = np.flatnonzero(found & ~placed) if by_pass else np.zeros(0, dtype=np.int64)
     idx = np.flatnonzero(mask)
     if todo.size and idx.size:
         dist = posterior.segment_distances(starts[idx], ends[idx], xy[todo])
@@ -164,4 +166,25 @@ def with_find(
     return (
         replace(state, found=found, found_step=found_step, found_t_s=found_t_s, found_by=found_by),
         k,
+    )
+
+
+def with_release(
+    state: FoundState, xy: FloatArray, *, within: float, vehicle: int, t_s: float, step: int
+) -> FoundState:
+    """A sensor released at `xy`: the nearest found, unplaced true hotspot within `within`
+    cells is placed (none so near: the sensor lies where no hotspot is)."""
+    todo = np.flatnonzero(state.found & ~state.placed)
+    if todo.size == 0:
+        return state
+    dist = np.hypot(*(state.truth.xy[todo] - np.asarray(xy, dtype=np.float64)).T)
+    k = int(np.argmin(dist))
+    if dist[k] > within:
+        return state
+    row = int(todo[k])
+    placed, placed_step = state.placed.copy(), state.placed_step.copy()
+    placed_t_s, placed_by = state.placed_t_s.copy(), state.placed_by.copy()
+    placed[row], placed_step[row], placed_t_s[row], placed_by[row] = True, step, t_s, vehicle
+    return replace(
+        state, placed=placed, placed_step=placed_step, placed_t_s=placed_t_s, placed_by=placed_by
     )

@@ -10,11 +10,14 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs import found as fnd
+from bee_gcs.drops import drop_fields
 from bee_gcs.errors import RunTimeoutError, present
+from bee_gcs.fence import landing_spots
 from bee_gcs.metrics import RunMetrics, advance_tracks, initial_tracks, run_metrics, search_fields
 from bee_gcs.mission import Mission
-from bee_gcs.optimiser import Planner, make_planner
+from bee_gcs.optimiser import Planner, SortiePlanner, make_planner
 from bee_gcs.search_state import SearchState, is_uncertain
+from bee_gcs.sortie_fleet import SortieFleet
 from bee_gcs.truth import Truth, draw_truth, truth_rng
 
 
@@ -26,6 +29,7 @@ class SimulatedRun:
     found: fnd.FoundState | None = None  # when searching: the truth and what was found of it
     # With keep_posterior: the search state after every step (immutable values, shared not copied).
     searches: tuple[SearchState, ...] = ()
+    fleet: SortieFleet | None = None  # a job of sorties: its drops, landings, supply at the end
     # Why a searching run ended (docs/DESIGN.md: runs[].stop_reason); '' when it did not search.
     stop_reason: str = ""
 
@@ -80,13 +84,23 @@ def run_once(
     tracks = initial_tracks(n, positions)
     history = [positions]
     cap = max_steps if max_steps is not None else mission.limits.max_steps
+    fleet = (
+        SortieFleet.start(mission, planner, landing_spots(mission, positions))
+        if isinstance(planner, SortiePlanner)
+        else None
+    )
+    by_pass = mission.vehicles.payload is None
     idle = 0
     reason = "budget" if searching else ""
     for step in range(1, cap + 1):
         if stop_at is not None and time.monotonic() > stop_at:
             raise RunTimeoutError(step - 1)
-        setpoints = planner.step(positions, coverage, active)
-        idle = idle + 1 if np.array_equal(setpoints, positions) else 0
+        if fleet is None:
+            setpoints = planner.step(positions, coverage, active)
+        else:
+            setpoints = fleet.step(positions, coverage, active)
+        still = np.array_equal(setpoints, positions) and not (fleet is not None and fleet.busy)
+        idle = idle + 1 if still else 0
         t_s = step * mission.step_period_s
         if found is not None:
             search = present(coverage.search, "the coverage's search state")
@@ -100,10 +114,13 @@ def run_once(
                 cover_radius=coverage.cover_radius,
                 t_s=t_s,
                 step=step,
+                by_pass=by_pass,
             )
             for i in new.tolist():
                 coverage = cov.with_detection(coverage, *found.truth.xy[i].tolist())
         coverage = cov.advance(coverage, positions, setpoints, t_s=t_s, step=step)
+        if fleet is not None:
+            coverage, found = fleet.release(coverage, found, setpoints, t_s=t_s, step=step)
         tracks = advance_tracks(tracks, setpoints)
         positions = setpoints
         history.append(positions)
@@ -117,7 +134,9 @@ def run_once(
         if idle_stop is not None and idle >= idle_stop:
             reason = "stalled" if searching else reason
             break
-    extra = None if found is None else search_fields(found, coverage, reason)
+    extra = {} if found is None else search_fields(found, coverage, reason)
+    if fleet is not None:
+        extra.update(_drop_fields(mission, fleet, coverage, found))
     # The first setpoint goes out at t = 0; there is no connect or take-off before it.
     metrics = run_metrics(
         cov.listed_only(coverage),
@@ -134,6 +153,32 @@ def run_once(
         found=found,
         searches=tuple(posteriors),
         stop_reason=reason,
+        fleet=fleet,
+    )
+
+
+def _drop_fields(
+    mission: Mission,
+    fleet: SortieFleet,
+    coverage: cov.CoverageState,
+    found: fnd.FoundState | None,
+) -> dict[str, object]:
+    if found is None:
+        return drop_fields(
+            fleet.drops,
+            mission,
+            hotspots_xy=coverage.hotspots_xy,
+            to_place=coverage.n_hotspots,
+            survey_start_s=0.0,
+        )
+    search = present(coverage.search, "the coverage's search state")
+    return drop_fields(
+        fleet.drops,
+        mission,
+        hotspots_xy=coverage.hotspots_xy[search.row_detection],
+        to_place=found.truth.count,
+        survey_start_s=0.0,
+        truth_xy=found.truth.xy,
     )
 
 

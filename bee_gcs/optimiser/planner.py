@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bee_gcs.coverage import CoverageState
-from bee_gcs.optimiser.sorties import Orders, Supply
+from bee_gcs.optimiser.sorties import Orders, SortieModel, Supply
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -42,8 +42,11 @@ class SortiePlanner(Planner, Protocol):
     HOME (fly home and land). A vehicle on the ground is not commanded (its row
     is its position) until the caller reports it airborne with a fresh supply.
     No drop is ever planned that the vehicle could not finish and still be home
-    with its reserve.
+    with its reserve. `model` holds the times it plans with (capacity, usable
+    flight time, drop hold, swap).
     """
+
+    model: SortieModel
 
     def orders(
         self, positions: FloatArray, coverage: CoverageState, active: BoolArray, supply: Supply
