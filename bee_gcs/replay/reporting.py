@@ -38,22 +38,29 @@ class ReplaySummary:
     duration_s: float
     mismatches: int = 0  # ways the log does not fit the mission (logged as warnings)
     truth: tuple[int, int, int] | None = None  # with --truth: found, placed, true hotspots
+    # A searching log is counted as fly's closing line counts it, never estimates plus finds.
+    search: metrics.SearchTally | None = None
+    residual_p: float | None = None
     timeline: tuple[dict[str, Any], ...] | None = field(default=None, repr=False, compare=False)
 
     def __str__(self) -> str:
         ids = ", ".join(str(v) for v in self.vehicles) or "none"
-        cover = metrics.cover_all_phrase(
-            self.survey_time_to_cover_all_s, self.mission_time_to_cover_all_s
-        )
+        if self.search is not None:
+            counted = self.search.phrase()
+            if self.residual_p is not None:
+                counted += f"; residual probability {self.residual_p:.2f}"
+        else:
+            cover = metrics.cover_all_phrase(
+                self.survey_time_to_cover_all_s, self.mission_time_to_cover_all_s
+            )
+            counted = f"covered {self.covered}/{self.n_hotspots} hotspots, {cover}"
+            if self.truth is not None:
+                counted += (
+                    f"; truth: {self.truth[0]} found, {self.truth[1]} placed of {self.truth[2]}"
+                )
         return (
             f"{self.tlog.name}: {self.records} records ({self.bad_records} bad, skipped), "
-            f"{self.duration_s:.1f} s; vehicles {ids}; "
-            f"covered {self.covered}/{self.n_hotspots} hotspots, {cover}"
-            + (
-                f"; truth: {self.truth[0]} found, {self.truth[1]} placed of {self.truth[2]}"
-                if self.truth is not None
-                else ""
-            )
+            f"{self.duration_s:.1f} s; vehicles {ids}; {counted}"
             + (
                 f"; does NOT fit the mission ({self.mismatches} problems, see the warnings)"
                 if self.mismatches

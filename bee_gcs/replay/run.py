@@ -131,6 +131,10 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
         options.json_path.write_text(metrics.dumps(doc), encoding="utf-8")
     if options.report_dir is not None:
         write_report(options.report_dir, state, doc)
+    coverage = state.swarm.coverage
+    searched = (
+        None if coverage.search is None else metrics.search_tally(coverage, state.swarm.found)
+    )
     return ReplaySummary(
         tlog=tlog_path,
         vehicles=tuple(v.sysid for v in state.by_sysid()),
@@ -143,6 +147,8 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
         duration_s=state.t_s,
         mismatches=len(problems),
         truth=None if truth is None else (run.extra["found"], run.extra["placed"], truth.count),
+        search=searched,
+        residual_p=None if searched is None else run.extra.get("residual_p"),
         timeline=None if timeline is None else tuple(timeline.frames),
     )
 

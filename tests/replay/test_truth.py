@@ -45,8 +45,10 @@ async def _run(tmp_path: Path, mission: Mission, truth: Path) -> dict[str, Any]:
     page = (report / "index.html").read_text()
     assert "True hotspots" in page and "found / placed (truth)" in page
     run: dict[str, Any] = json.loads(out.read_text())["runs"][0]
-    truth_line = f"; truth: {run['found']} found, {run['placed']} placed of {run['n_true']}"
-    assert truth_line in str(summary)
+    # Counted as fly's closing line counts a search: true hotspots, then the estimates apart.
+    tally = f"; placed {run['placed']}/{run['n_true']} true hotspots ({run['found']} found);"
+    assert tally in str(summary)
+    assert "covered " not in str(summary)
     return run
 
 
