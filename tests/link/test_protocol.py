@@ -156,20 +156,28 @@ async def test_set_mode_is_one_retry_loop_and_says_how_long_it_tried() -> None:
 
 async def test_unconfirmed_mode_resends_are_spaced_across_ticks() -> None:
     clock = MissionClock(speedup=10.0)
-    sent_at: list[float] = []
+    sent_at: list[float] = []  # mission time of each DO_SET_MODE as the router sends it
+    parser = mavlink.MAVLink(None)
     async with open_wire("memory") as wire:
+        send = wire.gcs.send
+
+        def timed_send(data: bytes, address: Any) -> None:
+            for m in parser.parse_buffer(data) or []:
+                if m.get_type() == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_DO_SET_MODE:
+                    sent_at.append(clock.now_s())
+            send(data, address)
+
+        # Timed where it leaves, not where the test notices: a loaded machine delays the latter.
+        wire.gcs.send = timed_send  # type: ignore[method-assign]
         router = Router(RouterParams(setpoint_hz=50.0), [wire.gcs], clock=clock)
         async with running(router):
             fake = await wire.vehicle(1)
             await joined(router, fake)
             router.vehicles[1].send_mode_unconfirmed("RTL", times=3)
-            for count in (1, 2, 3):
-                await fake.until(
-                    lambda r, n=count: len(fake.commands(mavlink.MAV_CMD_DO_SET_MODE)) >= n
-                )
-                sent_at.append(clock.now_s())
+            await fake.until(lambda r: len(fake.commands(mavlink.MAV_CMD_DO_SET_MODE)) >= 3)
+    assert len(sent_at) == 3
     gaps = [b - a for a, b in itertools.pairwise(sent_at)]
-    assert all(g >= 0.45 for g in gaps), gaps  # 0.5 mission seconds apart, not one burst
+    assert all(g >= 0.49 for g in gaps), gaps  # 0.5 mission seconds apart, not one burst
     assert not router.vehicles[1].resends
 
 
