@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from sitl_stub import arming, modes, telemetry
+from sitl_stub import arming, modes, payload, telemetry
 from sitl_stub.dialect import Behaviour
 from sitl_stub.link import Link
 from sitl_stub.state import VehicleState
@@ -25,6 +25,9 @@ ACCEPTED: int = M.MAV_RESULT_ACCEPTED
 DENIED: int = M.MAV_RESULT_DENIED
 FAILED: int = M.MAV_RESULT_FAILED
 UNSUPPORTED: int = M.MAV_RESULT_UNSUPPORTED
+IN_PROGRESS: int = M.MAV_RESULT_IN_PROGRESS
+TEMPORARILY_REJECTED: int = M.MAV_RESULT_TEMPORARILY_REJECTED
+PROGRESS_UNKNOWN = 255  # COMMAND_ACK.progress of an IN_PROGRESS without a percentage
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2 that skips the checks
 
 # REQUEST_DATA_STREAM groups, as ArduCopter fills them.
@@ -104,7 +107,15 @@ def run(v: VehicleState, link: Link, cmd: Command) -> None:
 
 
 def _ack(link: Link, command: int, result: int, source: tuple[int, int]) -> None:
-    link.send(M.MAVLink_command_ack_message(command, result, 0, 0, source[0], source[1]))
+    progress = PROGRESS_UNKNOWN if result == IN_PROGRESS else 0
+    link.send(M.MAVLink_command_ack_message(command, result, progress, 0, source[0], source[1]))
+
+
+def send_due_release_ack(v: VehicleState) -> None:
+    """The final ACK of a release under way, once the gripper has opened."""
+    pending = payload.due_ack(v.payload, v.now_s)
+    if pending is not None:
+        _ack(pending.link, M.MAV_CMD_DO_GRIPPER, pending.result, pending.source)
 
 
 def on_set_mode(v: VehicleState, link: Link, msg: mavlink2.MAVLink_message) -> None:
@@ -239,6 +250,33 @@ def _fence_enable(v: VehicleState, _link: Link, cmd: Command) -> int:
     return ACCEPTED
 
 
+def _release(v: VehicleState, link: Link, cmd: Command, *, gripper: bool) -> int:
+    """A release (module sitl_stub.payload): PX4's gripper answers IN_PROGRESS first."""
+    px4 = v.dialect.autopilot == M.MAV_AUTOPILOT_PX4
+    if v.payload is not None and v.payload.pending is not None:
+        return TEMPORARILY_REJECTED  # PX4: the same action is under way
+    n, e, _ = v.world.pos[v.i]
+    result = payload.release(v.payload, counts=px4, now_s=v.now_s, where=v.world.to_wgs84(n, e))
+    if not (px4 and gripper and result == ACCEPTED and v.payload is not None):
+        return result
+    v.payload.pending = payload.PendingRelease(
+        v.now_s + payload.RELEASE_S, link, cmd.source, result
+    )
+    return IN_PROGRESS
+
+
+def _gripper(v: VehicleState, link: Link, cmd: Command) -> int:
+    if _as_int(cmd.params[1]) != payload.GRIPPER_RELEASE:
+        return ACCEPTED if v.payload is not None else FAILED  # grab: nothing to count
+    return _release(v, link, cmd, gripper=True)
+
+
+def _set_servo(v: VehicleState, link: Link, cmd: Command) -> int:
+    if v.payload is None:
+        return ACCEPTED  # a servo output with nothing on it
+    return _release(v, link, cmd, gripper=False)
+
+
 def _set_message_interval(v: VehicleState, link: Link, cmd: Command) -> int:
     msg_id, interval_us = _as_int(cmd.params[0]), cmd.params[1]
     if msg_id not in telemetry.BUILDERS:
@@ -288,6 +326,8 @@ COMMANDS: dict[int, Callable[[VehicleState, Link, Command], int]] = {
     M.MAV_CMD_DO_CHANGE_SPEED: _change_speed,
     M.MAV_CMD_DO_SET_HOME: _set_home,
     M.MAV_CMD_DO_FENCE_ENABLE: _fence_enable,
+    M.MAV_CMD_DO_GRIPPER: _gripper,
+    M.MAV_CMD_DO_SET_SERVO: _set_servo,
     M.MAV_CMD_SET_MESSAGE_INTERVAL: _set_message_interval,
     M.MAV_CMD_GET_MESSAGE_INTERVAL: _get_message_interval,
     M.MAV_CMD_REQUEST_MESSAGE: _request_message,

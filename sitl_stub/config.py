@@ -27,6 +27,10 @@ class FleetConfig:
     wind_gust_m_s: float = 0.0
     params: tuple[tuple[str, float], ...] = ()  # initial parameter values for every vehicle
     camera: CameraParams | None = None  # --truth: every vehicle carries a camera
+    payload: int | None = None  # --payload: sensors per vehicle
+    gripper_fail_p: float = 0.0
+    endurance_s: float | None = None
+    swap_s: float | None = None
 
 
 def sysid_of(sysid_base: int, i: int) -> int:

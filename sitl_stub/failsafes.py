@@ -27,7 +27,20 @@ def drain_battery(v: VehicleState, dt_s: float) -> None:
     else:
         v.current_a = 0.3
     v.consumed_mah += v.current_a * v.faults.battery_drain_factor * dt_s / 3.6
-    v.battery_pct = max(0.0, 100.0 - 100.0 * v.consumed_mah / v.tun.battery_capacity_mah)
+    capacity = v.endurance_mah or v.tun.battery_capacity_mah
+    v.battery_pct = max(0.0, 100.0 - 100.0 * v.consumed_mah / capacity)
+
+
+def reload_if_swapped(v: VehicleState) -> None:
+    """`--swap-s` seconds disarmed on the ground: a full battery and a full payload."""
+    if v.swap is None or not v.swap.due(armed=v.armed, in_air=v.in_air, now_s=v.now_s):
+        return
+    v.consumed_mah = 0.0
+    v.battery_pct = 100.0
+    v.battery_stage = 0
+    if v.payload is not None:
+        v.payload.sensors_left = v.payload.params.sensors
+        v.payload.reloads += 1
 
 
 def check(v: VehicleState, now_s: float) -> None:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sitl_stub import dynamics
+from sitl_stub import dynamics, payload
 from sitl_stub.autopilots import DIALECTS
 from sitl_stub.camera import Camera
 from sitl_stub.config import MAX_SYSID, FleetConfig, sysid_of
@@ -81,6 +81,7 @@ class Fleet:
         for v in self.vehicles:
             v.set_params(dict(config.params))
             self._fit_camera(v)
+            self._fit_payload(v)
         # Beyond 255 vehicles sysids repeat; the first vehicle with a sysid answers queries.
         self.by_sysid: dict[int, Vehicle] = {}
         for v in self.vehicles:
@@ -276,6 +277,9 @@ class Fleet:
             seed = np.random.SeedSequence([self.config.seed, 0xCA, len(self.vehicles), v.i])
             v.camera = Camera(self.config.camera, self.world, np.random.default_rng(seed))
 
+    def _fit_payload(self, v: Vehicle) -> None:
+        v.payload, v.endurance_mah, v.swap = payload.fitted(self.config, len(self.vehicles), v.i)
+
     def _check_duplicate(self, sysid: int) -> None:
         if sysid not in self.by_sysid:
             raise ValueError(f"duplicate: no vehicle has sysid {sysid}")
@@ -299,6 +303,7 @@ class Fleet:
         )
         v.set_params(dict(self.config.params))
         self._fit_camera(v)
+        self._fit_payload(v)
         self.vehicles.append(v)
         self._booting.append(v)
         self._udp_links.append({})

@@ -238,6 +238,34 @@ def parser() -> argparse.ArgumentParser:
         help="chance that one pass over a true hotspot detects it (with --truth)",
     )
     p.add_argument(
+        "--payload",
+        type=functools.partial(_integer, low=0, high=1000),
+        default=None,
+        metavar="N",
+        help="every vehicle carries a gripper with N sensors (DO_GRIPPER / DO_SET_SERVO)",
+    )
+    p.add_argument(
+        "--gripper-fail",
+        type=functools.partial(_number, high=1.0),
+        default=0.0,
+        metavar="P",
+        help="a release fails (FAILED, the sensor kept) with probability P (with --payload)",
+    )
+    p.add_argument(
+        "--endurance-s",
+        type=functools.partial(_number, high=86_400.0, low_open=True),
+        default=None,
+        metavar="S",
+        help="the battery hovers S seconds (more drain climbing and fast)",
+    )
+    p.add_argument(
+        "--swap-s",
+        type=_number,
+        default=None,
+        metavar="S",
+        help="S seconds disarmed on the ground reload the battery and the payload",
+    )
+    p.add_argument(
         "--exit-on-stdin-eof",
         action="store_true",
         help="stop when stdin closes (the parent process went away)",
@@ -290,6 +318,8 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
         camera = CameraParams(hotspots, args.detect_radius_m, args.p_detect)
     elif args.detect_radius_m != 10.0 or args.p_detect != 1.0:
         raise UsageError("argument --detect-radius-m/--p-detect: only with --truth FILE")
+    if args.gripper_fail and args.payload is None:
+        raise UsageError("argument --gripper-fail: only with --payload N")
     return FleetConfig(
         vehicles=args.vehicles,
         autopilot=args.autopilot,
@@ -306,4 +336,8 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
         wind_gust_m_s=args.wind_gust,
         params=tuple(args.param),
         camera=camera,
+        payload=args.payload,
+        gripper_fail_p=args.gripper_fail,
+        endurance_s=args.endurance_s,
+        swap_s=args.swap_s,
     )

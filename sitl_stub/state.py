@@ -16,6 +16,7 @@ from sitl_stub.camera import Camera
 from sitl_stub.dialect import Dialect, ModeSpec, ParamSpec, Tunables, mode_by_name
 from sitl_stub.faults import FaultState
 from sitl_stub.link import Link
+from sitl_stub.payload import Payload, Swap
 from sitl_stub.plans import PlanItem, Shape, Upload
 from sitl_stub.world import BootParams, World
 
@@ -107,6 +108,9 @@ class VehicleState:
         self.text_id = 0  # the id of the last STATUSTEXT sent in chunks
         self.now_s = 0.0
         self.camera: Camera | None = None  # with --truth: a downward camera
+        self.payload: Payload | None = None  # with --payload: a gripper and its sensors
+        self.swap: Swap | None = None  # with --swap-s: the crew reloads it on the ground
+        self.endurance_mah: float | None = None  # with --endurance-s: the pack it carries
         self.write_limits()
 
     @property
@@ -186,4 +190,19 @@ class VehicleState:
             "fence_items": len(self.plans.get(M.MAV_MISSION_TYPE_FENCE, ())),
             "rally_items": len(self.plans.get(M.MAV_MISSION_TYPE_RALLY, ())),
             "fence_breached": self.fence_breached,
+            "consumed_mah": self.consumed_mah,
+            "payload": None if self.payload is None else self._payload_truth(),
+        }
+
+    def _payload_truth(self) -> dict[str, object]:
+        p = self.payload
+        assert p is not None
+        return {
+            "sensors_left": p.sensors_left,
+            "released": p.released,
+            "failed": p.failed,
+            "denied": p.denied,
+            "empty_releases": p.empty_releases,
+            "reloads": p.reloads,
+            "drops": [list(d) for d in p.drops],
         }

@@ -154,7 +154,24 @@ def battery_status(v: VehicleState) -> mavlink2.MAVLink_message:
     return M.MAVLink_battery_status_message(
         0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, voltages,
         int(v.current_a * 100), int(v.consumed_mah), -1, int(v.battery_pct),
+        time_remaining(v), charge_state(v),
     )  # fmt: skip
+
+
+def time_remaining(v: VehicleState) -> int:
+    """BATTERY_STATUS.time_remaining: seconds left at the present current; 0 unknown."""
+    if v.current_a <= 0.0:
+        return 0
+    capacity = v.endurance_mah or v.tun.battery_capacity_mah
+    return max(0, int((capacity - v.consumed_mah) * 3.6 / v.current_a))
+
+
+def charge_state(v: VehicleState) -> int:
+    if v.battery_pct <= v.tun.battery_critical_pct:
+        return int(M.MAV_BATTERY_CHARGE_STATE_CRITICAL)
+    if v.battery_pct <= v.tun.battery_low_pct:
+        return int(M.MAV_BATTERY_CHARGE_STATE_LOW)
+    return int(M.MAV_BATTERY_CHARGE_STATE_OK)
 
 
 def extended_sys_state(v: VehicleState) -> mavlink2.MAVLink_message:

@@ -87,6 +87,8 @@ class Vehicle(VehicleState):
         pilot.tick(self, now_s)
         mission_protocol.tick(self)
         failsafes.drain_battery(self, dt_s)
+        failsafes.reload_if_swapped(self)
+        commands.send_due_release_ack(self)
         vn, ve, _ = self.world.vel[self.i]
         if self.in_air and not self.yaw_from_setpoint and vn * vn + ve * ve > 1.0:
             self.yaw_rad = math.atan2(ve, vn)  # face the way it flies, as by default
