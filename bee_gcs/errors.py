@@ -146,6 +146,14 @@ class CommandRejectedError(CommandError):
         super().__init__(vehicle_id, command, f"rejected ({result})")
 
 
+class ReleaseFailedError(CommandRejectedError):
+    """A release refused (DENIED or FAILED) on every try: the vehicle keeps the sensor."""
+
+    def __init__(self, vehicle_id: int, command: str, results: tuple[str, ...]) -> None:
+        self.results = results
+        super().__init__(vehicle_id, command, " then ".join(results))
+
+
 class CommandTimeoutError(CommandError):
     """No COMMAND_ACK (or no confirming HEARTBEAT) within the retries."""
 

@@ -13,7 +13,7 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from bee_gcs.errors import CommandRejectedError, CommandTimeoutError
+from bee_gcs.errors import CommandRejectedError, CommandTimeoutError, ReleaseFailedError
 from bee_gcs.link import codec as mav
 from bee_gcs.link.codec import Codec
 from bee_gcs.link.modes import PX4_MODES, custom_mode_of
@@ -35,6 +35,25 @@ class CommandParams:
 
     timeout_s: float = 1.5
     retries: int = 3
+
+
+@dataclass(frozen=True)
+class Release:
+    """How one sensor is released: MAV_CMD_DO_GRIPPER (`gripper` is its instance, 1 the
+    first) or, with `gripper` None, MAV_CMD_DO_SET_SERVO `servo_channel` to `servo_pwm`."""
+
+    gripper: int | None = 1
+    servo_channel: int = 0
+    servo_pwm: int = 0
+
+    @property
+    def command(self) -> int:
+        return int(mav.MAV_CMD_DO_GRIPPER if self.gripper is not None else mav.MAV_CMD_DO_SET_SERVO)
+
+
+# A DENIED or FAILED release is tried once more (a gripper that stuck may open on the
+# second pulse); after that the sensor counts as kept.
+RELEASE_TRIES = 2
 
 
 class VehicleCommands:
@@ -157,6 +176,32 @@ class VehicleCommands:
                 return None
             if result != mav.MAV_RESULT_IN_PROGRESS:
                 return result
+
+    async def release(self, how: Release, *, params: CommandParams | None = None) -> int:
+        """Release one sensor; returns the tries it took (1 or 2).
+
+        Success is an ACCEPTED (after any IN_PROGRESS: PX4's gripper answers that first
+        and ACCEPTED once it has opened). A DENIED or FAILED is tried once more, a new
+        command (confirmation 0 again); ReleaseFailedError with both results after
+        that. No answer at all is CommandTimeoutError, as for every command.
+        """
+        if how.gripper is not None:
+            param1, param2 = float(how.gripper), float(mav.GRIPPER_ACTION_RELEASE)
+        else:
+            param1, param2 = float(how.servo_channel), float(how.servo_pwm)
+        results: list[str] = []
+        for tries in range(1, RELEASE_TRIES + 1):
+            try:
+                await self.command(how.command, param1=param1, param2=param2, params=params)
+            except CommandRejectedError as exc:
+                results.append(exc.result)
+                log.warning(
+                    "vehicle %d: release %s (try %d of %d)",
+                    self.vehicle_id, exc.result, tries, RELEASE_TRIES,
+                )  # fmt: skip
+                continue
+            return tries
+        raise ReleaseFailedError(self.vehicle_id, mav.command_name(how.command), tuple(results))
 
     # -- high-level commands (each confirmed from HEARTBEAT) --------------------------------
 
