@@ -83,6 +83,11 @@ _LOST = "our link lost (we died, say): it comes home by itself"
 _BAND = "its own return altitude band (fence.return_bands): no two come home at one height"
 
 
+# ArduPilot's FENCE_TYPE bits (AC_Fence.h).
+_FENCE_ALT_MAX = 1
+_FENCE_POLYGON = 4
+
+
 def _band_m(mission: Mission, slot: Slot) -> float:
     return return_bands(mission, mission.vehicles.count)[slot.index]
 
@@ -90,7 +95,7 @@ def _band_m(mission: Mission, slot: Slot) -> float:
 def _ardupilot(mission: Mission, slot: Slot) -> list[Need]:
     s = mission.safety
     home = {1: "RTL", 3: "SmartRTL or RTL", 6: "DO_LAND_START or RTL"}
-    return [
+    rows = [
         one_of("FS_GCS_ENABLE", home, set_to=1, why=_LOST),
         at_most("FS_GCS_TIMEOUT", s.gcs_loss_s, why="seconds without our heartbeat before it does"),
         exactly(
@@ -112,6 +117,19 @@ def _ardupilot(mission: Mission, slot: Slot) -> list[Need]:
         ),
         exactly("RTL_ALT", round(_band_m(mission, slot) * 100), why="centimetres: " + _BAND),
     ]
+    if s.geofence:
+        rows += [
+            exactly("FENCE_ENABLE", 1, why="the geofence preflight uploads is enforced"),
+            Need(
+                "FENCE_TYPE",
+                _FENCE_ALT_MAX | _FENCE_POLYGON,
+                "altitude (1) and polygons (4), no circle (2)",
+                "the uploaded polygons and the ceiling; a circle about home knows no area",
+                lambda held: round(held) & 7 == _FENCE_ALT_MAX | _FENCE_POLYGON,
+            ),
+            exactly("FENCE_ALT_MAX", s.ceiling_m, why="metres above home: safety.ceiling_m"),
+        ]
+    return rows
 
 
 def _px4(mission: Mission, slot: Slot) -> list[Need]:
@@ -134,6 +152,10 @@ def _px4(mission: Mission, slot: Slot) -> list[Need]:
         one_of("GF_ACTION", {3: "Return"}, set_to=3, why="a fence breach brings it home"),
         exactly("RTL_RETURN_ALT", _band_m(mission, slot), why="metres: " + _BAND),
     ]
+    if s.geofence:
+        rows.append(
+            exactly("GF_MAX_VER_DIST", s.ceiling_m, why="metres above home: safety.ceiling_m")
+        )
     if not s.rc_fitted:
         rows += [
             one_of(

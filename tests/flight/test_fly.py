@@ -145,14 +145,19 @@ async def test_silent_vehicle_leaves_the_plan_and_the_others_finish(tmp_path: Pa
 
 
 async def test_silent_vehicle_rejoins_when_back(tmp_path: Path) -> None:
+    # Its own GCS-loss failsafe (which preflight turns on) waits 10 s, not 5: a silence of
+    # 4.5 s and the next 1 Hz heartbeat would come close to 5.
     mission = small_mission(vehicles=2)
+    mission = replace(mission, safety=replace(mission.safety, gcs_loss_s=10))
 
     async def blip(stub: Stub) -> None:
         await wait_surveying(stub, 1)
-        # Sim seconds: > link_lost_s (3), < FS_GCS_TIMEOUT (5): back before its own failsafe.
+        # Sim seconds: > link_lost_s (3), < FS_GCS_TIMEOUT (10): back before its own failsafe.
         await stub.fault(1, "silence", duration_s=4.5)
 
-    outcome, truth = await fly_with_stub(mission, tmp_path, during=blip)
+    outcome, truth = await fly_with_stub(
+        mission, tmp_path, during=blip, extra_args=("--param", "FS_GCS_TIMEOUT=10")
+    )
     assert outcome.status == "completed"
     (v1,) = [v for v in outcome.vehicles if v.sysid == 1]
     assert any("link lost" in f for f in v1.failsafes), v1.failsafes
