@@ -112,6 +112,14 @@ def _parser() -> _Parser:
         metavar="URL",
         help="udpin:/udpout:/tcp:/serial: URL, repeatable (default: the mission's)",
     )
+    fly.add_argument(
+        "--forward",
+        action="append",
+        default=[],
+        metavar="URL",
+        help="another ground station (QGroundControl): every vehicle's frames to it, its to "
+        "them, as MAVProxy's --out; repeatable",
+    )
     fly.add_argument("--sitl", action="store_true", help="start the SITL stub and fly it")
     fly.add_argument(
         "--autopilot",
@@ -271,6 +279,7 @@ def _fly(args: argparse.Namespace) -> int:
             print(f"map: {url}", flush=True)
     options = FlyOptions(
         connect=tuple(args.connect),
+        forward=tuple(args.forward),
         sitl=args.sitl,
         speedup=args.speedup,
         sitl_autopilot=args.autopilot,

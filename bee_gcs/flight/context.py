@@ -43,6 +43,7 @@ class FlyOptions:
     """How to fly: where the vehicles are, or start the SITL stub; where the outputs go."""
 
     connect: tuple[str, ...] = ()  # empty: mission.vehicles.connect
+    forward: tuple[str, ...] = ()  # other ground stations (QGC), as MAVProxy's --out
     sitl: bool = False
     speedup: float = 1.0
     sitl_autopilot: str = "ardupilot"

@@ -211,6 +211,8 @@ def write_outputs(f: Flight) -> FlightOutcome:
         "seen_again": f.camera_seen_again,
         "vehicles": sorted(camera.cameras),
     }
+    if f.router.forwards:
+        extra["forward"] = [dataclasses.asdict(fw.counts()) for fw in f.router.forwards]
     if f.bridge is not None:
         extra["mqtt"] = dataclasses.asdict(f.bridge.stats)
     if f.coverage.search is not None:

@@ -67,6 +67,8 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
     planner = make_planner(mission.algorithm.name, mission, np.random.default_rng(mission.seed))
     for url in options.connect:
         _check_url(url, source="--connect")
+    for url in options.forward:
+        _check_url(url, source="--forward")
     if not options.connect and not options.sitl:
         for url in mission.vehicles.connect:
             _check_url(url, source="vehicles.connect")
@@ -190,9 +192,15 @@ async def _run(f: Flight, planner: Planner, tlog: TlogWriter) -> None:
     """The flight's one TaskGroup: the background tasks and the supervised phases."""
     urls = (SITL_URL,) if f.options.sitl else f.options.connect or f.mission.vehicles.connect
     display = Display(quiet=f.options.quiet, interactive=sys.stderr.isatty())
-    async with open_transports(urls) as transports, contextlib.AsyncExitStack() as stack:
+    async with (
+        open_transports(urls) as transports,
+        open_transports(f.options.forward) as forwards,
+        contextlib.AsyncExitStack() as stack,
+    ):
         for transport in transports:
             f.router.add_transport(transport)
+        for forward in forwards:
+            f.router.add_forward(forward)
         map_server, map_inbox = None, None
         if f.options.map is not None:
             map_inbox = MapInbox(f)

@@ -17,7 +17,9 @@ vehicle (never 0, the broadcast, nor our own); another type is refused
 components (compid 100..105)
 feed `camera` (`link/camera.py`), never the state. The router also owns the two
 fixed-rate loops of the link: GCS HEARTBEAT and the setpoint stream (which
-also carries each vehicle's spaced resends).
+also carries each vehicle's spaced resends). Other ground stations
+(`add_forward`, link/forward.py) get a copy of every vehicle's frames and send
+theirs, unchanged, to the vehicle they target.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from bee_gcs.errors import VehicleTypeError
 from bee_gcs.link import codec as mav
 from bee_gcs.link.camera import CAMERA_COMPIDS, CameraDetection, CameraReports
 from bee_gcs.link.codec import Codec, Frame, FrameKind
+from bee_gcs.link.forward import Forward
 from bee_gcs.link.identity import (
     CONFLICT_WINDOW_S,
     IdentityConflict,
@@ -84,6 +87,7 @@ class Router:
         self._clock = clock
         self._tlog = tlog
         self.transports: list[Transport] = []
+        self.forwards: list[Forward] = []  # other ground stations (link/forward.py)
         self.vehicles: dict[int, VehicleLink] = {}  # by vehicle id
         self._links: dict[tuple[int, int], VehicleLink] = {}  # by (connection, sysid)
         self._ids_fixed = False
@@ -109,11 +113,41 @@ class Router:
         self._connection[id(transport)] = len(self.transports)
         self.transports.append(transport)
 
+    def add_forward(self, transport: Transport) -> None:
+        """Another ground station on `transport`: the vehicles' frames to it, its to them."""
+        p = self.params
+
+        def codec() -> Codec:
+            # Its own signing streams: a station's frames are checked as it signs them.
+            return Codec(sysid=p.gcs_sysid, compid=p.gcs_compid, signing_key=p.signing_key)
+
+        def not_its_sysid(sysid: int) -> bool:
+            return sysid == p.gcs_sysid or any(s == sysid for _, s in self._links)
+
+        self.forwards.append(
+            Forward(
+                transport, codec=codec, to_vehicles=self._from_station, not_its_sysid=not_its_sysid
+            )
+        )
+
+    def _from_station(self, frame: Frame) -> None:
+        """A forwarded station's frame, unchanged, to the vehicle it targets or to all."""
+        target = getattr(frame.msg, "target_system", 0)
+        peers = {
+            id(link.peer): link.peer
+            for link in self._links.values()
+            if link.peer is not None and target in (0, link.sysid)
+        }
+        for peer in peers.values():
+            peer.send(frame.raw)
+
     async def run(self) -> None:
         """Keep transports alive and stream HEARTBEAT and setpoints until cancelled."""
         async with asyncio.TaskGroup() as tg:
             for transport in self.transports:
                 tg.create_task(transport.run(), name=f"link.transport[{transport.url}]")
+            for forward in self.forwards:
+                tg.create_task(forward.run(), name=f"link.forward[{forward.url}]")
             tg.create_task(self._heartbeats(), name="link.heartbeat")
             tg.create_task(self._setpoints(), name="link.setpoints")
 
@@ -150,8 +184,12 @@ class Router:
     def _receive(self, port: Transport, address: Address, data: bytes) -> None:
         peer = self._peer(port, address)
         for frame in peer.codec.decode(data):
-            if frame.kind is FrameKind.MESSAGE and self._tlog is not None:
-                self._tlog.write(frame.raw)
+            if frame.kind is FrameKind.MESSAGE:
+                if self._tlog is not None:
+                    self._tlog.write(frame.raw)
+                if self.forwards and frame.sysid not in (0, self.params.gcs_sysid):
+                    for forward in self.forwards:  # ours never go out as a vehicle's
+                        forward.offer(frame.raw)
             self._route(frame, peer)
 
     def _route(self, frame: Frame, peer: Peer) -> None:
