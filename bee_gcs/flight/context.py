@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -27,7 +28,7 @@ from bee_gcs.link.router import Router
 from bee_gcs.link.vehicle import VehicleLink
 from bee_gcs.map.settings import MapSettings
 from bee_gcs.mission import Mission
-from bee_gcs.model import Autopilot, MissionClock, VehicleState
+from bee_gcs.model import Autopilot, GlobalSetpoint, MissionClock, VehicleState
 from bee_gcs.mqtt import EventKind, MqttBridge
 from bee_gcs.truth import Truth
 
@@ -53,6 +54,17 @@ class FlyOptions:
     map: MapSettings | None = None  # serve the operator's web map
     # Where the hotspots really are (--truth): the ground runs the camera model on telemetry.
     truth: Truth | None = None
+
+
+@dataclass
+class SeparationRecord:
+    """What the watchdog saw over the whole flight (mutable, owned by the flight)."""
+
+    min_m: float = math.inf  # smallest 3D distance of two airborne vehicles
+    pair: tuple[int, int] | None = None  # the two vehicle ids at that distance
+    breaches: int = 0  # times a pair came inside the limit
+    holds: int = 0  # times a vehicle of ours was held apart
+    inside: set[tuple[int, int]] = field(default_factory=set)  # pairs inside it now
 
 
 @dataclass
@@ -86,6 +98,9 @@ class Member:
     flight_time_s: float = 0.0  # mission seconds armed
     covered_xy: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
     action: asyncio.Task[None] | None = None
+    # Where the separation watchdog holds it, apart from another vehicle (separation.py):
+    # the survey gives it no setpoint meanwhile.
+    separation_hold: GlobalSetpoint | None = None
     bridge: MqttBridge | None = None
     params_changed: list[ParamChange] = field(default_factory=list)  # by preflight's audit
     # The mission's cruise speed once it is airborne: said again after each mode we command.
@@ -199,6 +214,7 @@ class Flight:
         self.setpoint_pauses = 0
         self.setpoint_gap_max_s = 0.0
         self.setpoint_gap_last_s = -np.inf
+        self.separation = SeparationRecord()  # what the separation watchdog saw
         self.abort = asyncio.Event()
         # Set when the operator sends every vehicle home over MQTT: (mode, what they said).
         self.operator_stop: tuple[str, str] | None = None

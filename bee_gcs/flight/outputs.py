@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import logging
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -84,6 +85,13 @@ class FlightOutcome:
     def goal_met(self) -> bool:
         return self.status == "completed"
 
+    # The separation watchdog's record: how many times a pair came inside the limit,
+    # the closest two vehicles came (3D, airborne), and which two.
+    separation_limit_m: float = 0.0
+    separation_breaches: int = 0
+    min_separation_m: float | None = None
+    closest_pair: tuple[int, int] | None = None
+
     def __str__(self) -> str:
         down = sum(v.landed == "on_ground" and not v.armed for v in self.vehicles)
         others = "".join(
@@ -110,7 +118,20 @@ class FlightOutcome:
         return (
             f"{self.reason}: {counted}; "
             f"flight {self.duration_s:.0f} s (mission time); {down}/{len(self.vehicles)} "
-            f"vehicles down{others}{paused}"
+            f"vehicles down{others}{paused}{self._separation()}"
+        )
+
+    def _separation(self) -> str:
+        """Said only when it was broken: the line of a flight that kept apart is unchanged."""
+        if not self.separation_breaches or self.min_separation_m is None:
+            return ""
+        times = "once" if self.separation_breaches == 1 else f"{self.separation_breaches} times"
+        who = (
+            "" if self.closest_pair is None else " (vehicles {} and {})".format(*self.closest_pair)
+        )
+        return (
+            f"; SEPARATION BROKEN {times}: closest {self.min_separation_m:.1f} m{who}, "
+            f"limit {self.separation_limit_m:g} m"
         )
 
 
@@ -182,6 +203,10 @@ def outcome(f: Flight) -> FlightOutcome:
         setpoint_pauses=f.setpoint_pauses,
         setpoint_gap_max_s=f.setpoint_gap_max_s,
         residual_p=None if f.coverage.search is None else f.coverage.search.residual_p,
+        separation_limit_m=f.mission.safety.min_separation_m,
+        separation_breaches=f.separation.breaches,
+        min_separation_m=f.separation.min_m if math.isfinite(f.separation.min_m) else None,
+        closest_pair=f.separation.pair,
     )
 
 
@@ -196,6 +221,8 @@ def write_outputs(f: Flight) -> FlightOutcome:
         "duration_s": round(result.duration_s, 3),
         "planning_steps": f.step,
         "early_planning_steps": f.early_steps,
+        "separation_breaches": f.separation.breaches,
+        "separation_holds": f.separation.holds,
         "vehicles": [v.to_json() for v in result.vehicles],
         "ignored_sysids": {str(k): v for k, v in f.router.ignored_sysids.items()},
         "signing_rejected": f.router.signing_rejected.counts(),
@@ -231,6 +258,8 @@ def write_outputs(f: Flight) -> FlightOutcome:
         survey_start_s=f.first_survey_sample_s,
         extra=extra,
     )
+    # Measured by the watchdog in 3D over every airborne phase, not the survey's tracks.
+    run = dataclasses.replace(run, min_separation_m=result.min_separation_m)
     result = dataclasses.replace(
         result,
         survey_time_to_cover_all_s=run.survey_time_to_cover_all_s,

@@ -34,7 +34,7 @@ from bee_gcs.flight.failsafes import commanded
 from bee_gcs.flight.operator import MapInbox, serve
 from bee_gcs.flight.outputs import FlightOutcome
 from bee_gcs.flight.sitl import SITL_URL, open_sitl
-from bee_gcs.flight.survey import survey
+from bee_gcs.flight.survey import planning_mission, survey
 from bee_gcs.flight.watch import watch
 from bee_gcs.link import codec as mav
 from bee_gcs.link.router import Router, RouterParams
@@ -64,7 +64,9 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
         raise InputError(f"--speedup must be > 0 (got {options.speedup})")
     # Bad input is rejected before anything connects; building the planner can also
     # take a while, which must not happen with vehicles in the air.
-    planner = make_planner(mission.algorithm.name, mission, np.random.default_rng(mission.seed))
+    planner = make_planner(
+        mission.algorithm.name, planning_mission(mission), np.random.default_rng(mission.seed)
+    )
     for url in options.connect:
         _check_url(url, source="--connect")
     for url in options.forward:

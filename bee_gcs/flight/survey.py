@@ -9,7 +9,7 @@ step, and watches that the plan still advances.
 from __future__ import annotations
 
 import asyncio
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -19,8 +19,10 @@ from bee_gcs.flight import detections
 from bee_gcs.flight.context import Flight
 from bee_gcs.flight.failsafes import BATTERY_NOTE
 from bee_gcs.geo import cell_to_wgs84
+from bee_gcs.mission import Mission
 from bee_gcs.model import GlobalSetpoint
 from bee_gcs.optimiser import Planner
+from bee_gcs.optimiser.deconflict import deconflict
 
 # A vehicle within this many cells of its setpoint has reached it: plan the next step now.
 _REACHED_CELLS = 1.0
@@ -30,6 +32,19 @@ _STILL_CELLS = 0.5
 # every vehicle in the plan stalled: the plan has stopped advancing and the survey ends.
 # Once all have reached their setpoints a step is planned every tick: seconds, not minutes.
 STALL_STEPS = 8
+# The survey plans its vehicles this much (metres) further apart than the mission's
+# safe separation: a vehicle re-planned while it flies swings off the straight line to
+# its new setpoint while it turns (measured on the stub: up to about 4 m at 8 m/s), and
+# the position the plan starts from is a telemetry period old.
+TRACKING_ALLOWANCE_M = 5.0
+
+
+def planning_mission(mission: Mission) -> Mission:
+    """The mission as the survey's planner sees it: the separation with the allowance."""
+    safety = replace(
+        mission.safety, min_separation_m=mission.safety.min_separation_m + TRACKING_ALLOWANCE_M
+    )
+    return replace(mission, safety=safety)
 
 
 @dataclass(frozen=True)
@@ -132,16 +147,33 @@ async def _plan(
     margin = mission.safety.geofence_margin_cells
     planned[:, 0] = np.clip(planned[:, 0], margin, mission.grid.size_x - 1 - margin)
     planned[:, 1] = np.clip(planned[:, 1], margin, mission.grid.size_y - 1 - margin)
+    planned = _deconflict(f, rows, planned, active)
     lat, lon = cell_to_wgs84(mission, planned)
     for m in f.members:
         # Still in the plan, and no pause, after we planned: a pause's hold point stands,
         # and a vehicle out of the plan gets no more setpoints.
-        if active[m.index] and m.role == "plan" and not f.paused:
+        # A vehicle the separation watchdog holds keeps its hold point.
+        if active[m.index] and m.role == "plan" and not f.paused and m.separation_hold is None:
             m.link.setpoint = GlobalSetpoint(
                 float(lat[m.index]), float(lon[m.index]), mission.survey_altitude_m
             )
     f.step += 1
     return planned
+
+
+def _deconflict(f: Flight, rows: np.ndarray, planned: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """The planned moves made pairwise clear (optimiser/deconflict.py), in cells.
+
+    Airborne vehicles out of the plan, and those the watchdog holds, are fixed
+    points: ours are kept away from them, they are never commanded.
+    """
+    sep_cells = planning_mission(f.mission).safety.min_separation_m / f.mission.grid.cell_m
+    up = np.array([not m.link.state.on_ground for m in f.members], dtype=np.bool_)
+    movable = active & np.array([m.separation_hold is None for m in f.members], dtype=np.bool_)
+    seen = (movable | up) & np.all(np.isfinite(rows), axis=1)
+    out = planned.copy()
+    out[seen] = deconflict(rows[seen], planned[seen], movable[seen], sep_cells)
+    return out
 
 
 def _watch_progress(

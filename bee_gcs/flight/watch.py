@@ -29,7 +29,7 @@ import logging
 import time
 from collections.abc import Callable
 
-from bee_gcs.flight import actions, lag
+from bee_gcs.flight import actions, lag, separation
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import LAPSE_S, LAPSE_WINDOW_S, commanded, judge
 from bee_gcs.model import VehicleState
@@ -97,6 +97,7 @@ async def watch(f: Flight) -> None:
             grace_s = _swarm_silence_grace(f, now_s)
             gaps = [(m, judge_one(f, m, now_s, tg, grace_s=grace_s)) for m in f.members]
             _tell_stream_gaps(f, [(m, gap_s) for m, gap_s in gaps if gap_s is not None], now_s)
+            separation.check(f, now_s)
 
 
 def judge_one(

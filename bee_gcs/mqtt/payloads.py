@@ -165,6 +165,9 @@ EventKind = Literal[
     "vehicle_quarantined",  # a second source claimed its sysid
     "failsafe",
     "phase_changed",
+    "separation_breach",  # two airborne vehicles closer than safety.min_separation_m
+    "separation_hold",  # the watchdog holds a vehicle of ours apart from another
+    "separation_resumed",  # ...and it is clear again, back in the plan
 ]
 JsonScalar = str | int | float | bool | None
 

@@ -1,0 +1,167 @@
+"""The live separation watchdog: every tick, every pair of airborne vehicles, in 3D.
+
+The survey's moves are deconflicted when they are planned (survey.py,
+optimiser/deconflict.py); this watches what the vehicles actually fly, from
+their telemetry, in every phase from the first take-off to the last landing:
+
+- it keeps the smallest 3D distance of any two airborne vehicles (metrics.json's
+  `min_separation_m`) and counts the breaches: a pair coming inside
+  `safety.min_separation_m` (each time it does; logged, published as a
+  `separation_breach` event, and said in the flight's closing line);
+- it acts on a pair inside the limit, or on course to be within `HORIZON_S`:
+  each vehicle of ours in the plan holds where it is (pushed apart to the limit
+  if it is already inside it), and the survey plans it again once every pair of
+  its is `_RESUME` limits apart and not closing (`separation_hold`,
+  `separation_resumed` events). A vehicle out of our hands (a pilot's, one
+  lost, one its autopilot flies) is never commanded: ours holds away from it.
+  Vehicles taking off or going home are watched and reported, not acted on:
+  they climb straight up from launch points checked before take-off, and come
+  home in the autopilot's own RTL.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from bee_gcs.flight.context import Flight, Member
+from bee_gcs.geo import cell_to_wgs84, wgs84_to_cell
+from bee_gcs.model import GlobalSetpoint
+from bee_gcs.optimiser.deconflict import closing_pairs, escape_points
+
+log = logging.getLogger(__name__)
+
+# Mission seconds ahead the watchdog looks on the vehicles' velocities: about the time a
+# multirotor at cruise speed needs to stop (8 m/s at 3 m/s^2: 2.7 s).
+HORIZON_S = 3.0
+# A vehicle inside the limit is pushed apart to this many limits; a held vehicle is
+# planned again once every pair of its is `_RESUME` limits apart and not closing.
+_APART = 1.25
+_RESUME = 1.1
+
+
+def check(f: Flight, now_s: float) -> None:
+    """One tick of the watchdog (watch.py calls it on every clock tick)."""
+    limit_m = f.mission.safety.min_separation_m
+    up = [m for m in f.members if _airborne(m)]
+    rec = f.separation
+    if len(up) < 2:
+        _resume(f, up, np.zeros((0, 2), dtype=np.int64), now_s)
+        rec.inside.clear()
+        return
+    xyz, velocity = _local(f, up)
+    gaps = np.linalg.norm(xyz[:, None, :] - xyz[None, :, :], axis=2)
+    np.fill_diagonal(gaps, np.inf)
+    a, b = np.unravel_index(int(np.argmin(gaps)), gaps.shape)
+    if gaps[a, b] < rec.min_m:
+        rec.min_m = float(gaps[a, b])
+        rec.pair = (min(up[a].sysid, up[b].sysid), max(up[a].sysid, up[b].sysid))
+    pairs, _, _ = closing_pairs(xyz, velocity, limit_m, HORIZON_S)
+    _report(f, up, gaps, limit_m, now_s)
+    _hold(f, up, xyz, pairs, limit_m, now_s)
+    _resume(f, up, pairs, now_s, gaps=gaps, clear_m=_RESUME * limit_m)
+
+
+def _airborne(m: Member) -> bool:
+    s = m.link.state
+    return (
+        not s.on_ground
+        and s.lat_deg is not None
+        and s.lon_deg is not None
+        and s.rel_alt_m is not None
+    )
+
+
+def _local(f: Flight, up: list[Member]) -> tuple[np.ndarray, np.ndarray]:
+    """East, north, up metres (the mission's grid, heights above home) and velocities."""
+    states = [m.link.state for m in up]
+    lat = np.array([s.lat_deg for s in states], dtype=np.float64)
+    lon = np.array([s.lon_deg for s in states], dtype=np.float64)
+    xy = np.asarray(wgs84_to_cell(f.mission, lat, lon)).reshape(-1, 2) * f.mission.grid.cell_m
+    z = np.array([s.rel_alt_m for s in states], dtype=np.float64)
+    ned = np.array([s.velocity_ned_m_s for s in states], dtype=np.float64).reshape(-1, 3)
+    velocity = np.stack([ned[:, 1], ned[:, 0], -ned[:, 2]], axis=1)
+    return np.column_stack([xy, z]), velocity
+
+
+def _report(f: Flight, up: list[Member], gaps: np.ndarray, limit_m: float, now_s: float) -> None:
+    """Count, log and publish each pair that comes inside the limit, and when it leaves."""
+    rec = f.separation
+    inside: set[tuple[int, int]] = set()
+    for i, j in zip(*np.nonzero(np.triu(gaps < limit_m, 1)), strict=True):
+        pair = (up[int(i)].sysid, up[int(j)].sysid)
+        inside.add(pair)
+        if pair not in rec.inside:
+            rec.breaches += 1
+            up[int(i)].tell(
+                now_s,
+                f"separation broken: {gaps[i, j]:.1f} m from vehicle {pair[1]} "
+                f"(limit {limit_m:g} m, {f.phase})",
+                kind="separation_breach",
+            )
+    for pair in rec.inside - inside:
+        log.info("vehicles %d and %d apart again (limit %g m)", *pair, limit_m)
+    rec.inside = inside
+
+
+def _hold(
+    f: Flight,
+    up: list[Member],
+    xyz: np.ndarray,
+    pairs: np.ndarray,
+    limit_m: float,
+    now_s: float,
+) -> None:
+    """Each vehicle of ours in the plan that is in a pair holds, pushed apart to the limit."""
+    if pairs.shape[0] == 0:
+        return
+    ours = np.array([m.role == "plan" and not f.paused for m in up], dtype=np.bool_)
+    points = escape_points(xyz[:, :2], pairs, ours, _APART * limit_m)
+    lat, lon = cell_to_wgs84(f.mission, points / f.mission.grid.cell_m)
+    lat, lon = np.atleast_1d(lat), np.atleast_1d(lon)
+    for k in np.unique(pairs).tolist():
+        m = up[k]
+        if not ours[k]:
+            continue
+        if m.separation_hold is None:
+            f.separation.holds += 1
+            others = sorted(
+                {up[int(o)].sysid for p in pairs.tolist() if k in p for o in p} - {m.sysid}
+            )
+            m.tell(
+                now_s,
+                f"holding: on course to pass within {limit_m:g} m of vehicle(s) "
+                f"{', '.join(map(str, others))}",
+                kind="separation_hold",
+            )
+        alt_m = f.mission.survey_altitude_m
+        m.separation_hold = GlobalSetpoint(float(lat[k]), float(lon[k]), alt_m)
+        m.link.setpoint = m.separation_hold
+
+
+def _resume(
+    f: Flight,
+    up: list[Member],
+    pairs: np.ndarray,
+    now_s: float,
+    *,
+    gaps: np.ndarray | None = None,
+    clear_m: float = 0.0,
+) -> None:
+    """Held vehicles clear of everyone again go back to the plan (or are let go)."""
+    index = {m.sysid: k for k, m in enumerate(up)}
+    in_pair = set(np.unique(pairs).tolist())
+    for m in f.members:
+        if m.separation_hold is None:
+            continue
+        k = index.get(m.sysid)
+        still = (
+            m.role == "plan"
+            and k is not None
+            and (k in in_pair or (gaps is not None and bool((gaps[k] < clear_m).any())))
+        )
+        if not still:
+            m.separation_hold = None
+            if m.role == "plan":
+                m.tell(now_s, "clear again: back in the plan", kind="separation_resumed")
