@@ -80,17 +80,16 @@ class FlightOutcome:
     residual_p: float | None = None
     setpoint_pauses: int = 0  # the swarm's setpoint stream paused (watch.py)
     setpoint_gap_max_s: float = 0.0
-
-    @property
-    def goal_met(self) -> bool:
-        return self.status == "completed"
-
     # The separation watchdog's record: how many times a pair came inside the limit,
     # the closest two vehicles came (3D, airborne), and which two.
     separation_limit_m: float = 0.0
     separation_breaches: int = 0
     min_separation_m: float | None = None
     closest_pair: tuple[int, int] | None = None
+
+    @property
+    def goal_met(self) -> bool:
+        return self.status == "completed"
 
     def __str__(self) -> str:
         down = sum(v.landed == "on_ground" and not v.armed for v in self.vehicles)
