@@ -12,7 +12,7 @@ import contextlib
 import logging
 import math
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,6 +30,7 @@ from bee_gcs.map.settings import MapSettings
 from bee_gcs.mission import Mission
 from bee_gcs.model import Autopilot, GlobalSetpoint, MissionClock, VehicleState
 from bee_gcs.mqtt import EventKind, MqttBridge
+from bee_gcs.mqtt.payloads import JsonScalar
 from bee_gcs.truth import Truth
 
 log = logging.getLogger(__name__)
@@ -148,11 +149,18 @@ class Member:
         self.failsafes.append(f"{t_s:.1f}s {what}")
         self.tell(t_s, what, kind=kind)
 
-    def tell(self, t_s: float, what: str, *, kind: EventKind = "failsafe") -> None:
+    def tell(
+        self,
+        t_s: float,
+        what: str,
+        *,
+        kind: EventKind = "failsafe",
+        data: Mapping[str, JsonScalar] | None = None,
+    ) -> None:
         """Log it and tell MQTT (not a failsafe of the metrics)."""
         log.warning("vehicle %d: %s", self.sysid, what, extra={"vehicle_id": self.sysid})
         if self.bridge is not None:
-            self.bridge.event(kind, t_s=t_s, sysid=self.sysid, message=what)
+            self.bridge.event(kind, t_s=t_s, sysid=self.sysid, message=what, data=data)
 
 
 class Flight:

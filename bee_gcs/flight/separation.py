@@ -99,6 +99,12 @@ def _report(f: Flight, up: list[Member], gaps: np.ndarray, limit_m: float, now_s
                 f"separation broken: {gaps[i, j]:.1f} m from vehicle {pair[1]} "
                 f"(limit {limit_m:g} m, {f.phase})",
                 kind="separation_breach",
+                data={
+                    "other": pair[1],
+                    "distance_m": round(float(gaps[i, j]), 2),
+                    "limit_m": limit_m,
+                    "phase": f.phase,
+                },
             )
     for pair in rec.inside - inside:
         log.info("vehicles %d and %d apart again (limit %g m)", *pair, limit_m)
@@ -134,6 +140,7 @@ def _hold(
                 f"holding: on course to pass within {limit_m:g} m of vehicle(s) "
                 f"{', '.join(map(str, others))}",
                 kind="separation_hold",
+                data={"others": ", ".join(map(str, others)), "limit_m": limit_m},
             )
         alt_m = f.mission.survey_altitude_m
         m.separation_hold = GlobalSetpoint(float(lat[k]), float(lon[k]), alt_m)

@@ -100,3 +100,62 @@ def a_flight(out_dir: Path, *, vehicles: int = 2, speedup: float = 1.0) -> Fligh
         for i in range(vehicles)
     ]
     return f
+
+
+def closest_approach_m(path: Path, *, airborne_m: float = 1.0) -> tuple[float, tuple[int, int]]:
+    """The smallest 3D distance between two vehicles both airborne, and which two, read
+    from a tlog by pymavlink as a third-party tool would (not by bee_gcs).
+
+    Each vehicle's GLOBAL_POSITION_INT track is interpolated onto every sample time of
+    the other, so two vehicles passing between their samples are not missed.
+    """
+    import math
+
+    import numpy as np
+    from pymavlink import mavutil
+
+    raw: dict[int, list[tuple[float, float, float, float]]] = {}
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    try:
+        while (msg := log.recv_match(type="GLOBAL_POSITION_INT")) is not None:
+            if msg.lat == 0 and msg.lon == 0:
+                continue  # no fix yet
+            raw.setdefault(msg.get_srcSystem(), []).append(
+                (msg._timestamp, msg.lat * 1e-7, msg.lon * 1e-7, msg.relative_alt * 1e-3)
+            )
+    finally:
+        log.close()
+    tracks = {sysid: np.array(rows) for sysid, rows in raw.items()}
+    lat0 = float(np.median(np.concatenate([t[:, 1] for t in tracks.values()])))
+    lon0 = float(np.median(np.concatenate([t[:, 2] for t in tracks.values()])))
+    metres = 6378137.0 * math.pi / 180.0
+    local = {
+        sysid: (
+            t[:, 0],
+            np.column_stack(
+                [
+                    (t[:, 2] - lon0) * metres * math.cos(math.radians(lat0)),
+                    (t[:, 1] - lat0) * metres,
+                    t[:, 3],
+                ]
+            ),
+        )
+        for sysid, t in tracks.items()
+    }
+    best, pair = math.inf, (0, 0)
+    ids = sorted(local)
+    for k, a in enumerate(ids):
+        for b in ids[k + 1 :]:
+            (ta, pa), (tb, pb) = local[a], local[b]
+            lo, hi = max(ta[0], tb[0]), min(ta[-1], tb[-1])
+            t = np.union1d(ta[(ta >= lo) & (ta <= hi)], tb[(tb >= lo) & (tb <= hi)])
+            if t.size == 0:
+                continue
+            xa = np.column_stack([np.interp(t, ta, pa[:, c]) for c in range(3)])
+            xb = np.column_stack([np.interp(t, tb, pb[:, c]) for c in range(3)])
+            up = (xa[:, 2] > airborne_m) & (xb[:, 2] > airborne_m)
+            if up.any():
+                d = float(np.linalg.norm(xa[up] - xb[up], axis=1).min())
+                if d < best:
+                    best, pair = d, (a, b)
+    return best, pair
