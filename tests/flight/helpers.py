@@ -102,12 +102,19 @@ def a_flight(out_dir: Path, *, vehicles: int = 2, speedup: float = 1.0) -> Fligh
     return f
 
 
-def closest_approach_m(path: Path, *, airborne_m: float = 1.0) -> tuple[float, tuple[int, int]]:
+# Modes in which a vehicle goes home or down (ArduCopter, PX4), as pymavlink names them.
+HOMEWARD = frozenset({"RTL", "SMART_RTL", "LAND", "AUTO.RTL", "AUTO.LAND"})
+
+
+def closest_approach_m(
+    path: Path, *, airborne_m: float = 1.0, until_home: bool = False
+) -> tuple[float, tuple[int, int]]:
     """The smallest 3D distance between two vehicles both airborne, and which two, read
     from a tlog by pymavlink as a third-party tool would (not by bee_gcs).
 
     Each vehicle's GLOBAL_POSITION_INT track is interpolated onto every sample time of
     the other, so two vehicles passing between their samples are not missed.
+    `until_home`: only until the first vehicle says it is going home (take-off and survey).
     """
     import math
 
@@ -117,7 +124,11 @@ def closest_approach_m(path: Path, *, airborne_m: float = 1.0) -> tuple[float, t
     raw: dict[int, list[tuple[float, float, float, float]]] = {}
     log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
     try:
-        while (msg := log.recv_match(type="GLOBAL_POSITION_INT")) is not None:
+        while (msg := log.recv_match(type=["GLOBAL_POSITION_INT", "HEARTBEAT"])) is not None:
+            if msg.get_type() == "HEARTBEAT":
+                if until_home and mavutil.mode_string_v10(msg) in HOMEWARD:
+                    break
+                continue
             if msg.lat == 0 and msg.lon == 0:
                 continue  # no fix yet
             raw.setdefault(msg.get_srcSystem(), []).append(
