@@ -39,6 +39,8 @@ HORIZON_S = 3.0
 # planned again once every pair of its is `_RESUME` limits apart and not closing.
 _APART = 1.25
 _RESUME = 1.1
+# Positions are carried forward on their velocities by at most this (mission seconds).
+_CARRY_S = 1.0
 
 
 def check(f: Flight, now_s: float) -> None:
@@ -50,7 +52,7 @@ def check(f: Flight, now_s: float) -> None:
         _resume(f, up, np.zeros((0, 2), dtype=np.int64), now_s)
         rec.inside.clear()
         return
-    xyz, velocity = _local(f, up)
+    xyz, velocity = _local(f, up, now_s)
     gaps = np.linalg.norm(xyz[:, None, :] - xyz[None, :, :], axis=2)
     np.fill_diagonal(gaps, np.inf)
     a, b = np.unravel_index(int(np.argmin(gaps)), gaps.shape)
@@ -73,8 +75,13 @@ def _airborne(m: Member) -> bool:
     )
 
 
-def _local(f: Flight, up: list[Member]) -> tuple[np.ndarray, np.ndarray]:
-    """East, north, up metres (the mission's grid, heights above home) and velocities."""
+def _local(f: Flight, up: list[Member], now_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """East, north, up metres (the mission's grid, heights above home) and velocities.
+
+    Each position is carried forward on its velocity to `now_s` (up to `_CARRY_S`): the
+    vehicles' latest samples arrived at different times, and comparing a vehicle where it
+    was with another where it is would make two at cruise speed metres closer or farther.
+    """
     states = [m.link.state for m in up]
     lat = np.array([s.lat_deg for s in states], dtype=np.float64)
     lon = np.array([s.lon_deg for s in states], dtype=np.float64)
@@ -82,7 +89,9 @@ def _local(f: Flight, up: list[Member]) -> tuple[np.ndarray, np.ndarray]:
     z = np.array([s.rel_alt_m for s in states], dtype=np.float64)
     ned = np.array([s.velocity_ned_m_s for s in states], dtype=np.float64).reshape(-1, 3)
     velocity = np.stack([ned[:, 1], ned[:, 0], -ned[:, 2]], axis=1)
-    return np.column_stack([xy, z]), velocity
+    age_s = np.array([0.0 if s.position_t_s is None else now_s - s.position_t_s for s in states])
+    carried = velocity * np.clip(age_s, 0.0, _CARRY_S)[:, None]
+    return np.column_stack([xy, z]) + carried, velocity
 
 
 def _report(f: Flight, up: list[Member], gaps: np.ndarray, limit_m: float, now_s: float) -> None:
