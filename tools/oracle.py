@@ -28,6 +28,7 @@ from bee_gcs.mission import Mission
 from bee_gcs.optimiser.approach import fly_plan
 from bee_gcs.optimiser.avoidance import finalise
 from bee_gcs.optimiser.routes import LEG_DISCOUNT
+from bee_gcs.optimiser.sorties import SortieModel
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -138,3 +139,152 @@ class RoutePlanner:
 def model_steps(solution: OracleSolution, max_step: float) -> int:
     """Steps the arc model alone predicts for the routes (before flying them)."""
     return math.ceil(solution.makespan_cells / max_step - 1e-9)
+
+
+# -- issue 20: the capacitated, energy-constrained multi-trip oracle ----------------------------
+
+
+@dataclass(frozen=True)
+class SortieSolution:
+    routes: tuple[tuple[int, ...], ...]  # hotspot indices per vehicle, every sortie in turn
+    makespan_s: float  # the model's time the last sensor is released
+
+
+def solve_sorties(
+    home: tuple[float, float],
+    hotspots_xy: FloatArray,
+    *,
+    n_vehicles: int,
+    model: SortieModel,
+    time_limit_s: float = 5.0,
+    hint: tuple[tuple[int, ...], ...] | None = None,
+) -> SortieSolution:
+    """Multi-trip capacitated routing of `n_vehicles` from `home`, minimising the time the
+    last sensor is released, on `model`'s times (the planner's: drop holds, legs in whole
+    steps, swaps).
+
+    Every sortie ends at a *reload* node at home (optional, as many as the job could
+    use): its service is the swap, and there the load and the battery time reset (a
+    negative transit with slack, the OR-tools idiom for multiple trips). The load
+    dimension counts sensors up to the capacity, the battery dimension the time since
+    take-off up to the usable time including the way home, the time dimension the
+    release times; its global span is the objective. A vehicle ends its job at a free
+    dummy end (its battery still has to get it home). With `hint` (hotspot sequences per
+    vehicle), the search also starts from it, cut into sorties greedily; the better of the
+    two solutions is returned.
+    """
+    k = hotspots_xy.shape[0]
+    cap = min(model.capacity, k)
+    # Sorties short of the capacity (the battery) need more reloads than k / cap.
+    n_reload = 2 * math.ceil(k / cap) + n_vehicles
+    pts = np.vstack([np.asarray(home, dtype=np.float64)[None, :], hotspots_xy])
+    pts = np.vstack([pts, np.repeat(pts[:1], n_reload, axis=0)])
+    depot, end = 0, pts.shape[0]
+    reload = set(range(k + 1, k + 1 + n_reload))
+    gap = np.linalg.norm(pts[:, None] - pts[None, :], axis=2)
+    leg = gap / model.speed + model.margin_s
+    leg[gap == 0.0] = 0.0
+    scale = 100  # centiseconds
+    manager = pywrapcp.RoutingIndexManager(
+        end + 1, n_vehicles, [depot] * n_vehicles, [end] * n_vehicles
+    )
+    routing = pywrapcp.RoutingModel(manager)
+    hold = round(model.hold_s * scale)
+    usable = int(model.usable_s * scale)
+
+    def nodes(i: int, j: int) -> tuple[int, int]:
+        return manager.IndexToNode(i), manager.IndexToNode(j)
+
+    def clock(i: int, j: int) -> int:
+        a, b = nodes(i, j)
+        service = hold if 1 <= a <= k else (round(model.swap_s * scale) if a in reload else 0)
+        return service + (0 if end in (a, b) else round(leg[a, b] * scale))
+
+    def battery(i: int, j: int) -> int:
+        a, b = nodes(i, j)
+        if a == end:
+            return 0
+        to = depot if b == end else b
+        fly = round(leg[a, to] * scale) + (hold if 1 <= a <= k else 0)
+        return fly - usable if a in reload else fly
+
+    def load(i: int) -> int:
+        a = manager.IndexToNode(i)
+        return 1 if 1 <= a <= k else (-cap if a in reload else 0)
+
+    time_cb = routing.RegisterTransitCallback(clock)
+    routing.SetArcCostEvaluatorOfAllVehicles(time_cb)
+    routing.AddDimension(time_cb, 0, 10**9, True, "time")
+    routing.GetDimensionOrDie("time").SetGlobalSpanCostCoefficient(100)
+    battery_cb = routing.RegisterTransitCallback(battery)
+    routing.AddDimension(battery_cb, usable, usable, True, "battery")
+    load_cb = routing.RegisterUnaryTransitCallback(load)
+    routing.AddDimension(load_cb, cap, cap, True, "load")
+    for name in ("battery", "load"):
+        dim = routing.GetDimensionOrDie(name)
+        for node in range(1, end):
+            if node not in reload:
+                dim.SlackVar(manager.NodeToIndex(node)).SetValue(0)
+    for r in sorted(reload):
+        routing.AddDisjunction([manager.NodeToIndex(r)], 0)
+    search = pywrapcp.DefaultRoutingSearchParameters()
+    search.first_solution_strategy = (
+        routing_enums_pb2.FirstSolutionStrategy.PARALLEL_CHEAPEST_INSERTION
+    )
+    search.local_search_metaheuristic = (
+        routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
+    )
+    search.time_limit.FromMilliseconds(int(time_limit_s * 1000 / (1 if hint is None else 2)))
+    found = routing.SolveWithParameters(search)
+    if hint is not None:
+        try:
+            start = routing.ReadAssignmentFromRoutes(_with_reloads(hint, leg, model, k), True)
+        except StopIteration:  # the hint needs more sorties than the model has reloads
+            start = None
+        if start is not None:
+            hinted = routing.SolveFromAssignmentWithParameters(start, search)
+            if hinted is not None and (
+                found is None or hinted.ObjectiveValue() < found.ObjectiveValue()
+            ):
+                found = hinted
+    if found is None:
+        raise RuntimeError("OR-tools found no multi-trip routing")
+    time_dim = routing.GetDimensionOrDie("time")
+    routes = []
+    last = 0.0
+    for v in range(n_vehicles):
+        node = routing.Start(v)
+        route: list[int] = []
+        while not routing.IsEnd(node):
+            here = manager.IndexToNode(node)
+            if 1 <= here <= k:
+                route.append(here - 1)
+                done = found.Value(time_dim.CumulVar(node)) + hold
+                last = max(last, done / scale)
+            node = found.Value(routing.NextVar(node))
+        routes.append(tuple(route))
+    return SortieSolution(routes=tuple(routes), makespan_s=last)
+
+
+def _with_reloads(
+    routes: tuple[tuple[int, ...], ...], leg: FloatArray, model: SortieModel, k: int
+) -> list[list[int]]:
+    """Node sequences of `routes` with a reload node wherever the next drop would not fit
+    (sensors or battery, the way home included): a greedy cut, feasible by construction."""
+    reload = iter(range(k + 1, leg.shape[0]))
+    out = []
+    for route in routes:
+        nodes: list[int] = []
+        here, load, used = 0, 0, 0.0
+        for h in route:
+            node = h + 1
+            step = leg[here, node] + model.hold_s
+            if load == model.capacity or used + step + leg[node, 0] > model.usable_s:
+                r = next(reload)
+                nodes.append(r)
+                here, load, used = r, 0, 0.0
+                step = leg[here, node] + model.hold_s
+            nodes.append(node)
+            here, load, used = node, load + 1, used + step
+        out.append(nodes)
+    return out

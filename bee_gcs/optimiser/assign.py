@@ -60,7 +60,7 @@ from bee_gcs.optimiser.greedy import HotspotTable, claim_nearest, member
 from bee_gcs.optimiser.initial_plan import build_plan
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN
 from bee_gcs.optimiser.params import build_params, knob
-from bee_gcs.optimiser.routes import Plan, RouteCosts
+from bee_gcs.optimiser.routes import Plan, RouteCosts, repair
 from bee_gcs.optimiser.spatial import nearest
 
 FloatArray = NDArray[np.float64]
@@ -199,7 +199,7 @@ class AssignPlanner:
         else:
             plan = present(plan, "the last plan")  # not fresh: one was made before
             # Between colony runs only covered hotspots leave the flown routes; the population
-            # catches up in `RouteCosts.repair` when it next runs.
+            # catches up in `routes.repair` when it next runs.
             plan.routes = [[h for h in route if h in open_set] for route in plan.routes]
             self._open = open_set
         firsts = np.full(n, -1, dtype=np.int64)
@@ -234,7 +234,7 @@ class AssignPlanner:
             cycles = self._p.initial_cycles
         else:
             for src in [plan, *colony.pop]:
-                self._costs.repair(src, open_set, vehicles)
+                repair(self._costs, src, open_set, vehicles)
             if active_t != self._active:
                 # Repair only moves a leaving vehicle's share; a scout with a plan built afresh
                 # for the new set of vehicles gives one that rejoins a share at once.

@@ -15,29 +15,15 @@ from __future__ import annotations
 
 import math
 import random
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from bee_gcs.optimiser.levy import levy_steps
-from bee_gcs.optimiser.routes import Plan
+from bee_gcs.optimiser.routes import Plan, PlanCosts
 
 FloatArray = NDArray[np.float64]
-
-
-class PlanCosts(Protocol):
-    """What the colony reads of a plan's costs: path lengths (`routes.RouteCosts`) or
-    multi-trip times (`sortie_plan.SortieCosts`)."""
-
-    @property
-    def near(self) -> list[list[int]]: ...  # every hotspot's ids by distance
-
-    def route_cost(self, vehicle: int, route: list[int]) -> float: ...
-
-    def insert(self, src: Plan, seg: list[int], vehicles: list[int]) -> None: ...
-
 
 # The paper's best LevyWeight; the mission's levy_weight is read relative to it.
 _PAPER_LEVY_WEIGHT = 3.0

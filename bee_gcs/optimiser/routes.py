@@ -5,7 +5,7 @@ from hotspot to hotspot, each leg shortened by the cover radii it need not fly
 (`LEG_DISCOUNT`). A plan's value is its longest route plus a little of the
 summed length (`_TOTAL_WEIGHT`): the makespan, ties broken toward less flying.
 `RouteCosts` keeps the path-length tables the `abc-levy-assign` colony reads
-and the two edits every move ends in: cheapest insertion and repair.
+and the edit every move ends in, cheapest insertion; `repair` fits any plan to new inputs.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,6 +44,30 @@ class Plan:
 
     def copy(self) -> Plan:
         return Plan([list(r) for r in self.routes], list(self.costs), self.trial)
+
+
+class PlanCosts(Protocol):
+    """What the colony reads of a plan's costs: path lengths (`RouteCosts`) or multi-trip
+    times (`sortie_plan.SortieCosts`)."""
+
+    @property
+    def near(self) -> list[list[int]]: ...  # every hotspot's ids by distance
+
+    def route_cost(self, vehicle: int, route: list[int]) -> float: ...
+
+    def insert(self, src: Plan, seg: list[int], vehicles: list[int]) -> None: ...
+
+
+def repair(costs: PlanCosts, src: Plan, open_set: frozenset[int], vehicles: list[int]) -> None:
+    """Drop covered and removed hotspots; re-insert new ones and those of departed vehicles."""
+    placed: set[int] = set()
+    active = set(vehicles)
+    for i, route in enumerate(src.routes):
+        src.routes[i] = [h for h in route if h in open_set] if i in active else []
+        placed.update(src.routes[i])
+    src.costs = [costs.route_cost(i, r) for i, r in enumerate(src.routes)]
+    for h in sorted(open_set - placed):
+        costs.insert(src, [h], vehicles)
 
 
 class RouteCosts:
@@ -115,14 +140,3 @@ class RouteCosts:
         piece = seg[::-1] if flip else seg
         src.routes[b] = src.routes[b][:pos] + piece + src.routes[b][pos:]
         src.costs[b] = self.route_cost(b, src.routes[b])
-
-    def repair(self, src: Plan, open_set: frozenset[int], vehicles: list[int]) -> None:
-        """Drop covered and removed hotspots; re-insert new ones and those of departed vehicles."""
-        placed: set[int] = set()
-        active = set(vehicles)
-        for i, route in enumerate(src.routes):
-            src.routes[i] = [h for h in route if h in open_set] if i in active else []
-            placed.update(src.routes[i])
-        src.costs = [self.route_cost(i, r) for i, r in enumerate(src.routes)]
-        for h in sorted(open_set - placed):
-            self.insert(src, [h], vehicles)

@@ -70,6 +70,14 @@ class SortieCosts:
             for i in range(positions.shape[0])
         ]
 
+    def reachable(self, hotspot: int) -> bool:
+        """Whether some vehicle could place `hotspot` in a sortie of its own from home."""
+        m = self.model
+        return any(
+            2.0 * m.leg_s(start.from_home[hotspot]) + m.hold_s <= m.usable_s
+            for start in self.starts
+        )
+
     def route_cost(self, vehicle: int, route: list[int]) -> float:
         done = self.model.split(route, self.starts[vehicle], self.dist).done_s
         return done if math.isfinite(done) else _UNFLYABLE_S * len(route)
@@ -110,17 +118,6 @@ class SortieCosts:
                     best_value, best_route, best_b = value, new, b
         src.routes[best_b] = best_route
         src.costs[best_b] = self.route_cost(best_b, best_route)
-
-    def repair(self, src: Plan, open_set: frozenset[int], vehicles: list[int]) -> None:
-        """Drop placed and removed hotspots; insert new ones and those of departed vehicles."""
-        placed: set[int] = set()
-        active = set(vehicles)
-        for i, route in enumerate(src.routes):
-            src.routes[i] = [h for h in route if h in open_set] if i in active else []
-            placed.update(src.routes[i])
-        src.costs = [self.route_cost(i, r) for i, r in enumerate(src.routes)]
-        for h in sorted(open_set - placed):
-            self.insert(src, [h], vehicles)
 
     def build(self, open_ids: list[int], vehicles: list[int], n: int, home: FloatArray) -> Plan:
         """Route first, split second (module docstring)."""

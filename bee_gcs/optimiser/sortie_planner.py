@@ -35,7 +35,7 @@ from bee_gcs.optimiser.greedy import HotspotTable
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN
 from bee_gcs.optimiser.params import build_params, knob
 from bee_gcs.optimiser.planner import Planner
-from bee_gcs.optimiser.routes import Plan
+from bee_gcs.optimiser.routes import Plan, repair
 from bee_gcs.optimiser.sortie_plan import SortieCosts
 from bee_gcs.optimiser.sorties import Intent, Orders, SortieModel, Supply
 
@@ -101,6 +101,13 @@ class SortiesPlanner:
             np.asarray(mission.start, dtype=np.float64), (mission.vehicles.count, 1)
         )
         self._supply: Supply | None = None
+        self._given: list[list[int]] | None = None
+
+    def fly_routes(self, routes: list[list[int]]) -> None:
+        """Fly these sequences (hotspot rows per vehicle) instead of a plan of its own: the
+        bench's oracle, flown on the same kinematics. Call before the first step, with
+        `colony` 0 so the colony leaves them be; the sorties are still cut by `split`."""
+        self._given = [list(r) for r in routes]
 
     def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
         """`orders` with the last supply told (at first: everyone just taken off from the start)."""
@@ -125,7 +132,8 @@ class SortiesPlanner:
         row_of = dict(zip(ids[rows].tolist(), rows.tolist(), strict=True))
         airborne = active & ~supply.on_ground
         self._costs.refresh(positions, supply)
-        plan = self._replan(frozenset(row_of), active, supply, n)
+        # A hotspot no sortie could reach would hold up the vehicle it was given to.
+        plan = self._replan(frozenset(filter(self._costs.reachable, row_of)), active, supply, n)
 
         setpoints = positions.copy()
         goals = positions.copy()
@@ -173,7 +181,10 @@ class SortiesPlanner:
         plan = self._plan
         colony = self._colony
         cycles = 0.0
-        if plan is None or len(plan.routes) != n:
+        if plan is None and self._given is not None:
+            plan = Plan(self._given, [0.0] * n)
+            plan.costs = [self._costs.route_cost(i, r) for i, r in enumerate(plan.routes)]
+        elif plan is None or len(plan.routes) != n:
             plan = self._costs.build(sorted(open_set), vehicles, n, supply.home)
             if self._p.colony:
                 colony.adapt(None)
@@ -181,7 +192,7 @@ class SortiesPlanner:
             cycles = self._p.sortie_initial_cycles
         elif inputs != self._inputs or not open_set <= self._open:
             for src in [plan, *colony.pop]:
-                self._costs.repair(src, open_set, vehicles)
+                repair(self._costs, src, open_set, vehicles)
             cycles = self._p.sortie_event_cycles
         else:
             plan.routes = [[h for h in route if h in open_set] for route in plan.routes]

@@ -125,3 +125,23 @@ def test_every_sortie_keeps_its_capacity_and_reserve(
     run = run_once(mission, seed=seed)
     assert run.coverage.all_covered
     assert_feasible(mission, run)
+
+
+def test_a_hotspot_out_of_every_sorties_reach_does_not_hold_up_the_others() -> None:
+    mission = Mission(
+        name="too-far",
+        path="<test>",
+        grid=Grid(200, 200, cell_m=10.0),
+        start=(0.0, 0.0),
+        hotspots=(Hotspot(190.0, 190.0), Hotspot(10.0, 10.0)),
+        vehicles=Vehicles(
+            count=1,
+            payload=Payload(sensors=2),
+            battery=Battery(endurance_s=300.0, reserve=0.25, swap_s=30.0),
+        ),
+        algorithm=Algorithm(name="abc-levy-assign"),
+        limits=Limits(max_steps=200),
+    )
+    run = run_once(mission, seed=0)
+    assert run.fleet is not None
+    assert [d.hotspot for d in run.fleet.drops] == [1]
