@@ -194,7 +194,9 @@ class Safety:
     # Whole seconds without our heartbeat before a vehicle's own failsafe brings it home
     # (FS_GCS_TIMEOUT, COM_DL_LOSS_T at most this).
     gcs_loss_s: Annotated[int, Ge(1), Le(300)] = 5
-    rc_fitted: bool = False  # PX4: an RC link is fitted (else COM_RC_IN_MODE 4)
+    # PX4: whether an RC link is fitted. Unsaid, its parameters are left alone: disabling
+    # sticks a safety pilot holds (COM_RC_IN_MODE 4) is never done on a guess.
+    rc_fitted: bool | None = None
 
 
 @dataclass(frozen=True)

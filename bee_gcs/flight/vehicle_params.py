@@ -156,13 +156,13 @@ def _px4(mission: Mission, slot: Slot) -> list[Need]:
         rows.append(
             exactly("GF_MAX_VER_DIST", s.ceiling_m, why="metres above home: safety.ceiling_m")
         )
-    if not s.rc_fitted:
+    if s.rc_fitted is False:
         rows += [
             one_of(
                 "COM_RC_IN_MODE",
                 {4: "stick input disabled"},
                 set_to=4,
-                why="no RC is fitted (safety.rc_fitted): none is waited for",
+                why="no RC is fitted (safety.rc_fitted: false): none is waited for",
             ),
             one_of(
                 "NAV_RCL_ACT",

@@ -36,11 +36,14 @@ def test_a_gcs_failsafe_that_lands_where_it_is_does_not_do(landing_in_place: int
     assert not _table(Autopilot.ARDUPILOT)["FS_GCS_ENABLE"].accepts(landing_in_place)
 
 
-def test_timeouts_follow_gcs_loss_s_and_rc_rows_only_without_rc() -> None:
+def test_timeouts_follow_gcs_loss_s_and_rc_rows_only_where_the_mission_says_no_rc() -> None:
     ap = _table(Autopilot.ARDUPILOT, gcs_loss_s=3)["FS_GCS_TIMEOUT"]
     assert ap.accepts(3) and not ap.accepts(5) and not ap.accepts(0)
-    assert {"COM_RC_IN_MODE", "NAV_RCL_ACT"} <= set(_table(Autopilot.PX4))
-    assert not {"COM_RC_IN_MODE", "NAV_RCL_ACT"} & set(_table(Autopilot.PX4, rc_fitted=True))
+    rc_rows = {"COM_RC_IN_MODE", "NAV_RCL_ACT"}
+    assert rc_rows <= set(_table(Autopilot.PX4, rc_fitted=False))
+    assert not rc_rows & set(_table(Autopilot.PX4, rc_fitted=True))
+    # Unsaid, a safety pilot's sticks are never disabled on a guess.
+    assert not rc_rows & set(_table(Autopilot.PX4))
     assert _table(Autopilot.UNKNOWN) == {}
 
 
