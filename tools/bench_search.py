@@ -11,9 +11,17 @@ and the tests' 50 x 50 missions, never against these). Families:
   unlisted  sigma 30 m; 4 of the 20 true hotspots (20 %) are not in the list
   false     sigma 30 m; 20 estimates with p_exists 0.8 (about 4 are not real)
   noisy     sigma 30 m; p_detect 0.7
+  pd06/pd08 sigma 30 m; p_detect 0.6 / 0.8                               (issue 19)
+  unl10/unl30/unl100  sigma 30 m; 2 / 6 / 20 of the 20 true hotspots unlisted
+            (unl100: nothing is listed, a pure search of the area)          (issue 19)
+  false05   sigma 30 m; 20 estimates with p_exists 0.5 (about 10 are real)  (issue 19)
 
-Each run stops when every true hotspot has a sensor, when no vehicle has moved
-for 10 steps (the planner holds: it has nothing left to do), or at the step cap.
+Every searching mission says `search: {unlisted_expected: U, confidence: 0.99}`,
+U the number of true hotspots left out of the list (the experts know how many
+they may have missed, not where). Each run stops by the mission's stopping rule
+(the posterior probability that a hotspot remains undetected below 0.01), when
+no vehicle has moved for 10 steps (the planner holds: it has nothing left to
+do), or at the step cap; never because the truth is placed.
 Use `--family NAME` runs (each a few minutes at most on 2 cores) and then
 `--table` to merge them into docs/BENCHMARKS_SEARCH.md; `--all` does both.
 sigma0 also flies the OR-tools oracle (tools/oracle.py) over each layout.
@@ -44,7 +52,7 @@ import oracle  # tools/oracle.py: OR-tools routing, bench-only
 
 from bee_gcs import coverage as cov
 from bee_gcs.coverage import CoverageState
-from bee_gcs.mission import Grid, Hotspot, Mission, Sensing, Vehicles
+from bee_gcs.mission import Grid, Hotspot, Mission, SearchGoal, Sensing, Vehicles
 from bee_gcs.optimiser import make_planner
 from bee_gcs.optimiser.assign import AssignParams, AssignPlanner
 from bee_gcs.simulate import run_once
@@ -61,8 +69,30 @@ CAP = 300
 # A run in which no vehicle moved for this many steps has ended (the planner holds: nothing left).
 IDLE_STOP = 10
 K = 20
-FAMILIES = ("sigma0", "sigma10", "sigma30", "sigma60", "unlisted", "false", "noisy")
+FAMILIES = (
+    "sigma0",
+    "sigma10",
+    "sigma30",
+    "sigma60",
+    "unlisted",
+    "false",
+    "noisy",
+    "pd06",
+    "pd08",
+    "unl10",
+    "unl30",
+    "unl100",
+    "false05",
+)
 PLANNERS = ("abc-search", "colony-off", "greedy", "lawnmower", "abc-levy", "clairvoyant")
+# The issue-19 families: the default, its ablation and the two references only (shared machine).
+NEW_FAMILIES = ("pd06", "pd08", "unl10", "unl30", "unl100", "false05")
+NEW_PLANNERS = ("abc-search", "colony-off", "lawnmower", "clairvoyant")
+CONFIDENCE = 0.99
+_SIGMA_M = {"sigma0": 0.0, "sigma10": 10.0, "sigma60": 60.0}
+_P_DETECT = {"noisy": 0.7, "pd06": 0.6, "pd08": 0.8}
+_P_EXISTS = {"false": 0.8, "false05": 0.5}
+_UNLISTED = {"unlisted": 4, "unl10": 2, "unl30": 6, "unl100": K}
 
 
 def _layout(i: int) -> tuple[FloatArray, FloatArray]:
@@ -70,7 +100,7 @@ def _layout(i: int) -> tuple[FloatArray, FloatArray]:
     return rng.uniform(0, 99, (K, 2)), rng.uniform(1.0, 3.0, K)
 
 
-def _mission(hotspots: tuple[Hotspot, ...], p_detect: float = 1.0) -> Mission:
+def _mission(hotspots: tuple[Hotspot, ...], p_detect: float = 1.0, unlisted: int = 0) -> Mission:
     return Mission(
         name="bench",
         path="<bench>",
@@ -81,24 +111,27 @@ def _mission(hotspots: tuple[Hotspot, ...], p_detect: float = 1.0) -> Mission:
         cover_radius=3.0,
         max_step=5.0,
         sensing=Sensing(p_detect=p_detect),
+        search=SearchGoal(unlisted_expected=float(unlisted), confidence=CONFIDENCE),
     )
 
 
 def case(family: str, layout: int, seed: int) -> tuple[Mission, Truth | None]:
     """The mission and (for searching families) the truth of one run."""
     xy, w = _layout(layout)
-    sigma = {"sigma0": 0.0, "sigma10": 10.0, "sigma60": 60.0}.get(family, 30.0)
-    p_exists = 0.8 if family == "false" else 1.0
-    listed = K - 4 if family == "unlisted" else K
+    sigma = _SIGMA_M.get(family, 30.0)
+    p_exists = _P_EXISTS.get(family, 1.0)
+    unlisted = _UNLISTED.get(family, 0)
+    listed = K - unlisted
     spots = tuple(
         Hotspot(float(x), float(y), float(wt), sigma_m=sigma, p_exists=p_exists)
         for (x, y), wt in zip(xy[:listed], w[:listed], strict=True)
     )
-    mission = _mission(spots, p_detect=0.7 if family == "noisy" else 1.0)
+    mission = _mission(spots, p_detect=_P_DETECT.get(family, 1.0), unlisted=unlisted)
     if family == "sigma0":
         return mission, None
-    truth = draw_truth(mission, truth_rng(seed))
-    if family == "unlisted":
+    # The truth is drawn from the list alone: the unlisted ones are the layout's, not a draw.
+    truth = draw_truth(replace(mission, search=SearchGoal()), truth_rng(seed))
+    if unlisted:
         truth = Truth(
             np.vstack([truth.xy, xy[listed:]]),
             np.concatenate([truth.weight, w[listed:]]),
@@ -186,10 +219,16 @@ def one(job: tuple[str, str, int, int]) -> dict[str, Any]:
     listed = f.truth.estimate >= 0
     all_listed = bool(np.all(f.placed[listed]))
     t_listed = float(np.max(f.placed_step[listed], initial=0)) * period if all_listed else None
+    extra = run.metrics.extra
     out.update(
         n_true=f.truth.count,
         placed=int(f.placed.sum()),
         t_listed=t_listed,
+        t_all=_t(extra["steps_to_place_all"], period),
+        true_abandoned=extra["true_abandoned"],
+        stop_reason=run.stop_reason,
+        residual_p=extra["residual_p"],
+        steps=len(run.tracks_xy) - 1,
         found_at=[int(s) if ok else None for s, ok in zip(f.found_step, f.found, strict=True)],
         unlisted=[bool(e < 0) for e in f.truth.estimate],
     )
@@ -433,13 +472,161 @@ def _verdicts(family: str, s: dict[str, dict[str, Any]], rows: list[dict[str, An
     return out
 
 
+# Issue 19: every searching family at confidence 0.99, the default against its ablation and the
+# two references; fewer runs than above (a shared 2-core machine): LAYOUTS_19 x SEEDS_19 a cell.
+LAYOUTS_19 = 4
+SEEDS_19 = 2
+FAMILIES_19 = tuple(f for f in FAMILIES if f != "sigma0")
+OUT_19 = OUT / "issue19"
+
+
+def run_issue19(families: list[str], workers: int) -> None:
+    jobs = [
+        (family, p, layout, seed)
+        for family in families
+        for p in NEW_PLANNERS
+        for layout in range(LAYOUTS_19)
+        for seed in range(SEEDS_19)
+    ]
+    t0 = time.perf_counter()
+    with multiprocessing.get_context("fork").Pool(workers) as pool:
+        rows = pool.map(one, jobs, chunksize=1)
+    OUT_19.mkdir(parents=True, exist_ok=True)
+    for family in families:
+        mine = [r for r in rows if r["family"] == family]
+        (OUT_19 / f"{family}.json").write_text(json.dumps(mine))
+    print(f"issue 19: {len(rows)} runs in {time.perf_counter() - t0:.0f} s")
+
+
+def _t_all(r: dict[str, Any]) -> float:
+    return float("inf") if r.get("t_all") is None else float(r["t_all"])
+
+
+def _paired_all(rows: list[dict[str, Any]], a: str, b: str) -> tuple[int, int, int, float]:
+    """Runs where `a` placed every true hotspot sooner / as soon / later than `b`, and the
+    median of a's time over b's (paired by layout and seed; both unfinished count as 1)."""
+    by = {(r["planner"], r["layout"], r["seed"]): _t_all(r) for r in rows}
+    wins = ties = losses = 0
+    ratios = []
+    for (p, layout, seed), x in by.items():
+        if p != a or (b, layout, seed) not in by:
+            continue
+        y = by[(b, layout, seed)]
+        wins, ties, losses = wins + (x < y), ties + (x == y), losses + (x > y)
+        ratios.append(1.0 if x == y else x / y if math.isfinite(y) else 0.0)
+    return wins, ties, losses, _median(ratios)
+
+
+def table_issue19() -> list[str]:
+    """The issue-19 section of docs/BENCHMARKS_SEARCH.md: figures, colony, targets."""
+    lines = [
+        "| family | planner | runs placing every true hotspot | true_abandoned (runs) |"
+        " median time to place all (s) | x clairvoyant | stop: confident / all_found /"
+        " budget / stalled | median residual_p | wall s/run |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    colony = [
+        "| family | abc-search sooner / same / later | median paired ratio |",
+        "|---|---|---|",
+    ]
+    targets: list[str] = []
+    colony_ratios: dict[str, float] = {}
+    for family in FAMILIES_19:
+        path = OUT_19 / f"{family}.json"
+        if not path.exists():
+            continue
+        rows = json.loads(path.read_text())
+        stats: dict[str, dict[str, Any]] = {}
+        for p in NEW_PLANNERS:
+            mine = [r for r in rows if r["planner"] == p]
+            if not mine:
+                continue
+            done = sum(1 for r in mine if math.isfinite(_t_all(r)))
+            abandoned = sum(1 for r in mine if r.get("true_abandoned", 0) > 0)
+            clair = {
+                (r["layout"], r["seed"]): _t_all(r) for r in rows if r["planner"] == "clairvoyant"
+            }
+            ratios = [
+                _t_all(r) / clair[(r["layout"], r["seed"])]
+                for r in mine
+                if math.isfinite(clair.get((r["layout"], r["seed"]), float("inf")))
+            ]
+            ratio = _median(ratios)
+            reasons = [r.get("stop_reason", "") for r in mine]
+            counts = " / ".join(
+                str(reasons.count(k)) for k in ("confident", "all_found", "budget", "stalled")
+            )
+            stats[p] = {
+                "done": done,
+                "runs": len(mine),
+                "median": _median([_t_all(r) for r in mine]),
+            }
+            lines.append(
+                f"| {family} | {p} | {done}/{len(mine)} | {abandoned} |"
+                f" {_fmt(stats[p]['median'])} | {_ratio(ratio)} | {counts} |"
+                f" {statistics.median(r.get('residual_p', 1.0) for r in mine):.4f} |"
+                f" {statistics.mean(r['wall_s'] for r in mine):.1f} |"
+            )
+            stats[p]["ratio"] = ratio
+            stats[p]["abandoned"] = abandoned
+        w, t, lo, r = _paired_all(rows, "abc-search", "colony-off")
+        colony_ratios[family] = r
+        colony.append(f"| {family} | {w} / {t} / {lo} | {_ratio(r)} |")
+        d = stats["abc-search"]
+
+        def say(ok: bool, text: str, fam: str = family) -> None:
+            targets.append(f"- {fam}: {'met' if ok else 'MISSED'}: {text}")
+
+        share = d["done"] / d["runs"]
+        say(share >= 0.99, f"every true hotspot placed in {d['done']}/{d['runs']} runs (>= 99 %)")
+        say(d["abandoned"] == 0, f"true_abandoned > 0 in {d['abandoned']} runs (target 0)")
+        lm = stats["lawnmower"]["median"]
+        if family == "unl100":
+            ok = d["median"] <= 1.1 * lm
+            say(ok, f"median {_fmt(d['median'])} s vs lawnmower {_fmt(lm)} s (target <= x1.1)")
+        else:
+            say(d["median"] < lm, f"median {_fmt(d['median'])} s vs lawnmower {_fmt(lm)} s (below)")
+        if family in ("sigma10", "sigma30"):
+            bound = 1.2 if family == "sigma10" else 1.6
+            say(d["ratio"] <= bound, f"x{d['ratio']:.2f} of clairvoyant (target <= {bound})")
+    better = [f for f, r in colony_ratios.items() if r <= 0.97]
+    worse = [f for f, r in colony_ratios.items() if r > 1.0]
+    keep = bool(better) and not worse
+    verdict = (
+        f"- colony: {'KEPT' if keep else 'NOT EARNED'}: paired median <= 0.97 on"
+        f" {', '.join(better) or 'no family'}; worse (> 1.00) on {', '.join(worse) or 'none'}"
+    )
+    return [
+        *lines,
+        "",
+        "### The colony against colony-off (issue 19's rule: kept only if a paired median"
+        " <= 0.97 on some family and > 1.00 on none)",
+        "",
+        *colony,
+        "",
+        verdict,
+        "",
+        "### Targets at confidence 0.99",
+        "",
+        *targets,
+    ]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--family", choices=FAMILIES, action="append", default=[])
     parser.add_argument("--all", action="store_true")
     parser.add_argument("--table", action="store_true")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--issue19", action="store_true", help="run the issue-19 families")
+    parser.add_argument("--issue19-table", action="store_true", help="print the issue-19 table")
     args = parser.parse_args()
+    if args.issue19:
+        run_issue19(args.family or list(FAMILIES_19), min(2, args.workers))
+    if args.issue19_table:
+        print("\n".join(table_issue19()))
+    if args.issue19 or args.issue19_table:
+        return
     families = list(FAMILIES) if args.all else args.family
     for family in families:
         run_family(family, min(2, args.workers))

@@ -100,6 +100,8 @@ class LawnmowerPlanner:
         # With a search area: each vehicle's last position, to tell a lane blocked by it.
         self._stuck = None if area is None else np.full((mission.vehicles.count, 2), np.nan)
         self._done = np.zeros(self._lanes.size, dtype=np.bool_)
+        # The lanes a sweep that starts over sweeps (all unless the owner says: `worth`).
+        self._worth = np.ones(self._lanes.size, dtype=np.bool_)
         self._active = np.zeros(0, dtype=np.bool_)
         # Per vehicle: its block of lanes as a slice [_next, _stop) of _order, the
         # lane it is on (-1: none), whether it is sweeping (else flying to the lane's
@@ -111,11 +113,23 @@ class LawnmowerPlanner:
         self._sweeping = np.zeros(0, dtype=np.bool_)
         self._goal_x = np.zeros(0)
 
+    @property
+    def lanes(self) -> FloatArray:
+        """Every lane's ordinate (cells)."""
+        return self._lanes
+
+    def worth(self, lanes: BoolArray) -> None:
+        """Which lanes a sweep that starts over sweeps again (a searching owner's choice)."""
+        self._worth = np.asarray(lanes, dtype=np.bool_).copy()
+        if not np.any(self._worth):
+            self._worth[:] = True
+
     def _split(self, positions: FloatArray, active: BoolArray) -> None:
         """Share the lanes not yet swept among the active vehicles, in contiguous blocks."""
         n = positions.shape[0]
         if not np.any(~self._done):
-            self._done[:] = False  # everything swept and hotspots still open: start over
+            # Everything swept and hotspots still open: start over, on the lanes still worth it.
+            self._done[:] = ~self._worth
         self._order = np.flatnonzero(~self._done).astype(np.int64)
         self._next = np.zeros(n, dtype=np.int64)
         self._stop = np.zeros(n, dtype=np.int64)

@@ -45,10 +45,11 @@ from bee_gcs.errors import present
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.assign import AssignParams, AssignPlanner
 from bee_gcs.optimiser.avoidance import FinalStage
+from bee_gcs.optimiser.lawnmower import LawnmowerParams, LawnmowerPlanner
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
 from bee_gcs.optimiser.params import build_params, knob
 from bee_gcs.optimiser.spatial import limit_step
-from bee_gcs.search_state import ABANDON_BELOW, SearchState
+from bee_gcs.search_state import ABANDON_BELOW, SearchState, detect_radius_m
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -99,6 +100,14 @@ class SearchPlanner:
         self._rng: np.random.Generator | None = None
         self._levy_weight = float(levy_weight)
         self._final = FinalStage.for_mission(mission)
+        # Scouts sweep lanes when the unlisted prior is most of what is left: lanes close
+        # enough that their footprints cover whole cells (a cell's corners within the detect
+        # radius: the posterior's rule, search_state.cell_passes), so one sweep at p_detect 1
+        # leaves nothing of it.
+        r_detect = detect_radius_m(mission) / mission.grid.cell_m
+        lanes = replace(mission, cover_radius=r_detect)
+        overlap = min(0.9, 1.0 / (2.0 * r_detect)) if r_detect > 0.5 else 0.9
+        self._sweep = LawnmowerPlanner(lanes, LawnmowerParams(overlap=overlap))
         self._r = float(mission.cover_radius)
         self._mode = np.zeros(0, dtype=np.int64)
         self._source = np.zeros(0, dtype=np.int64)  # worked estimate (-1: a detection row)
@@ -108,6 +117,7 @@ class SearchPlanner:
         self._seen_rows = 0
         self._finds: list[tuple[float, float, int]] = []  # detection x, y and the step seen
         self._step = 0
+        self._sweeping = False  # this step: the unlisted prior still calls for a sweep
 
     def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
         search = coverage.search
@@ -118,7 +128,10 @@ class SearchPlanner:
         self._prepare(positions.shape[0], coverage, search)
         self._step += 1
         mass = search.support_mass()
-        live = (search.unfound >= self._p.abandon_p) & ~search.est_resolved
+        # While hotspots nobody listed may still be anywhere, the listed ones are found on the
+        # way: everyone sweeps (a detection to place aside), and the bees work what is left.
+        self._sweeping = search.unlisted_left > 0.5 * (1.0 - search.confidence)
+        live = (search.unfound >= self._p.abandon_p) & ~search.est_resolved & ~self._sweeping
         self._release(live, active)
         self._employ(positions, live, active, search)
         desired = positions.copy()
@@ -130,7 +143,7 @@ class SearchPlanner:
             idle = routed & (np.linalg.norm(plan - positions, axis=1) <= _IDLE_MOVE)
             self._recruit(np.flatnonzero(idle), positions, live, search)
         self._work(desired, positions, active, mass, search)
-        self._scout(desired, positions, active, mass, search)
+        self._scout(desired, positions, active, mass, coverage)
         return self._final(limit_step(desired, positions, self._final.max_step), positions, active)
 
     # -- memory --------------------------------------------------------------------------
@@ -265,15 +278,26 @@ class SearchPlanner:
         positions: FloatArray,
         active: BoolArray,
         mass: FloatArray,
-        search: SearchState,
+        coverage: CoverageState,
     ) -> None:
-        """Scouts fly where a hotspot is likeliest per step of flight (see the module docstring)."""
+        """Scouts sweep lanes, or fly where a hotspot is likeliest per step of flight (see the
+        module docstring)."""
+        search = present(coverage.search, "the coverage's search state")
         scouts = np.flatnonzero(active & (self._mode == _SCOUT))
         if scouts.size == 0:
             return
-        # Prior of one unlisted hotspot spread over the area, as for attributing detections.
-        per_cell = 1.0 / max(1, int(np.count_nonzero(search.in_area)))
-        unseen = (search.in_area & (search.passes == 0)).astype(np.float64)
+        if self._sweeping or search.unlisted_left >= float(mass.sum()):
+            # Mostly nobody's hotspots are left, spread thin: a systematic sweep finds them
+            # soonest (issue 19: Levy jumps and nearest-unseen cells took 20 % longer).
+            # Lanes are shared among all the active vehicles, not the scouts of the moment: one
+            # off to place a detection keeps its lane and comes back to it (re-splitting the
+            # lanes whenever that happened had them restart half-swept lanes over and over).
+            self._sweep.worth(self._lanes_worth(search))
+            lanes = self._sweep.step(positions, coverage, active)
+            desired[scouts] = lanes[scouts]
+            return
+        unlisted = search.unlisted_grid()  # expected unlisted hotspots per cell
+        unseen = unlisted * (search.passes == 0)
         step = self._final.max_step
         r = search.detect_radius
         for i in scouts.tolist():
@@ -281,7 +305,7 @@ class SearchPlanner:
             here = positions[i]
             if np.isnan(goal[0]) or np.linalg.norm(goal - here) <= step:
                 fresh = np.where(search.support_in_view[i], 0.0, mass)
-                value = per_cell * unseen + _raster(search.support_xy, fresh, unseen.shape)
+                value = unlisted + _raster(search.support_xy, fresh, unseen.shape)
                 self._goal[i] = self._scout_goal(here, value, unseen, fresh, search)
             desired[i] = self._goal[i]
             # The next scout goes elsewhere: what this one will see is no longer to be had.
@@ -291,6 +315,18 @@ class SearchPlanner:
             y0, y1 = max(0, int(gy - r)), max(0, int(gy + r) + 1)
             x0, x1 = max(0, int(gx - r)), max(0, int(gx + r) + 1)
             unseen[y0:y1, x0:x1] = 0.0
+            unlisted[y0:y1, x0:x1] *= 1.0 - search.p_detect
+
+    def _lanes_worth(self, search: SearchState) -> BoolArray:
+        """Lanes whose band (the rows it covers whole) still holds unlisted hotspots worth a pass."""
+        rows = search.unlisted_grid().sum(axis=1)
+        half = search.detect_radius - 0.5  # rows a lane covers whole each side
+        y = np.arange(rows.size, dtype=np.float64)
+        band = np.abs(y[None, :] - self._sweep.lanes[:, None]) <= half
+        value = band.astype(np.float64) @ rows
+        # The lanes left out hold at most half the residual the operator allows, all together.
+        worth: BoolArray = value > 0.5 * (1.0 - search.confidence) / max(1, value.size)
+        return worth
 
     def _scout_goal(
         self,
@@ -302,8 +338,8 @@ class SearchPlanner:
     ) -> FloatArray:
         """The candidate with the most expected finds under its footprint per step of flight.
 
-        `value` is the expected number of hotspots per cell (the posterior's
-        remainder of the listed ones and the unlisted prior on unseen cells).
+        `value` is the expected number of hotspots per cell still undetected (the
+        posterior's remainder of the listed ones and of the unlisted prior).
         Candidates: the richest support point of the remainder and the nearest
         unseen cell; with the colony, also the ends of `scout_draws` Levy flights
         from here.
