@@ -131,7 +131,9 @@ class SearchPlanner:
         # While hotspots nobody listed may still be anywhere, the listed ones are found on the
         # way: everyone sweeps (a detection to place aside), and the bees work what is left.
         self._sweeping = search.unlisted_left > 0.5 * (1.0 - search.confidence)
-        live = (search.unfound >= self._p.abandon_p) & ~search.est_resolved & ~self._sweeping
+        live = (search.unfound >= self._p.abandon_p) & ~search.est_resolved
+        if self._sweeping:
+            live = np.zeros_like(live)
         self._release(live, active)
         self._employ(positions, live, active, search)
         desired = positions.copy()
@@ -318,7 +320,7 @@ class SearchPlanner:
             unlisted[y0:y1, x0:x1] *= 1.0 - search.p_detect
 
     def _lanes_worth(self, search: SearchState) -> BoolArray:
-        """Lanes whose band (the rows it covers whole) still holds unlisted hotspots worth a pass."""
+        """Lanes whose band (rows it covers whole) still holds unlisted hotspots worth a pass."""
         rows = search.unlisted_grid().sum(axis=1)
         half = search.detect_radius - 0.5  # rows a lane covers whole each side
         y = np.arange(rows.size, dtype=np.float64)

@@ -17,6 +17,7 @@ from typing import Any
 
 from bee_gcs.coverage import survey_floor_m
 from bee_gcs.link import codec
+from bee_gcs.link.camera import CAMERA_COMPIDS
 from bee_gcs.link.tlog import TlogFrame, decoder, parse_clock_marker
 from bee_gcs.link.vehicle import LAND_MODE, RTL_MODE, mode_name
 from bee_gcs.mission import Mission
@@ -42,6 +43,9 @@ _COMMAND_ACK = _ID("COMMAND_ACK")
 _BATTERY_STATUS = _ID("BATTERY_STATUS")
 _EXTENDED_SYS_STATE = _ID("EXTENDED_SYS_STATE")
 _STATUSTEXT = _ID("STATUSTEXT")
+_CAMERA_TRACKING_GEO_STATUS = _ID("CAMERA_TRACKING_GEO_STATUS")
+# Its fields in wire order: lat, lon (degE7) and h_acc (m) first, tracking_status 13th.
+_TRACKING_LAT, _TRACKING_LON, _TRACKING_H_ACC, _TRACKING_STATUS = 0, 1, 3, 12
 WANTED = (  # the message types replay reads
     _HEARTBEAT,
     _SYS_STATUS,
@@ -50,6 +54,7 @@ WANTED = (  # the message types replay reads
     _BATTERY_STATUS,
     _EXTENDED_SYS_STATE,
     _STATUSTEXT,
+    _CAMERA_TRACKING_GEO_STATUS,
 )
 _BATTERY_REMAINING = 17  # index in BATTERY_STATUS: 3 scalars, voltages[10], then 4 more
 
@@ -131,6 +136,7 @@ class LogReplay:
             _BATTERY_STATUS: decoder("BATTERY_STATUS"),
             _EXTENDED_SYS_STATE: decoder("EXTENDED_SYS_STATE"),
             _STATUSTEXT: decoder("STATUSTEXT"),
+            _CAMERA_TRACKING_GEO_STATUS: decoder("CAMERA_TRACKING_GEO_STATUS"),
         }
         self._handlers: dict[int, Callable[[VehicleRecord, tuple[Any, ...]], None]] = {
             _HEARTBEAT: self._on_heartbeat,
@@ -140,6 +146,7 @@ class LogReplay:
             _BATTERY_STATUS: self._on_battery_status,
             _EXTENDED_SYS_STATE: self._on_extended_sys_state,
             _STATUSTEXT: self._on_statustext,
+            _CAMERA_TRACKING_GEO_STATUS: self._not_a_camera,
         }
 
     # -- frames in ------------------------------------------------------------------------------
@@ -161,10 +168,36 @@ class LogReplay:
             vehicle = self._admit(fr)
             if vehicle is None:
                 return
+        if fr.compid in CAMERA_COMPIDS:
+            self._on_camera(vehicle, fr)
+            return
         if fr.compid != codec.MAV_COMP_ID_AUTOPILOT1:
             self.ignored_components += 1
             return
         handler(vehicle, self._decode[fr.msgid](fr.payload))
+
+    def _not_a_camera(self, v: VehicleRecord, m: tuple[Any, ...]) -> None:
+        """A tracking report from the autopilot's own component: not a camera's, as in fly."""
+        del v, m
+        self.ignored_components += 1
+
+    def _on_camera(self, v: VehicleRecord, fr: TlogFrame) -> None:
+        """A vehicle's camera, as fly hears it: its HEARTBEAT says it has one (the ground's
+        model stops finding for it) and each active report is a find, taken at the next tick."""
+        if fr.msgid == _HEARTBEAT:
+            self.swarm.camera_heard(v.index)
+            return
+        if fr.msgid != _CAMERA_TRACKING_GEO_STATUS:
+            self.ignored_components += 1
+            return
+        m = self._decode[fr.msgid](fr.payload)
+        lat, lon = m[_TRACKING_LAT] * 1e-7, m[_TRACKING_LON] * 1e-7
+        active = m[_TRACKING_STATUS] == codec.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE
+        if not active or (lat == 0 and lon == 0) or abs(lat) > 90.0 or abs(lon) > 180.0:
+            self.ignored_components += 1
+            return
+        h_acc = float(m[_TRACKING_H_ACC])
+        self.swarm.camera_report(v.index, lat, lon, h_acc if math.isfinite(h_acc) else 0.0)
 
     def _start_clock(self, fr: TlogFrame) -> float:
         """Mission time 0: the GCS clock marker if the log starts with one, else the log start."""

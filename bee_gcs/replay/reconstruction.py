@@ -13,6 +13,8 @@ accounting ends where fly's survey does: once its stopping rule holds
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from bee_gcs import coverage as cov
@@ -20,10 +22,13 @@ from bee_gcs import found as fnd
 from bee_gcs import metrics
 from bee_gcs.errors import present
 from bee_gcs.geo import wgs84_to_cell
+from bee_gcs.link.camera import SAME_M
 from bee_gcs.mission import Mission
 from bee_gcs.truth import Truth
 
-_Tick = tuple[float, list[int], list[float], list[float], list[bool]]
+# (vehicle index, lat, lon, horizontal accuracy m): a camera's report, taken at the next tick.
+_Report = tuple[int, float, float, float]
+_Tick = tuple[float, list[int], list[float], list[float], list[bool], list[_Report]]
 
 
 class Reconstruction:
@@ -52,6 +57,11 @@ class Reconstruction:
         self.all_surveying_s: float | None = None  # the first tick with every vehicle up
         self.covered_events: list[tuple[float, int, int]] = []  # (t_s, hotspot, sysid)
         self.stop_reason = ""  # searching: the stopping rule's reason once the log met it
+        # The vehicles' cameras, as fly hears them: who has one, reports since the last tick,
+        # and the hotspots they reported (cells), a report near one already seen not counted.
+        self._cameras: set[int] = set()
+        self._reports: list[_Report] = []
+        self.camera_hotspots: list[tuple[float, float]] = []
 
     def add_vehicle(self, sysid: int) -> int:
         """A new vehicle, not yet placed; its coverage index."""
@@ -75,7 +85,8 @@ class Reconstruction:
         surveying: list[bool],
     ) -> None:
         """One telemetry tick: the vehicles `index` are at new positions; who is surveying."""
-        self._pending.append((t_s, index, lat_deg, lon_deg, surveying))
+        self._pending.append((t_s, index, lat_deg, lon_deg, surveying, self._reports))
+        self._reports = []
         if len(self._pending) >= self._batch_ticks:
             self.flush()
 
@@ -88,16 +99,50 @@ class Reconstruction:
         xy = wgs84_to_cell(self.mission, lat, lon).reshape(-1, 2) if lat else np.zeros((0, 2))
         row = 0
         n = len(self.sysids)
-        for t_s, index, _, _, surveying in self._pending:
+        for t_s, index, _, _, surveying, reports in self._pending:
             ends = self.positions.copy()
             ends[index] = xy[row : row + len(index)]
             row += len(index)
             active = np.zeros(n, dtype=np.bool_)
             active[: len(surveying)] = surveying  # vehicles heard after the tick: not yet
-            self._account(t_s, ends, active)
+            self._account(t_s, ends, active, reports)
         self._pending.clear()
 
-    def _account(self, t_s: float, ends: np.ndarray, surveying: np.ndarray) -> None:
+    def camera_heard(self, index: int) -> None:
+        """Vehicle `index` has a camera: its finds are its reports, not the ground's model."""
+        self._cameras.add(index)
+
+    def camera_report(self, index: int, lat_deg: float, lon_deg: float, h_acc_m: float) -> None:
+        """A camera's CAMERA_TRACKING_GEO_STATUS, taken at the next tick as fly takes it."""
+        self._reports.append((index, lat_deg, lon_deg, h_acc_m))
+
+    def _take_camera(self, t_s: float, reports: list[_Report]) -> None:
+        """fly's `detections.take_camera`: each new report is a detection (and, with a truth,
+        finds the nearest true hotspot within the footprint)."""
+        cell_m = self.mission.grid.cell_m
+        for index, lat, lon, h_acc_m in reports:
+            x, y = (float(v) for v in np.asarray(wgs84_to_cell(self.mission, lat, lon)))
+            tolerance = max(SAME_M, h_acc_m) / cell_m
+            if any(math.dist((x, y), seen) <= tolerance for seen in self.camera_hotspots):
+                continue
+            self.camera_hotspots.append((x, y))
+            self.coverage = cov.with_detection(self.coverage, x, y)
+            search = self.coverage.search
+            if self.found is not None and search is not None:
+                self.found, k = fnd.with_find(
+                    self.found,
+                    np.array([x, y]),
+                    within=search.detect_radius + tolerance,
+                    vehicle=index,
+                    t_s=t_s,
+                    step=self._step(t_s),
+                )
+                if k >= 0 and self.found.found_t_s[k] == t_s:
+                    self.found_events.append((t_s, k, self.sysids[index]))
+
+    def _account(
+        self, t_s: float, ends: np.ndarray, surveying: np.ndarray, reports: list[_Report]
+    ) -> None:
         """One tick of fly's `_account`: each vehicle's segment since the last tick.
 
         Once every hotspot is covered (searching: once the stopping rule holds)
@@ -114,6 +159,7 @@ class Reconstruction:
                 self.survey_start_s = t_s
             if self.all_surveying_s is None and surveying.all():
                 self.all_surveying_s = t_s
+            self._take_camera(t_s, reports)
             active = surveying & start_ok
             if active.any():
                 starts = np.where(start_ok[:, None], self.positions, ends)
@@ -153,6 +199,7 @@ class Reconstruction:
             t_s=t_s,
             step=self._step(t_s),
             active=active,
+            detecting=np.array([i not in self._cameras for i in range(len(self.sysids))]),
         )
         for i in new.tolist():
             self.coverage = cov.with_detection(self.coverage, *self.found.truth.xy[i].tolist())

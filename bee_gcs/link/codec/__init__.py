@@ -21,6 +21,7 @@ parser, with the same results).
 
 from bee_gcs.link.codec.frames import (
     BIT_REVERSED,
+    CAMERA_TRACKING_STATUS_FLAGS_ACTIVE,
     EKF_POS_HORIZ_ABS,
     EKF_PRED_POS_HORIZ_ABS,
     ESTIMATOR_POS_HORIZ_ABS,
@@ -79,6 +80,7 @@ from bee_gcs.link.codec.plans import (
 
 __all__ = [
     "BIT_REVERSED",
+    "CAMERA_TRACKING_STATUS_FLAGS_ACTIVE",
     "EKF_POS_HORIZ_ABS",
     "EKF_PRED_POS_HORIZ_ABS",
     "ESTIMATOR_POS_HORIZ_ABS",
