@@ -25,6 +25,7 @@ from bee_gcs.flight.failsafes import Orders
 from bee_gcs.flight.vehicle_params import ParamChange
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link.router import Router
+from bee_gcs.link.tlog import TlogWriter
 from bee_gcs.link.vehicle import VehicleLink
 from bee_gcs.map.settings import MapSettings
 from bee_gcs.mission import Mission
@@ -204,6 +205,7 @@ class Flight:
         # Why a searching survey ended (confident, all_found, budget, stalled; '' until it did;
         # operator when the operator ended it first): runs[].stop_reason.
         self.stop_reason = ""
+        self.tlog: TlogWriter | None = None  # flight.tlog, for the GCS's own records in it
         self.end_phase = ""
         self.hard_abort = False
         self.airborne_t_s: float | None = None

@@ -39,7 +39,7 @@ from bee_gcs.flight.watch import watch
 from bee_gcs.link import codec as mav
 from bee_gcs.link.router import Router, RouterParams
 from bee_gcs.link.signing import signing_key_from
-from bee_gcs.link.tlog import TlogWriter
+from bee_gcs.link.tlog import TlogWriter, survey_end_frame
 from bee_gcs.link.transport import open_transports, parse_url
 from bee_gcs.link.vehicle import CommandParams
 from bee_gcs.map.server import open_map_server
@@ -88,6 +88,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
         outputs.write_clock_marker(tlog, clock, gcs_sysid=mission.link.gcs_sysid)
         router = Router(_router_params(mission, signing_key), clock=clock, tlog=tlog)
         f = Flight(mission, options, router=router, clock=clock, bridge=bridge)
+        f.tlog = tlog
         try:
             try:
                 await _run(f, planner, tlog)
@@ -282,6 +283,10 @@ async def _phases(f: Flight, planner: Planner) -> None:
         end = await survey(f, planner)
         f.status, f.reason = end.status, end.reason
         log.info("survey over: %s", f.reason)
+        if f.stop_reason and f.tlog is not None:
+            # In the log too: a replay then says why the search ended, as fly decided it.
+            gcs = f.mission.link.gcs_sysid
+            f.tlog.write(survey_end_frame(gcs_sysid=gcs, stop_reason=f.stop_reason))
     finally:
         # Whatever ended the survey (or the take-off), the vehicles come home; on the
         # operator's abort the supervisor does that, in the mode the mission asks for.

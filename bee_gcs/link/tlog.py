@@ -264,6 +264,21 @@ def clock_marker_frame(*, gcs_sysid: int, speedup: float) -> bytes:
     return codec.Codec(sysid=gcs_sysid).statustext(text=clock_marker(speedup))
 
 
+# A STATUSTEXT the GCS logs when a search's survey ends by itself: why (runs[].stop_reason),
+# so that a replay of the log says what fly decided rather than guessing at a threshold.
+SURVEY_END = "bee-gcs survey end: "
+
+
+def survey_end_frame(*, gcs_sysid: int, stop_reason: str) -> bytes:
+    """The STATUSTEXT frame `fly` logs when a searching survey ends (`replay` reads it)."""
+    return codec.Codec(sysid=gcs_sysid).statustext(text=f"{SURVEY_END}{stop_reason}")
+
+
+def parse_survey_end(text: str) -> str | None:
+    """The stop_reason of a survey-end STATUSTEXT, None if `text` is not one."""
+    return text[len(SURVEY_END) :] if text.startswith(SURVEY_END) else None
+
+
 def parse_clock_marker(text: str) -> float | None:
     """The speedup of a mission-clock STATUSTEXT, None if `text` is not one."""
     if not text.startswith(CLOCK_MARKER):

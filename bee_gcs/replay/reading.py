@@ -18,7 +18,7 @@ from typing import Any
 from bee_gcs.coverage import survey_floor_m
 from bee_gcs.link import codec
 from bee_gcs.link.camera import CAMERA_COMPIDS
-from bee_gcs.link.tlog import TlogFrame, decoder, parse_clock_marker
+from bee_gcs.link.tlog import TlogFrame, decoder, parse_clock_marker, parse_survey_end
 from bee_gcs.link.vehicle import LAND_MODE, RTL_MODE, mode_name
 from bee_gcs.mission import Mission
 from bee_gcs.model import Autopilot, LandedState
@@ -128,6 +128,7 @@ class LogReplay:
         self.dirty = False
         self.ignored_sysids: Counter[int] = Counter()
         self.ignored_components = 0
+        self.logged_stop_reason = ""  # why fly said its search ended, if the log says
         self._decode: dict[int, Callable[[bytes], tuple[Any, ...]]] = {
             _HEARTBEAT: decoder("HEARTBEAT"),
             _SYS_STATUS: decoder("SYS_STATUS"),
@@ -163,6 +164,11 @@ class LogReplay:
                 self._tick(self.next_tick_s)
             self.next_tick_s = (math.floor(t_s / self.tick_s) + 1) * self.tick_s
         self.t_s = t_s
+        if fr.sysid == self.gcs_sysid and fr.msgid == _STATUSTEXT:
+            # fly's own record of why a search ended (link.tlog.survey_end_frame).
+            said = parse_survey_end(_text(self._decode[_STATUSTEXT](fr.payload)[1]))
+            if said:
+                self.logged_stop_reason = said
         vehicle = self.vehicles.get(fr.sysid)
         if vehicle is None:
             vehicle = self._admit(fr)

@@ -134,8 +134,8 @@ def run_metrics(state: LogReplay, source: dict[str, Any]) -> metrics.RunMetrics:
         "ignored_sysids": {str(k): n for k, n in sorted(state.ignored_sysids.items())},
     }
     found = state.swarm.found
-    # The log says nothing of why fly ended: only that the tracks met the stopping rule.
-    stop = state.swarm.stop_reason or "unknown"
+    # Why the search ended: as fly logged it, else where these tracks met the stopping rule.
+    stop = state.logged_stop_reason or state.swarm.stop_reason or "unknown"
     if found is not None:
         extra |= metrics.search_fields(found, full, stop)
         extra["true_hotspots"] = _true_hotspots(state, found)

@@ -13,9 +13,9 @@ import pytest
 
 from bee_gcs.flight import FlyOptions, fly
 from bee_gcs.geo import cell_to_wgs84
-from bee_gcs.mission import Mission
+from bee_gcs.mission import Algorithm, Limits, Mission, SearchGoal, Sensing
 from bee_gcs.replay import ReplayOptions, replay
-from bee_gcs.truth import draw_truth, truth_rng
+from bee_gcs.truth import Truth, draw_truth, truth_rng
 from tests.flight.helpers import mission_for_tests, read_metrics, small_mission
 
 pytestmark = pytest.mark.slow
@@ -91,3 +91,38 @@ async def test_the_paper_mission_with_sigma_30_m_by_the_stubs_cameras(tmp_path: 
     assert summary.truth == (20, 20, 20)
     (again,) = json.loads((tmp_path / "replay.json").read_text())["runs"]
     assert (again["found"], again["placed"], again["n_true"]) == (20, 20, 20)
+
+
+async def test_a_pure_search_by_cameras_that_miss_places_both_unlisted_and_ends_confident(
+    tmp_path: Path,
+) -> None:
+    """Issue 19's flight: nothing listed, two hotspots the experts expect somewhere, cameras
+    that see one in a pass only 7 times in 10. The survey sweeps until the posterior says no
+    hotspot is left (P < 0.1), whatever the truth, and `replay --truth` of the log agrees."""
+    mission = small_mission(
+        hotspots=[],
+        algorithm=Algorithm(name="abc-search"),
+        sensing=Sensing(p_detect=0.7),
+        search=SearchGoal(unlisted_expected=2.0, confidence=0.9),
+        limits=Limits(max_flight_time_s=1200.0),
+    )
+    truth = Truth(np.array([[9.0, 31.0], [33.0, 14.0]]), np.ones(2), np.full(2, -1))
+    out = tmp_path / "out"
+    options = FlyOptions(sitl=True, speedup=8.0, out_dir=out, quiet=True, truth=truth)
+    outcome = await asyncio.wait_for(fly(mission, options), timeout=600.0)
+    assert outcome.status == "completed", outcome
+    (run,) = read_metrics(out)["runs"]
+    assert run["stop_reason"] == "confident" and run["residual_p"] < 0.1
+    assert run["n_true"] == run["found"] == run["placed"] == run["unlisted_found"] == 2
+    assert run["true_abandoned"] == 0
+    assert run["camera"]["vehicles"] == [1, 2, 3] and run["camera"]["hotspots"] == 2
+    summary = await replay(
+        out / "flight.tlog",
+        mission,
+        ReplayOptions(json_path=tmp_path / "replay.json", truth=out / "truth.geojson"),
+    )
+    assert summary.truth == (2, 2, 2)
+    (again,) = json.loads((tmp_path / "replay.json").read_text())["runs"]
+    # The finds are the cameras' (read from the log), the passes the same tracks: the same end.
+    assert again["stop_reason"] == "confident" and again["true_abandoned"] == 0
+    assert again["residual_p"] == pytest.approx(run["residual_p"], rel=0.25)
