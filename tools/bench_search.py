@@ -474,28 +474,27 @@ def _verdicts(family: str, s: dict[str, dict[str, Any]], rows: list[dict[str, An
 
 # Issue 19: every searching family at confidence 0.99, the default against its ablation and the
 # two references; fewer runs than above (a shared 2-core machine): LAYOUTS_19 x SEEDS_19 a cell.
-LAYOUTS_19 = 4
+LAYOUTS_19 = 3
 SEEDS_19 = 2
-FAMILIES_19 = tuple(f for f in FAMILIES if f != "sigma0")
+# The issue's new families first, then the old ones (each family is written as it is done).
+FAMILIES_19 = (*NEW_FAMILIES, "sigma10", "sigma30", "noisy", "unlisted", "false", "sigma60")
 OUT_19 = OUT / "issue19"
 
 
 def run_issue19(families: list[str], workers: int) -> None:
-    jobs = [
-        (family, p, layout, seed)
-        for family in families
-        for p in NEW_PLANNERS
-        for layout in range(LAYOUTS_19)
-        for seed in range(SEEDS_19)
-    ]
-    t0 = time.perf_counter()
-    with multiprocessing.get_context("fork").Pool(workers) as pool:
-        rows = pool.map(one, jobs, chunksize=1)
     OUT_19.mkdir(parents=True, exist_ok=True)
-    for family in families:
-        mine = [r for r in rows if r["family"] == family]
-        (OUT_19 / f"{family}.json").write_text(json.dumps(mine))
-    print(f"issue 19: {len(rows)} runs in {time.perf_counter() - t0:.0f} s")
+    with multiprocessing.get_context("fork").Pool(workers) as pool:
+        for family in families:
+            t0 = time.perf_counter()
+            jobs = [
+                (family, p, layout, seed)
+                for p in NEW_PLANNERS
+                for layout in range(LAYOUTS_19)
+                for seed in range(SEEDS_19)
+            ]
+            rows = pool.map(one, jobs, chunksize=1)
+            (OUT_19 / f"{family}.json").write_text(json.dumps(rows))
+            print(f"{family}: {len(rows)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
 
 
 def _t_all(r: dict[str, Any]) -> float:
