@@ -56,13 +56,19 @@ def _wgs84(mission: Mission, ring: tuple[tuple[float, float], ...]) -> tuple[Lat
 def landing_spots(mission: Mission, launch_xy: FloatArray) -> FloatArray:
     """Each vehicle's landing spot in cells (n, 2), in index order: its launch point, or,
     if that is nearer than the separation to a spot already given, the first free spot
-    on rings one separation apart around it, inside the area. Deterministic."""
+    on rings one separation apart around it, inside the area. Deterministic; a vehicle
+    without a position (nan) gets none (nan)."""
     cell_m = mission.grid.cell_m
     sep = mission.safety.min_separation_m / cell_m
     area = Area.for_mission(mission)
     spots: list[FloatArray] = []
+    taken: list[FloatArray] = []
     for launch in np.asarray(launch_xy, dtype=np.float64).reshape(-1, 2):
-        spots.append(_free_spot(launch, spots, sep, area))
+        if not np.isfinite(launch).all():
+            spots.append(launch)  # no position: no spot (and nothing taken)
+            continue
+        spots.append(_free_spot(launch, taken, sep, area))
+        taken.append(spots[-1])
     return np.asarray(spots, dtype=np.float64).reshape(-1, 2)
 
 

@@ -197,6 +197,8 @@ class Flight:
         # (flight/plans.py; None and () without a geofence).
         self.landing_xy: np.ndarray | None = None
         self.return_alt_m: tuple[float, ...] = ()
+        # The smallest 3D distance between two armed vehicles during the return (homeward.py).
+        self.return_min_separation_m: float | None = None
         self.step = 0  # planner steps in the survey (`planning_steps`)
         self.early_steps = 0  # of them, planned before the step period was up
         self.paused = False

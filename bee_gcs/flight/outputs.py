@@ -226,6 +226,10 @@ def write_outputs(f: Flight) -> FlightOutcome:
         "ignored_sysids": {str(k): v for k, v in f.router.ignored_sysids.items()},
         "signing_rejected": f.router.signing_rejected.counts(),
         "gcs": _gcs_stats(f),
+        "return_min_separation_m": (
+            None if f.return_min_separation_m is None else round(f.return_min_separation_m, 3)
+        ),
+        "return_bands_m": list(f.return_alt_m),
     }
     camera = f.router.camera
     extra["camera"] = {

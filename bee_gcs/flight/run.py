@@ -28,7 +28,16 @@ from bee_gcs.errors import (
     MissionFailedError,
     ParamsError,
 )
-from bee_gcs.flight import actions, audit, detections, identity, outputs, phases, views
+from bee_gcs.flight import (
+    actions,
+    audit,
+    detections,
+    homeward,
+    identity,
+    outputs,
+    phases,
+    views,
+)
 from bee_gcs.flight.context import Flight, FlyOptions
 from bee_gcs.flight.failsafes import commanded
 from bee_gcs.flight.operator import MapInbox, serve
@@ -222,6 +231,7 @@ async def _run(f: Flight, planner: Planner, tlog: TlogWriter) -> None:
                         tg.create_task(display.run(lambda: views.rows(f)), name="display"),
                         tg.create_task(outputs.time_flights(f), name="flight.times"),
                         tg.create_task(watch(f), name="flight.watch"),
+                        tg.create_task(homeward.measure(f), name="flight.return_separation"),
                     ]
                     if map_server is not None and map_inbox is not None:
                         background += [
@@ -287,9 +297,12 @@ async def _phases(f: Flight, planner: Planner) -> None:
             # In the log too: a replay then says why the search ended, as fly decided it.
             gcs = f.mission.link.gcs_sysid
             f.tlog.write(survey_end_frame(gcs_sysid=gcs, stop_reason=f.stop_reason))
+        f.phase = "return"
+        await homeward.bring_home(f)
     finally:
-        # Whatever ended the survey (or the take-off), the vehicles come home; on the
-        # operator's abort the supervisor does that, in the mode the mission asks for.
+        # Whatever ended the survey (or the take-off), the vehicles come home (after a
+        # survey, in their bands: homeward.py; anyone left, RTL); on the operator's
+        # abort the supervisor does that, in the mode the mission asks for.
         if not f.abort.is_set():
             f.phase = "return"
             await actions.come_home(f, mode="rtl")
