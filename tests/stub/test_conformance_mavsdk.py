@@ -99,3 +99,29 @@ async def test_mavsdk_reads_and_flies_ardupilot_dialect() -> None:
             async for armed in telemetry.subscribe_armed():
                 if armed:
                     break
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+async def test_mavsdk_geofence_uploads_reads_back_and_clears(autopilot: str) -> None:
+    from mavsdk.asyncio.plugins.geofence import GeofenceAsync
+    from mavsdk.plugins.geofence import Circle, FenceType, GeofenceData, Point, Polygon
+
+    lat, lon = HOME[0], HOME[1]
+    square = [Point(lat + dn, lon + de) for dn, de in ((0, 0), (0, 1e-3), (1e-3, 1e-3), (1e-3, 0))]
+    data = GeofenceData(
+        [Polygon(square, FenceType.INCLUSION)],
+        [Circle(Point(lat + 5e-4, lon + 5e-4), 20.0, FenceType.EXCLUSION)],
+    )
+    async with mavsdk_and_stub(autopilot, speedup=2.0) as (system, stub):
+        geofence = GeofenceAsync(system)
+        await geofence.upload_geofence(data)
+        assert (await stub.query(1))["fence_items"] == 5
+        back = await geofence.download_geofence()
+        (polygon,) = back.polygons
+        got = [(round(p.latitude_deg, 7), round(p.longitude_deg, 7)) for p in polygon.points]
+        assert got == [(round(p.latitude_deg, 7), round(p.longitude_deg, 7)) for p in square]
+        assert polygon.fence_type == FenceType.INCLUSION
+        (circle,) = back.circles
+        assert circle.radius == pytest.approx(20.0) and circle.fence_type == FenceType.EXCLUSION
+        await geofence.clear_geofence()
+        assert (await stub.query(1))["fence_items"] == 0
