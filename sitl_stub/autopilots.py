@@ -130,7 +130,6 @@ _PX4_PARAMS = (
     ParamSpec("COM_RC_IN_MODE", 3, _INT32),
     ParamSpec("GF_MAX_HOR_DIST", 0, _REAL32),
     ParamSpec("GF_MAX_VER_DIST", 0, _REAL32),
-    ParamSpec("RTL_TYPE", 0, _INT32),
 )
 
 # ArduCopter's FS_GCS_ENABLE, BATT_FS_LOW_ACT and BATT_FS_CRT_ACT, FENCE_ACTION values
@@ -249,9 +248,10 @@ def _px4_tunables(p: Mapping[str, float]) -> Tunables:
         fence_alt_max_m=p["GF_MAX_VER_DIST"] or math.inf,
         fence_action=_PX4_GF.get(int(p["GF_ACTION"]), ()),
         rtl_alt_m=p["RTL_RETURN_ALT"],
-        # RTL_TYPE 0: the closest safe point, home or rally; 3: a rally point only if any.
-        rtl_to_rally=int(p["RTL_TYPE"]) in (0, 3),
-        rtl_rally_or_home=int(p["RTL_TYPE"]) == 0,
+        # RTL_TYPE 0 (its default, the only one simulated): the closest of home and
+        # the rally points.
+        rtl_to_rally=True,
+        rtl_rally_or_home=True,
         rtl_descend_alt_m=p["RTL_DESCEND_ALT"],
         rtl_loiter_s=0.0,
         rtl_speed_m_s=p["MPC_XY_CRUISE"],

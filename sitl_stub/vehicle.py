@@ -103,6 +103,7 @@ class Vehicle(VehicleState):
             self.faults.silence_now(now_s)
             modes.rtl_progress(self)
         elif behaviour is Behaviour.LAND and self.in_air:
+            self.faults.silence_now(now_s)  # a ground station's return may end in LAND
             modes.write_land(self)
         elif (
             behaviour is Behaviour.TAKEOFF

@@ -88,6 +88,11 @@ _FENCE_ALT_MAX = 1
 _FENCE_POLYGON = 4
 
 
+def _about(name: str, value: float, *, why: str) -> Need:
+    """Equal to `value` to a hundredth (a REAL32 parameter echoes a float32 of it)."""
+    return Need(name, value, f"{value:g}", why, lambda held: abs(held - value) <= 0.01)
+
+
 def _band_m(mission: Mission, slot: Slot) -> float:
     return return_bands(mission, mission.vehicles.count)[slot.index]
 
@@ -127,7 +132,13 @@ def _ardupilot(mission: Mission, slot: Slot) -> list[Need]:
                 "the uploaded polygons and the ceiling; a circle about home knows no area",
                 lambda held: round(held) & 7 == _FENCE_ALT_MAX | _FENCE_POLYGON,
             ),
-            exactly("FENCE_ALT_MAX", s.ceiling_m, why="metres above home: safety.ceiling_m"),
+            _about("FENCE_ALT_MAX", s.ceiling_m, why="metres above home: safety.ceiling_m"),
+            one_of(
+                "RALLY_INCL_HOME",
+                {0: "rally points only"},
+                set_to=0,
+                why="its own RTL lands on its own rally point, not on a home crowded by others",
+            ),
         ]
     return rows
 
@@ -150,11 +161,11 @@ def _px4(mission: Mission, slot: Slot) -> list[Need]:
             why="what it does when our setpoints stop: without RC, Position lands it where it is",
         ),
         one_of("GF_ACTION", {3: "Return"}, set_to=3, why="a fence breach brings it home"),
-        exactly("RTL_RETURN_ALT", _band_m(mission, slot), why="metres: " + _BAND),
+        _about("RTL_RETURN_ALT", _band_m(mission, slot), why="metres: " + _BAND),
     ]
     if s.geofence:
         rows.append(
-            exactly("GF_MAX_VER_DIST", s.ceiling_m, why="metres above home: safety.ceiling_m")
+            _about("GF_MAX_VER_DIST", s.ceiling_m, why="metres above home: safety.ceiling_m")
         )
     if s.rc_fitted is False:
         rows += [

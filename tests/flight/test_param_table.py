@@ -73,3 +73,26 @@ def test_a_later_row_function_replaces_a_row_per_vehicle(monkeypatch: pytest.Mon
     ]
     assert [r["RTL_ALT"].set_to for r in rows] == [6000, 7000]
     assert len(rows[0]) == len(_table(Autopilot.ARDUPILOT))
+
+
+def test_each_vehicle_gets_its_own_return_band_and_the_fence_is_enforced() -> None:
+    m = small_mission(vehicles=3)
+    for autopilot, rtl, scale in (
+        (Autopilot.ARDUPILOT, "RTL_ALT", 100),
+        (Autopilot.PX4, "RTL_RETURN_ALT", 1),
+    ):
+        bands = [
+            {n.name: n for n in vp.needs(m, vp.Slot(autopilot, index=i, sysid=i + 1))}[rtl].set_to
+            for i in range(3)
+        ]
+        assert bands == [30 * scale, 35 * scale, 40 * scale]
+    ap = _table(Autopilot.ARDUPILOT)
+    assert (ap["FENCE_ENABLE"].set_to, ap["FENCE_TYPE"].set_to, ap["RALLY_INCL_HOME"].set_to) == (
+        1,
+        5,
+        0,
+    )
+    assert not ap["FENCE_TYPE"].accepts(7)  # the circle about home would cut a wide area
+    assert _table(Autopilot.PX4)["GF_MAX_VER_DIST"].accepts(120.00000762939453)  # a float32
+    without = _table(Autopilot.ARDUPILOT, geofence=False)
+    assert "FENCE_ENABLE" not in without and without["RTL_ALT"].set_to == 3000
