@@ -28,13 +28,14 @@ from bee_gcs.flight import actions
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import commanded
 from bee_gcs.flight.watch import tick_s, until
-from bee_gcs.geo import cell_to_wgs84, wgs84_to_cell
+from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.model import GlobalSetpoint, VehicleState
 
 log = logging.getLogger(__name__)
 
+_EARTH_RADIUS_M = 6_371_008.8  # the mean radius
 _BAND_TOLERANCE_M = 1.0  # at its band when this close to it
-_ARRIVED_M = 1.5  # above its spot when this close to it, horizontally
+_ARRIVED_M = 0.5  # above its spot when this close to it, horizontally (LAND holds there)
 # Samples of the separation are taken in these phases (return, and the abort's return).
 _RETURNING = ("return", "abort")
 
@@ -107,9 +108,19 @@ async def _home(
         settled.set()  # above its spot, or not ours: no longer in the way of the lower ones
     for event in before:
         await event.wait()
-    if commanded(m.role):
-        log.info("vehicle %d: landing on its spot", m.sysid)
-        await actions.send_home(m, mode="land")
+    if not commanded(m.role):
+        return
+    log.info("vehicle %d: landing on its spot", m.sysid)
+    # Not waited for once it is out of our command: lost on the way down, it gets LAND
+    # unconfirmed (its own failsafe does the rest); taken, it is left alone.
+    async with asyncio.TaskGroup() as tg:
+        landing = tg.create_task(actions.send_home(m, mode="land"), name=f"vehicle[{m.sysid}].land")
+        while not landing.done():
+            await asyncio.wait({landing}, timeout=f.clock.wall_s(tick_s(f)))
+            if not landing.done() and not commanded(m.role):
+                landing.cancel()
+                if m.role == "lost":
+                    actions.send_home_unconfirmed(m, mode="land")
 
 
 def _in_band(s: VehicleState, alt_m: float) -> bool:
@@ -119,10 +130,19 @@ def _in_band(s: VehicleState, alt_m: float) -> bool:
 def _horizontal_m(f: Flight, s: VehicleState, spot: GlobalSetpoint) -> float:
     if s.lat_deg is None or s.lon_deg is None:
         return math.inf
-    here = wgs84_to_cell(
-        f.mission, np.array([s.lat_deg, spot.lat_deg]), np.array([s.lon_deg, spot.lon_deg])
-    )
-    return float(np.hypot(*(here[0] - here[1]))) * f.mission.grid.cell_m
+    n, e = _local_m(np.array([s.lat_deg]), np.array([s.lon_deg]), spot.lat_deg, spot.lon_deg)
+    return float(np.hypot(n[0], e[0]))
+
+
+def _local_m(
+    lat_deg: np.ndarray, lon_deg: np.ndarray, lat0_deg: float, lon0_deg: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """North and east metres from (lat0, lon0): flat-earth, good to centimetres over the
+    few kilometres of a survey, and cheap enough for a check on every frame (the geodetic
+    conversion is not)."""
+    n = np.radians(lat_deg - lat0_deg) * _EARTH_RADIUS_M
+    e = np.radians(lon_deg - lon0_deg) * _EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))
+    return n, e
 
 
 def separation_m(f: Flight) -> float | None:
@@ -140,9 +160,9 @@ def separation_m(f: Flight) -> float | None:
         return None
     lat = np.array([s.lat_deg for s in up], dtype=np.float64)
     lon = np.array([s.lon_deg for s in up], dtype=np.float64)
-    xy = wgs84_to_cell(f.mission, lat, lon) * f.mission.grid.cell_m
+    n, e = _local_m(lat, lon, f.mission.origin.lat_deg, f.mission.origin.lon_deg)
     z = np.array([s.rel_alt_m or 0.0 for s in up], dtype=np.float64)
-    p = np.column_stack([xy, z])
+    p = np.column_stack([n, e, z])
     d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
     np.fill_diagonal(d, np.inf)
     return float(d.min())
