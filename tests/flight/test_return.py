@@ -21,7 +21,7 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
-async def test_vehicles_launched_close_together_come_home_apart_in_their_bands(
+async def test_vehicles_come_home_apart_in_their_bands_onto_their_own_spots(
     autopilot: str, tmp_path: Path
 ) -> None:
     mission = small_mission(vehicles=4)
@@ -31,10 +31,9 @@ async def test_vehicles_launched_close_together_come_home_apart_in_their_bands(
     async def check(stub: Stub) -> None:
         rally.update({sysid: plan[RALLY][0] for sysid, plan in (await read_back(stub)).items()})
 
-    # Launch points 2 m apart: closer than the separation, as a crew lines vehicles up.
-    extra = ("--spacing", "2")
-    if autopilot == "px4":
-        extra += ("--param", "COM_OF_LOSS_T=3")
+    # Launch points the separation apart (the stub's 5 m); crowded ones get spots of
+    # their own (tests/core/test_fence.py), but the survey holds them (issue 18's guard).
+    extra: tuple[str, ...] = ("--param", "COM_OF_LOSS_T=3") if autopilot == "px4" else ()
     outcome, truth = await fly_with_stub(
         mission, tmp_path, autopilot=autopilot, tcp=True, extra_args=extra, after=check
     )
@@ -47,7 +46,7 @@ async def test_vehicles_launched_close_together_come_home_apart_in_their_bands(
     # Measured on every tick from the survey's end until the last is down: the survey
     # planner keeps its pairs 0.9 of the separation apart, the return no closer.
     assert run["return_min_separation_m"] >= 0.9 * sep_m
-    # Each on its own spot (its rally point), the separation apart, not at its launch point.
+    # Each on its own spot (its rally point), the separation apart.
     cell_m = mission.grid.cell_m
     landed = np.asarray(
         [wgs84_to_cell(mission, t["lat_deg"], t["lon_deg"]) * cell_m for t in truth]
