@@ -210,6 +210,13 @@ class PlanMismatchError(PlanError):
         super().__init__(vehicle_id, plan, f"read back differs: {difference}")
 
 
+class CommandWithheldError(CommandError):
+    """A command not sent: the vehicle is out of our hands (released), or became so."""
+
+    def __init__(self, vehicle_id: int, command: str) -> None:
+        super().__init__(vehicle_id, command, "not sent: the vehicle is not ours")
+
+
 class LinkTimeoutError(LinkError, TimeoutError):
     """A vehicle's state did not become what was awaited in time (also a TimeoutError)."""
 

@@ -5,11 +5,27 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Literal
 
 # A vehicle id: its sysid, + this for each earlier connection (in the mission's or --connect's
 # order) with a vehicle of that sysid: two networks' sysid 1 are vehicles 1 and 1001
 # (link.identity).
 CONNECTION_ID_STRIDE = 1000
+
+# What the flight tells the operator about (MQTT events, the log).
+EventKind = Literal[
+    "hotspot_covered",
+    "hotspot_detected",  # a detection fed to the flight: the camera's, or from the topic
+    "vehicle_lost",
+    "vehicle_rejoined",  # back in the plan: its link returned, or the operator's rejoin
+    "vehicle_left_plan",  # a pilot or the autopilot took it (its role says which)
+    "vehicle_quarantined",  # a second source claimed its sysid
+    "failsafe",
+    "phase_changed",
+    "separation_breach",  # two airborne vehicles closer than safety.min_separation_m
+    "separation_hold",  # the watchdog holds a vehicle of ours apart from another
+    "separation_resumed",  # ...and it is clear again, back in the plan
+]
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ import logging
 
 from bee_gcs.errors import CommandError, CommandRejectedError
 from bee_gcs.flight.context import Flight, Member
-from bee_gcs.flight.failsafes import Act, Verdict, commanded
+from bee_gcs.flight.failsafes import Act, Authority, Role, Verdict, commanded
 from bee_gcs.link.vehicle import LAND_MODE, PLAN_MODE, RTL_MODE
 from bee_gcs.model import Autopilot, GlobalSetpoint
 
@@ -33,27 +33,30 @@ _UNCONFIRMED_SETTLE_S = 3.0
 
 def apply(f: Flight, m: Member, verdict: Verdict, now_s: float, tg: asyncio.TaskGroup) -> None:
     """Carry out a failsafe verdict for one vehicle (actions as tasks in `tg`)."""
-    leaving = commanded(m.role) and not commanded(verdict.role) and verdict.role != "lost"
-    m.role = verdict.role
+    leaving = commanded(m.role) and verdict.role.authority is Authority.THEIRS
+    m.role, m.role_mode = verdict.role, verdict.mode
     if verdict.note:
         m.note(now_s, verdict.note, kind="vehicle_left_plan" if leaving else verdict.kind)
     if verdict.act is Act.REJOIN:
+        m.expect(m.link.state.mode)  # it stays in its fallback until OFFBOARD shows
         m.action = tg.create_task(rejoin(f, m, now_s), name=f"vehicle[{m.sysid}].rejoin")
     elif verdict.act is Act.SEND_HOME:
+        m.expect(m.link.state.mode)
         m.action = tg.create_task(send_home(m), name=f"vehicle[{m.sysid}].home")
     elif verdict.act is Act.RELEASE:
         release(m)
 
 
 def release(m: Member) -> None:
-    """Out of our hands: no setpoint, no action of ours going on."""
-    m.cancel_action()
-    m.link.setpoint = None
+    """Out of our hands: nothing more is sent to it, and nothing of ours goes on for it."""
+    m.cancel_all()
+    m.link.let_go()
 
 
 async def set_mode(m: Member, name: str) -> None:
     """Our mode command, confirmed from HEARTBEAT (link.set_mode), on the record."""
     previous, m.commanded_mode = m.commanded_mode, name
+    m.expect(m.link.state.mode, name)
     try:
         with m.commanding():
             await m.link.set_mode(name)
@@ -107,8 +110,9 @@ async def rejoin(f: Flight, m: Member, now_s: float) -> None:
         except CommandError as exc:
             m.note(now_s, f"cannot rejoin ({exc}): going home")
             break
-    m.role = "returning"
-    await send_home(m)
+    if commanded(m.role):  # not released meanwhile
+        m.role = Role.RETURNING
+        await send_home(m)
 
 
 async def hand_back(f: Flight, m: Member) -> None:
@@ -119,8 +123,8 @@ async def hand_back(f: Flight, m: Member) -> None:
         m.note(now_s, "rejoin refused: no position")
         return
     # Hold where it is until the next planning step; PX4 wants the stream before OFFBOARD.
+    m.link.take_back()
     m.link.setpoint = GlobalSetpoint(s.lat_deg, s.lon_deg, f.mission.survey_altitude_m)
-    m.stream_mark = (now_s, m.link.setpoints_sent)
     m.armed_by_us, m.home_commanded = True, False
     try:
         with m.commanding():
@@ -129,9 +133,9 @@ async def hand_back(f: Flight, m: Member) -> None:
             await set_mode(m, PLAN_MODE[m.link.autopilot])
     except CommandError as exc:
         release(m)
-        m.note(f.clock.now_s(), f"rejoin failed ({exc}): still {m.role}")
+        m.note(f.clock.now_s(), f"rejoin failed ({exc}): still {m.label}")
         return
-    m.role = "plan"
+    m.role, m.role_mode = Role.PLAN, ""
     m.note(f.clock.now_s(), "handed back by the operator: in the plan", kind="vehicle_rejoined")
 
 
@@ -185,11 +189,13 @@ async def come_home(f: Flight, *, mode: str) -> None:
     async with asyncio.TaskGroup() as tg:
         sent: dict[int, tuple[Member, asyncio.Task[None]]] = {}
         for m in f.members:
-            if m.role == "lost":
+            if m.role is Role.LOST:
                 # Its own failsafe does the rest, if it hears nothing of this.
                 send_home_unconfirmed(m, mode=mode)
                 continue
-            if not commanded(m.role) or (m.role == "returning" and m.home_commanded):
+            if not commanded(m.role) or (
+                m.role in (Role.RETURNING, Role.HOME) and m.home_commanded
+            ):
                 continue  # someone else's, or already on its way
             m.cancel_action()
             s = m.link.state
@@ -199,7 +205,7 @@ async def come_home(f: Flight, *, mode: str) -> None:
                     task = tg.create_task(disarm(m), name=f"vehicle[{m.sysid}].disarm")
                     sent[m.sysid] = (m, task)
                 continue
-            m.role = "returning"
+            m.role = Role.RETURNING
             task = tg.create_task(send_home(m, mode=mode), name=f"vehicle[{m.sysid}].home")
             sent[m.sysid] = (m, task)
         # A vehicle lost (or taken) while we wait for its confirmation is not waited for.
@@ -208,14 +214,14 @@ async def come_home(f: Flight, *, mode: str) -> None:
             for m, task in sent.values():
                 if not task.done() and not commanded(m.role):
                     task.cancel()
-                    if m.role == "lost":
+                    if m.role is Role.LOST:
                         send_home_unconfirmed(m, mode=mode)
 
 
 def last_resort(f: Flight) -> None:
     """Whatever went wrong: nobody of ours stays in the air without a command to come home."""
     for m in f.members:
-        ours = commanded(m.role) or m.role == "lost"
+        ours = m.role.authority is not Authority.THEIRS
         if ours and m.link.state.armed and not m.home_commanded:
             log.error("vehicle %d still armed at exit: sending RTL", m.sysid)
             send_home_unconfirmed(m)

@@ -19,8 +19,9 @@ from collections.abc import Awaitable, Callable, Mapping
 from typing import TypeVar
 
 from bee_gcs.errors import CommandError
+from bee_gcs.flight.actions import release
 from bee_gcs.flight.context import Flight, Member
-from bee_gcs.flight.failsafes import REFUSED
+from bee_gcs.flight.failsafes import Role
 from bee_gcs.flight.vehicle_params import Need, ParamChange, Slot, needs
 from bee_gcs.link.vehicle import ParamValue
 
@@ -37,8 +38,8 @@ async def audit(f: Flight, m: Member) -> None:
     rows = needs(f.mission, Slot(m.link.autopilot, m.index, m.sysid))
     why = await _audit(m, rows, ensure=mode == "ensure")
     if why is not None:
-        m.role = REFUSED
-        m.link.setpoint = None
+        release(m)
+        m.role = Role.REFUSED
         m.note(f.clock.now_s(), f"not armed: {why}")
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from bee_gcs import coverage as cov
 from bee_gcs import found, metrics
 from bee_gcs.flight import lag
-from bee_gcs.flight.failsafes import Orders
+from bee_gcs.flight.failsafes import OffboardLoss, Orders, Role, label
 from bee_gcs.flight.vehicle_params import ParamChange
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link.router import Router
@@ -29,8 +29,8 @@ from bee_gcs.link.tlog import TlogWriter
 from bee_gcs.link.vehicle import VehicleLink
 from bee_gcs.map.settings import MapSettings
 from bee_gcs.mission import Mission
-from bee_gcs.model import Autopilot, GlobalSetpoint, MissionClock, VehicleState
-from bee_gcs.mqtt import EventKind, MqttBridge
+from bee_gcs.model import Autopilot, EventKind, GlobalSetpoint, MissionClock, VehicleState
+from bee_gcs.mqtt import MqttBridge
 from bee_gcs.mqtt.payloads import JsonScalar
 from bee_gcs.truth import Truth
 
@@ -76,22 +76,22 @@ class Member:
     index: int
     link: VehicleLink
     clock: MissionClock
-    # ground | takeoff | plan | returning | lost (ours, silent) | pilot |
-    # "autopilot failsafe: MODE" | quarantined | refused | down (failsafes.py decides).
-    role: str = "ground"
+    role: Role = Role.GROUND  # failsafes.py decides
+    role_mode: str = ""  # with Role.FAILSAFE: the mode its autopilot chose
     failsafes: list[str] = field(default_factory=list)
     # What we told it (failsafes.Orders): the mode we last commanded, whether we armed
-    # it, whether we sent it home; commands of ours under way, and until when a command
-    # nobody confirms may still be taking effect (mission seconds).
+    # it, whether we sent it home; commands of ours under way, the modes they may show
+    # meanwhile, and until when a command nobody confirms may still be taking effect
+    # (mission seconds).
     commanded_mode: str | None = None
     armed_by_us: bool = False
     home_commanded: bool = False
     pending: int = 0
+    expected_modes: set[str] = field(default_factory=set)
     settle_until_s: float = 0.0
-    # Our own setpoint stream to it: (when the count last moved, the count), and the
-    # gaps seen (when the gap ended, its length), mission seconds.
-    stream_mark: tuple[float, int] = (0.0, 0)
-    stream_gaps: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=16))
+    # A PX4's own fallback when our setpoints stop (read at preflight; None: not known).
+    offboard_loss: OffboardLoss | None = None
+    gaps_told: int = 0  # of its link's setpoint gaps, those the watch has counted
     # How far behind its own clock its telemetry arrives (lag.py), and the lag last
     # warned about (watch.py).
     telemetry_lag: lag.LagState = field(default_factory=lag.initial)
@@ -103,6 +103,8 @@ class Member:
     # Where the separation watchdog holds it, apart from another vehicle (separation.py):
     # the survey gives it no setpoint meanwhile.
     separation_hold: GlobalSetpoint | None = None
+    # Its share of the phases (preflight, take-off): cancelled with its action on release.
+    work: set[asyncio.Task[None]] = field(default_factory=set)
     bridge: MqttBridge | None = None
     params_changed: list[ParamChange] = field(default_factory=list)  # by preflight's audit
     # The mission's cruise speed once it is airborne: said again after each mode we command.
@@ -113,19 +115,26 @@ class Member:
         """The vehicle id (link/identity.py): its sysid, unless another network has it."""
         return self.link.vehicle_id
 
+    @property
+    def label(self) -> str:
+        """Its role as the table, MQTT and metrics.json show it."""
+        return label(self.role, self.role_mode)
+
     def orders(self, now_s: float) -> Orders:
+        settling = self.pending > 0 or now_s < self.settle_until_s or self.busy
+        if not settling:
+            self.expected_modes.clear()  # what they were waiting for has shown, or not
         return Orders(
             mode=self.commanded_mode,
             armed=self.armed_by_us,
-            settling=self.pending > 0 or now_s < self.settle_until_s or self.busy,
+            settling=settling,
+            expected=frozenset(self.expected_modes),
             home=self.home_commanded,
         )
 
-    def lapse_s(self, now_s: float, *, window_s: float) -> float:
-        """The longest gap in our setpoint stream to it, going on or ended within `window_s`."""
-        going_on_s = now_s - self.stream_mark[0] if self.link.setpoint is not None else 0.0
-        ended = (gap_s for end_s, gap_s in self.stream_gaps if now_s - end_s <= window_s)
-        return max(going_on_s, *ended, 0.0)
+    def expect(self, *modes: str) -> None:
+        """Our command (or action) under way may show these modes until it settles."""
+        self.expected_modes.update(modes)
 
     @contextlib.contextmanager
     def commanding(self) -> Iterator[None]:
@@ -144,6 +153,19 @@ class Member:
     def cancel_action(self) -> None:
         if self.action is not None and not self.action.done():
             self.action.cancel()
+
+    def own(self, task: asyncio.Task[None]) -> asyncio.Task[None]:
+        """A phase's task for this vehicle alone: cancelled if the vehicle is released."""
+        self.work.add(task)
+        task.add_done_callback(self.work.discard)
+        return task
+
+    def cancel_all(self) -> None:
+        """Stop everything under way for this vehicle (but the task calling this)."""
+        me = asyncio.current_task()
+        for task in (self.action, *self.work):
+            if task is not None and task is not me and not task.done():
+                task.cancel()
 
     def note(self, t_s: float, what: str, *, kind: EventKind = "failsafe") -> None:
         """Record a failsafe (metrics.json), log it and tell MQTT."""

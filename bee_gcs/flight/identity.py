@@ -13,10 +13,11 @@ before take-off the same way; later it is only kept out (the router never admits
 from __future__ import annotations
 
 from bee_gcs.errors import MissionFailedError, VehicleTypeError
+from bee_gcs.flight.actions import release
 from bee_gcs.flight.context import Flight
+from bee_gcs.flight.failsafes import Role
 from bee_gcs.link.identity import IdentityConflict
 
-QUARANTINED = "quarantined"
 _BEFORE_TAKEOFF = ("connect", "preflight")
 
 
@@ -48,9 +49,8 @@ def act(f: Flight, conflict: IdentityConflict) -> None:
     if _before_takeoff(f):
         raise MissionFailedError(f.phase, str(conflict))
     for m in f.members:
-        if m.link.vehicle_id == conflict.vehicle_id and m.role != QUARANTINED:
-            m.cancel_action()
-            m.link.setpoint = None
-            m.role = QUARANTINED
+        if m.link.vehicle_id == conflict.vehicle_id and m.role is not Role.QUARANTINED:
+            release(m)
+            m.role, m.role_mode = Role.QUARANTINED, ""
             m.home_commanded = True  # never commanded again, not even at the end
             m.note(f.clock.now_s(), f"quarantined: {conflict}", kind="vehicle_quarantined")

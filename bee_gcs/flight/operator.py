@@ -30,7 +30,7 @@ from bee_gcs.errors import CommandRejected
 from bee_gcs.flight import actions
 from bee_gcs.flight.context import Flight
 from bee_gcs.flight.detections import detected
-from bee_gcs.flight.failsafes import commanded
+from bee_gcs.flight.failsafes import Role, commanded
 from bee_gcs.model import GlobalSetpoint
 from bee_gcs.mqtt import MqttBridge
 
@@ -146,7 +146,7 @@ def _pause(f: Flight, command: PauseCommand | ResumeCommand) -> str:
     f.paused = True
     for m in f.members:  # hold where they are
         s = m.link.state
-        if m.role == "plan" and s.lat_deg is not None and s.lon_deg is not None:
+        if m.role is Role.PLAN and s.lat_deg is not None and s.lon_deg is not None:
             m.link.setpoint = GlobalSetpoint(s.lat_deg, s.lon_deg, f.mission.survey_altitude_m)
     return ""
 
@@ -164,13 +164,14 @@ def _home(f: Flight, command: RtlCommand | LandCommand, tg: asyncio.TaskGroup) -
     if not targets:
         return f"vehicle {command.sysid} is not in this flight"
     if command.sysid is not None and not commanded(targets[0].role):
-        return f"vehicle {command.sysid} is not ours to command ({targets[0].role}): rejoin first"
+        return f"vehicle {command.sysid} is not ours to command ({targets[0].label}): rejoin first"
     now_s = f.clock.now_s()
     for m in targets:
         if m.link.state.on_ground or not commanded(m.role):
             continue
         m.cancel_action()
-        m.role = "home"
+        m.role = Role.HOME  # still ours: on the way home the operator asked for
+        m.expect(m.link.state.mode)
         m.note(now_s, f"operator: {mode}")
         m.action = tg.create_task(
             actions.send_home(m, mode=mode), name=f"vehicle[{m.sysid}].{mode}"
@@ -186,9 +187,9 @@ def _rejoin(f: Flight, command: RejoinCommand, tg: asyncio.TaskGroup) -> str:
     if m is None:
         return f"vehicle {command.sysid} is not in this flight"
     if commanded(m.role):
-        return f"vehicle {m.sysid} is ours already ({m.role})"
+        return f"vehicle {m.sysid} is ours already ({m.label})"
     s = m.link.state
-    if m.role == "lost" or f.silent(s):
+    if m.role is Role.LOST or f.silent(s):
         return f"vehicle {m.sysid} is not heard"
     if not s.armed or s.on_ground:
         return f"vehicle {m.sysid} is on the ground"

@@ -18,6 +18,7 @@ import numpy as np
 from bee_gcs import coverage as cov
 from bee_gcs import metrics, report
 from bee_gcs.flight.context import Flight, Member
+from bee_gcs.flight.failsafes import Role
 from bee_gcs.flight.vehicle_params import ParamChange
 from bee_gcs.link.tlog import TlogWriter, clock_marker_frame
 from bee_gcs.model import LandedState, MissionClock
@@ -169,7 +170,7 @@ def outcome(f: Flight) -> FlightOutcome:
             # A disarmed multirotor is on the ground, whatever the last (1 Hz)
             # EXTENDED_SYS_STATE still said.
             landed = LandedState.ON_GROUND
-        if f.silent(s) and m.role != "down":
+        if f.silent(s) and m.role is not Role.DOWN:
             # Silent in the air: where it is, nobody knows. One seen down while heard is
             # down, however soon its link went (the stub stops before the outputs).
             landed = LandedState.UNKNOWN
@@ -177,7 +178,7 @@ def outcome(f: Flight) -> FlightOutcome:
             VehicleOutcome(
                 sysid=m.sysid,
                 autopilot=s.autopilot.value,
-                role=m.role,
+                role=m.label,
                 flight_time_s=m.flight_time_s,
                 landed=landed.name.lower(),
                 armed=s.armed,

@@ -26,7 +26,7 @@ from bee_gcs.errors import (
 )
 from bee_gcs.flight import actions, audit, plans
 from bee_gcs.flight.context import Flight, Member
-from bee_gcs.flight.failsafes import commanded
+from bee_gcs.flight.failsafes import OffboardLoss, Role, commanded, px4_offboard_loss
 from bee_gcs.flight.watch import tick_s, until
 from bee_gcs.link.vehicle import (
     ESTIMATOR_MESSAGE,
@@ -87,9 +87,9 @@ async def preflight(f: Flight) -> str:
     is not armed)."""
     async with asyncio.TaskGroup() as tg:
         for m in f.members:
-            tg.create_task(_prepare(f, m), name=f"vehicle[{m.sysid}].preflight")
+            m.own(tg.create_task(_prepare(f, m), name=f"vehicle[{m.sysid}].preflight"))
     await plans.hand_over(f)
-    if not any(m.role == "ground" for m in f.members):
+    if not any(m.role is Role.GROUND for m in f.members):
         raise MissionFailedError("preflight", "no vehicle left to fly: " + roles(f))
     return "ready"
 
@@ -111,8 +111,30 @@ async def _prepare(f: Flight, m: Member) -> None:
             # PX4 streams most of these anyway; a refusal is not fatal, silence below is.
             log.info("%s", exc)
     await audit.audit(f, m)
+    if link.autopilot is Autopilot.PX4 and commanded(m.role):
+        m.offboard_loss = await _offboard_loss(m)
     if commanded(m.role):
         await until(f, m, lambda s: not not_ready(f, s))
+
+
+async def _offboard_loss(m: Member) -> OffboardLoss | None:
+    """What this PX4 does when our setpoints stop, from its own parameters (None: unknown,
+    and then PX4 leaving OFFBOARD is never mended)."""
+    try:
+        action = await m.link.read_param("COM_OBL_RC_ACT")
+        after = await m.link.read_param("COM_OF_LOSS_T")
+    except CommandError as exc:
+        log.warning("vehicle %d: offboard-loss fallback unknown, never mended: %s", m.sysid, exc)
+        return None
+    loss = px4_offboard_loss(round(action.value), after.value)
+    log.info(
+        "vehicle %d: COM_OBL_RC_ACT %d, COM_OF_LOSS_T %g s: back into OFFBOARD only from %s",
+        m.sysid,
+        round(action.value),
+        after.value,
+        ", ".join(sorted(loss.modes)) or "no mode",
+    )
+    return loss
 
 
 def not_ready(f: Flight, s: VehicleState) -> list[str]:
@@ -139,8 +161,8 @@ async def takeoff(f: Flight) -> str:
     _check_launch_spacing(f)
     async with asyncio.TaskGroup() as tg:
         for m in f.members:
-            if m.role == "ground":
-                tg.create_task(_launch(f, m), name=f"vehicle[{m.sysid}].takeoff")
+            if m.role is Role.GROUND:
+                m.own(tg.create_task(_launch(f, m), name=f"vehicle[{m.sysid}].takeoff"))
     return "airborne"
 
 
@@ -166,7 +188,7 @@ async def _launch(f: Flight, m: Member) -> None:
     if s.lat_deg is None or s.lon_deg is None:  # preflight waited for it: it is not ours
         return
     here = GlobalSetpoint(s.lat_deg, s.lon_deg, alt_m)
-    m.role = "takeoff"
+    m.role = Role.TAKEOFF
     floor_m = survey_floor_m(alt_m)
     try:
         if link.autopilot is Autopilot.PX4:
@@ -182,12 +204,12 @@ async def _launch(f: Flight, m: Member) -> None:
     except CommandError:
         if commanded(m.role):
             raise
-        log.warning("vehicle %d: take-off given up (%s)", m.sysid, m.role)
+        log.warning("vehicle %d: take-off given up (%s)", m.sysid, m.label)
         return
     if not await until(f, m, lambda st: (st.rel_alt_m or 0.0) >= floor_m):
         return
     link.setpoint = here
-    m.role = "plan"
+    m.role = Role.PLAN
     await actions.change_speed(m, f.mission.cruise_speed_mps)
     log.info("vehicle %d at %.0f m", m.sysid, link.state.rel_alt_m or 0.0)
 
@@ -218,7 +240,7 @@ async def wait_down(f: Flight, *, timeout_s: float, phase: str) -> None:
 
     async def down(m: Member) -> None:
         if await until(f, m, lambda s: not s.armed):
-            m.role = "down"  # as soon as it is: the table shows each vehicle's own state
+            m.role = Role.DOWN  # as soon as it is: the table shows each vehicle's own state
 
     try:
         async with asyncio.timeout(f.clock.wall_s(timeout_s)), asyncio.TaskGroup() as tg:
@@ -229,7 +251,7 @@ async def wait_down(f: Flight, *, timeout_s: float, phase: str) -> None:
         raise MissionFailedError(
             phase, f"vehicles {up} still armed after {timeout_s:g} s"
         ) from None
-    others = [m for m in f.members if m.role != "down"]
+    others = [m for m in f.members if m.role is not Role.DOWN]
     if others:
         log.warning("not waited for: %s", roles(f, others))
 
@@ -237,7 +259,7 @@ async def wait_down(f: Flight, *, timeout_s: float, phase: str) -> None:
 def roles(f: Flight, members: list[Member] | None = None) -> str:
     """Each vehicle's role and whether it is up, for an operator."""
     return ", ".join(
-        f"vehicle {m.sysid}: {m.role} ({'armed' if m.link.state.armed else 'disarmed'})"
+        f"vehicle {m.sysid}: {m.label} ({'armed' if m.link.state.armed else 'disarmed'})"
         for m in (f.members if members is None else members)
     )
 
@@ -263,7 +285,7 @@ def waiting_for(f: Flight, phase: str) -> str:
         s = m.link.state
         if phase == "preflight" and (why := not_ready(f, s)):
             parts.append(f"vehicle {m.sysid}: {', '.join(why)}")
-        elif phase == "takeoff" and m.role != "plan":
+        elif phase == "takeoff" and m.role is not Role.PLAN:
             parts.append(
                 f"vehicle {m.sysid}: {s.mode}, {'armed' if s.armed else 'disarmed'}, "
                 f"{s.rel_alt_m or 0.0:.1f} m"

@@ -17,8 +17,9 @@ import numpy as np
 
 from bee_gcs.errors import PlanError
 from bee_gcs.fence import geofence, landing_spots, return_bands
+from bee_gcs.flight.actions import release
 from bee_gcs.flight.context import Flight, Member
-from bee_gcs.flight.failsafes import REFUSED
+from bee_gcs.flight.failsafes import Role
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.link import plans
 from bee_gcs.link.plans import PlanItem, PlanParams
@@ -53,7 +54,7 @@ async def hand_over(f: Flight) -> None:
     fence = fence_items(f)
     async with asyncio.TaskGroup() as tg:
         for m in f.members:
-            if m.role != "ground" or not np.isfinite(spots[m.index]).all():
+            if m.role is not Role.GROUND or not np.isfinite(spots[m.index]).all():
                 continue
             rally = (
                 plans.rally_point(
@@ -76,9 +77,10 @@ async def _give(
             got = await plans.download(m.link, mission_type, params)
             plans.compare(m.sysid, mission_type, items, got)
     except PlanError as exc:
-        if m.role != "ground":
+        if m.role is not Role.GROUND:
             return  # lost or taken meanwhile: its own role says so
-        m.role = REFUSED
+        release(m)
+        m.role = Role.REFUSED
         m.note(f.clock.now_s(), f"not armed: {exc}")
         return
     log.info(

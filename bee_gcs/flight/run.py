@@ -39,7 +39,7 @@ from bee_gcs.flight import (
     views,
 )
 from bee_gcs.flight.context import Flight, FlyOptions
-from bee_gcs.flight.failsafes import commanded
+from bee_gcs.flight.failsafes import Authority
 from bee_gcs.flight.operator import MapInbox, serve
 from bee_gcs.flight.outputs import FlightOutcome
 from bee_gcs.flight.sitl import SITL_URL, open_sitl
@@ -332,7 +332,7 @@ def _signal_handlers(f: Flight) -> Iterator[None]:
             return
         log.error("second signal: RTL again and exit now")
         for m in f.members:
-            if commanded(m.role) or m.role == "lost":  # never to someone else's vehicle
+            if m.role.authority is not Authority.THEIRS:  # never to someone else's vehicle
                 actions.send_home_unconfirmed(m, repeats=1)
         f.hard_abort = True
         if main is not None:

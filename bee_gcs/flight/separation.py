@@ -26,6 +26,7 @@ import logging
 import numpy as np
 
 from bee_gcs.flight.context import Flight, Member
+from bee_gcs.flight.failsafes import Role
 from bee_gcs.geo import cell_to_wgs84, wgs84_to_cell
 from bee_gcs.model import GlobalSetpoint
 from bee_gcs.optimiser.deconflict import closing_pairs, escape_points
@@ -131,7 +132,7 @@ def _hold(
     """Each vehicle of ours in the plan that is in a pair holds, pushed apart to the limit."""
     if pairs.shape[0] == 0:
         return
-    ours = np.array([m.role == "plan" and not f.paused for m in up], dtype=np.bool_)
+    ours = np.array([m.role is Role.PLAN and not f.paused for m in up], dtype=np.bool_)
     points = escape_points(xyz[:, :2], pairs, ours, _APART * limit_m)
     lat, lon = cell_to_wgs84(f.mission, points / f.mission.grid.cell_m)
     lat, lon = np.atleast_1d(lat), np.atleast_1d(lon)
@@ -173,11 +174,11 @@ def _resume(
             continue
         k = index.get(m.sysid)
         still = (
-            m.role == "plan"
+            m.role is Role.PLAN
             and k is not None
             and (k in in_pair or (gaps is not None and bool((gaps[k] < clear_m).any())))
         )
         if not still:
             m.separation_hold = None
-            if m.role == "plan":
+            if m.role is Role.PLAN:
                 m.tell(now_s, "clear again: back in the plan", kind="separation_resumed")

@@ -17,7 +17,7 @@ from bee_gcs import coverage as cov
 from bee_gcs import found, metrics
 from bee_gcs.flight import detections
 from bee_gcs.flight.context import Flight
-from bee_gcs.flight.failsafes import BATTERY_NOTE
+from bee_gcs.flight.failsafes import BATTERY_NOTE, Role
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.mission import Mission
 from bee_gcs.model import GlobalSetpoint
@@ -78,9 +78,9 @@ async def survey(f: Flight, planner: Planner) -> SurveyEnd:
         f.telemetry_age_s.extend(
             now_s - m.link.state.position_t_s
             for m in f.members
-            if m.role == "plan" and m.link.state.position_t_s is not None
+            if m.role is Role.PLAN and m.link.state.position_t_s is not None
         )
-        active = np.array([m.role == "plan" for m in f.members])
+        active = np.array([m.role is Role.PLAN for m in f.members])
         search = f.coverage.search
         if search is None and f.coverage.all_covered:
             return SurveyEnd("completed", "all hotspots covered")
@@ -153,7 +153,7 @@ async def _plan(
         # Still in the plan, and no pause, after we planned: a pause's hold point stands,
         # and a vehicle out of the plan gets no more setpoints.
         # A vehicle the separation watchdog holds keeps its hold point.
-        if active[m.index] and m.role == "plan" and not f.paused and m.separation_hold is None:
+        if active[m.index] and m.role is Role.PLAN and not f.paused and m.separation_hold is None:
             m.link.setpoint = GlobalSetpoint(
                 float(lat[m.index]), float(lon[m.index]), mission.survey_altitude_m
             )
@@ -220,7 +220,7 @@ def _account(f: Flight, positions: np.ndarray, now_s: float) -> None:
     starts = np.array([m.covered_xy for m in f.members]).reshape(-1, 2)
     surveying = np.array(
         [
-            m.role == "plan"
+            m.role is Role.PLAN
             and (m.link.state.rel_alt_m or 0.0) >= alt_min
             and np.all(np.isfinite(positions[m.index]))
             and np.all(np.isfinite(starts[m.index]))

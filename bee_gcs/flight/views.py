@@ -19,7 +19,7 @@ def rows(f: Flight) -> tuple[Header, list[VehicleRow]]:
     out = []
     now_s = f.clock.now_s()
     links = [m.link for m in f.members] or list(f.router.vehicles.values())
-    roles = {m.sysid: m.role for m in f.members}
+    roles = {m.sysid: m.label for m in f.members}
     for link in links:
         s = link.state
         sp = link.setpoint
@@ -72,7 +72,7 @@ def snapshot(f: Flight) -> SwarmSnapshot:
             VehicleSnapshot.of(
                 m.link.state,
                 xy=positions[m.index],
-                role=m.role,
+                role=m.label,
                 now_s=now_s,
                 setpoint=m.link.setpoint,
             )

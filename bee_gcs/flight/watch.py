@@ -3,13 +3,14 @@
 From the end of the connect phase to the end of the flight, `watch` judges
 each vehicle (failsafes.judge) on a clock tick, so a silent vehicle is
 declared lost within a tick of `safety.link_lost_s` in any phase, frames or
-none. It also keeps the two records the judgement needs from our own side:
+none. It reads the two records the judgement needs from our own side:
 
 - how long the GCS itself stalled (its tick came late): silence is measured
   less those stalls, so a slow machine at a high --speedup is warned about
   instead of losing the whole swarm to one scheduling hiccup;
-- gaps in our own setpoint stream to each vehicle: the only evidence that lets
-  PX4 dropping out of OFFBOARD be our fault (and so mended automatically).
+- gaps in our own setpoint stream to each vehicle (the link records each send):
+  the only evidence that lets PX4 dropping into its offboard-loss fallback be
+  our fault (and so mended automatically).
 
 From the vehicles' side it follows how far behind their own clock their telemetry
 arrives (lag.py) and warns when that grows past a second: at a --speedup the
@@ -31,7 +32,7 @@ from collections.abc import Callable
 
 from bee_gcs.flight import actions, lag, separation
 from bee_gcs.flight.context import Flight, Member
-from bee_gcs.flight.failsafes import LAPSE_S, LAPSE_WINDOW_S, commanded, judge
+from bee_gcs.flight.failsafes import LAPSE_WINDOW_S, commanded, judge
 from bee_gcs.model import VehicleState
 
 log = logging.getLogger(__name__)
@@ -103,9 +104,9 @@ async def watch(f: Flight) -> None:
 def judge_one(
     f: Flight, m: Member, now_s: float, tg: asyncio.TaskGroup, *, grace_s: float = 0.0
 ) -> float | None:
-    """One vehicle, one tick: update our stream record, judge, act; the length of the gap
-    in our setpoint stream to it that ended now, if one did."""
-    gap_s = _record_stream(m, now_s)
+    """One vehicle, one tick: judge, act; the longest gap in our setpoint stream to it
+    that ended since the last tick, if one did."""
+    gap_s = _new_gap(m)
     state = m.link.state
     verdict = judge(
         m.role,
@@ -113,7 +114,9 @@ def judge_one(
         f.mission.safety,
         orders=m.orders(now_s),
         silent_s=f.silence_s(state, now_s) - grace_s,
-        lapse_s=m.lapse_s(now_s, window_s=LAPSE_WINDOW_S),
+        lapse_s=m.link.setpoint_lapse_s(now_s, window_s=LAPSE_WINDOW_S),
+        role_mode=m.role_mode,
+        offboard_loss=m.offboard_loss,
     )
     if verdict is not None:
         actions.apply(f, m, verdict, now_s, tg)
@@ -229,21 +232,13 @@ def _warn_lag(f: Flight, behind: list[Member]) -> None:
     )
 
 
-def _record_stream(m: Member, now_s: float) -> float | None:
-    """Note the gaps in our own setpoint stream to `m` (only while it should stream);
-    the length of one that ended now."""
-    sent = m.link.setpoints_sent
-    if m.link.setpoint is None:
-        m.stream_mark = (now_s, sent)  # not meant to stream: no gap
-        return None
-    mark_s, mark_sent = m.stream_mark
-    gap_s = None
-    if sent != mark_sent:
-        if now_s - mark_s >= LAPSE_S:
-            gap_s = now_s - mark_s
-            m.stream_gaps.append((now_s, gap_s))
-        m.stream_mark = (now_s, sent)
-    return gap_s
+def _new_gap(m: Member) -> float | None:
+    """The longest gap in our setpoint stream to `m` its link recorded since the last tick."""
+    link = m.link
+    new = link.setpoint_gap_count - m.gaps_told
+    m.gaps_told = link.setpoint_gap_count
+    recent = list(link.setpoint_gaps)[-new:] if new else []
+    return max((gap_s for _, gap_s in recent), default=None)
 
 
 async def until(f: Flight, m: Member, predicate: Callable[[VehicleState], bool]) -> bool:

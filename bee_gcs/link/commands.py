@@ -13,7 +13,12 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from bee_gcs.errors import CommandRejectedError, CommandTimeoutError, ReleaseFailedError
+from bee_gcs.errors import (
+    CommandRejectedError,
+    CommandTimeoutError,
+    CommandWithheldError,
+    ReleaseFailedError,
+)
 from bee_gcs.link import codec as mav
 from bee_gcs.link.codec import Codec
 from bee_gcs.link.modes import PX4_MODES, custom_mode_of
@@ -68,6 +73,7 @@ class VehicleCommands:
     _locks: dict[int, asyncio.Lock]
     resends: list[tuple[Callable[[Codec], bytes], int]]  # (encode, times left)
     _next_resend_s: float
+    released: bool  # out of our hands: nothing is sent (VehicleLink.let_go)
 
     @property
     def autopilot(self) -> Autopilot:
@@ -108,7 +114,8 @@ class VehicleCommands:
         periods (PX4 can accept a mode it will not fly). The ACK queue is
         registered before the first send; each retry increments `confirmation`.
         CommandRejectedError on a refusal; CommandTimeoutError naming the tries
-        and the mission seconds they took.
+        and the mission seconds they took; CommandWithheldError, and no more
+        tries, once the vehicle is released.
         """
         p = params or self._params
         name = what or mav.command_name(command)
@@ -135,6 +142,8 @@ class VehicleCommands:
                             param7=param7,
                         )
 
+                    if self.released:
+                        raise CommandWithheldError(self.vehicle_id, name)
                     self.transmit(encode)
                     result = await self._await_result(queue, p.timeout_s)
                     if result is None:
@@ -285,7 +294,7 @@ class VehicleCommands:
 
         For when nobody would confirm it (a silent vehicle, the second Ctrl-C).
         """
-        if self.autopilot is Autopilot.UNKNOWN:
+        if self.autopilot is Autopilot.UNKNOWN or self.released:
             return
         param2, param3 = self._mode_args(name)
 

@@ -64,3 +64,19 @@ def custom_mode_of(autopilot: Autopilot, name: str) -> int:
         return ARDUCOPTER_MODES[name]
     main, sub = PX4_MODES[name]
     return (main << 16) | (sub << 24)
+
+
+# PX4's COM_OBL_RC_ACT: the modes it falls back to when offboard setpoints stop for
+# COM_OF_LOSS_T seconds, the first it can fly (commander/failsafe/failsafe.cpp,
+# fromOffboardLossActParam; framework.cpp falls from the manual modes, which need RC,
+# to Hold). Terminate (6) and Disarm (7) leave no mode to fly.
+PX4_OFFBOARD_LOSS_MODES: dict[int, tuple[str, ...]] = {
+    0: ("POSCTL", "AUTO.LOITER"),
+    1: ("ALTCTL", "AUTO.LOITER"),
+    2: ("STABILIZED", "AUTO.LOITER"),
+    3: ("AUTO.RTL",),
+    4: ("AUTO.LAND",),
+    5: ("AUTO.LOITER",),
+    6: (),
+    7: (),
+}

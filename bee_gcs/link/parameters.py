@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from bee_gcs.errors import CommandTimeoutError, ParamRejectedError
+from bee_gcs.errors import CommandTimeoutError, CommandWithheldError, ParamRejectedError
 from bee_gcs.link import codec as mav
 from bee_gcs.link.codec import Codec
 from bee_gcs.link.commands import CommandParams
@@ -53,6 +53,7 @@ class VehicleParameters:
     vehicle_id: int
     _clock: MissionClock
     _params: CommandParams
+    released: bool  # out of our hands: nothing is sent (VehicleLink.let_go)
     # Every parameter heard (ours or broadcast), and who waits for which name.
     params_heard: dict[str, ParamValue]
     _param_waiters: dict[str, list[asyncio.Queue[ParamValue]]]
@@ -149,6 +150,8 @@ class VehicleParameters:
             last: ParamValue | None = None
             try:
                 for attempt in range(p.retries + 1):
+                    if self.released:
+                        raise CommandWithheldError(self.vehicle_id, what)
                     self.transmit(encode)
                     try:
                         async with asyncio.timeout(self._clock.wall_s(p.timeout_s)):

@@ -79,6 +79,10 @@ _PLAN_MESSAGES = (
     "MISSION_ITEM_INT",
     "MISSION_ACK",
 )
+# Gaps in our setpoint stream this long (mission seconds) are recorded: PX4
+# wants more than 2 Hz, so a shorter one is jitter (and a COM_OF_LOSS_T below it is
+# never blamed on us).
+SETPOINT_GAP_S = 0.5
 
 
 @dataclass
@@ -99,7 +103,12 @@ class Peer:
 
 
 class VehicleLink(VehicleCommands, VehicleParameters):
-    """Our MAVLink session with one vehicle (sysid, autopilot component)."""
+    """Our MAVLink session with one vehicle (sysid, autopilot component).
+
+    Let go (`let_go`), it is sent nothing at all: no setpoint, no command, no
+    resend, no parameter read (the router's HEARTBEATs go to its peer, not through
+    here), until `take_back`.
+    """
 
     def __init__(
         self,
@@ -135,6 +144,13 @@ class VehicleLink(VehicleCommands, VehicleParameters):
         self.peer: Peer | None = None
         self.setpoint: GlobalSetpoint | None = None  # latest-value slot, streamed by the router
         self.setpoints_sent = 0
+        # Our own stream: when the last setpoint went (None: the slot was empty), and the
+        # gaps of at least SETPOINT_GAP_S between two sends (when it ended, its length),
+        # mission seconds.
+        self.setpoint_sent_s: float | None = None
+        self.setpoint_gaps: deque[tuple[float, float]] = deque(maxlen=16)
+        self.setpoint_gap_count = 0  # all recorded, kept or not
+        self.released = False
         self.statustexts: deque[str] = deque(maxlen=_STATUSTEXT_KEPT)  # whole messages
         self._chunks = StatustextChunks()
         self._dispatch: dict[str, Callable[[Any], None]] = {
@@ -372,10 +388,22 @@ class VehicleLink(VehicleCommands, VehicleParameters):
 
     # -- sending ---------------------------------------------------------------------------
 
+    def let_go(self) -> None:
+        """Out of our hands: nothing is sent to it from now on, queued resends included."""
+        self.released = True
+        self.setpoint = None
+        self.setpoint_sent_s = None
+        self.resends.clear()
+
+    def take_back(self) -> None:
+        """Ours again (the operator's rejoin): it may be sent setpoints and commands."""
+        self.released = False
+
     def transmit(self, encode: Callable[[Codec], bytes]) -> bool:
-        """Encode with the vehicle's peer codec and send; False while no peer is known."""
+        """Encode with the vehicle's peer codec and send; False while no peer is known,
+        and for a released vehicle."""
         peer = self.peer
-        if peer is None:
+        if peer is None or self.released:
             return False
         peer.send(encode(peer.codec))
         return True
@@ -384,6 +412,7 @@ class VehicleLink(VehicleCommands, VehicleParameters):
         """Send the slot's setpoint once (the router calls this at the setpoint rate)."""
         sp = self.setpoint
         if sp is None:
+            self.setpoint_sent_s = None  # not meant to stream: no gap
             return False
         sent = self.transmit(
             lambda c: c.position_target_global(
@@ -395,4 +424,18 @@ class VehicleLink(VehicleCommands, VehicleParameters):
             )
         )
         self.setpoints_sent += sent
+        if sent:
+            now_s = self._clock.now_s()
+            last_s = self.setpoint_sent_s
+            if last_s is not None and now_s - last_s >= SETPOINT_GAP_S:
+                self.setpoint_gaps.append((now_s, now_s - last_s))
+                self.setpoint_gap_count += 1
+            self.setpoint_sent_s = now_s
         return sent
+
+    def setpoint_lapse_s(self, now_s: float, *, window_s: float) -> float:
+        """The longest gap in our setpoint stream to it, going on or ended within `window_s`."""
+        last_s = self.setpoint_sent_s
+        going_on_s = now_s - last_s if self.setpoint is not None and last_s is not None else 0.0
+        ended = (gap_s for end_s, gap_s in self.setpoint_gaps if now_s - end_s <= window_s)
+        return max(going_on_s, *ended, 0.0)

@@ -6,9 +6,10 @@ oldest), `bridge` (the background task the flight feeds) and `cancellation`
 (two Python 3.11 asyncio workarounds it needs). docs/MQTT.md.
 """
 
+from bee_gcs.model import EventKind
 from bee_gcs.mqtt.bridge import MqttBridge, MqttParams, MqttStats
 from bee_gcs.mqtt.connection import MqttUrl, parse_url
-from bee_gcs.mqtt.payloads import CoverageSnapshot, EventKind, SwarmSnapshot, VehicleSnapshot
+from bee_gcs.mqtt.payloads import CoverageSnapshot, SwarmSnapshot, VehicleSnapshot
 
 __all__ = [
     "CoverageSnapshot",

@@ -25,12 +25,12 @@ from bee_gcs.commands import Command, CommandId
 from bee_gcs.errors import MqttConfigError
 from bee_gcs.geo import Origin
 from bee_gcs.mission import Grid, Mission
+from bee_gcs.model import EventKind
 from bee_gcs.mqtt.cancellation import first_to_fail, honour_cancellation
 from bee_gcs.mqtt.connection import is_auth_failure, parse_url, tls_context
 from bee_gcs.mqtt.inbox import CommandInbox
 from bee_gcs.mqtt.outbox import Outbox
 from bee_gcs.mqtt.payloads import (
-    EventKind,
     JsonScalar,
     SwarmSnapshot,
     Topics,

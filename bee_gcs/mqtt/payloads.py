@@ -11,7 +11,7 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from typing import Any, Literal
+from typing import Any
 
 from bee_gcs.commands import Command, CommandId, parse_command
 from bee_gcs.coverage import CoverageState
@@ -156,19 +156,6 @@ class SwarmSnapshot:
     coverage: CoverageSnapshot | None = None
 
 
-EventKind = Literal[
-    "hotspot_covered",
-    "hotspot_detected",  # a detection fed to the flight: the camera's, or from the topic
-    "vehicle_lost",
-    "vehicle_rejoined",  # back in the plan: its link returned, or the operator's rejoin
-    "vehicle_left_plan",  # a pilot or the autopilot took it (its role says which)
-    "vehicle_quarantined",  # a second source claimed its sysid
-    "failsafe",
-    "phase_changed",
-    "separation_breach",  # two airborne vehicles closer than safety.min_separation_m
-    "separation_hold",  # the watchdog holds a vehicle of ours apart from another
-    "separation_resumed",  # ...and it is clear again, back in the plan
-]
 JsonScalar = str | int | float | bool | None
 
 # -- commands in ---------------------------------------------------------------------------------

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from bee_gcs.flight.context import Flight, FlyOptions, Member
+from bee_gcs.flight.failsafes import Role
 from bee_gcs.link.router import Router, RouterParams
 from bee_gcs.link.vehicle import VehicleLink
 from bee_gcs.mission import Hotspot, Mission
@@ -96,7 +97,7 @@ def a_flight(out_dir: Path, *, vehicles: int = 2, speedup: float = 1.0) -> Fligh
         clock=clock,
     )
     f.members = [
-        Member(i, VehicleLink(i + 1, clock=clock), clock=clock, role="plan")
+        Member(i, VehicleLink(i + 1, clock=clock), clock=clock, role=Role.PLAN)
         for i in range(vehicles)
     ]
     return f

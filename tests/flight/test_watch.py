@@ -4,13 +4,17 @@ setpoint gaps; and what the outcome makes of a vehicle silent at the end."""
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from pathlib import Path
 
 from bee_gcs.flight.context import Member
+from bee_gcs.flight.failsafes import Role
 from bee_gcs.flight.outputs import outcome
-from bee_gcs.flight.watch import _record_stream, _swarm_silence_grace
-from bee_gcs.model import GlobalSetpoint
+from bee_gcs.flight.watch import _swarm_silence_grace
+from bee_gcs.link.codec import Codec
+from bee_gcs.link.vehicle import Peer, VehicleLink
+from bee_gcs.model import GlobalSetpoint, MissionClock
 from tests.flight.helpers import a_flight, small_mission
 
 
@@ -42,35 +46,44 @@ def test_a_whole_swarm_silent_at_once_gets_a_grace_only_at_a_speedup(tmp_path: P
     assert _swarm_silence_grace(f, link_lost_s + 0.5) == 0.0
 
 
-def test_gaps_in_our_setpoint_stream_are_ours_only_while_we_mean_to_stream(
-    tmp_path: Path,
-) -> None:
-    f = a_flight(tmp_path, speedup=1.0, vehicles=1)
-    m = f.members[0]
-    _record_stream(m, 1.0)  # no setpoint: nothing meant to stream
-    _record_stream(m, 30.0)
-    m.link.setpoint = GlobalSetpoint(0.0, 0.0, 30.0)
-    m.link.setpoints_sent += 1
-    _record_stream(m, 30.2)
-    assert m.lapse_s(30.2, window_s=5.0) < 0.5  # no gap from before it streamed
-    m.link.setpoints_sent += 1
-    _record_stream(m, 32.0)  # 1.8 s without a send
-    assert m.lapse_s(32.0, window_s=5.0) >= 1.7
-    assert m.lapse_s(40.0, window_s=5.0) >= 8.0  # still none sent since: going on
-    m.link.setpoints_sent += 1
-    _record_stream(m, 40.1)  # that gap ended: 8.1 s long
-    assert m.lapse_s(40.1, window_s=5.0) >= 8.0
-    m.link.setpoint = None  # no longer meant to stream
-    _record_stream(m, 50.0)
-    assert m.lapse_s(50.0, window_s=5.0) == 0.0  # it ended 9.9 s ago, and none goes on
-
-
 def test_a_vehicle_seen_down_stays_down_when_its_link_goes_after(tmp_path: Path) -> None:
     """The closing line's `N/N vehicles down`: the stub stopping before the outputs are
     written is no vehicle of unknown whereabouts; a silent one still in the air is."""
     f = a_flight(tmp_path, speedup=10.0)
     for m in f.members:
         heard_at(m, -60.0)  # silent for a minute
-    f.members[0].role, f.members[1].role = "down", "lost"
+    f.members[0].role, f.members[1].role = Role.DOWN, Role.LOST
     vehicles = outcome(f).vehicles
     assert [v.landed for v in vehicles] == ["on_ground", "unknown"], vehicles
+
+
+def at(link: VehicleLink, t_s: float) -> float:
+    """Mission time `t_s` for the link's clock from now on."""
+    link._clock = MissionClock(start_monotonic_s=time.monotonic() - t_s)
+    return t_s
+
+
+def test_gaps_in_our_setpoint_stream_are_ours_only_while_we_mean_to_stream() -> None:
+    sent: list[bytes] = []
+    link = VehicleLink(1, clock=MissionClock())
+    link.peer = Peer(send=sent.append, codec=Codec(sysid=255), label="test")
+    at(link, 1.0)
+    link.send_setpoint()  # no setpoint: nothing meant to stream
+    link.setpoint = GlobalSetpoint(0.0, 0.0, 30.0)
+    link.send_setpoint()
+    assert link.setpoint_lapse_s(at(link, 1.2), window_s=5.0) < 0.5  # none from before
+    link.send_setpoint()
+    assert link.setpoint_lapse_s(at(link, 3.0), window_s=5.0) >= 1.7  # going on
+    link.send_setpoint()  # that gap ended: 1.8 s long, measured from the sends
+    assert link.setpoint_gaps[-1][1] >= 1.7
+    assert link.setpoint_lapse_s(at(link, 3.1), window_s=5.0) >= 1.7
+    link.setpoint = None  # no longer meant to stream
+    link.send_setpoint()
+    assert link.setpoint_lapse_s(at(link, 9.0), window_s=5.0) == 0.0  # ended 6 s ago
+    # Released: nothing at all is sent, and nothing is a gap of ours.
+    link.setpoint = GlobalSetpoint(0.0, 0.0, 30.0)
+    link.let_go()
+    before = len(sent)
+    assert not link.send_setpoint() and link.setpoint is None
+    link.send_mode_unconfirmed("GUIDED", times=3)
+    assert len(sent) == before and not link.resends
