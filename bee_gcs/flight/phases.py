@@ -189,6 +189,9 @@ async def _launch(f: Flight, m: Member) -> None:
         return
     here = GlobalSetpoint(s.lat_deg, s.lon_deg, alt_m)
     m.role = Role.TAKEOFF
+    # From here the mode it stands in is ours to keep: a change before our own mode
+    # command (PX4's 1 s of setpoints first) is someone else's, as any later one.
+    m.commanded_mode = s.mode
     floor_m = survey_floor_m(alt_m)
     try:
         if link.autopilot is Autopilot.PX4:

@@ -148,24 +148,6 @@ async def test_px4_return_on_losing_our_setpoints_is_not_fought(tmp_path: Path) 
     assert truth[0]["mode"] in ("AUTO.RTL", "AUTO.LAND"), truth[0]
 
 
-async def test_px4_out_of_offboard_after_our_own_stall_is_brought_back(tmp_path: Path) -> None:
-    mission = small_mission(vehicles=2)
-
-    async def stall(stub: Stub) -> None:
-        await wait_surveying(stub, 1)
-        # The GCS itself stalls (this test runs in its event loop): 2.5 s of mission time
-        # with no setpoint sent, past PX4's 1 s COM_OF_LOSS_T. This is the fault, not a wait.
-        time.sleep(0.25)  # noqa: ASYNC251
-        await until(lambda: stub.query(1), lambda t: t["mode"] != "OFFBOARD", timeout_s=30)
-
-    outcome, _ = await fly_with_stub(mission, tmp_path, autopilot="px4", during=stall)
-    assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
-    v1 = next(v for v in outcome.vehicles if v.sysid == 1)
-    assert any("gap in our own setpoint stream" in f for f in v1.failsafes), v1.failsafes
-    assert not any("link lost" in f for f in v1.failsafes), v1.failsafes  # the stall is ours
-    assert v1.role == "down" and v1.landed == "on_ground"
-
-
 async def test_silent_during_return_ends_within_link_lost(tmp_path: Path) -> None:
     # One vehicle: a whole swarm falling silent at once is given a grace at a speedup.
     mission = small_mission(vehicles=1, hotspots=[(12, 12), (20, 14)])

@@ -1,0 +1,78 @@
+"""PX4 is taken back into OFFBOARD only from its own offboard-loss fallback, after a gap
+in our own stream at least its COM_OF_LOSS_T long (issue 18): flights against the stub
+process, whose PX4 falls back as COM_OBL_RC_ACT and COM_OF_LOSS_T say."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+
+from sitl_stub.process import Stub
+from tests.flight.helpers import small_mission, until
+from tests.flight.test_fly import fly_with_stub, wait_surveying
+
+pytestmark = pytest.mark.slow
+
+_SPEEDUP = 5.0
+
+
+@pytest.mark.parametrize(
+    ("mode", "role"),
+    [("POSCTL", "pilot"), ("AUTO.RTL", "autopilot failsafe: AUTO.RTL"), ("AUTO.LAND", "")],
+)
+async def test_px4_in_a_mode_someone_else_chose_right_after_our_lapse_stays_theirs(
+    mode: str, role: str, tmp_path: Path
+) -> None:
+    """A pilot's Position, or Return or Land, just after our stream stopped for 1.5 s:
+    shorter than its COM_OF_LOSS_T (3 s), so not its fallback, and not ours to undo."""
+    mission = small_mission(vehicles=2)
+
+    async def lapse_then_someone_else(stub: Stub) -> None:
+        await wait_surveying(stub, 2)
+        # The GCS stalls (this test runs in its event loop): 1.5 s of mission time with
+        # no setpoint sent. This is the fault, not a wait.
+        time.sleep(1.5 / _SPEEDUP)  # noqa: ASYNC251
+        await stub.fault(2, "pilot", mode=mode)
+        await until(lambda: stub.query(2), lambda t: t["mode"] == mode, timeout_s=30)
+
+    outcome, truth = await fly_with_stub(
+        mission,
+        tmp_path,
+        autopilot="px4",
+        speedup=_SPEEDUP,
+        during=lapse_then_someone_else,
+        extra_args=("--param", "COM_OF_LOSS_T=3"),
+    )
+    assert outcome.covered == outcome.n_hotspots
+    v2 = next(v for v in outcome.vehicles if v.sysid == 2)
+    assert not any("back into OFFBOARD" in f for f in v2.failsafes), v2.failsafes
+    # Its mode, or for Land its landing state, may be heard first: either way, theirs.
+    assert "out of the plan for good" in v2.failsafes[0], v2.failsafes
+    assert v2.role in (role, "down"), v2
+    assert truth[1]["mode"] != "OFFBOARD", truth[1]
+
+
+async def test_px4_in_its_fallback_after_our_own_longer_stall_is_brought_back(
+    tmp_path: Path,
+) -> None:
+    """2.5 s without a setpoint, past its COM_OF_LOSS_T (1 s, PX4's default): it holds
+    (COM_OBL_RC_ACT 0 without RC), read at preflight as its fallback: back into OFFBOARD."""
+    mission = small_mission(vehicles=2)
+
+    async def stall(stub: Stub) -> None:
+        await wait_surveying(stub, 1)
+        time.sleep(2.5 / _SPEEDUP)  # noqa: ASYNC251
+        await until(lambda: stub.query(1), lambda t: t["mode"] != "OFFBOARD", timeout_s=30)
+
+    outcome, _ = await fly_with_stub(
+        mission, tmp_path, autopilot="px4", speedup=_SPEEDUP, during=stall
+    )
+    assert outcome.covered == outcome.n_hotspots
+    v1 = next(v for v in outcome.vehicles if v.sysid == 1)
+    assert any(
+        "left OFFBOARD for AUTO.LOITER" in f and "gap in our own setpoint stream" in f
+        for f in v1.failsafes
+    ), v1.failsafes
+    assert v1.role == "down" and v1.landed == "on_ground"

@@ -1,0 +1,105 @@
+"""A vehicle out of our hands is sent nothing but HEARTBEATs, and one the operator sent
+home stays ours (issue 18): flights against the stub process, the wire recorded by a
+relay of its own between `fly` and the stub."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from bee_gcs.flight import FlightOutcome, FlyOptions, fly
+from bee_gcs.mission import Mission
+from sitl_stub.process import Stub, open_stub
+from tests.flight.helpers import small_mission, until
+from tests.flight.recorder import Recorder
+from tests.flight.test_fly import fly_with_stub, home_of, wait_surveying
+from tests.flight.test_mqtt_flight import ack_of, base_of, send, with_mqtt
+from tests.mqtt.broker import Broker, listening
+
+pytestmark = pytest.mark.slow
+
+_POSCTL = 3 << 16  # PX4 custom_mode
+_SPEEDUP = 5.0
+
+
+async def fly_recorded(
+    mission: Mission, out_dir: Path, during: Any, *, autopilot: str = "px4"
+) -> tuple[FlightOutcome, list[dict[str, Any]], Recorder]:
+    """Fly `mission` against a stub whose every frame passes through a `Recorder`."""
+    recorder = Recorder()
+    async with recorder.running(), open_stub(
+        vehicles=mission.vehicles.count, autopilot=autopilot, speedup=_SPEEDUP,
+        fast_boot=True, home=home_of(mission), gcs=f"udpout:127.0.0.1:{recorder.stub_port}",
+    ) as stub:  # fmt: skip
+        options = FlyOptions(
+            connect=(f"udpin:127.0.0.1:{recorder.fly_port}",),
+            speedup=_SPEEDUP,
+            out_dir=out_dir,
+            quiet=True,
+        )
+        async with asyncio.TaskGroup() as tg:
+            flight = tg.create_task(fly(mission, options), name="test.fly")
+            tg.create_task(during(stub), name="test.during")
+        truth = [await stub.query(sysid) for sysid in stub.sysids]
+    return flight.result(), truth, recorder
+
+
+async def test_a_vehicle_a_pilot_takes_during_take_off_is_sent_only_heartbeats(
+    tmp_path: Path,
+) -> None:
+    """Our OFFBOARD for vehicle 2 goes unanswered (its radio drops what we send), and
+    while we retry, its pilot switches to Position: the retries stop, and so does the
+    take-off; nothing but HEARTBEATs reaches it afterwards, its radio back or not."""
+    mission = small_mission(vehicles=2)
+
+    async def deaf_then_pilot(stub: Stub) -> None:
+        # The take-off began: every vehicle is sent setpoints before its mode command.
+        await until(lambda: stub.query(1), lambda t: t["setpoint_age_s"] is not None, every_s=0.01)
+        await stub.fault(2, "loss", in_pct=100.0)
+        await stub.fault(2, "pilot")  # Position, with its RC link
+        await until(lambda: stub.query(2), lambda t: t["mode"] == "POSCTL", timeout_s=30)
+        await until(lambda: stub.query(1), lambda t: t["alt_m"] > 29.0, timeout_s=120)
+        await stub.fault(2, "loss", in_pct=0.0)  # its radio hears us again
+
+    outcome, truth, recorder = await fly_recorded(mission, tmp_path, deaf_then_pilot)
+    v2 = next(v for v in outcome.vehicles if v.sysid == 2)
+    assert any("POSCTL, not commanded by the GCS" in f for f in v2.failsafes), v2.failsafes
+    assert truth[1]["mode"] == "POSCTL", truth[1]  # the pilot's, to the end
+    # From the second HEARTBEAT in Position (the GCS has had a whole period to see it).
+    seen = recorder.heartbeats_from(2, _POSCTL)
+    assert len(seen) >= 2, "vehicle 2 never reported Position twice"
+    after = recorder.sent_to(2, after_s=seen[1])
+    assert after and set(after) == {"HEARTBEAT"}, sorted(set(after))
+    assert outcome.covered == outcome.n_hotspots  # vehicle 1 covered its share
+
+
+async def test_the_operators_rtl_for_one_vehicle_keeps_it_ours(
+    broker: Broker, tmp_path: Path
+) -> None:
+    """Sent home by the operator, it is `home` (ours) until it is down: the watch's next
+    ticks do not hand it to a pilot, nor its RTL to the autopilot."""
+    mission = with_mqtt(small_mission(vehicles=2), broker.url(prefix="bee"))
+    base = base_of(mission)
+    roles: list[str] = []
+
+    async def operator(stub: Stub) -> None:
+        async with listening(broker, f"{base}/#") as ears:
+            await wait_surveying(stub, 2)
+            await send(ears.client, base, {"id": "home2", "command": "rtl", "sysid": 2})
+            ack = await ack_of(ears, base, "home2")
+            assert ack["accepted"], ack
+            start = len(ears.seen)
+            await ears.wait_for(
+                f"{base}/vehicles/2/state", lambda doc: doc.get("role") == "down", timeout_s=120
+            )
+            roles.extend(s.doc["role"] for s in ears.seen[start:] if s.topic.endswith("2/state"))
+
+    outcome, truth = await fly_with_stub(mission, tmp_path, during=operator)
+    assert set(roles) <= {"home", "down"}, roles
+    v2 = next(v for v in outcome.vehicles if v.sysid == 2)
+    assert any("operator: rtl" in f for f in v2.failsafes), v2.failsafes
+    assert not any(" now " in f or "not commanded" in f for f in v2.failsafes), v2.failsafes
+    assert v2.role == "down" and not truth[1]["armed"], (v2, truth[1])
