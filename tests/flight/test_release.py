@@ -10,6 +10,7 @@ from typing import Any
 
 import pytest
 
+from bee_gcs.errors import MissionFailedError
 from bee_gcs.flight import FlightOutcome, FlyOptions, fly
 from bee_gcs.mission import Mission
 from sitl_stub.process import Stub, open_stub
@@ -27,8 +28,9 @@ _SPEEDUP = 5.0
 
 async def fly_recorded(
     mission: Mission, out_dir: Path, during: Any, *, autopilot: str = "px4"
-) -> tuple[FlightOutcome, list[dict[str, Any]], Recorder]:
-    """Fly `mission` against a stub whose every frame passes through a `Recorder`."""
+) -> tuple[FlightOutcome | MissionFailedError, list[dict[str, Any]], Recorder]:
+    """Fly `mission` against a stub whose every frame passes through a `Recorder`; the
+    outcome, or the failure (the recording is what the test looks at first)."""
     recorder = Recorder()
     async with recorder.running(), open_stub(
         vehicles=mission.vehicles.count, autopilot=autopilot, speedup=_SPEEDUP,
@@ -40,8 +42,15 @@ async def fly_recorded(
             out_dir=out_dir,
             quiet=True,
         )
+
+        async def flown() -> FlightOutcome | MissionFailedError:
+            try:
+                return await fly(mission, options)
+            except MissionFailedError as exc:
+                return exc
+
         async with asyncio.TaskGroup() as tg:
-            flight = tg.create_task(fly(mission, options), name="test.fly")
+            flight = tg.create_task(flown(), name="test.fly")
             tg.create_task(during(stub), name="test.during")
         truth = [await stub.query(sysid) for sysid in stub.sysids]
     return flight.result(), truth, recorder
@@ -65,14 +74,15 @@ async def test_a_vehicle_a_pilot_takes_during_take_off_is_sent_only_heartbeats(
         await stub.fault(2, "loss", in_pct=0.0)  # its radio hears us again
 
     outcome, truth, recorder = await fly_recorded(mission, tmp_path, deaf_then_pilot)
-    v2 = next(v for v in outcome.vehicles if v.sysid == 2)
-    assert any("POSCTL, not commanded by the GCS" in f for f in v2.failsafes), v2.failsafes
-    assert truth[1]["mode"] == "POSCTL", truth[1]  # the pilot's, to the end
     # From the second HEARTBEAT in Position (the GCS has had a whole period to see it).
     seen = recorder.heartbeats_from(2, _POSCTL)
     assert len(seen) >= 2, "vehicle 2 never reported Position twice"
     after = recorder.sent_to(2, after_s=seen[1])
     assert after and set(after) == {"HEARTBEAT"}, sorted(set(after))
+    assert truth[1]["mode"] == "POSCTL", truth[1]  # the pilot's, to the end
+    assert isinstance(outcome, FlightOutcome), outcome
+    v2 = next(v for v in outcome.vehicles if v.sysid == 2)
+    assert any("POSCTL, not commanded by the GCS" in f for f in v2.failsafes), v2.failsafes
     assert outcome.covered == outcome.n_hotspots  # vehicle 1 covered its share
 
 
