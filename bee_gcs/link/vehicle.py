@@ -142,11 +142,11 @@ class VehicleLink(VehicleCommands, VehicleParameters):
         self._param_waiters = {}
         self._param_locks = {}
         self.peer: Peer | None = None
-        self.setpoint: GlobalSetpoint | None = None  # latest-value slot, streamed by the router
+        self._setpoint: GlobalSetpoint | None = None  # latest-value slot, streamed by the router
         self.setpoints_sent = 0
-        # Our own stream: when the last setpoint went (None: the slot was empty), and the
-        # gaps of at least SETPOINT_GAP_S between two sends (when it ended, its length),
-        # mission seconds.
+        # Our own stream: when the last setpoint went, or the slot was filled (None: it is
+        # empty), and the gaps of at least SETPOINT_GAP_S since (when each ended, its
+        # length), mission seconds.
         self.setpoint_sent_s: float | None = None
         self.setpoint_gaps: deque[tuple[float, float]] = deque(maxlen=16)
         self.setpoint_gap_count = 0  # all recorded, kept or not
@@ -388,11 +388,23 @@ class VehicleLink(VehicleCommands, VehicleParameters):
 
     # -- sending ---------------------------------------------------------------------------
 
+    @property
+    def setpoint(self) -> GlobalSetpoint | None:
+        """The setpoint the router streams to it (None: nothing)."""
+        return self._setpoint
+
+    @setpoint.setter
+    def setpoint(self, sp: GlobalSetpoint | None) -> None:
+        if sp is None:
+            self.setpoint_sent_s = None  # not meant to stream: no gap
+        elif self._setpoint is None:
+            self.setpoint_sent_s = self._clock.now_s()  # meant to stream from now on
+        self._setpoint = sp
+
     def let_go(self) -> None:
         """Out of our hands: nothing is sent to it from now on, queued resends included."""
         self.released = True
         self.setpoint = None
-        self.setpoint_sent_s = None
         self.resends.clear()
 
     def take_back(self) -> None:
@@ -410,9 +422,8 @@ class VehicleLink(VehicleCommands, VehicleParameters):
 
     def send_setpoint(self) -> bool:
         """Send the slot's setpoint once (the router calls this at the setpoint rate)."""
-        sp = self.setpoint
+        sp = self._setpoint
         if sp is None:
-            self.setpoint_sent_s = None  # not meant to stream: no gap
             return False
         sent = self.transmit(
             lambda c: c.position_target_global(
