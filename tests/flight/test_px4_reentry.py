@@ -5,10 +5,12 @@ process, whose PX4 falls back as COM_OBL_RC_ACT and COM_OF_LOSS_T say."""
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
+from bee_gcs.mission import Mission
 from sitl_stub.process import Stub
 from tests.flight.helpers import small_mission, until
 from tests.flight.test_fly import fly_with_stub, wait_surveying
@@ -16,6 +18,13 @@ from tests.flight.test_fly import fly_with_stub, wait_surveying
 pytestmark = pytest.mark.slow
 
 _SPEEDUP = 5.0
+
+
+def px4_as_it_comes() -> Mission:
+    """Two vehicles whose parameters the flight leaves as they are (no audit setting
+    COM_OBL_RC_ACT to Return): PX4's default fallback, Position, Hold without RC."""
+    mission = small_mission(vehicles=2)
+    return replace(mission, safety=replace(mission.safety, vehicle_params="ignore"))
 
 
 @pytest.mark.parametrize(
@@ -27,7 +36,7 @@ async def test_px4_in_a_mode_someone_else_chose_right_after_our_lapse_stays_thei
 ) -> None:
     """A pilot's Position, or Return or Land, just after our stream stopped for 1.5 s:
     shorter than its COM_OF_LOSS_T (3 s), so not its fallback, and not ours to undo."""
-    mission = small_mission(vehicles=2)
+    mission = px4_as_it_comes()
 
     async def lapse_then_someone_else(stub: Stub) -> None:
         await wait_surveying(stub, 2)
@@ -59,7 +68,7 @@ async def test_px4_in_its_fallback_after_our_own_longer_stall_is_brought_back(
 ) -> None:
     """2.5 s without a setpoint, past its COM_OF_LOSS_T (1 s, PX4's default): it holds
     (COM_OBL_RC_ACT 0 without RC), read at preflight as its fallback: back into OFFBOARD."""
-    mission = small_mission(vehicles=2)
+    mission = px4_as_it_comes()
 
     async def stall(stub: Stub) -> None:
         await wait_surveying(stub, 1)
