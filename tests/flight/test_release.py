@@ -5,6 +5,7 @@ relay of its own between `fly` and the stub."""
 from __future__ import annotations
 
 import asyncio
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +64,9 @@ async def test_a_vehicle_a_pilot_takes_during_take_off_is_sent_only_heartbeats(
     while we retry, its pilot switches to Position: the retries stop, and so does the
     take-off; nothing but HEARTBEATs reaches it afterwards, its radio back or not."""
     mission = small_mission(vehicles=2)
+    # Its parameters as they come: no preflight audit between the stub's start and the
+    # take-off this test waits for.
+    mission = replace(mission, safety=replace(mission.safety, vehicle_params="ignore"))
 
     async def deaf_then_pilot(stub: Stub) -> None:
         # The take-off began: every vehicle is sent setpoints before its mode command.
