@@ -26,7 +26,7 @@ import numpy as np
 
 from bee_gcs.flight import actions
 from bee_gcs.flight.context import Flight, Member
-from bee_gcs.flight.failsafes import commanded
+from bee_gcs.flight.failsafes import Role, commanded
 from bee_gcs.flight.watch import tick_s, until
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.model import GlobalSetpoint, VehicleState
@@ -46,7 +46,7 @@ async def bring_home(f: Flight) -> None:
     flying = [
         m
         for m in f.members
-        if m.role == "plan"
+        if m.role is Role.PLAN
         and m.link.state.armed
         and not m.link.state.on_ground
         and (spots is None or np.isfinite(spots[m.index]).all())
@@ -64,7 +64,7 @@ async def bring_home(f: Flight) -> None:
         ):
             for k, m in enumerate(order):
                 m.cancel_action()
-                m.role = "returning"
+                m.role = Role.RETURNING
                 spot = GlobalSetpoint(
                     float(lat[m.index]), float(lon[m.index]), f.return_alt_m[m.index]
                 )
@@ -119,7 +119,7 @@ async def _home(
             await asyncio.wait({landing}, timeout=f.clock.wall_s(tick_s(f)))
             if not landing.done() and not commanded(m.role):
                 landing.cancel()
-                if m.role == "lost":
+                if m.role is Role.LOST:
                     actions.send_home_unconfirmed(m, mode="land")
 
 
