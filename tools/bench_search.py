@@ -202,8 +202,9 @@ def one(job: tuple[str, str, int, int]) -> dict[str, Any]:
     elif planner == "clairvoyant":
         chosen = Clairvoyant(mission, truth, rng)
     else:
+        # The colony on and off, whatever the default (0 since issue 19's measurement).
         name = "abc-search" if planner == "colony-off" else planner
-        params = {"colony": 0.0} if planner == "colony-off" else None
+        params = {"colony": float(planner == "abc-search")} if name == "abc-search" else None
         chosen = make_planner(name, mission, rng, params=params)
     run = run_once(
         mission, seed=seed, truth=truth, planner=chosen, max_steps=CAP, idle_stop=IDLE_STOP

@@ -25,9 +25,15 @@ for byte. Otherwise (`coverage.search` is set) the colony forages:
   and flies to the end whose footprint holds the most never-seen cells per
   step of flight.
 
-`colony = 0` is the ablation: the routing colony runs no cycles (its
-constructed plan is flown), idle vehicles join the nearest source, and scouts
-fly to the nearest never-seen cell.
+The bee parts above (onlookers by nectar and finds, Levy scouts, the routing
+colony's cycles while searching) are `colony = 1`. The default is `colony = 0`
+since issue 19: measured against it on every search family, the colony was
+better by a paired median of 3 % on some and worse on others
+(docs/BENCHMARKS_SEARCH.md), so it did not earn its place. With `colony = 0`
+the routing runs no cycles while searching (its constructed plan is flown),
+idle vehicles join the nearest source, and scouts fly to the nearest
+never-passed cell or the richest remainder; exact estimates are routed by
+`abc-levy-assign` with its colony either way.
 """
 
 from __future__ import annotations
@@ -49,7 +55,7 @@ from bee_gcs.optimiser.lawnmower import LawnmowerParams, LawnmowerPlanner
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
 from bee_gcs.optimiser.params import build_params, knob
 from bee_gcs.optimiser.spatial import limit_step
-from bee_gcs.search_state import ABANDON_BELOW, SearchState, detect_radius_m
+from bee_gcs.search_state import ABANDON_BELOW, SearchState, detect_radius_m, is_uncertain
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -65,7 +71,9 @@ _IDLE_MOVE = 1e-9
 class SearchParams:
     """Knobs of `abc-search` itself; the others go to its routing colony (`abc-levy-assign`)."""
 
-    colony: float = knob(1, lo=0, hi=1, integer=True, doc="0: the colony-off ablation")
+    colony: float = knob(
+        0, lo=0, hi=1, integer=True, doc="1: onlookers, Levy scouts, routing cycles while searching"
+    )
     abandon_p: float = knob(
         ABANDON_BELOW, lo=0, hi=1, lo_open=True, doc="abandon a source below this posterior"
     )
@@ -93,7 +101,9 @@ class SearchPlanner:
     ) -> None:
         self._p = p
         off = {"initial_cycles": 0.0, "event_cycles": 0.0, "step_cycles": 0.0}
-        routing = inner if p.colony else replace(inner, **off)
+        # Exact estimates are abc-levy-assign's problem, colony and all; a search routes without
+        # its cycles unless the colony is asked for (it did not earn its place: issue 19).
+        routing = inner if p.colony or not is_uncertain(mission) else replace(inner, **off)
         self._router = AssignPlanner(mission, rng, levy_weight=levy_weight, p=routing)
         # Drawn on the first search step only, so an exact mission's stream is untouched.
         self._parent_rng = rng
