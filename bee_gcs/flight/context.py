@@ -248,6 +248,8 @@ class Flight:
         self.setpoint_pauses = 0
         self.setpoint_gap_max_s = 0.0
         self.setpoint_gap_last_s = -np.inf
+        # The pause under way: each vehicle's longest gap in it (told when it is over).
+        self.pause_gaps: dict[int, float] = {}
         self.separation = SeparationRecord()  # what the separation watchdog saw
         self.abort = asyncio.Event()
         # Set when the operator sends every vehicle home over MQTT: (mode, what they said).

@@ -57,6 +57,13 @@ def tick_s(f: Flight) -> float:
 async def watch(f: Flight) -> None:
     """Judge every vehicle every tick until cancelled (a background task of the flight)."""
     period_s = tick_s(f)
+    try:
+        await _watch(f, period_s)
+    finally:
+        tell_pause(f)  # a pause the flight ended in is told too
+
+
+async def _watch(f: Flight, period_s: float) -> None:
     async with asyncio.TaskGroup() as tg:
         due_wall_s = time.monotonic()
         warned_s, unwarned = -_STALL_WARN_EVERY_S, 0
@@ -128,33 +135,42 @@ def _tell_stream_gaps(f: Flight, gaps: list[tuple[Member, float]], now_s: float)
 
     A GCS that falls behind its clock (a slow machine at a --speedup) stops every
     vehicle's stream at once, again and again: gaps ending within `_PAUSE_QUIET_S` of
-    the last one are the same pause. Each vehicle's gap is logged at DEBUG.
+    the last one are the same pause. The line is told once the pause is over, since
+    the vehicles' gaps end on different ticks; each gap is logged at DEBUG.
     """
     if not gaps:
+        if f.pause_gaps and now_s - f.setpoint_gap_last_s > _PAUSE_QUIET_S:
+            tell_pause(f)
         return
     for m, gap_s in gaps:
         log.debug("vehicle %d: no setpoint sent for %.1f s", m.sysid, gap_s)
+        f.pause_gaps[m.sysid] = max(gap_s, f.pause_gaps.get(m.sysid, 0.0))
     f.setpoint_gaps += len(gaps)
-    worst_s = max(gap_s for _, gap_s in gaps)
-    f.setpoint_gap_max_s = max(f.setpoint_gap_max_s, worst_s)
-    new_pause = now_s - f.setpoint_gap_last_s > _PAUSE_QUIET_S
+    f.setpoint_gap_max_s = max(f.setpoint_gap_max_s, *(gap_s for _, gap_s in gaps))
+    if now_s - f.setpoint_gap_last_s > _PAUSE_QUIET_S:
+        f.setpoint_pauses += 1
     f.setpoint_gap_last_s = now_s
-    if not new_pause:
+
+
+def tell_pause(f: Flight) -> None:
+    """The line of the pause under way, naming every vehicle whose stream it stopped."""
+    if not f.pause_gaps:
         return
-    f.setpoint_pauses += 1
-    named = ", ".join(str(m.sysid) for m, _ in gaps[:_NAMED])
-    if len(gaps) > _NAMED:
-        named += f" and {len(gaps) - _NAMED} more"
+    sysids = sorted(f.pause_gaps)
+    named = ", ".join(str(s) for s in sysids[:_NAMED])
+    if len(sysids) > _NAMED:
+        named += f" and {len(sysids) - _NAMED} more"
     log.info(
         "setpoint stream paused (pause %d): no setpoint sent for up to %.1f s to %d of %d "
-        "vehicles (%s); gaps within %g s of it are this pause (each at -v)",
+        "vehicles (%s); gaps within %g s of each other are one pause (each at -v)",
         f.setpoint_pauses,
-        worst_s,
-        len(gaps),
+        max(f.pause_gaps.values()),
+        len(sysids),
         len(f.members),
         named,
         _PAUSE_QUIET_S,
     )
+    f.pause_gaps.clear()
 
 
 def _swarm_silence_grace(f: Flight, now_s: float) -> float:

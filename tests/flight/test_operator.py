@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import json
 import os
 import signal
 import sys
@@ -159,7 +160,12 @@ async def test_signing_ignores_unsigned_commands(
     assert truth["rejected_unsigned"] >= 5
     (v1,) = [v for v in outcome.vehicles if v.sysid == 1]
     assert not v1.failsafes  # never landed by the intruder, never confused by the spoof
-    assert v1.link_quality_pct < 100.0  # the spoofed frames were counted as bad signatures
+    # The spoofed frames were dropped and counted by their source, which is not the
+    # vehicle's: a stranger cannot even dent a vehicle's link quality.
+    run = json.loads((tmp_path / "metrics.json").read_text())["runs"][0]
+    rejected = run["signing_rejected"]  # {"URL ADDRESS": frames}
+    spoofs = {src: n for src, n in rejected.items() if not src.endswith(" " + stub.endpoint(1))}
+    assert sum(spoofs.values()) >= 5, rejected
 
 
 class _Capture:

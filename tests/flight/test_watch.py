@@ -4,14 +4,17 @@ setpoint gaps; and what the outcome makes of a vehicle silent at the end."""
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import replace
 from pathlib import Path
 
+import pytest
+
 from bee_gcs.flight.context import Member
 from bee_gcs.flight.failsafes import Role
 from bee_gcs.flight.outputs import outcome
-from bee_gcs.flight.watch import _swarm_silence_grace
+from bee_gcs.flight.watch import _swarm_silence_grace, _tell_stream_gaps, tell_pause
 from bee_gcs.link.codec import Codec
 from bee_gcs.link.vehicle import Peer, VehicleLink
 from bee_gcs.model import GlobalSetpoint, MissionClock
@@ -87,3 +90,24 @@ def test_gaps_in_our_setpoint_stream_are_ours_only_while_we_mean_to_stream() -> 
     assert not link.send_setpoint() and link.setpoint is None
     link.send_mode_unconfirmed("GUIDED", times=3)
     assert len(sent) == before and not link.resends
+
+
+def test_one_pause_line_names_every_vehicle_whose_gap_ended_on_a_later_tick(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A stall ends each vehicle's gap on its own tick: the line waits for the pause's end."""
+    f = a_flight(tmp_path, speedup=1.0, vehicles=2)
+    one, two = f.members
+    with caplog.at_level(logging.INFO, logger="bee_gcs.flight.watch"):
+        _tell_stream_gaps(f, [(one, 2.2)], 10.0)
+        _tell_stream_gaps(f, [(two, 2.0)], 10.2)  # the same pause, a tick later
+        _tell_stream_gaps(f, [], 12.0)  # not over yet: gaps within 5 s are one pause
+        assert not caplog.records
+        _tell_stream_gaps(f, [], 15.3)
+        _tell_stream_gaps(f, [(one, 1.0)], 40.0)  # a second pause, open when the flight ends
+        tell_pause(f)
+    lines = [r.getMessage() for r in caplog.records]
+    assert len(lines) == 2 == f.setpoint_pauses
+    assert "(pause 1): no setpoint sent for up to 2.2 s to 2 of 2 vehicles (1, 2)" in lines[0]
+    assert "(pause 2): no setpoint sent for up to 1.0 s to 1 of 2 vehicles (1)" in lines[1]
+    assert (f.setpoint_gaps, f.setpoint_gap_max_s) == (3, 2.2)
