@@ -127,8 +127,12 @@ def fly(mission: Mission, seed: int, *, colony: int, routes: Any = None) -> dict
     extra = run.metrics.extra
     fleet = run.fleet
     assert fleet is not None
+    # Per vehicle its sorties' hotspots, as flown: the oracle's hint.
     order = tuple(
-        tuple(d.hotspot for d in fleet.drops if d.vehicle == v)
+        tuple(
+            tuple(d.hotspot for d in fleet.drops if d.vehicle == v and d.sortie == k)
+            for k in sorted({d.sortie for d in fleet.drops if d.vehicle == v})
+        )
         for v in range(mission.vehicles.count)
     )
     return {

@@ -17,7 +17,9 @@ achievable number of steps (an upper bound on the optimum, in the same units).
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -157,7 +159,7 @@ def solve_sorties(
     n_vehicles: int,
     model: SortieModel,
     time_limit_s: float = 5.0,
-    hint: tuple[tuple[int, ...], ...] | None = None,
+    hint: tuple[tuple[tuple[int, ...], ...], ...] | None = None,
 ) -> SortieSolution:
     """Multi-trip capacitated routing of `n_vehicles` from `home`, minimising the time the
     last sensor is released, on `model`'s times (the planner's: drop holds, legs in whole
@@ -169,9 +171,9 @@ def solve_sorties(
     dimension counts sensors up to the capacity, the battery dimension the time since
     take-off up to the usable time including the way home, the time dimension the
     release times; its global span is the objective. A vehicle ends its job at a free
-    dummy end (its battery still has to get it home). With `hint` (hotspot sequences per
-    vehicle), the search also starts from it, cut into sorties greedily; the better of the
-    two solutions is returned.
+    dummy end (its battery still has to get it home). With `hint` (per vehicle, its sorties'
+    hotspots), the search also starts from it, for half the time; the solution that
+    releases the last sensor sooner is returned.
     """
     k = hotspots_xy.shape[0]
     cap = min(model.capacity, k)
@@ -235,56 +237,63 @@ def solve_sorties(
         routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
     )
     search.time_limit.FromMilliseconds(int(time_limit_s * 1000 / (1 if hint is None else 2)))
-    found = routing.SolveWithParameters(search)
+    time_dim = routing.GetDimensionOrDie("time")
+
+    def solution(found: Any) -> SortieSolution:
+        routes = []
+        last = 0.0
+        for v in range(n_vehicles):
+            node = routing.Start(v)
+            route: list[int] = []
+            while not routing.IsEnd(node):
+                here = manager.IndexToNode(node)
+                if 1 <= here <= k:
+                    route.append(here - 1)
+                    last = max(last, (found.Value(time_dim.CumulVar(node)) + hold) / scale)
+                node = found.Value(routing.NextVar(node))
+            routes.append(tuple(route))
+        return SortieSolution(routes=tuple(routes), makespan_s=last)
+
+    own = routing.SolveWithParameters(search)
+    found = [] if own is None else [solution(own)]
     if hint is not None:
         try:
             start = routing.ReadAssignmentFromRoutes(_with_reloads(hint, leg, model, k), True)
         except StopIteration:  # the hint needs more sorties than the model has reloads
             start = None
-        if start is not None:
-            hinted = routing.SolveFromAssignmentWithParameters(start, search)
-            if hinted is not None and (
-                found is None or hinted.ObjectiveValue() < found.ObjectiveValue()
-            ):
-                found = hinted
-    if found is None:
+        hinted = None if start is None else routing.SolveFromAssignmentWithParameters(start, search)
+        if hinted is None:
+            print("oracle: the hint gave no solution", file=sys.stderr)
+        else:
+            found.append(solution(hinted))
+    if not found:
         raise RuntimeError("OR-tools found no multi-trip routing")
-    time_dim = routing.GetDimensionOrDie("time")
-    routes = []
-    last = 0.0
-    for v in range(n_vehicles):
-        node = routing.Start(v)
-        route: list[int] = []
-        while not routing.IsEnd(node):
-            here = manager.IndexToNode(node)
-            if 1 <= here <= k:
-                route.append(here - 1)
-                done = found.Value(time_dim.CumulVar(node)) + hold
-                last = max(last, done / scale)
-            node = found.Value(routing.NextVar(node))
-        routes.append(tuple(route))
-    return SortieSolution(routes=tuple(routes), makespan_s=last)
+    # The release time of the last sensor decides, not OR-tools' objective (which adds the sum).
+    return min(found, key=lambda sol: sol.makespan_s)
 
 
 def _with_reloads(
-    routes: tuple[tuple[int, ...], ...], leg: FloatArray, model: SortieModel, k: int
+    hint: tuple[tuple[tuple[int, ...], ...], ...], leg: FloatArray, model: SortieModel, k: int
 ) -> list[list[int]]:
-    """Node sequences of `routes` with a reload node wherever the next drop would not fit
-    (sensors or battery, the way home included): a greedy cut, feasible by construction."""
+    """Node sequences of `hint` (per vehicle, its sorties) with a reload node between its
+    sorties and wherever else the next drop would not fit (sensors or battery, the way
+    home included), so that it is feasible in this model whatever flew it."""
     reload = iter(range(k + 1, leg.shape[0]))
     out = []
-    for route in routes:
+    for sorties in hint:
         nodes: list[int] = []
         here, load, used = 0, 0, 0.0
-        for h in route:
-            node = h + 1
-            step = leg[here, node] + model.hold_s
-            if load == model.capacity or used + step + leg[node, 0] > model.usable_s:
-                r = next(reload)
-                nodes.append(r)
-                here, load, used = r, 0, 0.0
+        for j, sortie in enumerate(sorties):
+            for i, h in enumerate(sortie):
+                node = h + 1
                 step = leg[here, node] + model.hold_s
-            nodes.append(node)
-            here, load, used = node, load + 1, used + step
+                full = load == model.capacity or used + step + leg[node, 0] > model.usable_s
+                if (i == 0 and j > 0) or full:
+                    r = next(reload)
+                    nodes.append(r)
+                    here, load, used = r, 0, 0.0
+                    step = leg[here, node] + model.hold_s
+                nodes.append(node)
+                here, load, used = node, load + 1, used + step
         out.append(nodes)
     return out

@@ -11,7 +11,10 @@ A vehicle with nothing to place in this sortie searches with the wrapped
 planner while the battery allows (searching), or goes home (exact estimates).
 
 Re-planned on every event, warm-started: a hotspot appearing, a vehicle leaving
-or rejoining the plan, a landing or a take-off (the previous plan repaired by
+or rejoining the plan, a landing or a take-off, a vehicle left without sensors
+(its last drop; or, in `fly`, a release that failed twice: the caller sets its
+sensors to 0 and it comes home; its share stays its own unless the colony
+finds it better elsewhere) (the previous plan repaired by
 cheapest insertion, then `sortie_event_cycles` ABC cycles of the
 `abc-levy-assign` colony over multi-trip costs; `sortie_initial_cycles` for the
 first plan). A failed release is no event: the vehicle is still over the
@@ -95,7 +98,7 @@ class SortiesPlanner:
             abandon_limit=p.sortie_abandon_limit,
         )
         self._plan: Plan | None = None
-        self._inputs: tuple[tuple[bool, ...], tuple[bool, ...]] = ((), ())
+        self._inputs: tuple[tuple[bool, ...], ...] = ()
         self._open: frozenset[int] = frozenset()
         self._home = np.tile(
             np.asarray(mission.start, dtype=np.float64), (mission.vehicles.count, 1)
@@ -177,7 +180,11 @@ class SortiesPlanner:
     def _replan(self, open_set: frozenset[int], active: BoolArray, supply: Supply, n: int) -> Plan:
         """The plan to fly: built, repaired and improved on events, else the last one."""
         vehicles = np.flatnonzero(active).tolist()
-        inputs = (tuple(active.tolist()), tuple(supply.on_ground.tolist()))
+        inputs = (
+            tuple(active.tolist()),
+            tuple(supply.on_ground.tolist()),
+            tuple((supply.sensors_left <= 0).tolist()),
+        )
         plan = self._plan
         colony = self._colony
         cycles = 0.0

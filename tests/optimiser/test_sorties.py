@@ -6,6 +6,8 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from bee_gcs import coverage as cov
 from bee_gcs.mission import Algorithm, Battery, Grid, Hotspot, Mission, Payload, Vehicles
@@ -105,3 +107,57 @@ def test_a_vehicle_on_the_ground_is_not_commanded() -> None:
     assert out.setpoints[0].tolist() == [0.0, 0.0]
     assert out.intent[0] == Intent.HOME
     assert out.intent[1] == Intent.SURVEY
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    spots=st.lists(
+        st.tuples(st.floats(0, 39), st.floats(0, 39)), min_size=1, max_size=8, unique=True
+    ),
+    count=st.integers(1, 4),
+    sensors=st.integers(1, 3),
+    data=st.data(),
+)
+def test_orders_keep_to_max_step_and_drop_only_over_their_hotspot(
+    spots: list[tuple[float, float]], count: int, sensors: int, data: st.DataObject
+) -> None:
+    mission = Mission(
+        name="prop",
+        path="<hypothesis>",
+        grid=Grid(40, 40, cell_m=10.0),
+        start=(20.0, 0.0),
+        hotspots=tuple(Hotspot(x, y) for x, y in spots),
+        vehicles=Vehicles(
+            count=count,
+            payload=Payload(sensors=sensors),
+            battery=Battery(endurance_s=900.0, reserve=0.25, swap_s=30.0),
+        ),
+        algorithm=Algorithm(name="abc-levy-assign"),
+    )
+    planner = make_planner(mission.algorithm.name, mission, np.random.default_rng(0))
+    assert isinstance(planner, SortiePlanner)
+    cell = st.floats(0, 39)
+    positions = np.array(
+        [[data.draw(cell), data.draw(cell)] for _ in range(count)], dtype=np.float64
+    )
+    told = Supply(
+        sensors_left=np.array([data.draw(st.integers(0, sensors)) for _ in range(count)]),
+        airborne_s=np.array([data.draw(st.floats(0, 900)) for _ in range(count)]),
+        home=np.tile([20.0, 0.0], (count, 1)),
+        on_ground=np.array([data.draw(st.booleans()) for _ in range(count)]),
+    )
+    coverage = cov.for_mission(mission)
+    out = planner.orders(positions, coverage, np.ones(count, dtype=bool), told)
+    step = np.hypot(*(out.setpoints - positions).T)
+    assert np.all(step <= mission.max_step + 1e-9)
+    assert np.all((out.setpoints >= -1e-9) & (out.setpoints <= 39 + 1e-9))
+    for i in range(count):
+        if told.on_ground[i]:
+            assert out.setpoints[i].tolist() == positions[i].tolist()
+        if out.intent[i] == Intent.DROP:
+            row = int(out.drop_hotspot[i])
+            gap = float(np.hypot(*(positions[i] - coverage.hotspots_xy[row])))
+            assert gap <= planner.model.drop_radius + 1e-9
+            assert told.sensors_left[i] > 0
+        else:
+            assert out.drop_hotspot[i] == -1
