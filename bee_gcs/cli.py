@@ -103,8 +103,25 @@ def _parser() -> _Parser:
         help="fly the mission over MAVLink",
         description="Fly the swarm over MAVLink, from connection to everyone landed.",
     )
-    fly.add_argument("mission", type=Path, metavar="MISSION.yaml")
+    fly.add_argument(
+        "mission",
+        type=Path,
+        nargs="?",
+        metavar="MISSION.yaml",
+        help="the mission (with --resume: the journal's, which it must match)",
+    )
     fly.add_argument("--algorithm", choices=ALGORITHMS, help="planner (default: the mission's)")
+    fly.add_argument(
+        "--resume",
+        type=Path,
+        metavar="FLIGHT_DIR",
+        help="finish the flight in FLIGHT_DIR whose fly died, from its journal.jsonl",
+    )
+    fly.add_argument(
+        "--take-back",
+        action="store_true",
+        help="with --resume: take back the vehicles flying home on their own failsafe",
+    )
     fly.add_argument(
         "--connect",
         action="append",
@@ -262,13 +279,25 @@ def _default_out_dir(mission: Mission) -> Path:
 
 def _fly(args: argparse.Namespace) -> int:
     from bee_gcs.flight import FLIGHT_FILES, FlyOptions, fly
+    from bee_gcs.flight.resume import mission_of, resumable
 
-    if args.out is not None:
-        # Two flights in one folder would append to one tlog and overwrite the metrics.
-        check_output_dir("--out", args.out, not_holding=FLIGHT_FILES)
-    mission = load_mission(args.mission)
-    if args.out is None:
-        check_output_dir("--out (default)", _default_out_dir(mission).parent)
+    if args.resume is not None:
+        if args.out is not None:
+            raise InputError("--out: not with --resume (the flight goes on in its own folder)")
+        mission = load_mission(args.mission or mission_of(args.resume))
+        resumed = resumable(args.resume, mission, take_back=args.take_back)
+    else:
+        if args.take_back:
+            raise InputError("--take-back: needs --resume FLIGHT_DIR")
+        if args.mission is None:
+            raise InputError("fly: needs MISSION.yaml (or --resume FLIGHT_DIR)")
+        if args.out is not None:
+            # Two flights in one folder would append to one tlog and overwrite the metrics.
+            check_output_dir("--out", args.out, not_holding=FLIGHT_FILES)
+        mission = load_mission(args.mission)
+        if args.out is None:
+            check_output_dir("--out (default)", _default_out_dir(mission).parent)
+        resumed = None
     if args.algorithm is not None:
         mission = replace(mission, algorithm=replace(mission.algorithm, name=args.algorithm))
     if args.mqtt is not None:
@@ -283,10 +312,11 @@ def _fly(args: argparse.Namespace) -> int:
         sitl=args.sitl,
         speedup=args.speedup,
         sitl_autopilot=args.autopilot,
-        out_dir=args.out or _default_out_dir(mission),
+        out_dir=args.resume or args.out or _default_out_dir(mission),
         quiet=args.quiet,
         map=map_settings,
         truth=None if args.truth is None else load_truth(args.truth, mission),
+        resume=resumed,
     )
     try:
         outcome = asyncio.run(fly(mission, options))

@@ -15,6 +15,7 @@ from collections import deque
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,6 +34,9 @@ from bee_gcs.model import Autopilot, EventKind, GlobalSetpoint, MissionClock, Ve
 from bee_gcs.mqtt import MqttBridge
 from bee_gcs.mqtt.payloads import JsonScalar
 from bee_gcs.truth import Truth
+
+if TYPE_CHECKING:
+    from bee_gcs.flight.resume import Resumed
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +60,8 @@ class FlyOptions:
     map: MapSettings | None = None  # serve the operator's web map
     # Where the hotspots really are (--truth): the ground runs the camera model on telemetry.
     truth: Truth | None = None
+    # --resume FLIGHT_DIR: the journal of the flight whose fly died (flight/resume.py).
+    resume: Resumed | None = None
 
 
 @dataclass

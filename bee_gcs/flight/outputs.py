@@ -20,14 +20,21 @@ from bee_gcs import metrics, report
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import Role
 from bee_gcs.flight.vehicle_params import ParamChange
-from bee_gcs.link.tlog import TlogWriter, clock_marker_frame
+from bee_gcs.link.tlog import TlogWriter, clock_marker_frame, session_marker_frame
 from bee_gcs.model import LandedState, MissionClock
 
 log = logging.getLogger(__name__)
 
 _FLIGHT_TIME_PERIOD_S = 0.25  # mission seconds between flight-time samples
 # What a flight leaves in its folder: a folder holding any of these holds a flight already.
-FLIGHT_FILES = ("flight.tlog", "sitl.log", "metrics.json", "heatmap.png", "placements.geojson")
+FLIGHT_FILES = (
+    "flight.tlog",
+    "journal.jsonl",
+    "sitl.log",
+    "metrics.json",
+    "heatmap.png",
+    "placements.geojson",
+)
 
 
 @dataclass(frozen=True)
@@ -135,11 +142,18 @@ class FlightOutcome:
         )
 
 
-def write_clock_marker(tlog: TlogWriter, clock: MissionClock, *, gcs_sysid: int) -> None:
+def write_clock_marker(tlog: TlogWriter, clock: MissionClock, *, gcs_sysid: int) -> float:
     """The first record: when the mission clock read 0, and its speedup, so a replay
-    of a sped-up flight lands on the same mission times as the flight."""
+    of a sped-up flight lands on the same mission times as the flight. That instant."""
     zero_unix_s = time.time() - (time.monotonic() - clock.start_monotonic_s)
     tlog.write(clock_marker_frame(gcs_sysid=gcs_sysid, speedup=clock.speedup), t_unix_s=zero_unix_s)
+    return zero_unix_s
+
+
+def write_session_marker(tlog: TlogWriter, session: int, *, gcs_sysid: int) -> None:
+    """Where a resumed session starts in the tlog (fly --resume): a STATUSTEXT of ours,
+    which replay reads past (the first session's clock marker keeps the mission clock)."""
+    tlog.write(session_marker_frame(gcs_sysid=gcs_sysid, session=session))
 
 
 async def flush_every(tlog: TlogWriter, period_s: float) -> None:

@@ -34,8 +34,10 @@ from bee_gcs.flight import (
     detections,
     homeward,
     identity,
+    journal,
     outputs,
     phases,
+    resume,
     views,
 )
 from bee_gcs.flight.context import Flight, FlyOptions
@@ -91,16 +93,38 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
     searching = options.truth is not None or is_uncertain(mission)
     detections.refuse_before_connecting(searching, options, mqtt=bridge is not None)
     options.out_dir.mkdir(parents=True, exist_ok=True)
-    clock = MissionClock(speedup=options.speedup)
+    resumed = options.resume
+    clock = MissionClock(speedup=options.speedup) if resumed is None else resumed.clock()
     refused: InputError | None = None
-    with TlogWriter(options.out_dir / "flight.tlog") as tlog:
-        outputs.write_clock_marker(tlog, clock, gcs_sysid=mission.link.gcs_sysid)
+    with (
+        TlogWriter(options.out_dir / "flight.tlog") as tlog,
+        journal.JournalWriter(
+            options.out_dir / journal.JOURNAL_FILE,
+            next_seq=1 if resumed is None else resumed.next_seq,
+        ) as events,
+    ):
+        if resumed is None:
+            zero_unix_s = outputs.write_clock_marker(tlog, clock, gcs_sysid=mission.link.gcs_sysid)
+        else:  # the tlog goes on: replay keeps the first session's clock marker
+            zero_unix_s = resumed.zero_unix_s
+            outputs.write_session_marker(tlog, resumed.session, gcs_sysid=mission.link.gcs_sysid)
         router = Router(_router_params(mission, signing_key), clock=clock, tlog=tlog)
         f = Flight(mission, options, router=router, clock=clock, bridge=bridge)
         f.tlog = tlog
+        if resumed is not None:
+            f.coverage = journal.rebuild(f.coverage, resumed.journal.events)
+            log.info(
+                "resuming %s: %d/%d hotspots covered before",
+                options.out_dir,
+                f.coverage.n_covered,
+                f.coverage.n_hotspots,
+            )
+        journal.begin(
+            events, f, zero_unix_s=zero_unix_s, session=1 if resumed is None else resumed.session
+        )
         try:
             try:
-                await _run(f, planner, tlog)
+                await _run(f, planner, tlog, events)
             except BaseExceptionGroup as group:
                 raise _leaf(group) from None
         except asyncio.CancelledError:
@@ -123,9 +147,11 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
         finally:
             tlog.flush()
             outcome = outputs.write_outputs(f)
-    if not f.router.vehicles:
+            journal.end(events, f)
+    if not f.router.vehicles and resumed is None:
         # Nothing but our own clock marker: no log worth keeping.
         (options.out_dir / "flight.tlog").unlink(missing_ok=True)
+        (options.out_dir / journal.JOURNAL_FILE).unlink(missing_ok=True)
         log.error("no vehicle was heard: no flight.tlog kept; see %s", options.out_dir)
     if refused is not None:
         raise refused
@@ -200,7 +226,9 @@ def _router_params(mission: Mission, signing_key: bytes | None) -> RouterParams:
     )
 
 
-async def _run(f: Flight, planner: Planner, tlog: TlogWriter) -> None:
+async def _run(
+    f: Flight, planner: Planner, tlog: TlogWriter, events: journal.JournalWriter
+) -> None:
     """The flight's one TaskGroup: the background tasks and the supervised phases."""
     urls = (SITL_URL,) if f.options.sitl else f.options.connect or f.mission.vehicles.connect
     display = Display(quiet=f.options.quiet, interactive=sys.stderr.isatty())
@@ -232,6 +260,7 @@ async def _run(f: Flight, planner: Planner, tlog: TlogWriter) -> None:
                         tg.create_task(outputs.time_flights(f), name="flight.times"),
                         tg.create_task(watch(f), name="flight.watch"),
                         tg.create_task(homeward.measure(f), name="flight.return_separation"),
+                        tg.create_task(journal.follow(f, events), name="flight.journal"),
                     ]
                     if map_server is not None and map_inbox is not None:
                         background += [
@@ -279,10 +308,14 @@ async def _supervise(f: Flight, planner: Planner) -> None:
 async def _phases(f: Flight, planner: Planner) -> None:
     t, limits = f.mission.timeouts, f.mission.limits
     await phases.timed(f, "connect", t.connect_s, phases.connect)
-    await phases.timed(f, "preflight", t.preflight_s, phases.preflight)
+    if f.options.resume is None:
+        await phases.timed(f, "preflight", t.preflight_s, phases.preflight)
     await detections.check_sources(f)
     try:
-        await phases.timed(f, "takeoff", t.takeoff_s, phases.takeoff)
+        if f.options.resume is None:
+            await phases.timed(f, "takeoff", t.takeoff_s, phases.takeoff)
+        else:
+            await phases.timed(f, "resume", t.takeoff_s, resume.take_back)
         f.airborne_t_s = f.clock.now_s()
         f.phase = "survey"
         log.info(

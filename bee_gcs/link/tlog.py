@@ -279,6 +279,14 @@ def parse_survey_end(text: str) -> str | None:
     return text[len(SURVEY_END) :] if text.startswith(SURVEY_END) else None
 
 
+SESSION_MARKER = "bee-gcs resumed session="
+
+
+def session_marker_frame(*, gcs_sysid: int, session: int) -> bytes:
+    """The STATUSTEXT `fly --resume` logs where its session starts in the same tlog."""
+    return codec.Codec(sysid=gcs_sysid).statustext(text=f"{SESSION_MARKER}{session}")
+
+
 def parse_clock_marker(text: str) -> float | None:
     """The speedup of a mission-clock STATUSTEXT, None if `text` is not one."""
     if not text.startswith(CLOCK_MARKER):

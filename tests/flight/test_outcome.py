@@ -116,7 +116,7 @@ async def _the_folder_of_a_flight_is_not_flown_into_again(mission: Path, out: Pa
     assert code == 2, log
     assert log.strip().splitlines() == [
         f"bee-gcs: --out {out}: holds an earlier run already (flight.tlog, heatmap.png, "
-        "metrics.json, placements.geojson, sitl.log); give a new folder"
+        "journal.jsonl, metrics.json, placements.geojson, sitl.log); give a new folder"
     ]
     assert sizes(out) == before
 
