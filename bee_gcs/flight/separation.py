@@ -30,6 +30,7 @@ from bee_gcs.flight.failsafes import Role
 from bee_gcs.geo import cell_to_wgs84, wgs84_to_cell
 from bee_gcs.model import GlobalSetpoint
 from bee_gcs.optimiser.deconflict import closing_pairs, escape_points
+from bee_gcs.optimiser.spatial import close_pairs, closest_pair
 
 log = logging.getLogger(__name__)
 
@@ -54,16 +55,19 @@ def check(f: Flight, now_s: float) -> None:
         rec.inside.clear()
         return
     xyz, velocity = _local(f, up, now_s)
-    gaps = np.linalg.norm(xyz[:, None, :] - xyz[None, :, :], axis=2)
-    np.fill_diagonal(gaps, np.inf)
-    a, b = np.unravel_index(int(np.argmin(gaps)), gaps.shape)
-    if gaps[a, b] < rec.min_m:
-        rec.min_m = float(gaps[a, b])
+    # Only the pairs near enough to matter, from a spatial index: a distance matrix of
+    # every pair cost 43 ms a tick at 1,000 vehicles (issue 24).
+    a, b, nearest_m = closest_pair(xyz)
+    if nearest_m < rec.min_m:
+        rec.min_m = nearest_m
         rec.pair = (min(up[a].sysid, up[b].sysid), max(up[a].sysid, up[b].sysid))
+    near, near_m = close_pairs(xyz, _RESUME * limit_m)
     pairs, _, _ = closing_pairs(xyz, velocity, limit_m, HORIZON_S)
-    _report(f, up, gaps, limit_m, now_s)
+    inside = near_m < limit_m
+    _report(f, up, near[inside], near_m[inside], limit_m, now_s)
     _hold(f, up, xyz, pairs, limit_m, now_s)
-    _resume(f, up, pairs, now_s, gaps=gaps, clear_m=_RESUME * limit_m)
+    # A held vehicle stays held while closing on anyone or closer than _RESUME limits.
+    _resume(f, up, np.concatenate([pairs, near]), now_s)
 
 
 def _airborne(m: Member) -> bool:
@@ -95,23 +99,33 @@ def _local(f: Flight, up: list[Member], now_s: float) -> tuple[np.ndarray, np.nd
     return np.column_stack([xy, z]) + carried, velocity
 
 
-def _report(f: Flight, up: list[Member], gaps: np.ndarray, limit_m: float, now_s: float) -> None:
-    """Count, log and publish each pair that comes inside the limit, and when it leaves."""
+def _report(
+    f: Flight,
+    up: list[Member],
+    pairs: np.ndarray,
+    gaps: np.ndarray,
+    limit_m: float,
+    now_s: float,
+) -> None:
+    """Count, log and publish each pair that comes inside the limit, and when it leaves.
+
+    `pairs` (i < j, row by row) are the pairs inside the limit, `gaps` their distances.
+    """
     rec = f.separation
     inside: set[tuple[int, int]] = set()
-    for i, j in zip(*np.nonzero(np.triu(gaps < limit_m, 1)), strict=True):
-        pair = (up[int(i)].sysid, up[int(j)].sysid)
+    for (i, j), gap in zip(pairs.tolist(), gaps.tolist(), strict=True):
+        pair = (up[i].sysid, up[j].sysid)
         inside.add(pair)
         if pair not in rec.inside:
             rec.breaches += 1
-            up[int(i)].tell(
+            up[i].tell(
                 now_s,
-                f"separation broken: {gaps[i, j]:.1f} m from vehicle {pair[1]} "
+                f"separation broken: {gap:.1f} m from vehicle {pair[1]} "
                 f"(limit {limit_m:g} m, {f.phase})",
                 kind="separation_breach",
                 data={
                     "other": pair[1],
-                    "distance_m": round(float(gaps[i, j]), 2),
+                    "distance_m": round(gap, 2),
                     "limit_m": limit_m,
                     "phase": f.phase,
                 },
@@ -162,22 +176,15 @@ def _resume(
     up: list[Member],
     pairs: np.ndarray,
     now_s: float,
-    *,
-    gaps: np.ndarray | None = None,
-    clear_m: float = 0.0,
 ) -> None:
-    """Held vehicles clear of everyone again go back to the plan (or are let go)."""
+    """Held vehicles in none of `pairs` go back to the plan (or are let go)."""
     index = {m.sysid: k for k, m in enumerate(up)}
     in_pair = set(np.unique(pairs).tolist())
     for m in f.members:
         if m.separation_hold is None:
             continue
         k = index.get(m.sysid)
-        still = (
-            m.role is Role.PLAN
-            and k is not None
-            and (k in in_pair or (gaps is not None and bool((gaps[k] < clear_m).any())))
-        )
+        still = m.role is Role.PLAN and k is not None and k in in_pair
         if not still:
             m.separation_hold = None
             if m.role is Role.PLAN:

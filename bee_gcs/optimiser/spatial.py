@@ -81,7 +81,11 @@ def weight_within(
 
 
 def pairs_within(points: FloatArray, radius: float) -> IntArray:
-    """Index pairs (i < j) of points closer than `radius` (strictly): shape (p, 2)."""
+    """Index pairs (i < j) of points closer than `radius` (strictly): shape (p, 2).
+
+    The planners' query: horizontal, compared on squares, in the tree's order (their
+    seeded plans depend on it); `close_pairs` is the watchdog's exact one.
+    """
     n = points.shape[0]
     if n < 2 or radius <= 0.0:
         return np.zeros((0, 2), dtype=np.int64)
@@ -100,6 +104,67 @@ def pairs_within(points: FloatArray, radius: float) -> IntArray:
     keep = np.einsum("pj,pj->p", d, d) < radius * radius
     result: IntArray = pairs[keep]
     return result
+
+
+def close_pairs(points: FloatArray, radius: float) -> tuple[IntArray, FloatArray]:
+    """Index pairs (i < j) of points closer than `radius` (strictly), and their distances.
+
+    Any dimension. Row by row (by i, then j), as a dense distance matrix would
+    list them; each distance is exactly the matrix's (the same subtraction, squares
+    and square root), so the indexed answer is the dense one.
+    """
+    n = points.shape[0]
+    if n < 2 or radius <= 0.0:
+        return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
+    # Candidates a hair wider than `radius`: the tree's and our rounding may differ.
+    wide = radius * (1.0 + 1e-9)
+    if n * n <= _DENSE_PAIRS:
+        i, j = _upper_pairs(n)
+        sq = _pair_sq(points, i, j)
+        close = sq < wide * wide
+        if not np.count_nonzero(close):  # the usual case, answered cheaply
+            return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
+        pairs = np.stack([i[close], j[close]], axis=1)
+    else:
+        pairs = cKDTree(points).query_pairs(wide, output_type="ndarray")
+        pairs = pairs.astype(np.int64).reshape(-1, 2)
+        pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    dist = np.sqrt(_pair_sq(points, pairs[:, 0], pairs[:, 1]))
+    keep = dist < radius
+    return pairs[keep], dist[keep]
+
+
+def closest_pair(points: FloatArray) -> tuple[int, int, float]:
+    """The two nearest points (i < j; the first row by row of equally near pairs) and
+    their distance, exactly as a dense distance matrix gives them; (-1, -1, inf) alone."""
+    n = points.shape[0]
+    if n < 2:
+        return -1, -1, np.inf
+    if n * n <= _DENSE_PAIRS:
+        i, j = _upper_pairs(n)
+        dist = np.sqrt(_pair_sq(points, i, j))
+        k = int(np.argmin(dist))
+        return int(i[k]), int(j[k]), float(dist[k])
+    tree = cKDTree(points)
+    nearest_m, _ = tree.query(points, k=2)
+    # Every pair about as near as the tree's nearest, measured our way, and the first.
+    reach = float(nearest_m[:, 1].min())
+    pairs = tree.query_pairs(reach * (1.0 + 1e-9) + _TINY, output_type="ndarray")
+    pairs = pairs.astype(np.int64).reshape(-1, 2)
+    dist = np.sqrt(_pair_sq(points, pairs[:, 0], pairs[:, 1]))
+    best = pairs[dist == dist.min()]
+    a, b = best[np.lexsort((best[:, 1], best[:, 0]))[0]]
+    return int(a), int(b), float(dist.min())
+
+
+def _pair_sq(points: FloatArray, i: IntArray, j: IntArray) -> FloatArray:
+    """Squared distances of the pairs (i[k], j[k]), coordinate by coordinate in order."""
+    d = points.take(i, axis=0) - points.take(j, axis=0)
+    d *= d
+    sq: FloatArray = d[:, 0].copy()
+    for axis in range(1, d.shape[1]):
+        sq += d[:, axis]
+    return sq
 
 
 def unit(vectors: FloatArray) -> tuple[FloatArray, FloatArray]:
