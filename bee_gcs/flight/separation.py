@@ -178,11 +178,12 @@ def _resume(
     now_s: float,
 ) -> None:
     """Held vehicles in none of `pairs` go back to the plan (or are let go)."""
+    held = [m for m in f.members if m.separation_hold is not None]
+    if not held:  # the usual tick: nothing to look up
+        return
     index = {m.sysid: k for k, m in enumerate(up)}
     in_pair = set(np.unique(pairs).tolist())
-    for m in f.members:
-        if m.separation_hold is None:
-            continue
+    for m in held:
         k = index.get(m.sysid)
         still = m.role is Role.PLAN and k is not None and k in in_pair
         if not still:
