@@ -145,3 +145,31 @@ def test_a_hotspot_out_of_every_sorties_reach_does_not_hold_up_the_others() -> N
     run = run_once(mission, seed=0)
     assert run.fleet is not None
     assert [d.hotspot for d in run.fleet.drops] == [1]
+
+
+def test_searching_a_sensor_is_released_only_over_a_found_hotspot() -> None:
+    mission = Mission(
+        name="search-and-place",
+        path="<test>",
+        grid=Grid(40, 40, cell_m=10.0),
+        start=(20.0, 0.0),
+        hotspots=tuple(
+            Hotspot(x, y, sigma_m=20.0) for x, y in ((8.0, 30.0), (32.0, 28.0), (20.0, 15.0))
+        ),
+        vehicles=Vehicles(
+            count=2,
+            payload=Payload(sensors=1),
+            battery=Battery(endurance_s=900.0, reserve=0.25, swap_s=30.0),
+        ),
+        limits=Limits(max_steps=600),
+    )
+    run = run_once(mission, seed=3)
+    assert run.fleet is not None and run.found is not None
+    search = run.coverage.search
+    assert search is not None
+    assert run.fleet.drops
+    for d in run.fleet.drops:
+        assert [d.x, d.y] == search.detections_xy[d.hotspot].tolist()
+    assert all(e["error_m"] == 0.0 for e in run.metrics.extra["drops"])
+    assert run.metrics.extra["sensors_placed"] == int(run.found.placed.sum())
+    assert_feasible(mission, run)
