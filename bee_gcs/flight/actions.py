@@ -56,7 +56,11 @@ def release(m: Member) -> None:
 async def set_mode(m: Member, name: str) -> None:
     """Our mode command, confirmed from HEARTBEAT (link.set_mode), on the record."""
     previous, m.commanded_mode = m.commanded_mode, name
-    m.expect(m.link.state.mode, name)
+    # It may go on showing the mode it is in while ours settles, if that mode is ours
+    # (or already expected): one someone chose since the watch's last tick (a pilot's,
+    # during PX4's second of setpoints) stays theirs, and is judged so next tick.
+    shown = m.link.state.mode
+    m.expect(name, *([shown] if shown == previous or shown in m.expected_modes else []))
     try:
         with m.commanding():
             await m.link.set_mode(name)

@@ -57,16 +57,18 @@ async def fly_recorded(
     return flight.result(), truth, recorder
 
 
+@pytest.mark.parametrize("telemetry_hz", [5.0, 0.5], ids=["ticks", "a-tick-late"])
 async def test_a_vehicle_a_pilot_takes_during_take_off_is_sent_only_heartbeats(
-    tmp_path: Path,
+    telemetry_hz: float, tmp_path: Path
 ) -> None:
     """Our OFFBOARD for vehicle 2 goes unanswered (its radio drops what we send), and
     while we retry, its pilot switches to Position: the retries stop, and so does the
-    take-off; nothing but HEARTBEATs reaches it afterwards, its radio back or not."""
+    take-off; nothing but HEARTBEATs reaches it afterwards, its radio back or not. With
+    the preflight audit as it comes (`ensure`). At 0.5 Hz the watch's tick (2 s) comes
+    after our mode command: the Position it shows then is still the pilot's (a loaded
+    GCS's late tick once took it for ours, and the flight hung on vehicle 2)."""
     mission = small_mission(vehicles=2)
-    # Its parameters as they come: no preflight audit between the stub's start and the
-    # take-off this test waits for.
-    mission = replace(mission, safety=replace(mission.safety, vehicle_params="ignore"))
+    mission = replace(mission, rates=replace(mission.rates, telemetry_hz=telemetry_hz))
 
     async def deaf_then_pilot(stub: Stub) -> None:
         # The take-off began: every vehicle is sent setpoints before its mode command.
@@ -78,10 +80,12 @@ async def test_a_vehicle_a_pilot_takes_during_take_off_is_sent_only_heartbeats(
         await stub.fault(2, "loss", in_pct=0.0)  # its radio hears us again
 
     outcome, truth, recorder = await fly_recorded(mission, tmp_path, deaf_then_pilot)
-    # From the second HEARTBEAT in Position (the GCS has had a whole period to see it).
+    # From the HEARTBEAT in Position a whole watch tick after the first (the GCS has had
+    # its tick to see it): the second at 5 Hz, the fourth at 0.5 Hz (1 Hz HEARTBEATs).
     seen = recorder.heartbeats_from(2, _POSCTL)
-    assert len(seen) >= 2, "vehicle 2 never reported Position twice"
-    after = recorder.sent_to(2, after_s=seen[1])
+    judged = 1 + round(1.0 / telemetry_hz)
+    assert len(seen) > judged, f"vehicle 2 reported Position {len(seen)} times"
+    after = recorder.sent_to(2, after_s=seen[judged])
     assert after and set(after) == {"HEARTBEAT"}, sorted(set(after))
     assert truth[1]["mode"] == "POSCTL", truth[1]  # the pilot's, to the end
     assert isinstance(outcome, FlightOutcome), outcome
