@@ -11,18 +11,20 @@ The action tasks never raise a command's failure.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 
-from bee_gcs.errors import CommandError, CommandRejectedError
+from bee_gcs.errors import CommandError, CommandRejectedError, LinkTimeoutError
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import Act, Authority, Role, Verdict, commanded
 from bee_gcs.link.vehicle import LAND_MODE, PLAN_MODE, RTL_MODE
-from bee_gcs.model import Autopilot, GlobalSetpoint
+from bee_gcs.model import Autopilot, GlobalSetpoint, LandedState
 
 log = logging.getLogger(__name__)
 
 _REJOIN_TRIES = 4
 _REJOIN_PAUSE_S = 0.5
+_SETTLE_S = 2.0  # mission seconds for a taken-back vehicle to stop saying it is landing
 # PX4 wants setpoints streaming before it accepts OFFBOARD (mission seconds).
 PX4_PRESTREAM_S = 1.0
 # Unconfirmed mode commands are said this many times (nobody will confirm them)...
@@ -135,6 +137,12 @@ async def hand_back(f: Flight, m: Member) -> None:
             if m.link.autopilot is Autopilot.PX4:
                 await asyncio.sleep(f.clock.wall_s(PX4_PRESTREAM_S))
             await set_mode(m, PLAN_MODE[m.link.autopilot])
+            # One its autopilot was landing says so until its next EXTENDED_SYS_STATE: in
+            # the plan that would read as a landing of its own, and release it again.
+            with contextlib.suppress(LinkTimeoutError):
+                await m.link.wait_for(
+                    lambda st: st.landed is not LandedState.LANDING, timeout_s=_SETTLE_S
+                )
     except CommandError as exc:
         release(m)
         m.note(f.clock.now_s(), f"rejoin failed ({exc}): still {m.label}")

@@ -6,8 +6,9 @@ mission clock, with those hotspots covered, so none is placed twice. Once
 connected, each vehicle in the air is judged by the authority rules: one in
 the plan's own mode (GUIDED, OFFBOARD: nothing else has flown it since) is
 ours again; one on its own failsafe (RTL, LAND: its GCS-loss failsafe found us
-gone) is the autopilot's unless the operator said `--take-back`; one a pilot
-flies is the pilot's. A vehicle on the ground stays there.
+gone) is the autopilot's unless the operator said `--take-back` (without it,
+and no other vehicle to fly, the session is refused, exit 2, and may be run
+again); one a pilot flies is the pilot's. A vehicle on the ground stays there.
 """
 
 from __future__ import annotations
@@ -19,11 +20,11 @@ from pathlib import Path
 
 from bee_gcs.errors import InputError, MissionFailedError
 from bee_gcs.flight import actions, journal
-from bee_gcs.flight.context import Flight
-from bee_gcs.flight.failsafes import AUTOPILOT_MODES, Role, authority, label
+from bee_gcs.flight.context import Flight, Member
+from bee_gcs.flight.failsafes import Role, authority
 from bee_gcs.link.vehicle import PLAN_MODE
 from bee_gcs.mission import Mission
-from bee_gcs.model import MissionClock
+from bee_gcs.model import GlobalSetpoint, MissionClock, VehicleState
 
 log = logging.getLogger(__name__)
 
@@ -93,29 +94,55 @@ def resumable(folder: Path, mission: Mission, *, take_back: bool) -> Resumed:
     )
 
 
-async def take_back(f: Flight) -> str:
-    """Each vehicle in the air: ours again, or left to whoever flies it (module doc)."""
-    resumed = f.options.resume
-    assert resumed is not None
+def adopt(f: Flight) -> None:
+    """Right after connect, before anything judges them: each vehicle's role from what it
+    is doing. In the plan's own mode it is ours, holding where it is; on its failsafe the
+    autopilot's; in another mode the pilot's; on the ground, down."""
     for m in f.members:
         s = m.link.state
         if s.on_ground and not s.armed:
             m.role = Role.DOWN
-            log.info("vehicle %d: on the ground: stays there", m.sysid)
-            continue
-        ours = s.mode == PLAN_MODE.get(m.link.autopilot)
-        failsafe = s.mode in AUTOPILOT_MODES.get(m.link.autopilot, frozenset())
-        if ours or (failsafe and resumed.take_back):
-            was = s.mode
+        elif s.mode == PLAN_MODE.get(m.link.autopilot) and s.lat_deg is not None:
+            assert s.lon_deg is not None
+            m.link.setpoint = GlobalSetpoint(s.lat_deg, s.lon_deg, f.mission.survey_altitude_m)
+            m.armed_by_us, m.commanded_mode = True, s.mode
+            m.role = Role.PLAN
+        else:
+            m.role = authority(m.link.autopilot, s.mode)
+            m.role_mode = s.mode if m.role is Role.FAILSAFE else ""
+        log.warning("vehicle %d (%s, %s): %s", m.sysid, s.mode, _where(s), m.label)
+
+
+def _in_plan(m: Member) -> bool:
+    return m.role is Role.PLAN
+
+
+def _where(s: VehicleState) -> str:
+    return "on the ground" if s.on_ground else f"{s.rel_alt_m or 0.0:.0f} m up"
+
+
+async def take_back(f: Flight) -> str:
+    """With --take-back, each vehicle on its own failsafe back into the plan; then the
+    survey needs one vehicle in it."""
+    resumed = f.options.resume
+    assert resumed is not None
+    for m in f.members:
+        if m.role is Role.PLAN:
+            await actions.change_speed(m, f.mission.cruise_speed_mps)
+        elif m.role is Role.FAILSAFE and resumed.take_back:
+            was = m.role_mode
             await actions.hand_back(f, m)
-            if m.role is Role.PLAN:
+            if _in_plan(m):  # not if the vehicle refused
                 log.warning("vehicle %d: taken back into the plan (was %s)", m.sysid, was)
                 await actions.change_speed(m, f.mission.cruise_speed_mps)
-            continue
-        m.role = authority(m.link.autopilot, s.mode)
-        m.role_mode = s.mode if m.role is Role.FAILSAFE else ""
-        why = " (--take-back would take it)" if failsafe else ""
-        log.warning("vehicle %d: %s: left to it%s", m.sysid, label(m.role, m.role_mode), why)
-    if not any(m.role is Role.PLAN for m in f.members):
+    if not any(_in_plan(m) for m in f.members):
+        homeward = [m for m in f.members if m.role is Role.FAILSAFE]
+        if homeward and not resumed.take_back:
+            # The operator may still say so: this session ends as refused, not finished.
+            names = ", ".join(f"{m.sysid} ({m.role_mode})" for m in homeward)
+            raise InputError(
+                f"--resume {resumed.folder}: no vehicle to take back: on their own failsafe: "
+                f"vehicles {names}; --take-back takes them back into the plan"
+            )
         raise MissionFailedError("resume", "no vehicle to take back into the plan")
     return "taken back"

@@ -147,7 +147,8 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
         finally:
             tlog.flush()
             outcome = outputs.write_outputs(f)
-            journal.end(events, f)
+            if resumed is None or f.status != "refused":  # refused: it may be resumed again
+                journal.end(events, f)
     if not f.router.vehicles and resumed is None:
         # Nothing but our own clock marker: no log worth keeping.
         (options.out_dir / "flight.tlog").unlink(missing_ok=True)
@@ -310,6 +311,8 @@ async def _phases(f: Flight, planner: Planner) -> None:
     await phases.timed(f, "connect", t.connect_s, phases.connect)
     if f.options.resume is None:
         await phases.timed(f, "preflight", t.preflight_s, phases.preflight)
+    else:
+        resume.adopt(f)
     await detections.check_sources(f)
     try:
         if f.options.resume is None:

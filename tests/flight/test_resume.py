@@ -55,9 +55,12 @@ async def test_resume_after_kill_9_places_every_hotspot_once(tmp_path: Path) -> 
     n = len(mission.hotspots)
     port = free_udp_port()
     connect = ("--connect", f"udpin:127.0.0.1:{port}", "--speedup", _SPEEDUP, "--quiet")
+    # Slow descents: the vehicles their failsafe sends home are still in the air after a
+    # first --resume without --take-back has left them to it.
+    slow = ("--param", "WPNAV_SPEED_DN=20", "--param", "LAND_SPEED=20")
     async with open_stub(
         vehicles=mission.vehicles.count, gcs=f"udpout:127.0.0.1:{port}",
-        speedup=float(_SPEEDUP), fast_boot=True, home=home_of(mission),
+        speedup=float(_SPEEDUP), fast_boot=True, home=home_of(mission), extra_args=slow,
     ) as stub:  # fmt: skip
         first = await start_gcs(str(SMALL), *connect, "--out", str(tmp_path))
         try:
@@ -72,7 +75,24 @@ async def test_resume_after_kill_9_places_every_hotspot_once(tmp_path: Path) -> 
             first.kill()
             await first.wait()
         before = covered_rows(tmp_path)
-        # The vehicles' own failsafe has them on the way home: --take-back, and it finishes.
+        await until(
+            lambda: asyncio.gather(*(stub.query(s) for s in stub.sysids)),
+            lambda truths: all(t["mode"] == "RTL" for t in truths),
+            every_s=0.1,
+        )
+        # Their own failsafe has them on the way home: theirs, unless the operator says.
+        left = await start_gcs("--resume", str(tmp_path), *connect)
+        async with asyncio.timeout(120):
+            _, said = await left.communicate()
+        assert left.returncode == 2, said.decode()[-3000:]
+        assert (
+            "no vehicle to take back: on their own failsafe: vehicles 1 (RTL), 2 (RTL), 3 (RTL)"
+            in said.decode()
+        )
+        truth = [await stub.query(s) for s in stub.sysids]
+        assert all(t["mode"] == "RTL" and t["armed"] for t in truth), truth
+        assert not journal.read(tmp_path / "journal.jsonl").finished
+        # --take-back, and it finishes.
         second = await start_gcs("--resume", str(tmp_path), "--take-back", *connect)
         async with asyncio.timeout(240):
             out, err = await second.communicate()
@@ -88,7 +108,7 @@ async def test_resume_after_kill_9_places_every_hotspot_once(tmp_path: Path) -> 
     (run,) = read_metrics(tmp_path)["runs"]
     assert run["status"] == "completed" and run["covered"] == n, run
     read = journal.read(tmp_path / "journal.jsonl")
-    assert [e.data["session"] for e in read.of("flight")] == [1, 2]
+    assert [e.data["session"] for e in read.of("flight")] == [1, 2, 3]
     seqs = [e.seq for e in read.events]
     assert seqs == list(range(1, len(seqs) + 1))
     # One tlog for both sessions, which replay still reads.
