@@ -49,18 +49,28 @@ def bee_gcs(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
+# Slow descents: the vehicles their failsafe sends home are still in the air after a
+# first --resume without --take-back has left them to it.
+_SLOW = {
+    "ardupilot": ("RTL", ("--param", "WPNAV_SPEED_DN=20", "--param", "LAND_SPEED=20")),
+    "px4": ("AUTO.RTL", ("--param", "MPC_Z_VEL_MAX_DN=0.2", "--param", "MPC_LAND_SPEED=0.2")),
+}
+
+
 @pytest.mark.slow
-async def test_resume_after_kill_9_places_every_hotspot_once(tmp_path: Path) -> None:
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+async def test_resume_after_kill_9_places_every_hotspot_once(
+    autopilot: str, tmp_path: Path
+) -> None:
     mission = load_mission(SMALL)
     n = len(mission.hotspots)
     port = free_udp_port()
     connect = ("--connect", f"udpin:127.0.0.1:{port}", "--speedup", _SPEEDUP, "--quiet")
-    # Slow descents: the vehicles their failsafe sends home are still in the air after a
-    # first --resume without --take-back has left them to it.
-    slow = ("--param", "WPNAV_SPEED_DN=20", "--param", "LAND_SPEED=20")
+    rtl, slow = _SLOW[autopilot]
     async with open_stub(
         vehicles=mission.vehicles.count, gcs=f"udpout:127.0.0.1:{port}",
-        speedup=float(_SPEEDUP), fast_boot=True, home=home_of(mission), extra_args=slow,
+        autopilot=autopilot, speedup=float(_SPEEDUP), fast_boot=True, home=home_of(mission),
+        extra_args=slow,
     ) as stub:  # fmt: skip
         first = await start_gcs(str(SMALL), *connect, "--out", str(tmp_path))
         try:
@@ -77,7 +87,7 @@ async def test_resume_after_kill_9_places_every_hotspot_once(tmp_path: Path) -> 
         before = covered_rows(tmp_path)
         await until(
             lambda: asyncio.gather(*(stub.query(s) for s in stub.sysids)),
-            lambda truths: all(t["mode"] == "RTL" for t in truths),
+            lambda truths: all(t["mode"] == rtl for t in truths),
             every_s=0.1,
         )
         # Their own failsafe has them on the way home: theirs, unless the operator says.
@@ -86,11 +96,11 @@ async def test_resume_after_kill_9_places_every_hotspot_once(tmp_path: Path) -> 
             _, said = await left.communicate()
         assert left.returncode == 2, said.decode()[-3000:]
         assert (
-            "no vehicle to take back: on their own failsafe: vehicles 1 (RTL), 2 (RTL), 3 (RTL)"
+            f"no vehicle to take back: on their own failsafe: vehicles 1 ({rtl}), 2 ({rtl}), 3 ({rtl})"
             in said.decode()
         )
         truth = [await stub.query(s) for s in stub.sysids]
-        assert all(t["mode"] == "RTL" and t["armed"] for t in truth), truth
+        assert all(t["mode"] == rtl and t["armed"] for t in truth), truth
         assert not journal.read(tmp_path / "journal.jsonl").finished
         # --take-back, and it finishes.
         second = await start_gcs("--resume", str(tmp_path), "--take-back", *connect)
