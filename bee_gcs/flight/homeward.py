@@ -30,6 +30,7 @@ from bee_gcs.flight.failsafes import Role, commanded
 from bee_gcs.flight.watch import tick_s, until
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.model import GlobalSetpoint, VehicleState
+from bee_gcs.optimiser.spatial import closest_pair
 
 log = logging.getLogger(__name__)
 
@@ -162,10 +163,8 @@ def separation_m(f: Flight) -> float | None:
     lon = np.array([s.lon_deg for s in up], dtype=np.float64)
     n, e = _local_m(lat, lon, f.mission.origin.lat_deg, f.mission.origin.lon_deg)
     z = np.array([s.rel_alt_m or 0.0 for s in up], dtype=np.float64)
-    p = np.column_stack([n, e, z])
-    d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
-    np.fill_diagonal(d, np.inf)
-    return float(d.min())
+    # The nearest pair from a spatial index, not an N x N matrix each tick (issue 24).
+    return closest_pair(np.column_stack([n, e, z]))[2]
 
 
 async def measure(f: Flight) -> None:
