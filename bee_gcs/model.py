@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import Enum
-from typing import Literal
+from typing import Any, Literal
 
 # A vehicle id: its sysid, + this for each earlier connection (in the mission's or --connect's
 # order) with a vehicle of that sysid: two networks' sysid 1 are vehicles 1 and 1001
@@ -129,6 +129,23 @@ class VehicleState:
     def on_ground(self) -> bool:
         """Disarmed, or armed but saying it is on the ground."""
         return (not self.armed) or self.landed is LandedState.ON_GROUND
+
+    def updated(self, changes: dict[str, Any]) -> VehicleState:
+        """`dataclasses.replace(self, **changes)` without its walk over every field.
+
+        A link rebuilds its state after each message read, thousands of times a second
+        at 250 vehicles: 7.8 us by replace, 1.0 us here (issue 24). There is no
+        __post_init__, so copying the fields is all that replace does.
+        """
+        if not changes.keys() <= _STATE_FIELDS:
+            raise TypeError(f"not VehicleState fields: {sorted(changes.keys() - _STATE_FIELDS)}")
+        new = object.__new__(VehicleState)
+        new.__dict__.update(self.__dict__)
+        new.__dict__.update(changes)
+        return new
+
+
+_STATE_FIELDS = frozenset(f.name for f in fields(VehicleState))
 
 
 @dataclass(frozen=True)

@@ -186,7 +186,7 @@ class VehicleLink(VehicleCommands, VehicleParameters):
     def state(self) -> VehicleState:
         """The latest telemetry as one frozen value."""
         if self._dirty:
-            self._state = replace(self._state, **self._dirty)
+            self._state = self._state.updated(self._dirty)
             self._dirty = {}
         return self._state
 
