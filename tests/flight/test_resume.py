@@ -96,8 +96,8 @@ async def test_resume_after_kill_9_places_every_hotspot_once(
             _, said = await left.communicate()
         assert left.returncode == 2, said.decode()[-3000:]
         assert (
-            f"no vehicle to take back: on their own failsafe: vehicles 1 ({rtl}), 2 ({rtl}), 3 ({rtl})"
-            in said.decode()
+            "no vehicle to take back: on their own failsafe: "
+            f"vehicles 1 ({rtl}), 2 ({rtl}), 3 ({rtl})" in said.decode()
         )
         truth = [await stub.query(s) for s in stub.sysids]
         assert all(t["mode"] == rtl and t["armed"] for t in truth), truth
