@@ -66,6 +66,15 @@ class RejoinCommand:
 
 
 @dataclass(frozen=True)
+class ReloadedCommand:
+    """The crew has swapped one vehicle's battery and reloaded its sensors (confirm_swap)."""
+
+    name: ClassVar[str] = "reloaded"
+    id: CommandId
+    sysid: int
+
+
+@dataclass(frozen=True)
 class AddHotspotCommand:
     """A new hotspot, in grid cells (a lat/lon one is converted through the origin)."""
 
@@ -108,6 +117,7 @@ Command = (
     | RtlCommand
     | LandCommand
     | RejoinCommand
+    | ReloadedCommand
     | AddHotspotCommand
     | RemoveHotspotCommand
     | DetectionCommand
@@ -119,6 +129,7 @@ _ARGUMENTS: dict[str, frozenset[str]] = {
     "rtl": frozenset({"sysid"}),
     "land": frozenset({"sysid"}),
     "rejoin": frozenset({"sysid"}),
+    "reloaded": frozenset({"sysid"}),
     "add_hotspot": frozenset({"x", "y", "lat", "lon", "weight"}),
     "remove_hotspot": frozenset({"index", "x", "y"}),
     "detection": frozenset({"x", "y", "lat", "lon", "confidence", "source"}),
@@ -190,13 +201,18 @@ def _build(
         if sysid is not None and not _is_vehicle_id(sysid):
             raise _Invalid(f"{name}.sysid", f"{_VEHICLE_ID}, or null for all (got {_show(sysid)})")
         return RtlCommand(command_id, sysid) if name == "rtl" else LandCommand(command_id, sysid)
-    if name == "rejoin":
+    if name in ("rejoin", "reloaded"):
         sysid = args.get("sysid")
         if sysid is None:
-            raise _Invalid(f"{name}.sysid", "required field is missing (the vehicle to hand back)")
+            which = "the vehicle to hand back" if name == "rejoin" else "the vehicle reloaded"
+            raise _Invalid(f"{name}.sysid", f"required field is missing ({which})")
         if not _is_vehicle_id(sysid):
             raise _Invalid(f"{name}.sysid", f"{_VEHICLE_ID} (got {_show(sysid)})")
-        return RejoinCommand(command_id, sysid)
+        return (
+            RejoinCommand(command_id, sysid)
+            if name == "rejoin"
+            else ReloadedCommand(command_id, sysid)
+        )
     if name == "add_hotspot":
         x, y = _where(name, args, grid, origin)
         weight = _number(name, "weight", args.get("weight", 1.0))

@@ -25,6 +25,8 @@ EventKind = Literal[
     "separation_breach",  # two airborne vehicles closer than safety.min_separation_m
     "separation_hold",  # the watchdog holds a vehicle of ours apart from another
     "separation_resumed",  # ...and it is clear again, back in the plan
+    "sensor_released",  # a release acknowledged (issue 20): hotspot, sortie, drop point
+    "sortie_changed",  # home early on its battery, waiting for `reloaded`, the next sortie
 ]
 
 

@@ -37,6 +37,7 @@ from bee_gcs.truth import Truth
 
 if TYPE_CHECKING:
     from bee_gcs.flight.resume import Resumed
+    from bee_gcs.flight.sorties import SortieState
 
 log = logging.getLogger(__name__)
 
@@ -224,6 +225,7 @@ class Flight:
         # Each vehicle's landing spot (cells) and return altitude (m), given before arming
         # (flight/plans.py; None and () without a geofence).
         self.landing_xy: np.ndarray | None = None
+        self.sorties: SortieState | None = None  # a job of sorties (survey.py sets it)
         self.return_alt_m: tuple[float, ...] = ()
         # The smallest 3D distance between two armed vehicles during the return (homeward.py).
         self.return_min_separation_m: float | None = None

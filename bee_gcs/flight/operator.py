@@ -21,6 +21,7 @@ from bee_gcs.commands import (
     LandCommand,
     PauseCommand,
     RejoinCommand,
+    ReloadedCommand,
     RemoveHotspotCommand,
     ResumeCommand,
     RtlCommand,
@@ -116,6 +117,8 @@ def obey(f: Flight, command: Command, tg: asyncio.TaskGroup) -> str:
         return _home(f, command, tg)
     if isinstance(command, RejoinCommand):
         return _rejoin(f, command, tg)
+    if isinstance(command, ReloadedCommand):
+        return _reloaded(f, command)
     if isinstance(command, AddHotspotCommand | RemoveHotspotCommand | DetectionCommand):
         if f.phase not in _BEFORE_RETURN:
             return f"the survey is over (phase {f.phase})"
@@ -127,6 +130,18 @@ def obey(f: Flight, command: Command, tg: asyncio.TaskGroup) -> str:
             return ""
         return _remove_hotspot(f, command)
     return f"unknown command {command.name}"
+
+
+def _reloaded(f: Flight, command: ReloadedCommand) -> str:
+    """The crew's word that a vehicle waiting on the ground (confirm_swap) is ready."""
+    battery = f.mission.vehicles.battery
+    if f.sorties is None or battery is None or not battery.confirm_swap:
+        return "no swap to confirm (vehicles.battery.confirm_swap is not set)"
+    if command.sysid not in {m.sysid for m in f.members}:
+        return f"no vehicle {command.sysid} in this flight"
+    f.sorties.reloaded.setdefault(command.sysid, asyncio.Event()).set()
+    log.info("vehicle %d reloaded (the operator)", command.sysid)
+    return ""
 
 
 def _detection(f: Flight, command: DetectionCommand) -> str:

@@ -17,6 +17,7 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs import metrics, report
+from bee_gcs.drops import drop_fields
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import Role
 from bee_gcs.flight.vehicle_params import ParamChange
@@ -267,6 +268,8 @@ def write_outputs(f: Flight) -> FlightOutcome:
             extra.update(metrics.search_fields(f.found, f.coverage, stop))
         else:
             extra.update(metrics.stop_fields(f.coverage, stop))
+    if f.sorties is not None:
+        extra.update(_drop_fields(f))
     run = metrics.run_metrics(
         cov.listed_only(f.coverage),
         f.tracks,
@@ -297,6 +300,27 @@ def write_outputs(f: Flight) -> FlightOutcome:
         log.error("could not write the reports: %s", exc)
     log.info("outputs in %s", out)
     return result
+
+
+def _drop_fields(f: Flight) -> dict[str, Any]:
+    """runs[].sensors_placed, sorties, drops[], the times to place all (drops.py)."""
+    s = f.sorties
+    assert s is not None
+    search = f.coverage.search
+    if search is None:
+        rows, to_place, truth_xy = f.coverage.hotspots_xy, f.coverage.n_hotspots, None
+    else:  # searching: a drop's hotspot is the found one (a detection row), as in simulate
+        rows = f.coverage.hotspots_xy[search.row_detection]
+        to_place = f.found.truth.count if f.found is not None else len(rows)
+        truth_xy = None if f.found is None else f.found.truth.xy
+    return drop_fields(
+        s.drops,
+        f.mission,
+        hotspots_xy=rows,
+        to_place=to_place,
+        survey_start_s=f.first_survey_sample_s,
+        truth_xy=truth_xy,
+    ) | {"failed_releases": s.failed_releases}
 
 
 def _gcs_stats(f: Flight) -> dict[str, float | None]:

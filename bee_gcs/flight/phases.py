@@ -162,7 +162,7 @@ async def takeoff(f: Flight) -> str:
     async with asyncio.TaskGroup() as tg:
         for m in f.members:
             if m.role is Role.GROUND:
-                m.own(tg.create_task(_launch(f, m), name=f"vehicle[{m.sysid}].takeoff"))
+                m.own(tg.create_task(launch(f, m), name=f"vehicle[{m.sysid}].takeoff"))
     return "airborne"
 
 
@@ -181,7 +181,7 @@ def _check_launch_spacing(f: Flight) -> None:
         )
 
 
-async def _launch(f: Flight, m: Member) -> None:
+async def launch(f: Flight, m: Member) -> None:
     """Climb straight up from where the vehicle stands, in the plan's mode."""
     link, alt_m = m.link, f.mission.survey_altitude_m
     s = link.state

@@ -61,7 +61,13 @@ async def open_sitl(f: Flight) -> AsyncIterator[None]:
                 home=(float(lat), float(lon), mission.origin.alt_m),
                 # Side by side with room to spare: never closer than the safe distance.
                 spacing_m=max(_SPACING_M, 1.5 * mission.safety.min_separation_m),
-                extra_args=("--log-level", "INFO", *_camera_args(f), *f.options.sitl_args),
+                extra_args=(
+                    "--log-level",
+                    "INFO",
+                    *_camera_args(f),
+                    *_payload_args(f),
+                    *f.options.sitl_args,
+                ),
                 ready_timeout_s=_READY_S,
                 stderr=stub_log,
                 new_session=True,  # the operator's Ctrl-C is for the GCS only
@@ -83,6 +89,19 @@ async def open_sitl(f: Flight) -> AsyncIterator[None]:
         finally:
             if running:
                 lifecycle(f"stopped (exit code {running[0].process.returncode})")
+
+
+def _payload_args(f: Flight) -> tuple[str, ...]:
+    """The mission's payload and battery on every stub vehicle: its sensors, a pack that
+    hovers `endurance_s`, and the crew's reload after `swap_s` on the ground."""
+    vehicles = f.mission.vehicles
+    args: tuple[str, ...] = ()
+    if vehicles.payload is not None:
+        args += ("--payload", str(vehicles.payload.sensors))
+    if vehicles.battery is not None:
+        args += ("--endurance-s", repr(float(vehicles.battery.endurance_s)))
+        args += ("--swap-s", repr(float(vehicles.battery.swap_s)))
+    return args
 
 
 def _camera_args(f: Flight) -> tuple[str, ...]:

@@ -15,13 +15,13 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs import found, metrics
-from bee_gcs.flight import detections
+from bee_gcs.flight import detections, sorties
 from bee_gcs.flight.context import Flight
 from bee_gcs.flight.failsafes import BATTERY_NOTE, Role
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.mission import Mission
 from bee_gcs.model import GlobalSetpoint
-from bee_gcs.optimiser import Planner
+from bee_gcs.optimiser import Planner, SortiePlanner
 from bee_gcs.optimiser.deconflict import deconflict
 
 # A vehicle within this many cells of its setpoint has reached it: plan the next step now.
@@ -57,7 +57,23 @@ class SurveyEnd:
 
 
 async def survey(f: Flight, planner: Planner) -> SurveyEnd:
-    """Why the survey ended; the return phase takes over from whatever it leaves."""
+    """Why the survey ended; the return phase takes over from whatever it leaves.
+
+    A job of sorties (a SortiePlanner) runs its drops and turnarounds (sorties.py) in
+    the survey's own task group, cancelled when it ends.
+    """
+    if isinstance(planner, SortiePlanner):
+        f.sorties = sorties.SortieState.start(f, planner)
+    async with asyncio.TaskGroup() as tg:
+        try:
+            return await _survey(f, planner, tg)
+        finally:
+            if f.sorties is not None:
+                for task in list(f.sorties.busy.values()):
+                    task.cancel()
+
+
+async def _survey(f: Flight, planner: Planner, tg: asyncio.TaskGroup) -> SurveyEnd:
     mission, limits = f.mission, f.mission.limits
     tick_s = 1.0 / mission.rates.telemetry_hz
     start_s = f.clock.now_s()
@@ -95,17 +111,20 @@ async def survey(f: Flight, planner: Planner) -> SurveyEnd:
         if f.step >= limits.max_steps:
             why = f"step limit ({limits.max_steps}) reached"
             return _ended(f, "budget", SurveyEnd("step limit", why))
-        if not active.any():
+        turning = f.sorties is not None and bool(f.sorties.turning)
+        if not active.any() and not turning:
             return _ended(f, "budget", _no_vehicle_left(f))
         reached = np.linalg.norm(positions - setpoints, axis=1) <= _REACHED_CELLS
+        if f.sorties is not None:
+            reached &= ~sorties.busy_mask(f.sorties, len(f.members))  # its own work
         if f.paused:
             continue  # holding where the pause found them
-        if now_s >= next_plan_s or bool(reached[active].all()):
+        if now_s >= next_plan_s or (active.any() and bool(reached[active].all())):
             # Every vehicle there before the period is up: planned early. Each plan starts
             # a new period, so `planning_steps` runs ahead of the metrics' steps (periods).
             f.early_steps += now_s < next_plan_s
             before = setpoints
-            setpoints = await _plan(f, planner, positions, active)
+            setpoints = await _plan(f, planner, positions, active, tg)
             next_plan_s = now_s + mission.step_period_s
             progressed = f.coverage.n_covered > covered_at_plan
             covered_at_plan = f.coverage.n_covered
@@ -135,15 +154,28 @@ def _ended(f: Flight, stop_reason: str, end: SurveyEnd) -> SurveyEnd:
 
 
 async def _plan(
-    f: Flight, planner: Planner, positions: np.ndarray, active: np.ndarray
+    f: Flight, planner: Planner, positions: np.ndarray, active: np.ndarray, tg: asyncio.TaskGroup
 ) -> np.ndarray:
     mission = f.mission
     rows = np.where(np.isfinite(positions), positions, np.asarray(mission.start))
     # A step of a large swarm takes tens of ms: in a worker thread, so the setpoint
     # stream and the telemetry keep their pace meanwhile. Nothing else plans or
     # touches the coverage while we wait.
-    step = await asyncio.to_thread(planner.step, rows, f.coverage, active)
+    s = f.sorties
+    if s is None:
+        step = await asyncio.to_thread(planner.step, rows, f.coverage, active)
+    else:
+        supply = s.supply(f.clock.now_s())
+        # A vehicle between sorties is still in the job: the planner plans its next one.
+        in_job = active | supply.on_ground
+        told = await asyncio.to_thread(s.planner.orders, rows, f.coverage, in_job, supply)
+        step = sorties.apply(f, s, told, rows, active, tg)
     planned = np.asarray(step, dtype=np.float64)
+    busy = (
+        np.zeros(len(f.members), dtype=np.bool_)
+        if s is None
+        else sorties.busy_mask(s, len(f.members))
+    )
     margin = mission.safety.geofence_margin_cells
     planned[:, 0] = np.clip(planned[:, 0], margin, mission.grid.size_x - 1 - margin)
     planned[:, 1] = np.clip(planned[:, 1], margin, mission.grid.size_y - 1 - margin)
@@ -152,8 +184,10 @@ async def _plan(
     for m in f.members:
         # Still in the plan, and no pause, after we planned: a pause's hold point stands,
         # and a vehicle out of the plan gets no more setpoints.
-        # A vehicle the separation watchdog holds keeps its hold point.
-        if active[m.index] and m.role is Role.PLAN and not f.paused and m.separation_hold is None:
+        # A vehicle the separation watchdog holds keeps its hold point, one in a drop or a
+        # turnaround (sorties.py) its own setpoint.
+        held = m.separation_hold is not None or busy[m.index]
+        if active[m.index] and m.role is Role.PLAN and not f.paused and not held:
             m.link.setpoint = GlobalSetpoint(
                 float(lat[m.index]), float(lon[m.index]), mission.survey_altitude_m
             )
@@ -164,12 +198,14 @@ async def _plan(
 def _deconflict(f: Flight, rows: np.ndarray, planned: np.ndarray, active: np.ndarray) -> np.ndarray:
     """The planned moves made pairwise clear (optimiser/deconflict.py), in cells.
 
-    Airborne vehicles out of the plan, and those the watchdog holds, are fixed
-    points: ours are kept away from them, they are never commanded.
+    Airborne vehicles out of the plan, those the watchdog holds and those in a drop
+    or a turnaround are fixed points: ours are kept away from them, they are never commanded.
     """
     sep_cells = planning_mission(f.mission).safety.min_separation_m / f.mission.grid.cell_m
     up = np.array([not m.link.state.on_ground for m in f.members], dtype=np.bool_)
     movable = active & np.array([m.separation_hold is None for m in f.members], dtype=np.bool_)
+    if f.sorties is not None:
+        movable &= ~sorties.busy_mask(f.sorties, len(f.members))  # a drop holds its own point
     seen = (movable | up) & np.all(np.isfinite(rows), axis=1)
     out = planned.copy()
     out[seen] = deconflict(rows[seen], planned[seen], movable[seen], sep_cells)

@@ -75,6 +75,9 @@ def snapshot(f: Flight) -> SwarmSnapshot:
                 role=m.label,
                 now_s=now_s,
                 setpoint=m.link.setpoint,
+                sortie=None
+                if f.sorties is None
+                else (int(f.sorties.sensors_left[m.index]), int(f.sorties.sortie[m.index])),
             )
             for m in f.members
         ),

@@ -96,6 +96,13 @@ def frame(
         # The stopping rule's measure: the survey ends once it is below 1 - confidence.
         doc["coverage"]["residual_p"] = float(f"{search.residual_p:.4g}")
     doc["detections"] = [] if search is None else _latlon(mission, search.detections_xy)
+    if coverage.release_only:
+        # With a payload a covered row is a sensor released: its point is the drop's.
+        rows = np.flatnonzero(coverage.covered)
+        doc["drops"] = [
+            {"row": int(k), "vehicle": int(coverage.covered_by[k]), "lat": ll[0], "lon": ll[1]}
+            for k, ll in zip(rows, _latlon(mission, coverage.closest_xy[rows]), strict=True)
+        ]
     if heat:
         doc["heat"] = heat_layer(coverage.visits)
         if search is not None:
@@ -155,6 +162,7 @@ def _vehicle(v: VehicleSnapshot) -> Json:
         "link_pct": _round(v.link_pct, 0),
         "link_age_s": _round(v.age_s, 1),
         "setpoint": None if sp is None else [_round(sp.lat_deg, 7), _round(sp.lon_deg, 7)],
+        **({} if v.sortie is None else {"sensors_left": v.sensors_left, "sortie": v.sortie}),
     }
 
 

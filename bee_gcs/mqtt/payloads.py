@@ -88,6 +88,9 @@ class VehicleSnapshot:
     heading_deg: float | None = None
     age_s: float | None = None  # mission seconds since the vehicle was last heard
     setpoint: GlobalSetpoint | None = None  # the last one the ground station sent
+    # A job of sorties (issue 20): sensors it still carries, and its sortie from 1.
+    sensors_left: int | None = None
+    sortie: int | None = None
 
     @classmethod
     def of(
@@ -98,6 +101,7 @@ class VehicleSnapshot:
         role: str,
         now_s: float | None = None,
         setpoint: GlobalSetpoint | None = None,
+        sortie: tuple[int, int] | None = None,
     ) -> VehicleSnapshot:
         """From a link's telemetry and the vehicle's grid position (nan or None: unknown)."""
         x: float | None = None
@@ -121,6 +125,8 @@ class VehicleSnapshot:
             heading_deg=state.heading_deg,
             age_s=age,
             setpoint=setpoint,
+            sensors_left=None if sortie is None else sortie[0],
+            sortie=None if sortie is None else sortie[1],
         )
 
 
@@ -214,8 +220,16 @@ def state_payload(v: VehicleSnapshot, *, t_s: float, phase: str, wall_s: float) 
             "mode": v.mode,
             "armed": v.armed,
             "link_pct": _round(v.link_pct, 1),
+            **_sortie_fields(v),
         }
     )
+
+
+def _sortie_fields(v: VehicleSnapshot) -> dict[str, int]:
+    """`sensors_left` and `sortie`, in a job of sorties only (otherwise absent)."""
+    if v.sensors_left is None or v.sortie is None:
+        return {}
+    return {"sensors_left": v.sensors_left, "sortie": v.sortie}
 
 
 def coverage_payload(c: CoverageSnapshot, *, t_s: float, wall_s: float) -> bytes:

@@ -24,6 +24,7 @@ from bee_gcs.mission import Mission
 from bee_gcs.model import Autopilot, LandedState
 from bee_gcs.mqtt.payloads import CoverageSnapshot, SwarmSnapshot, VehicleSnapshot
 from bee_gcs.replay.reconstruction import Reconstruction
+from bee_gcs.replay.releases import ReleaseLog
 from bee_gcs.truth import Truth
 
 # Modes in which a vehicle is going home, not surveying (fly stops accounting when it
@@ -46,7 +47,9 @@ _STATUSTEXT = _ID("STATUSTEXT")
 _CAMERA_TRACKING_GEO_STATUS = _ID("CAMERA_TRACKING_GEO_STATUS")
 # Its fields in wire order: lat, lon (degE7) and h_acc (m) first, tracking_status 13th.
 _TRACKING_LAT, _TRACKING_LON, _TRACKING_H_ACC, _TRACKING_STATUS = 0, 1, 3, 12
+_COMMAND_LONG = _ID("COMMAND_LONG")  # the GCS's, for its releases (releases.py)
 WANTED = (  # the message types replay reads
+    _COMMAND_LONG,
     _HEARTBEAT,
     _SYS_STATUS,
     _GLOBAL_POSITION_INT,
@@ -129,6 +132,7 @@ class LogReplay:
         self.ignored_sysids: Counter[int] = Counter()
         self.ignored_components = 0
         self.logged_stop_reason = ""  # why fly said its search ended, if the log says
+        self.releases = ReleaseLog()
         self._decode: dict[int, Callable[[bytes], tuple[Any, ...]]] = {
             _HEARTBEAT: decoder("HEARTBEAT"),
             _SYS_STATUS: decoder("SYS_STATUS"),
@@ -138,6 +142,7 @@ class LogReplay:
             _EXTENDED_SYS_STATE: decoder("EXTENDED_SYS_STATE"),
             _STATUSTEXT: decoder("STATUSTEXT"),
             _CAMERA_TRACKING_GEO_STATUS: decoder("CAMERA_TRACKING_GEO_STATUS"),
+            _COMMAND_LONG: decoder("COMMAND_LONG"),
         }
         self._handlers: dict[int, Callable[[VehicleRecord, tuple[Any, ...]], None]] = {
             _HEARTBEAT: self._on_heartbeat,
@@ -148,6 +153,7 @@ class LogReplay:
             _EXTENDED_SYS_STATE: self._on_extended_sys_state,
             _STATUSTEXT: self._on_statustext,
             _CAMERA_TRACKING_GEO_STATUS: self._not_a_camera,
+            _COMMAND_LONG: self._on_command_long,
         }
 
     # -- frames in ------------------------------------------------------------------------------
@@ -169,6 +175,10 @@ class LogReplay:
             said = parse_survey_end(_text(self._decode[_STATUSTEXT](fr.payload)[1]))
             if said:
                 self.logged_stop_reason = said
+        if fr.msgid == _COMMAND_LONG:
+            if fr.sysid == self.gcs_sysid:
+                self.releases.command_long(self._decode[_COMMAND_LONG](fr.payload))
+            return
         vehicle = self.vehicles.get(fr.sysid)
         if vehicle is None:
             vehicle = self._admit(fr)
@@ -247,6 +257,7 @@ class LogReplay:
             v.mode = mode_name(v.autopilot, custom_mode)
             v.note(v.mode_changes, (t_s, v.mode))
         if armed and not v.armed:
+            self.releases.armed(v.sysid)
             v.armed_since_s = t_s
             if v.first_armed_s is None:
                 v.first_armed_s = t_s
@@ -285,8 +296,16 @@ class LogReplay:
         except ValueError:
             v.landed = LandedState.UNKNOWN
 
+    def _on_command_long(self, v: VehicleRecord, m: tuple[Any, ...]) -> None:
+        """A vehicle's own COMMAND_LONG: nothing replay reads (the GCS's are in `feed`)."""
+
     def _on_command_ack(self, v: VehicleRecord, m: tuple[Any, ...]) -> None:
         command, result, *_ = m
+        drop = self.releases.ack(
+            v.sysid, command, result, t_s=self.t_s, lat_deg=v.lat_deg, lon_deg=v.lon_deg
+        )
+        if drop is not None:
+            self.swarm.release(drop)
         if result not in (codec.MAV_RESULT_ACCEPTED, codec.MAV_RESULT_IN_PROGRESS):
             what = f"{self.t_s:.1f}s {codec.command_name(command)} {codec.result_name(result)}"
             v.note(v.rejected_commands, what)

@@ -20,10 +20,12 @@ import numpy as np
 from bee_gcs import coverage as cov
 from bee_gcs import found as fnd
 from bee_gcs import metrics
+from bee_gcs.drops import Drop
 from bee_gcs.errors import present
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link.camera import SAME_M
 from bee_gcs.mission import Mission
+from bee_gcs.replay.releases import LoggedDrop
 from bee_gcs.truth import Truth
 
 # (vehicle index, lat, lon, horizontal accuracy m): a camera's report, taken at the next tick.
@@ -62,6 +64,7 @@ class Reconstruction:
         self._cameras: set[int] = set()
         self._reports: list[_Report] = []
         self.camera_hotspots: list[tuple[float, float]] = []
+        self.drops: list[Drop] = []  # a job of sorties: the releases, `vehicle` its sysid
 
     def add_vehicle(self, sysid: int) -> int:
         """A new vehicle, not yet placed; its coverage index."""
@@ -174,6 +177,21 @@ class Reconstruction:
                     self.covered_events.append((t_s, int(k), sysid))
             self.tracks = metrics.advance_tracks(self.tracks, ends, active=surveying)
         self.positions = np.where(finite[:, None], ends, self.positions)
+
+    def release(self, drop: LoggedDrop) -> None:
+        """A release the log acknowledged: a sensor at the nearest listed hotspot without one."""
+        self.flush()  # the ticks before it first, in order
+        xy = wgs84_to_cell(self.mission, drop.lat_deg, drop.lon_deg).reshape(2)
+        c = self.coverage
+        open_rows = np.flatnonzero(~c.covered & c.listed)
+        if not open_rows.size or drop.sysid not in self.sysids:
+            return
+        row = int(open_rows[np.argmin(np.hypot(*(c.hotspots_xy[open_rows] - xy).T))])
+        vehicle = self.sysids.index(drop.sysid)
+        step = self._step(drop.t_s)
+        self.coverage = cov.with_release(c, row, vehicle=vehicle, xy=xy, t_s=drop.t_s, step=step)
+        self.covered_events.append((drop.t_s, row, drop.sysid))
+        self.drops.append(Drop(drop.sysid, drop.sortie, row, float(xy[0]), float(xy[1]), drop.t_s))
 
     def _done(self) -> bool:
         if self.coverage.search is not None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -13,6 +14,7 @@ import numpy as np
 from bee_gcs import coverage as cov
 from bee_gcs import found as fnd
 from bee_gcs import metrics, report
+from bee_gcs.drops import drop_fields
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.map.frames import mission_doc
 from bee_gcs.map.static_page import write_static_map
@@ -141,6 +143,9 @@ def run_metrics(state: LogReplay, source: dict[str, Any]) -> metrics.RunMetrics:
         extra["true_hotspots"] = _true_hotspots(state, found)
     elif full.search is not None:
         extra |= metrics.stop_fields(full, stop)
+    vehicles = state.mission.vehicles
+    if vehicles.payload is not None or vehicles.battery is not None:
+        extra |= _drop_fields(state, perm=[v.sysid for v in ordered])
     return metrics.run_metrics(
         c,
         tracks,
@@ -148,6 +153,20 @@ def run_metrics(state: LogReplay, source: dict[str, Any]) -> metrics.RunMetrics:
         cell_m=state.mission.grid.cell_m,
         survey_start_s=state.swarm.first_survey_setpoint_s,
         extra=extra,
+    )
+
+
+def _drop_fields(state: LogReplay, *, perm: list[int]) -> dict[str, Any]:
+    """The log's releases as fly counts them (drops.py): `vehicle` its index in sysid order."""
+    rank = {sysid: k for k, sysid in enumerate(perm)}
+    swarm = state.swarm
+    drops = [dataclasses.replace(d, vehicle=rank[d.vehicle]) for d in swarm.drops]
+    return drop_fields(
+        drops,
+        state.mission,
+        hotspots_xy=swarm.coverage.hotspots_xy,
+        to_place=cov.listed_only(swarm.coverage).n_hotspots,
+        survey_start_s=swarm.first_survey_setpoint_s,
     )
 
 

@@ -342,6 +342,6 @@ def test_payload_and_battery_load_as_the_sortie_values(tmp_path: Path) -> None:
 
 
 def test_missions_without_sorties_have_neither_payload_nor_battery() -> None:
-    for path in EXAMPLES:
+    for path in (p for p in EXAMPLES if "sorties" not in p.stem):  # paper-sorties.yaml has both
         vehicles = load_mission(path).vehicles
         assert (vehicles.payload, vehicles.battery) == (None, None), path

@@ -227,7 +227,7 @@ def test_unreadable_payloads_are_rejected_without_an_id(payload: bytes, reason: 
                 "a",
                 None,
                 'command: unknown command "fly_away" (known: add_hotspot, detection, '
-                "land, pause, rejoin, remove_hotspot, resume, rtl)",
+                "land, pause, rejoin, reloaded, remove_hotspot, resume, rtl)",
             ),
         ),
         (
@@ -236,7 +236,7 @@ def test_unreadable_payloads_are_rejected_without_an_id(payload: bytes, reason: 
                 "a",
                 None,
                 "command: unknown command 3 (known: add_hotspot, detection, land, "
-                "pause, rejoin, remove_hotspot, resume, rtl)",
+                "pause, rejoin, reloaded, remove_hotspot, resume, rtl)",
             ),
         ),
         (
@@ -245,7 +245,7 @@ def test_unreadable_payloads_are_rejected_without_an_id(payload: bytes, reason: 
                 "a",
                 None,
                 'command: unknown command "RTL" (known: add_hotspot, detection, land, '
-                "pause, rejoin, remove_hotspot, resume, rtl)",
+                "pause, rejoin, reloaded, remove_hotspot, resume, rtl)",
             ),
         ),
         (
