@@ -129,7 +129,9 @@ async def _survey(f: Flight, planner: Planner, tg: asyncio.TaskGroup) -> SurveyE
             progressed = f.coverage.n_covered > covered_at_plan
             covered_at_plan = f.coverage.n_covered
             stalled = _watch_progress(f, before, setpoints, reached, active, now_s, progressed)
-            if stalled:
+            # In a job of sorties the ones hovering may be waiting while others drop, fly
+            # home or swap: the plan stopped only when none of that is under way.
+            if stalled and not (f.sorties is not None and f.sorties.busy):
                 return _ended(f, "stalled", SurveyEnd("stalled", stalled))
 
 

@@ -15,8 +15,10 @@ import pytest
 
 from bee_gcs.mission import Battery, Mission, Payload
 from bee_gcs.replay.run import ReplayOptions, replay
-from tests.flight.helpers import ROOT, mission_for_tests, read_metrics, small_mission
+from sitl_stub.process import Stub
+from tests.flight.helpers import ROOT, mission_for_tests, read_metrics, small_mission, until
 from tests.flight.test_fly import assert_all_down, fly_with_stub
+from tests.mqtt.broker import Broker, listening
 
 pytestmark = pytest.mark.slow
 
@@ -57,7 +59,10 @@ async def test_paper_sorties_places_every_sensor_in_two_sorties_each(tmp_path: P
     # 1.5 s of mission time is 150 ms of wall time at 10x: on a loaded 2-core machine a
     # release's ACK can take longer than that four times over (seen: a release given up).
     mission = replace(mission, timeouts=replace(mission.timeouts, command_s=4.0))
-    outcome, truth = await fly_with_stub(mission, tmp_path, extra_args=stub_args(mission))
+    # Launch points twice the separation apart, as `fly --sitl` spaces them: side by side at
+    # the limit the separation watchdog holds them, and their batteries go on draining.
+    extra = stub_args(mission, "--spacing", "10")
+    outcome, truth = await fly_with_stub(mission, tmp_path, extra_args=extra)
     assert outcome.status == "completed"
     assert_all_down(truth)
     (run,) = read_metrics(tmp_path)["runs"]
@@ -146,3 +151,47 @@ async def test_the_battery_watch_sends_a_vehicle_home_early(
     lines = [r.getMessage() for r in caplog.records if "home early" in r.getMessage()]
     assert lines and lines[0].startswith("vehicle 2: battery "), lines
     assert " s reserve): home early" in lines[0]
+
+
+async def test_confirm_swap_waits_for_the_operators_reloaded(
+    broker: Broker, tmp_path: Path
+) -> None:
+    # One vehicle, two sensors, four hotspots: after its first sortie it waits on the
+    # ground, swapped, until the operator says `reloaded` over MQTT; then it flies again.
+    mission = with_sorties(small_mission(vehicles=1), sensors=2, endurance_s=900, swap_s=5)
+    battery = replace(mission.vehicles.battery, confirm_swap=True)  # type: ignore[arg-type]
+    mission = replace(mission, vehicles=replace(mission.vehicles, battery=battery))
+    mission = replace(mission, mqtt=replace(mission.mqtt, url=broker.url(prefix="bee")))
+    base = f"bee/{mission.name}"
+    waited: list[float] = []
+
+    async def operator(stub: Stub) -> None:
+        async with listening(broker, f"{base}/#") as ears:
+            await ears.wait_for(
+                f"{base}/events",
+                lambda doc: "waiting for the operator's `reloaded`" in doc.get("message", ""),
+                timeout_s=120.0,
+            )
+            start_s = (await stub.query(1))["sim_time_s"]
+            # Well past swap_s (and the stub's own reload): still on the ground, disarmed.
+            await until(
+                lambda: stub.query(1), lambda t: t["sim_time_s"] - start_s >= 20.0, timeout_s=60.0
+            )
+            truth = await stub.query(1)
+            assert not truth["armed"] and truth["landed"]
+            waited.append(truth["sim_time_s"] - start_s)
+            payload = json.dumps({"id": "crew-1", "command": "reloaded", "sysid": 1})
+            await ears.client.publish(f"{base}/cmd", payload, qos=1)
+            ack = await ears.wait_for(
+                f"{base}/cmd/ack", lambda doc: doc["id"] == "crew-1", timeout_s=60.0
+            )
+            assert ack.doc["accepted"], ack.doc
+
+    outcome, truth = await fly_with_stub(
+        mission, tmp_path, extra_args=stub_args(mission), during=operator
+    )
+    assert waited and outcome.status == "completed"
+    assert_all_down(truth)
+    (run,) = read_metrics(tmp_path)["runs"]
+    assert run["sensors_placed"] == 4
+    assert {d["sortie"] for d in run["drops"]} == {1, 2}
