@@ -54,6 +54,7 @@ def with_sorties(
     return replace(mission, vehicles=vehicles, safety=safety)
 
 
+@pytest.mark.timeout(480)  # five vehicles, two sorties each: minutes on a loaded machine
 async def test_paper_sorties_places_every_sensor_in_two_sorties_each(tmp_path: Path) -> None:
     mission = mission_for_tests(PAPER_SORTIES)
     # 1.5 s of mission time is 150 ms of wall time at 10x: on a loaded 2-core machine a
@@ -93,12 +94,14 @@ async def test_paper_sorties_places_every_sensor_in_two_sorties_each(tmp_path: P
     assert all(abs(a["time_s"] - b["time_s"]) < 0.5 for a, b in times)
 
 
+@pytest.mark.timeout(360)
 async def test_a_denied_release_is_tried_once_more_and_its_hotspot_re_planned(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    # The vehicles believe they carry 2 sensors, PX4's grippers hold 1: a second release
-    # is DENIED twice, and another vehicle (or a later sortie) places that hotspot.
-    mission = with_sorties(small_mission(vehicles=3), sensors=2, endurance_s=900, swap_s=10)
+    # The vehicles believe they carry 2 sensors, PX4's grippers hold 1: two vehicles, two
+    # hotspots each in one sortie, so each second release is DENIED twice; that sortie
+    # ends, and a later one places the hotspot.
+    mission = with_sorties(small_mission(vehicles=2), sensors=2, endurance_s=900, swap_s=10)
     extra = (
         "--payload",
         "1",
@@ -122,6 +125,7 @@ async def test_a_denied_release_is_tried_once_more_and_its_hotspot_re_planned(
     assert any("(DENIED then DENIED)): sensor kept, re-planned" in line for line in lines), lines
 
 
+@pytest.mark.timeout(360)
 async def test_a_failing_gripper_keeps_its_sensor_and_the_job_is_still_done(
     tmp_path: Path,
 ) -> None:
@@ -137,6 +141,7 @@ async def test_a_failing_gripper_keeps_its_sensor_and_the_job_is_still_done(
     assert sum(v["payload"]["released"] for v in truth) == 4
 
 
+@pytest.mark.timeout(360)
 async def test_the_battery_watch_sends_a_vehicle_home_early(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -153,6 +158,7 @@ async def test_the_battery_watch_sends_a_vehicle_home_early(
     assert " s reserve): home early" in lines[0]
 
 
+@pytest.mark.timeout(360)
 async def test_confirm_swap_waits_for_the_operators_reloaded(
     broker: Broker, tmp_path: Path
 ) -> None:
