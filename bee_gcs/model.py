@@ -102,6 +102,7 @@ class VehicleState:
     autopilot: Autopilot = Autopilot.UNKNOWN
     mode: str = "?"
     custom_mode: int = -1
+    mode_since_s: float | None = None  # mission time its mode was first heard
     armed: bool = False
     landed: LandedState = LandedState.UNKNOWN
     lat_deg: float | None = None

@@ -34,8 +34,10 @@ HOMEWARD_MODES = {
     Autopilot.PX4: frozenset({"AUTO.RTL", "AUTO.LAND", "AUTO.PRECLAND"}),
 }
 # PX4 shows its fallback within this long after a gap of ours ended (it drops out while
-# the gap goes on; HEARTBEAT at 1 Hz, a slow link): later, it is not our gap's doing.
-LAPSE_WINDOW_S = 5.0
+# the gap goes on; a HEARTBEAT at 1 Hz, one lost, a slow link), counted to the HEARTBEAT
+# first showing it: later, it is not our gap's doing (a pilot's Position 4 s after a
+# gap on a loaded GCS was once taken back into OFFBOARD).
+LAPSE_WINDOW_S = 3.0
 
 BATTERY_NOTE = "< reserve: going home"  # in the failsafe of a vehicle sent home at its reserve
 
@@ -162,10 +164,10 @@ def judge(
     """The failsafe for a vehicle in `role` whose latest state is `state`, or None.
 
     `silent_s`: mission seconds since it was last heard, less the time the GCS itself
-    stalled; `lapse_s`: the longest gap in our own setpoint stream to it that ended
-    within the last LAPSE_WINDOW_S (0: none); `role_mode`: the mode its role was
-    given for (Role.FAILSAFE); `offboard_loss`: a PX4's own fallback (None: not known,
-    so never mended).
+    stalled; `lapse_s`: the longest gap in our own setpoint stream to it going on, or
+    ended within LAPSE_WINDOW_S, when its mode was first heard (0: none); `role_mode`:
+    the mode its role was given for (Role.FAILSAFE); `offboard_loss`: a PX4's own
+    fallback (None: not known, so never mended).
     """
     if role is Role.LOST:
         return None if silent_s > safety.link_lost_s else _heard_again(state, orders)

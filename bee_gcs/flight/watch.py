@@ -43,7 +43,7 @@ _STALL_S = 0.25
 _STALL_WARN_EVERY_S = 60.0
 _NAMED = 10  # vehicles named in a warning; the rest are counted
 # Setpoint-stream gaps ending within this many mission seconds of the last are one pause.
-_PAUSE_QUIET_S = LAPSE_WINDOW_S
+_PAUSE_QUIET_S = 5.0
 # A lag is warned about once it has lasted this long (mission seconds), so that vehicles
 # falling behind together (one host) are named in one warning.
 _LAG_SETTLE_S = 1.0
@@ -121,7 +121,12 @@ def judge_one(
         f.mission.safety,
         orders=m.orders(now_s),
         silent_s=f.silence_s(state, now_s) - grace_s,
-        lapse_s=m.link.setpoint_lapse_s(now_s, window_s=LAPSE_WINDOW_S),
+        # As the stream stood when its mode was first heard: a pilot's switch a while
+        # after one of our gaps is not the gap's doing, however late the tick judging it.
+        lapse_s=m.link.setpoint_lapse_s(
+            now_s if state.mode_since_s is None else state.mode_since_s,
+            window_s=LAPSE_WINDOW_S,
+        ),
         role_mode=m.role_mode,
         offboard_loss=m.offboard_loss,
     )

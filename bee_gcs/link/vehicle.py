@@ -294,7 +294,10 @@ class VehicleLink(VehicleCommands, VehicleParameters):
         d = self._dirty
         d["autopilot"] = autopilot
         d["custom_mode"] = int(m.custom_mode)
-        d["mode"] = mode_name(autopilot, int(m.custom_mode))
+        mode = mode_name(autopilot, int(m.custom_mode))
+        if mode != d.get("mode", self._state.mode):
+            d["mode_since_s"] = d["last_heard_s"]
+        d["mode"] = mode
         d["armed"] = armed
 
     def _on_global_position(self, m: Any) -> None:
@@ -444,9 +447,14 @@ class VehicleLink(VehicleCommands, VehicleParameters):
             self.setpoint_sent_s = now_s
         return sent
 
-    def setpoint_lapse_s(self, now_s: float, *, window_s: float) -> float:
-        """The longest gap in our setpoint stream to it, going on or ended within `window_s`."""
+    def setpoint_lapse_s(self, at_s: float, *, window_s: float) -> float:
+        """The longest gap in our setpoint stream to it as it stood at `at_s`: one going on
+        then (as long as it had lasted by then), or one ended within `window_s` before."""
         last_s = self.setpoint_sent_s
-        going_on_s = now_s - last_s if self.setpoint is not None and last_s is not None else 0.0
-        ended = (gap_s for end_s, gap_s in self.setpoint_gaps if now_s - end_s <= window_s)
+        going_on_s = at_s - last_s if self.setpoint is not None and last_s is not None else 0.0
+        ended = (
+            min(gap_s, at_s - (end_s - gap_s))
+            for end_s, gap_s in self.setpoint_gaps
+            if at_s - end_s <= window_s
+        )
         return max(going_on_s, *ended, 0.0)

@@ -4,6 +4,7 @@ process, whose PX4 falls back as COM_OBL_RC_ACT and COM_OF_LOSS_T say."""
 
 from __future__ import annotations
 
+import asyncio
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -85,3 +86,27 @@ async def test_px4_in_its_fallback_after_our_own_longer_stall_is_brought_back(
         for f in v1.failsafes
     ), v1.failsafes
     assert v1.role == "down" and v1.landed == "on_ground"
+
+
+async def test_a_pilots_position_a_while_after_our_stall_is_theirs(tmp_path: Path) -> None:
+    """Our stall (2.5 s) puts vehicle 1 in its fallback and we take it back; 3.3 s after
+    the stall its pilot switches to Position, a mode of its fallback too: first heard
+    that long after our gap, it is the pilot's, however late the tick judging it (a
+    loaded GCS once took it back into OFFBOARD from its pilot)."""
+    mission = px4_as_it_comes()
+
+    async def stall_then_pilot(stub: Stub) -> None:
+        await wait_surveying(stub, 1)
+        time.sleep(2.5 / _SPEEDUP)  # noqa: ASYNC251  (the GCS stalls: the fault)
+        await asyncio.sleep(3.3 / _SPEEDUP)  # the pilot's moment, after the stall: the fault
+        await stub.fault(1, "pilot")  # Position, with its RC link
+        await until(lambda: stub.query(1), lambda t: t["mode"] == "POSCTL", timeout_s=30)
+
+    outcome, truth = await fly_with_stub(
+        mission, tmp_path, autopilot="px4", speedup=_SPEEDUP, during=stall_then_pilot
+    )
+    v1 = next(v for v in outcome.vehicles if v.sysid == 1)
+    assert v1.role == "pilot", (v1.role, v1.failsafes)
+    assert any("POSCTL, not commanded by the GCS" in f for f in v1.failsafes), v1.failsafes
+    assert truth[0]["mode"] == "POSCTL" and truth[0]["armed"], truth[0]
+    assert outcome.covered == outcome.n_hotspots  # vehicle 2 covered the rest

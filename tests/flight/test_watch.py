@@ -80,6 +80,9 @@ def test_gaps_in_our_setpoint_stream_are_ours_only_while_we_mean_to_stream() -> 
     link.send_setpoint()  # that gap ended: 1.8 s long, measured from the sends
     assert link.setpoint_gaps[-1][1] >= 1.7
     assert link.setpoint_lapse_s(at(link, 3.1), window_s=5.0) >= 1.7
+    # As it stood earlier: 0.3 s old at 1.5 s, not yet begun at 1.1 s.
+    assert link.setpoint_lapse_s(1.5, window_s=5.0) < 0.5
+    assert link.setpoint_lapse_s(1.1, window_s=5.0) == 0.0
     link.setpoint = None  # no longer meant to stream
     link.send_setpoint()
     assert link.setpoint_lapse_s(at(link, 9.0), window_s=5.0) == 0.0  # ended 6 s ago
