@@ -93,6 +93,9 @@ async def test_the_paper_mission_with_sigma_30_m_by_the_stubs_cameras(tmp_path: 
     assert (again["found"], again["placed"], again["n_true"]) == (20, 20, 20)
 
 
+# Its search takes some 700 s of mission time: at 5x, over two minutes of a loaded
+# machine, past pytest's default 120 s (where it failed, the flight still sweeping).
+@pytest.mark.timeout(480)
 async def test_a_pure_search_by_cameras_that_miss_places_both_unlisted_and_ends_confident(
     tmp_path: Path,
 ) -> None:
@@ -108,8 +111,9 @@ async def test_a_pure_search_by_cameras_that_miss_places_both_unlisted_and_ends_
     )
     truth = Truth(np.array([[9.0, 31.0], [33.0, 14.0]]), np.ones(2), np.full(2, -1))
     out = tmp_path / "out"
-    options = FlyOptions(sitl=True, speedup=8.0, out_dir=out, quiet=True, truth=truth)
-    outcome = await asyncio.wait_for(fly(mission, options), timeout=600.0)
+    # 5x: at 8x a loaded GCS fell behind its clock some 70 times a minute.
+    options = FlyOptions(sitl=True, speedup=5.0, out_dir=out, quiet=True, truth=truth)
+    outcome = await asyncio.wait_for(fly(mission, options), timeout=420.0)
     assert outcome.status == "completed", outcome
     (run,) = read_metrics(out)["runs"]
     assert run["stop_reason"] == "confident" and run["residual_p"] < 0.1
