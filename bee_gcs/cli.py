@@ -161,10 +161,16 @@ def _parser() -> _Parser:
 
     rep = sub.add_parser(
         "replay",
-        help="replay a .tlog into the same metrics and reports",
+        help="replay .tlog, .bin and .ulg logs into the same metrics and reports",
         description="Replay a telemetry log into coverage metrics, plots and live streams.",
     )
-    rep.add_argument("tlog", type=Path, metavar="FLIGHT.tlog")
+    rep.add_argument(
+        "tlog",
+        type=Path,
+        nargs="+",
+        metavar="FILE",
+        help="a flight's logs: the GCS's .tlog, the vehicles' DataFlash .bin and PX4 .ulg",
+    )
     rep.add_argument("--mission", type=Path, required=True, metavar="MISSION.yaml")
     rep.add_argument("--json", type=Path, metavar="OUT.json")
     rep.add_argument("--report", type=Path, metavar="DIR")

@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from sitl_stub.config import FleetConfig
 from sitl_stub.faults import KINDS, Fault
 from sitl_stub.fleet import VERBOSE_VEHICLES, Fleet
+from sitl_stub.onboard_log import OnboardLogs
 from sitl_stub.options import UsageError, parse
 
 log = logging.getLogger(__name__)
@@ -78,6 +79,11 @@ async def _main(args: argparse.Namespace, config: FleetConfig) -> int:
     except (KeyError, ValueError) as exc:
         print(f"sitl-stub: {exc}", file=sys.stderr)
         return 2
+    try:
+        onboard = OnboardLogs(config.onboard_log, list(fleet.vehicles), config.autopilot)
+    except OSError as exc:
+        print(f"sitl-stub: argument --onboard-log: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -113,6 +119,7 @@ async def _main(args: argparse.Namespace, config: FleetConfig) -> int:
             control.cancel()
     finally:
         fleet.close()
+        onboard.close()
         log.info("stopped at %.1f s of sim time", fleet.sim_s)
     return 0
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from sitl_stub.camera import CameraParams
 from sitl_stub.faults import Fault
@@ -31,6 +32,7 @@ class FleetConfig:
     gripper_fail_p: float = 0.0
     endurance_s: float | None = None
     swap_s: float | None = None
+    onboard_log: Path | None = None  # each vehicle's own log in this directory
 
 
 def sysid_of(sysid_base: int, i: int) -> int:

@@ -270,6 +270,13 @@ def parser() -> argparse.ArgumentParser:
         action="store_true",
         help="stop when stdin closes (the parent process went away)",
     )
+    p.add_argument(
+        "--onboard-log",
+        type=Path,
+        metavar="DIR",
+        default=None,
+        help="each vehicle writes its onboard log in DIR: sysidN.bin (DataFlash) or .ulg (PX4)",
+    )
     p.add_argument("--log-level", type=str.upper, choices=LOG_LEVELS, default="INFO")
     return p  # fmt: skip
 
@@ -340,4 +347,5 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
         gripper_fail_p=args.gripper_fail,
         endurance_s=args.endurance_s,
         swap_s=args.swap_s,
+        onboard_log=args.onboard_log,
     )

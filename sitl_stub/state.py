@@ -8,6 +8,7 @@ a set of functions over this state, and `vehicle.Vehicle` ties them together.
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -22,6 +23,14 @@ from sitl_stub.world import BootParams, World
 
 M = mavlink2
 Ned = tuple[float, float, float]
+
+
+class OnboardLog(Protocol):
+    """A vehicle's onboard log (sitl_stub.onboard_log): sampled every logic tick."""
+
+    def sample(self, v: VehicleState, now_s: float) -> None: ...
+
+    def close(self) -> None: ...
 
 
 class VehicleState:
@@ -104,6 +113,7 @@ class VehicleState:
         self.last_command: tuple[int, tuple[float, ...], int] | None = None
         self.after_ack: list[int] = []  # message ids to send after the current ACK
         self.unknown_logged: set[str] = set()
+        self.onboard_log: OnboardLog | None = None  # --onboard-log: its own log
         self.text_queue: list[tuple[int, str]] = []
         self.text_id = 0  # the id of the last STATUSTEXT sent in chunks
         self.now_s = 0.0

@@ -114,6 +114,8 @@ class Vehicle(VehicleState):
             self.statustext(M.MAV_SEVERITY_INFO, self.dialect.text["takeoff"])
             modes.set_mode(self, self.dialect.hold_mode)
         failsafes.check(self, now_s)
+        if self.onboard_log is not None:
+            self.onboard_log.sample(self, now_s)
 
     def _detect_air_and_ground(self, now_s: float) -> None:
         alt = self.alt_m

@@ -11,16 +11,17 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from bee_gcs import metrics
 from bee_gcs.errors import InputError, LogError, MissionMismatchError
-from bee_gcs.link.tlog import TlogReader
 from bee_gcs.mission import Mission
 from bee_gcs.replay.matching import mismatches
 from bee_gcs.replay.reading import WANTED, LogReplay
 from bee_gcs.replay.reporting import ReplaySummary, run_metrics, write_report
+from bee_gcs.replay.sources import LogSources, kind_of
 from bee_gcs.replay.streaming import stream, tell_events
 from bee_gcs.replay.timeline import Timeline
 from bee_gcs.truth import load_truth
@@ -42,46 +43,48 @@ class ReplayOptions:
     truth: Path | None = None  # true hotspots (GeoJSON): found and placed from the tracks
 
 
-async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> ReplaySummary:
-    """Replay `tlog_path` against `mission`; write what `options` ask; return the summary.
+async def replay(
+    paths: Path | Sequence[Path], mission: Mission, options: ReplayOptions
+) -> ReplaySummary:
+    """Replay the log files `paths` (.tlog, .bin, .ulg, merged by time) against `mission`;
+    write what `options` ask; return the summary.
 
-    Raises LogError (an InputError) when the file holds no vehicle's telemetry at all,
-    and with `strict` MissionMismatchError when the log does not fit the mission
+    Raises LogError (an InputError) when a file holds no vehicle's telemetry at all,
+    and with `strict` MissionMismatchError when the logs do not fit the mission
     (`matching`; otherwise those are warnings). Nothing is written then.
     """
+    files = (paths,) if isinstance(paths, Path) else tuple(paths)
+    tlog_path = files[0]
     _check(options)
-    _check_file(tlog_path)
+    for path in files:
+        _check_file(path)
     # A bad truth file is refused (MissionError, every problem at once) before the log is read.
     truth = None if options.truth is None else load_truth(options.truth, mission)
     streaming = options.speed is not None
-    reader = TlogReader(tlog_path, wanted=None if options.forward else WANTED)
+    reader = LogSources(files, wanted=None if options.forward else WANTED)
     state = LogReplay(mission, batch_ticks=1 if streaming else 256, truth=truth)
     timeline = Timeline(mission) if options.timeline else None
-    try:
-        if options.speed is not None:
-            await stream(
-                reader, state, speed=options.speed, forward=options.forward, mqtt=options.mqtt
-            )
-        elif timeline is not None:
-            for fr in reader:
-                state.feed(fr)
-                timeline.sample(state)
-        else:
-            for fr in reader:
-                state.feed(fr)
-    except OSError as exc:
-        raise LogError(str(tlog_path), f"cannot read: {exc.strerror or exc}") from exc
+    if options.speed is not None:
+        await stream(reader, state, speed=options.speed, forward=options.forward, mqtt=options.mqtt)
+    elif timeline is not None:
+        for fr in reader:
+            state.feed(fr)
+            timeline.sample(state)
+    else:
+        for fr in reader:
+            state.feed(fr)
     state.finish()
     if timeline is not None and state.order:
         timeline.finish(state)
-    if reader.records == 0:
-        raise LogError(
-            str(tlog_path),
-            f"no valid MAVLink frame in {reader.bytes_read} bytes (not a .tlog?)",
-        )
+    for path, one in zip(files, reader.readers, strict=True):
+        if one.records == 0:
+            what = "MAVLink frame" if kind_of(path) == "tlog" else "record"
+            raise LogError(
+                str(path), f"no valid {what} in {one.bytes_read} bytes (not a .{kind_of(path)}?)"
+            )
     if not state.order:
         raise LogError(
-            str(tlog_path), f"no autopilot HEARTBEAT among {reader.records} valid frames"
+            str(tlog_path), f"no autopilot HEARTBEAT among {reader.total('records')} valid frames"
         )
     problems = mismatches(state)
     if problems and options.strict:
@@ -98,26 +101,29 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
     if not streaming:  # streaming told them as they came
         tell_events(None, state.swarm.covered_events, 0, "hotspot_covered")
         tell_events(None, state.swarm.found_events, 0, "hotspot_detected")
-    if reader.bad_records:
-        log.warning(
-            "%s: %d bad records (%d bytes) skipped",
-            tlog_path,
-            reader.bad_records,
-            reader.bad_bytes,
-        )
-    if reader.timestamps_backwards:
-        log.warning(
-            "%s: %d records went back in time (kept at the latest time)",
-            tlog_path,
-            reader.timestamps_backwards,
-        )
+    for path, one in zip(files, reader.readers, strict=True):
+        if one.bad_records:
+            log.warning(
+                "%s: %d bad records (%d bytes) skipped", path, one.bad_records, one.bad_bytes
+            )
+        if one.timestamps_backwards:
+            log.warning(
+                "%s: %d records went back in time (kept at the latest time)",
+                path,
+                one.timestamps_backwards,
+            )
     source = {
         "tlog": str(tlog_path),
-        "records": reader.records,
-        "bad_records": reader.bad_records,
-        "bad_bytes": reader.bad_bytes,
-        "unknown_messages": reader.unknown_messages,
-        "timestamps_backwards": reader.timestamps_backwards,
+        "files": [
+            {"path": str(p), "kind": kind_of(p), "records": r.records, "bad_records": r.bad_records}
+            for p, r in zip(files, reader.readers, strict=True)
+        ],
+        "track_sources": {str(v.sysid): reader.track_source(v.sysid) for v in state.by_sysid()},
+        "records": reader.total("records"),
+        "bad_records": reader.total("bad_records"),
+        "bad_bytes": reader.total("bad_bytes"),
+        "unknown_messages": reader.total("unknown_messages"),
+        "timestamps_backwards": reader.total("timestamps_backwards"),
         "ignored_components": state.ignored_components,
         "clock": state.clock,
         "speedup": state.speedup,
@@ -138,8 +144,8 @@ async def replay(tlog_path: Path, mission: Mission, options: ReplayOptions) -> R
     return ReplaySummary(
         tlog=tlog_path,
         vehicles=tuple(v.sysid for v in state.by_sysid()),
-        records=reader.records,
-        bad_records=reader.bad_records,
+        records=reader.total("records"),
+        bad_records=reader.total("bad_records"),
         covered=run.covered,
         n_hotspots=run.n_hotspots,
         survey_time_to_cover_all_s=run.survey_time_to_cover_all_s,

@@ -6,11 +6,11 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Iterable
 from typing import TYPE_CHECKING, Literal
 
 from bee_gcs.errors import InputError
-from bee_gcs.link.tlog import TlogReader
+from bee_gcs.link.tlog import TlogFrame
 from bee_gcs.link.transport import open_transport
 from bee_gcs.replay.reading import LogReplay
 
@@ -25,7 +25,12 @@ _YIELD_EVERY = 256  # frames between yields to the event loop when re-streaming 
 
 
 async def stream(
-    reader: TlogReader, state: LogReplay, *, speed: float, forward: str | None, mqtt: str | None
+    reader: Iterable[TlogFrame],
+    state: LogReplay,
+    *,
+    speed: float,
+    forward: str | None,
+    mqtt: str | None,
 ) -> None:
     """Feed the frames at `speed` times the pace they were logged, forwarding as we go."""
     bridge = None
