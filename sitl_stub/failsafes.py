@@ -49,7 +49,10 @@ def check(v: VehicleState, now_s: float) -> None:
     flying = v.armed and v.in_air
     # PX4 ignores a lost data link while it lands (failsafe.cpp: dll_loss_ignored_land).
     landing = v.mode.behaviour is Behaviour.LAND
-    lost = flying and v.gcs_seen and now_s - v.gcs_heartbeat_at_s > tun.gcs_timeout_s
+    # Silence as of its last read of its sockets, not across a catch-up after a stall
+    # of its own process (a loaded machine): the GCS's frames wait in them meanwhile.
+    heard_s = min(now_s, v.inputs_read_s)
+    lost = flying and v.gcs_seen and heard_s - v.gcs_heartbeat_at_s > tun.gcs_timeout_s
     if lost and not v.gcs_lost and not (landing and v.dialect.guided_needs_stream):
         v.gcs_lost = True
         if tun.gcs_action:
@@ -70,7 +73,7 @@ def check(v: VehicleState, now_s: float) -> None:
     if (
         v.mode.behaviour is Behaviour.GUIDED
         and v.dialect.guided_needs_stream
-        and now_s - v.setpoint_at_s > tun.offboard_loss_s
+        and heard_s - v.setpoint_at_s > tun.offboard_loss_s
         and tun.offboard_loss_action
     ):
         _failsafe_to(v, tun.offboard_loss_action, "offboard_lost", M.MAV_SEVERITY_CRITICAL)

@@ -343,6 +343,8 @@ class Fleet:
         vehicles = self.vehicles
         self._inject_due()  # faults from boot (e.g. --mavlink1) act on the first packet
         while True:
+            for v in vehicles:  # the loop's sleep below ran their sockets' callbacks
+                v.inputs_read_s = self.sim_s
             target = self._target_sim_s()
             if target - self.sim_s > max_backlog_s:
                 self.lag_events += 1

@@ -98,6 +98,9 @@ class VehicleState:
         self.pilot_return_mode: str | None = None  # the pilot hands back to this mode
         self.gcs_seen = False
         self.gcs_heartbeat_at_s = -math.inf
+        # Sim time its sockets were last read: what it could not hear while the process
+        # was descheduled (sim time caught up in a burst) is no silence of the GCS's.
+        self.inputs_read_s = 0.0
         self.gcs_lost = False
         self.battery_stage = 0  # 0 ok, 1 low handled, 2 critical handled
         self.fence_breached = False

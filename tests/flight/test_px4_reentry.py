@@ -110,3 +110,23 @@ async def test_a_pilots_position_a_while_after_our_stall_is_theirs(tmp_path: Pat
     assert any("POSCTL, not commanded by the GCS" in f for f in v1.failsafes), v1.failsafes
     assert truth[0]["mode"] == "POSCTL" and truth[0]["armed"], truth[0]
     assert outcome.covered == outcome.n_hotspots  # vehicle 2 covered the rest
+
+
+async def test_a_stall_of_the_stubs_own_process_is_no_loss_of_our_setpoints(
+    tmp_path: Path,
+) -> None:
+    """At 10x the stub's process descheduled for 1.5 s of sim time (a loaded machine)
+    and caught up after: our setpoints waited in its sockets, so its PX4 does not give
+    up OFFBOARD (COM_OF_LOSS_T 1 s) and nobody leaves the plan (under load two of three
+    once fell back to Hold with our stream unbroken)."""
+    mission = px4_as_it_comes()
+
+    async def stub_stalls(stub: Stub) -> None:
+        await wait_surveying(stub, 2)
+        await stub.fault(0, "stall", duration_s=1.5)
+
+    outcome, _ = await fly_with_stub(
+        mission, tmp_path, autopilot="px4", speedup=10.0, during=stub_stalls
+    )
+    assert outcome.covered == outcome.n_hotspots
+    assert all(v.role == "down" and not v.failsafes for v in outcome.vehicles), outcome.vehicles
