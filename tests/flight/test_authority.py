@@ -94,7 +94,11 @@ async def test_pilot_takes_one_vehicle_mid_survey(autopilot: str, tmp_path: Path
     # Their own GCS failsafes left off (at the defaults), so that its mode at the end is
     # the pilot's alone.
     mission = replace(mission, safety=replace(mission.safety, vehicle_params="ignore"))
-    outcome, truth = await fly_with_stub(mission, tmp_path, autopilot=autopilot, during=pilot)
+    # At 5x: at 10x a loaded GCS's 0.1 s hiccup is 0.95 s of mission time without a
+    # setpoint, and PX4 (COM_OF_LOSS_T 1 s, as it comes) fell back to Hold on its own.
+    outcome, truth = await fly_with_stub(
+        mission, tmp_path, autopilot=autopilot, during=pilot, speedup=5.0
+    )
     assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
     v2 = next(v for v in outcome.vehicles if v.sysid == 2)
     assert v2.role == "pilot", v2
