@@ -118,18 +118,33 @@ def draw_truth(mission: Mission, rng: np.random.Generator) -> Truth:
     )
 
 
+# Cells a truth file's own `x`, `y` may lie from its Point (float32-rounded WGS84 writers).
+_CELLS_AGREE = 0.01
+
+
 def truth_geojson(truth: Truth, mission: Mission) -> str:
     """The truth as a GeoJSON FeatureCollection of Points [lon, lat], each with its
-    `weight` and `estimate` (the listed hotspot it is, null for an unlisted one)."""
+    `weight`, `estimate` (the listed hotspot it is, null for an unlisted one) and its
+    cells `x`, `y` exactly: a search decides on edges finer than a WGS84 round trip."""
     lat, lon = cell_to_wgs84(mission, truth.xy)
     features = [
         {
             "type": "Feature",
-            "properties": {"weight": float(w), "estimate": None if e < 0 else int(e)},
+            "properties": {
+                "weight": float(w),
+                "estimate": None if e < 0 else int(e),
+                "x": float(x),
+                "y": float(y),
+            },
             "geometry": {"type": "Point", "coordinates": [float(b), float(a)]},
         }
-        for a, b, w, e in zip(
-            np.atleast_1d(lat), np.atleast_1d(lon), truth.weight, truth.estimate, strict=True
+        for a, b, w, e, (x, y) in zip(
+            np.atleast_1d(lat),
+            np.atleast_1d(lon),
+            truth.weight,
+            truth.estimate,
+            truth.xy.tolist(),
+            strict=True,
         )
     ]
     return json.dumps({"type": "FeatureCollection", "features": features}, indent=1) + "\n"
@@ -210,6 +225,15 @@ def _feature(
         )
     lon, lat = float(coords[0]), float(coords[1])
     point = np.asarray(wgs84_to_cell(mission, lat, lon), dtype=np.float64).reshape(2)
+    cells = [props.get("x"), props.get("y")]
+    if cells != [None, None]:
+        # Written by bee-gcs with the cells exact; they must be where the Point is.
+        if not _numbers(cells, 2):
+            return f"properties.x, y: cells as two numbers, or neither (got {cells!r})"
+        off = float(np.hypot(*(np.asarray(cells, dtype=np.float64) - point)))
+        if off > _CELLS_AGREE:
+            return f"properties.x, y: {off:.3g} cells from the Point's [lon, lat] (got {cells!r})"
+        point = np.asarray(cells, dtype=np.float64)
     return point, float(w), est_index
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from bee_gcs.cli import main
+from bee_gcs.errors import MissionError
 from bee_gcs.mission_file import load_mission
 from bee_gcs.truth import draw_truth, load_truth, truth_rng
 
@@ -64,3 +65,15 @@ def test_a_bad_out_is_refused_before_anything(
     assert capsys.readouterr().err == (
         f"bee-gcs: --out {tmp_path}: is a directory; a file name is wanted\n"
     )
+
+
+def test_cells_that_disagree_with_their_point_are_refused(tmp_path: Path) -> None:
+    mission = load_mission(SEARCH)
+    out = tmp_path / "truth.geojson"
+    assert main(["truth", str(SEARCH), "--seed", "3", "--out", str(out)]) == 0
+    text = out.read_text()
+    first_x = text.index('"x": ')
+    moved = text[:first_x] + '"x": 1e3, "was_x": ' + text[first_x + len('"x": ') :]
+    out.write_text(moved)
+    with pytest.raises(MissionError, match=r"features\[0\]: properties.x, y: .* cells from"):
+        load_truth(out, mission)
