@@ -30,6 +30,7 @@ link is lost may still be flying there.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -37,7 +38,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bee_gcs.area import Area
-from bee_gcs.mission import Mission
+from bee_gcs.detour import Detour
+from bee_gcs.mission import Mission, SearchArea
 from bee_gcs.optimiser.spatial import clip_grid, limit_step, nearest, pairs_within, unit
 
 FloatArray = NDArray[np.float64]
@@ -67,21 +69,27 @@ class FinalStage:
     grid_shape: tuple[int, int]
     min_separation: float
     area: Area | None = None  # the search area's polygon, None: the grid alone
+    detour: Detour | None = None  # the way round its holes and notches
 
     @classmethod
     def for_mission(cls, mission: Mission) -> FinalStage:
+        area, detour = (None, None) if mission.search_area is None else _detour_of(mission)
         return cls(
             max_step=float(mission.max_step),
             grid_shape=(mission.grid.size_x, mission.grid.size_y),
             min_separation=mission.safety.min_separation_m / mission.grid.cell_m,
-            area=None if mission.search_area is None else Area.for_mission(mission),
+            area=area,
+            detour=detour,
         )
 
     def __call__(self, desired: FloatArray, positions: FloatArray, active: BoolArray) -> FloatArray:
         if self.area is not None:
             # Desired points into the polygon first, so the field works on reachable points; a
-            # move that still leaves it (across a hole or a notch) stops where it would exit.
+            # goal behind a hole or a notch becomes the first leg of the way round it, and a
+            # move that still leaves the area stops where it would exit.
             desired = self.area.project(desired)
+            if self.detour is not None:
+                desired = self.detour.first_legs(positions, desired)
         out = finalise(
             desired,
             positions,
@@ -91,6 +99,21 @@ class FinalStage:
             min_separation=self.min_separation,
         )
         return out if self.area is None else self.area.clamp_moves(positions, out)
+
+
+def _detour_of(mission: Mission) -> tuple[Area, Detour]:
+    """The area and its visibility graph, built once per area: every planner of a mission (and
+    the nested ones of `abc-search`) makes its own final stage."""
+    grid_max = (float(mission.grid.size_x - 1), float(mission.grid.size_y - 1))
+    return _area_and_detour(grid_max, mission.search_area)
+
+
+@functools.lru_cache(maxsize=8)
+def _area_and_detour(
+    grid_max: tuple[float, float], polygon: SearchArea | None
+) -> tuple[Area, Detour]:
+    area = Area.of(grid_max, polygon)
+    return area, Detour.of(area)
 
 
 def finalise(

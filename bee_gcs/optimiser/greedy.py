@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.avoidance import FinalStage
-from bee_gcs.optimiser.spatial import limit_step, nearest
+from bee_gcs.optimiser.spatial import nearest
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -170,4 +170,4 @@ class GreedyPlanner:
         if spare.size:
             _, idx = nearest(positions[spare], coverage.hotspots_xy[open_rows])
             goals[spare] = coverage.hotspots_xy[open_rows[idx]]
-        return self._final(limit_step(goals, positions, self._final.max_step), positions, active)
+        return self._final(goals, positions, active)

@@ -11,7 +11,9 @@ is missed. When the set of active vehicles changes, the lanes not yet swept
 are split again among the active ones (a lane half swept by a lost vehicle is
 swept again in full). When every lane is swept and hotspots remain open
 (added since), the sweep starts over. The sweep ignores where the hotspots
-are: that is the point of the baseline.
+are: that is the point of the baseline. Inside a search area a lane is its
+stretches inside it (a lane across a no-fly zone is two), and the final
+stage flies the way round a hole between them (`bee_gcs.detour`).
 """
 
 from __future__ import annotations
@@ -27,7 +29,6 @@ from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission, SearchArea
 from bee_gcs.optimiser.avoidance import FinalStage
 from bee_gcs.optimiser.params import build_params, knob
-from bee_gcs.optimiser.spatial import limit_step
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -35,6 +36,8 @@ IntArray = NDArray[np.int64]
 
 NAME = "lawnmower"
 _REACHED = 1e-9
+# How far (cells) a lane stretch ends inside the search area's edge.
+_END_INSET = 0.5
 
 
 @dataclass(frozen=True)
@@ -59,24 +62,43 @@ def lane_ys(
     return ys
 
 
-def lane_extents(
+def lane_segments(
     lanes: FloatArray, area: SearchArea | None, x_end: float
-) -> tuple[FloatArray, FloatArray]:
-    """Each lane's first and last x inside the search area's exterior ([0, x_end] without one)."""
-    lo, hi = np.zeros(lanes.size), np.full(lanes.size, x_end)
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Each lane's stretches inside the search area, as (y, first x, last x) arrays.
+
+    A lane is cut where it crosses the exterior and every hole (even-odd), so a
+    lane across a no-fly zone is two stretches, each swept, the way between them
+    found by the final stage. Without an area a lane spans [0, x_end].
+    """
     if area is None:
-        return lo, hi
-    ring = np.asarray(area.exterior, dtype=np.float64)
-    a, b = ring, np.roll(ring, -1, axis=0)
-    for i, y in enumerate(lanes.tolist()):
-        cross = (a[:, 1] > y) != (b[:, 1] > y)
-        if not np.any(cross):
-            lo[i] = hi[i] = float(np.clip(ring[:, 0].mean(), 0.0, x_end))
+        return lanes.copy(), np.zeros(lanes.size), np.full(lanes.size, x_end)
+    rings = [np.asarray(r, dtype=np.float64) for r in (area.exterior, *area.holes)]
+    stretches: list[tuple[float, float, float]] = []
+    for y in lanes.tolist():
+        xs = np.sort(np.concatenate([_crossings(ring, y) for ring in rings]))
+        if xs.size < 2:
+            # A lane beyond the exterior's extent: a point of it, as before.
+            mid = float(np.clip(rings[0][:, 0].mean(), 0.0, x_end))
+            stretches.append((y, mid, mid))
             continue
-        ax, ay, bx, by = a[cross, 0], a[cross, 1], b[cross, 0], b[cross, 1]
-        xs = np.clip(ax + (y - ay) * (bx - ax) / (by - ay), 0.0, x_end)
-        lo[i], hi[i] = float(xs.min()), float(xs.max())
-    return lo, hi
+        for enter, leave in zip(xs[0:-1:2].tolist(), xs[1::2].tolist(), strict=True):
+            # Ends a little inside, not on an edge: a goal on an edge is a coin toss for the
+            # detour's sight lines, and the footprint reaches the edge from there anyway.
+            inset = min(_END_INSET, max(0.0, (leave - enter) / 2.0))
+            lo, hi = max(enter + inset, 0.0), min(leave - inset, x_end)
+            if hi > lo:
+                stretches.append((y, lo, hi))
+    table = np.asarray(stretches, dtype=np.float64).reshape(-1, 3)
+    return table[:, 0].copy(), table[:, 1].copy(), table[:, 2].copy()
+
+
+def _crossings(ring: FloatArray, y: float) -> FloatArray:
+    a, b = ring, np.roll(ring, -1, axis=0)
+    cross = (a[:, 1] > y) != (b[:, 1] > y)
+    ax, ay, bx, by = a[cross, 0], a[cross, 1], b[cross, 0], b[cross, 1]
+    xs: FloatArray = ax + (y - ay) * (bx - ax) / (by - ay)
+    return xs
 
 
 class LawnmowerPlanner:
@@ -91,12 +113,13 @@ class LawnmowerPlanner:
         if area is not None:
             ys = [p[1] for p in area.exterior]
             y_range = (max(0.0, min(ys)), min(float(mission.grid.size_y - 1), max(ys)))
-        self._lanes = lane_ys(
-            mission.grid.size_y, float(mission.cover_radius), params.overlap, y_range
-        )
         self._x_end = float(mission.grid.size_x - 1)
-        # Each lane's ends: the grid's edges, or where the lane meets the search area.
-        self._lo, self._hi = lane_extents(self._lanes, area, self._x_end)
+        # Each lane's stretches: the grid's width, or where the lane is inside the search area.
+        self._lanes, self._lo, self._hi = lane_segments(
+            lane_ys(mission.grid.size_y, float(mission.cover_radius), params.overlap, y_range),
+            area,
+            self._x_end,
+        )
         # With a search area: each vehicle's last position, to tell a lane blocked by it.
         self._stuck = None if area is None else np.full((mission.vehicles.count, 2), np.nan)
         self._done = np.zeros(self._lanes.size, dtype=np.bool_)
@@ -115,7 +138,7 @@ class LawnmowerPlanner:
 
     @property
     def lanes(self) -> FloatArray:
-        """Every lane's ordinate (cells)."""
+        """Every lane stretch's ordinate (cells); a lane cut by a hole appears once a stretch."""
         return self._lanes
 
     def worth(self, lanes: BoolArray) -> None:
@@ -187,9 +210,11 @@ class LawnmowerPlanner:
         goal[:, 0] = self._goal_x[on]
         goal[:, 1] = self._lanes[self._lane[on]]
         here = positions[on]
-        step = limit_step(goal, here, self._final.max_step)
         d = goal - here
         reached = np.hypot(d[:, 0], d[:, 1]) <= self._final.max_step + _REACHED
+        if self._final.detour is not None:
+            # Within a step but round a corner of a hole: this step ends at the corner.
+            reached &= np.all(self._final.detour.first_legs(here, goal) == goal, axis=1)
         if self._stuck is not None:
             if self._stuck.shape[0] < positions.shape[0]:
                 self._stuck = np.full((positions.shape[0], 2), np.nan)
@@ -210,7 +235,8 @@ class LawnmowerPlanner:
         self._done[self._lane[finishing]] = True
         self._lane[finishing] = -1
         pos_in = np.searchsorted(idx, on)
-        targets[pos_in] = step
+        # The goal itself, not a step toward it: behind a hole the final stage finds the way round.
+        targets[pos_in] = goal
         return targets
 
 

@@ -54,7 +54,6 @@ from bee_gcs.optimiser.avoidance import FinalStage
 from bee_gcs.optimiser.lawnmower import LawnmowerParams, LawnmowerPlanner
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
 from bee_gcs.optimiser.params import build_params, knob
-from bee_gcs.optimiser.spatial import limit_step
 from bee_gcs.search_state import ABANDON_BELOW, SearchState, detect_radius_m, is_uncertain
 
 FloatArray = NDArray[np.float64]
@@ -156,7 +155,7 @@ class SearchPlanner:
             self._recruit(np.flatnonzero(idle), positions, live, search)
         self._work(desired, positions, active, mass, search)
         self._scout(desired, positions, active, mass, coverage)
-        return self._final(limit_step(desired, positions, self._final.max_step), positions, active)
+        return self._final(desired, positions, active)
 
     # -- memory --------------------------------------------------------------------------
 
