@@ -42,7 +42,7 @@ from bee_gcs.link.identity import (
     SigningRejects,
     vehicle_ids,
 )
-from bee_gcs.link.tlog import TlogWriter
+from bee_gcs.link.tlog import TlogWriter, connection_tlog_path
 from bee_gcs.link.transport import Address, Transport
 from bee_gcs.link.vehicle import CommandParams, Peer, VehicleLink
 from bee_gcs.model import CONNECTION_ID_STRIDE, MissionClock
@@ -86,6 +86,9 @@ class Router:
         self.params = params
         self._clock = clock
         self._tlog = tlog
+        # One tlog per connection (tlog.connection_tlog_path): sysid 1 on two networks is
+        # two vehicles, and a tlog frame does not say which network it came over.
+        self._tlogs: dict[int, TlogWriter] = {}
         self.transports: list[Transport] = []
         self.forwards: list[Forward] = []  # other ground stations (link/forward.py)
         self.vehicles: dict[int, VehicleLink] = {}  # by vehicle id
@@ -143,6 +146,13 @@ class Router:
 
     async def run(self) -> None:
         """Keep transports alive and stream HEARTBEAT and setpoints until cancelled."""
+        try:
+            await self._run()
+        finally:
+            for tlog in self._tlogs.values():
+                tlog.close()
+
+    async def _run(self) -> None:
         async with asyncio.TaskGroup() as tg:
             for transport in self.transports:
                 tg.create_task(transport.run(), name=f"link.transport[{transport.url}]")
@@ -166,9 +176,11 @@ class Router:
                 streams=self._streams.setdefault(connection, {}),
             )
 
+            tlog = self._tlog_of(connection)
+
             def send(frame: bytes, port: Transport = port, address: Address = address) -> None:
-                if self._tlog is not None:
-                    self._tlog.write(frame)
+                if tlog is not None:
+                    tlog.write(frame)
                 port.send(frame, address)
 
             peer = Peer(
@@ -181,12 +193,24 @@ class Router:
             self._peers[key] = peer
         return peer
 
+    def _tlog_of(self, connection: int) -> TlogWriter | None:
+        """The first connection's frames go to the flight's tlog, each other's to its own."""
+        if self._tlog is None or connection == 0:
+            return self._tlog
+        tlog = self._tlogs.get(connection)
+        if tlog is None:
+            tlog = self._tlogs[connection] = TlogWriter(
+                connection_tlog_path(self._tlog.path, connection)
+            )
+        return tlog
+
     def _receive(self, port: Transport, address: Address, data: bytes) -> None:
         peer = self._peer(port, address)
         for frame in peer.codec.decode(data):
             if frame.kind is FrameKind.MESSAGE:
-                if self._tlog is not None:
-                    self._tlog.write(frame.raw)
+                tlog = self._tlog_of(peer.connection)
+                if tlog is not None:
+                    tlog.write(frame.raw)
                 if self.forwards and frame.sysid not in (0, self.params.gcs_sysid):
                     for forward in self.forwards:  # ours never go out as a vehicle's
                         forward.offer(frame.raw)

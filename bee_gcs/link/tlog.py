@@ -22,6 +22,19 @@ from bee_gcs.link import codec
 _TIMESTAMP = struct.Struct(">Q")
 
 
+def connection_tlog_path(path: Path, connection: int) -> Path:
+    """Where `fly` logs connection `connection` (from 0) of a flight logged at `path`: the
+    first in `path` itself, each other in its own file, e.g. flight.conn1.tlog."""
+    return path if connection == 0 else path.with_name(f"{path.stem}.conn{connection}{path.suffix}")
+
+
+def connection_of(path: Path) -> int:
+    """The connection a tlog holds, by its name (`connection_tlog_path`): 0 unless .connN."""
+    stem = path.stem
+    head, dot, tail = stem.rpartition(".conn")
+    return int(tail) if dot and head and tail.isdigit() else 0
+
+
 class TlogWriter:
     """Appends frames to a .tlog; flushes to the OS at least every `flush_interval_s`."""
 

@@ -21,7 +21,7 @@ from bee_gcs.mission import Mission
 from bee_gcs.replay.matching import mismatches
 from bee_gcs.replay.reading import WANTED, LogReplay
 from bee_gcs.replay.reporting import ReplaySummary, run_metrics, write_report
-from bee_gcs.replay.sources import LogSources, kind_of
+from bee_gcs.replay.sources import LogSources, kind_of, with_connections
 from bee_gcs.replay.streaming import stream, tell_events
 from bee_gcs.replay.timeline import Timeline
 from bee_gcs.truth import load_truth
@@ -53,7 +53,7 @@ async def replay(
     and with `strict` MissionMismatchError when the logs do not fit the mission
     (`matching`; otherwise those are warnings). Nothing is written then.
     """
-    files = (paths,) if isinstance(paths, Path) else tuple(paths)
+    files = with_connections((paths,) if isinstance(paths, Path) else tuple(paths))
     tlog_path = files[0]
     _check(options)
     for path in files:
@@ -61,7 +61,9 @@ async def replay(
     # A bad truth file is refused (MissionError, every problem at once) before the log is read.
     truth = None if options.truth is None else load_truth(options.truth, mission)
     streaming = options.speed is not None
-    reader = LogSources(files, wanted=None if options.forward else WANTED)
+    reader = LogSources(
+        files, wanted=None if options.forward else WANTED, gcs_sysid=mission.link.gcs_sysid
+    )
     state = LogReplay(mission, batch_ticks=1 if streaming else 256, truth=truth)
     timeline = Timeline(mission) if options.timeline else None
     if options.speed is not None:

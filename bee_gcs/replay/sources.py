@@ -18,9 +18,12 @@ from pathlib import Path
 from bee_gcs.errors import LogError
 from bee_gcs.link import codec
 from bee_gcs.link.onboard import ONBOARD_SUFFIXES, OnboardLogError, OnboardReader
-from bee_gcs.link.tlog import TlogFrame, TlogReader
+from bee_gcs.link.tlog import TlogFrame, TlogReader, connection_of
 
 _POSITION = codec.message_id("GLOBAL_POSITION_INT")
+# A vehicle of the N-th connection's tlog is sysid + N x 1000, as fly numbers the vehicles
+# of later connections (link.identity.vehicle_ids): sysid 1 on two networks is two vehicles.
+NETWORK_ID_STEP = 1000
 
 Reader = TlogReader | OnboardReader
 
@@ -31,11 +34,25 @@ def kind_of(path: Path) -> str:
     return suffix[1:] if suffix in ONBOARD_SUFFIXES else "tlog"
 
 
+def with_connections(paths: Sequence[Path]) -> tuple[Path, ...]:
+    """`paths` and, after each flight tlog, its other connections' tlogs not already given
+    (fly writes flight.conn1.tlog and on beside flight.tlog: link.tlog.connection_tlog_path)."""
+    given = set(paths)
+    out: list[Path] = []
+    for p in paths:
+        out.append(p)
+        if kind_of(p) == "tlog" and connection_of(p) == 0:
+            siblings = sorted(p.parent.glob(f"{p.stem}.conn*{p.suffix}"), key=connection_of)
+            out.extend(s for s in siblings if connection_of(s) > 0 and s not in given)
+    return tuple(out)
+
+
 class LogSources:
     """Every file's frames, merged by time; counters summed over the files."""
 
-    def __init__(self, paths: Sequence[Path], wanted: Sequence[int] | None) -> None:
+    def __init__(self, paths: Sequence[Path], wanted: Sequence[int] | None, gcs_sysid: int) -> None:
         self.paths = tuple(paths)
+        self._gcs_sysid = gcs_sysid
         self.readers: list[Reader] = [
             OnboardReader(p) if kind_of(p) != "tlog" else TlogReader(p, wanted=wanted)
             for p in self.paths
@@ -51,8 +68,13 @@ class LogSources:
     def _counted(self, path: Path, reader: Reader) -> Iterator[TlogFrame]:
         kind = kind_of(path)
         tracks = self.track_sources
+        step = NETWORK_ID_STEP * (connection_of(path) if kind == "tlog" else 0)
+        gcs = self._gcs_sysid
         try:
-            for fr in reader:
+            for frame in reader:
+                fr = frame
+                if step and fr.sysid != gcs:
+                    fr = fr._replace(sysid=fr.sysid + step)
                 if fr.msgid == _POSITION:
                     tracks.setdefault(fr.sysid, Counter())[kind] += 1
                 yield fr
