@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import replace
@@ -126,6 +127,9 @@ def _print_summary(mission: Mission, algorithm: str, doc: dict[str, object]) -> 
     runs = cast("list[dict[str, Any]]", doc["runs"])  # as simulate's summary_doc built it
     summary = cast("dict[str, Any]", doc["summary"])
     print(f"mission {mission.name}  algorithm {algorithm}  runs {len(runs)}")
+    if "placed_all" in summary and not any(run["n_hotspots"] for run in runs):
+        _print_pure_search(runs, summary)
+        return
     print(
         f"{'seed':>6} {'covered':>9} {'steps':>7} {'survey_s':>9} {'mission_s':>9} "
         f"{'path_m':>9} {'min_sep_m':>10}"
@@ -156,6 +160,29 @@ def _print_summary(mission: Mission, algorithm: str, doc: dict[str, object]) -> 
             f" {summary['placed_all']}/{len(runs)} runs, median"
             f" {'-' if median_place is None else f'{median_place:.1f} s'}"
         )
+
+
+def _print_pure_search(runs: list[dict[str, Any]], summary: dict[str, Any]) -> None:
+    """A search of nothing listed: no listed hotspot to cover, so the true ones placed and
+    the stopping rule (why each run ended, how sure it was that none remains), as fly's
+    closing line says."""
+    print(
+        f"{'seed':>6} {'placed':>9} {'stop':>10} {'residual_p':>11} {'path_m':>9} {'min_sep_m':>10}"
+    )
+    for run in runs:
+        sep = run["min_separation_m"]
+        print(
+            f"{run['seed']:>6} {run['placed']:>4}/{run['n_true']:<4} {run['stop_reason']:>10} "
+            f"{run['residual_p']:>11.4f} {sum(run['path_length_m']):>9.0f} "
+            f"{'-' if sep is None else f'{sep:.1f}':>10}"
+        )
+    reasons = Counter(str(run["stop_reason"]) for run in runs)
+    median_place = summary["median_time_to_place_all_s"]
+    print(
+        f"searching: every true hotspot placed in {summary['placed_all']}/{len(runs)} runs,"
+        f" median {'-' if median_place is None else f'{median_place:.1f} s'}; stopped: "
+        + ", ".join(f"{reason} {count}/{len(runs)}" for reason, count in sorted(reasons.items()))
+    )
 
 
 def _seconds(value: float | None, *, unit: str = "") -> str:

@@ -135,6 +135,23 @@ def test_summary_table_is_printed(capsys: pytest.CaptureFixture[str]) -> None:
     assert "paper-20-hotspots" in out and "completed 1/1" in out
 
 
+PURE_SEARCH_SUMMARY = """\
+mission pure-search  algorithm abc-search  runs 2
+  seed    placed       stop  residual_p    path_m  min_sep_m
+     0    4/4     confident      0.0096     12688       11.1
+     1    2/2     confident      0.0096     12688       11.1
+searching: every true hotspot placed in 2/2 runs, median 109.4 s; stopped: confident 2/2
+"""
+
+
+def test_a_pure_search_reports_true_hotspots_placed_and_the_stopping_rule(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # Nothing is listed, so there is nothing to "complete": not "completed 0/2".
+    assert main(["simulate", str(ROOT / "missions" / "pure-search.yaml"), "--runs", "2"]) == 0
+    assert capsys.readouterr().out == PURE_SEARCH_SUMMARY
+
+
 def _exact(path: Path) -> bool:
     """Estimates that are exact and real, seen on every pass: coverage is the whole task."""
     mission = load_mission(path)
