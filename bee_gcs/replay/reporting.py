@@ -263,13 +263,22 @@ def write_report(folder: Path, state: LogReplay, doc: dict[str, Any]) -> None:
     }
     tables: dict[str, tuple[tuple[str, ...], list[tuple[Any, ...]]]] = {
         "Vehicles": (
-            ("sysid", "autopilot", "flight time (s)", "samples", "modes", "failsafes"),
+            (
+                "sysid",
+                "autopilot",
+                "flight time (s)",
+                "samples",
+                "track from",
+                "modes",
+                "failsafes",
+            ),
             [
                 (
                     v["sysid"],
                     v["autopilot"],
                     v["flight_time_s"],
                     v["position_samples"],
+                    source.get("track_sources", {}).get(str(v["sysid"]), ""),
                     " > ".join(m["mode"] for m in v["mode_changes"]),
                     "; ".join(v["failsafes"]),
                 )

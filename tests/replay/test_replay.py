@@ -159,3 +159,18 @@ def test_index_never_references_a_missing_file(tmp_path: Path) -> None:
     assert missing == ["gone.png", "gone.csv"]
     assert re.findall(r'(?:src|href)="([^"]+)"', page) == ["there.png"]
     assert "&lt;b&gt;" in page and "t &lt;&amp;&gt;" in page
+
+
+async def test_the_report_says_where_each_track_came_from(
+    tmp_path: Path, hand_mission: Mission
+) -> None:
+    tlog = two_vehicle_flight(hand_mission).write(tmp_path / "hand.tlog")
+    folder = tmp_path / "report"
+    await replay(tlog, hand_mission, ReplayOptions(report_dir=folder))
+    source = json.loads((folder / "metrics.json").read_text())["runs"][0]["source"]
+    assert source["track_sources"] == {"1": "tlog 20", "2": "tlog 20"}
+    assert source["files"] == [
+        {"path": str(tlog), "kind": "tlog", "records": source["records"], "bad_records": 0}
+    ]
+    page = (folder / "index.html").read_text()
+    assert "track from" in page and page.count("tlog 20") == 2
