@@ -29,6 +29,7 @@ from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission, SearchArea
 from bee_gcs.optimiser.avoidance import FinalStage
 from bee_gcs.optimiser.params import build_params, knob
+from bee_gcs.search_state import detect_radius_m, is_uncertain
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -60,6 +61,18 @@ def lane_ys(
     count = max(1, math.ceil(extent / spacing)) if spacing > 0.0 else 1
     ys: FloatArray = (np.arange(count, dtype=np.float64) + 0.5) * (extent / count) + lo
     return ys
+
+
+def _lane_reach(mission: Mission, overlap: float) -> tuple[float, float]:
+    """(radius, overlap) for `lane_ys`: the cover radius, and while searching lanes no more
+    than 2 x detect radius - 1 apart as well, so the footprints cover the cells between lanes
+    wholly (a pass rules a cell out only then: search_state.cell_passes) and a sweep can
+    satisfy the stopping rule. An exact mission's lanes are as before."""
+    radius = float(mission.cover_radius)
+    if not is_uncertain(mission):
+        return radius, overlap
+    whole = max(0.5, detect_radius_m(mission) / mission.grid.cell_m - 0.5)
+    return (whole, 0.0) if whole < radius * (1.0 - overlap) else (radius, overlap)
 
 
 def lane_segments(
@@ -116,7 +129,7 @@ class LawnmowerPlanner:
         self._x_end = float(mission.grid.size_x - 1)
         # Each lane's stretches: the grid's width, or where the lane is inside the search area.
         self._lanes, self._lo, self._hi = lane_segments(
-            lane_ys(mission.grid.size_y, float(mission.cover_radius), params.overlap, y_range),
+            lane_ys(mission.grid.size_y, *_lane_reach(mission, params.overlap), y_range),
             area,
             self._x_end,
         )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -9,10 +11,14 @@ from hypothesis import strategies as st
 from bee_gcs import coverage as cov
 from bee_gcs.coverage import for_mission
 from bee_gcs.mission import Grid, Hotspot, Mission, Vehicles
+from bee_gcs.mission_file import load_mission
 from bee_gcs.optimiser import make_planner
 from bee_gcs.optimiser.abc import greedy_select, karaboga_candidates
 from bee_gcs.optimiser.lawnmower import lane_ys
 from bee_gcs.optimiser.pso import pso_update
+from bee_gcs.simulate import run_once
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def sphere(x: np.ndarray) -> np.ndarray:
@@ -145,3 +151,11 @@ def test_lawnmower_covers_everything_when_a_vehicle_is_lost_mid_sweep() -> None:
     state = fly(mission, "lawnmower", steps=3000, lost=2)
     assert state.all_covered
     assert np.all(state.covered_step[state.covered_by == 2] < 10)
+
+
+def test_a_lawnmower_sweep_satisfies_the_stopping_rule_of_a_pure_search() -> None:
+    # Lanes 2 x detect radius - 1 apart cover the cells between them wholly: one sweep at
+    # p_detect 0.8 leaves the residual below 1 - confidence (it used to end on its budget).
+    mission = load_mission(ROOT / "missions" / "pure-search.yaml")
+    run = run_once(mission, seed=0, algorithm="lawnmower")
+    assert run.stop_reason == "confident"
