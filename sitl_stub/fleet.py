@@ -103,12 +103,8 @@ class Fleet:
         self._wall0 = self._started_wall = time.monotonic()
         self._sim0 = 0.0
 
-    # ---- clock -----------------------------------------------------------------------
-
     def _target_sim_s(self) -> float:
         return self._sim0 + (time.monotonic() - self._wall0) * self.config.speedup
-
-    # ---- sockets ---------------------------------------------------------------------
 
     async def open(self) -> list[tuple[int, str]]:
         """Bind every vehicle's socket; returns (sysid, endpoint) per vehicle."""
@@ -244,8 +240,6 @@ class Fleet:
                 # One bad message never stops the vehicle.
                 log.exception("vehicle %d failed on %s", vehicle.sysid, msg.get_type())
 
-    # ---- run-time control ----------------------------------------------------------
-
     def query(self, sysid: int) -> dict[str, object]:
         return self.by_sysid[sysid].truth()
 
@@ -327,8 +321,6 @@ class Fleet:
             "lag_events": self.lag_events,
             "vehicles": len(self.vehicles),
         }
-
-    # ---- the loop --------------------------------------------------------------------
 
     async def run(self) -> None:
         """Step the world forever (cancel to stop)."""

@@ -63,7 +63,10 @@ class SpiralPlanner:
         live = (search.unfound >= ABANDON_BELOW) & ~search.est_resolved
         open_rows[estimates] = live[: estimates.size]
         open_rows[search.row_detection] = ~coverage.covered[search.row_detection]
-        self._claim[~active | ~open_rows[np.maximum(self._claim, 0)] | (self._claim < 0)] = -1
+        claimed = self._claim >= 0
+        still_open = np.zeros(n, dtype=np.bool_)
+        still_open[claimed] = open_rows[self._claim[claimed]]
+        self._claim[~active | ~still_open] = -1
         desired = positions.copy()
         step = self._final.max_step
         arm = SPACING * 2.0 * search.detect_radius / (2.0 * np.pi)

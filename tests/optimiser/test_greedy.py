@@ -75,3 +75,11 @@ def test_rejects_any_knob() -> None:
     with pytest.raises(ParamsError) as err:
         make_planner("greedy", load_mission(PAPER), np.random.default_rng(0), params={"k": 1.0})
     assert err.value.field == "algorithm.params.k"
+
+
+def test_a_pure_search_with_nothing_listed_holds_instead_of_raising() -> None:
+    """Nothing to fly to: greedy only spreads out of the shared launch point and holds."""
+    mission = load_mission(ROOT / "missions" / "pure-search.yaml")
+    run = run_once(mission, seed=0, algorithm="greedy", max_steps=20)
+    moved = np.linalg.norm(run.tracks_xy[-1] - run.tracks_xy[0], axis=1)
+    assert (moved < mission.max_step).all(), moved
