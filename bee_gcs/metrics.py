@@ -11,7 +11,7 @@ import math
 import statistics
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -153,6 +153,34 @@ def cover_all_phrase(survey_s: float | None, mission_s: float | None) -> str:
     if survey_s is None or mission_s is None:
         return "not all"
     return f"all in {survey_s:.1f} s of survey ({mission_s:.1f} s of mission)"
+
+
+class Counted(Protocol):
+    """A run's outcome as fly's closing line and replay's summary count it."""
+
+    @property
+    def search(self) -> SearchTally | None: ...
+    @property
+    def residual_p(self) -> float | None: ...
+    @property
+    def covered(self) -> int: ...
+    @property
+    def n_hotspots(self) -> int: ...
+    @property
+    def survey_time_to_cover_all_s(self) -> float | None: ...
+    @property
+    def mission_time_to_cover_all_s(self) -> float | None: ...
+
+
+def counted_phrase(run: Counted) -> str:
+    """What a run did, in the words fly's closing line and replay's summary both use: a
+    search by its tally (and what may remain), anything else by the hotspots covered."""
+    if run.search is not None:
+        said = run.search.phrase()
+        p = run.residual_p
+        return said if p is None else f"{said}; residual probability {p:.2f}"
+    cover = cover_all_phrase(run.survey_time_to_cover_all_s, run.mission_time_to_cover_all_s)
+    return f"covered {run.covered}/{run.n_hotspots} hotspots, {cover}"
 
 
 @dataclass(frozen=True)

@@ -114,15 +114,7 @@ class FlightOutcome:
                 f"{'time' if self.setpoint_pauses == 1 else 'times'} "
                 f"(up to {self.setpoint_gap_max_s:.1f} s)"
             )
-        if self.search is not None:
-            counted = self.search.phrase()
-            if self.residual_p is not None:
-                counted += f"; residual probability {self.residual_p:.2f}"
-        else:
-            cover = metrics.cover_all_phrase(
-                self.survey_time_to_cover_all_s, self.mission_time_to_cover_all_s
-            )
-            counted = f"covered {self.covered}/{self.n_hotspots} hotspots, {cover}"
+        counted = metrics.counted_phrase(self)
         return (
             f"{self.reason}: {counted}; "
             f"flight {self.duration_s:.0f} s (mission time); {down}/{len(self.vehicles)} "

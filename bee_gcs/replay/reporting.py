@@ -47,19 +47,9 @@ class ReplaySummary:
 
     def __str__(self) -> str:
         ids = ", ".join(str(v) for v in self.vehicles) or "none"
-        if self.search is not None:
-            counted = self.search.phrase()
-            if self.residual_p is not None:
-                counted += f"; residual probability {self.residual_p:.2f}"
-        else:
-            cover = metrics.cover_all_phrase(
-                self.survey_time_to_cover_all_s, self.mission_time_to_cover_all_s
-            )
-            counted = f"covered {self.covered}/{self.n_hotspots} hotspots, {cover}"
-            if self.truth is not None:
-                counted += (
-                    f"; truth: {self.truth[0]} found, {self.truth[1]} placed of {self.truth[2]}"
-                )
+        counted = metrics.counted_phrase(self)
+        if self.search is None and self.truth is not None:
+            counted += f"; truth: {self.truth[0]} found, {self.truth[1]} placed of {self.truth[2]}"
         return (
             f"{self.tlog.name}: {self.records} records ({self.bad_records} bad, skipped), "
             f"{self.duration_s:.1f} s; vehicles {ids}; {counted}"
