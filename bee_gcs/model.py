@@ -7,6 +7,8 @@ from dataclasses import dataclass, field, fields
 from enum import Enum
 from typing import Any, Literal
 
+from bee_gcs.errors import InternalError
+
 # A vehicle id: its sysid, + this for each earlier connection (in the mission's or --connect's
 # order) with a vehicle of that sysid: two networks' sysid 1 are vehicles 1 and 1001
 # (link.identity).
@@ -141,7 +143,8 @@ class VehicleState:
         __post_init__, so copying the fields is all that replace does.
         """
         if not changes.keys() <= _STATE_FIELDS:
-            raise TypeError(f"not VehicleState fields: {sorted(changes.keys() - _STATE_FIELDS)}")
+            unknown = sorted(changes.keys() - _STATE_FIELDS)
+            raise InternalError(f"bug: not VehicleState fields: {unknown}")
         new = object.__new__(VehicleState)
         new.__dict__.update(self.__dict__)
         new.__dict__.update(changes)

@@ -18,6 +18,7 @@ import numpy as np
 from bee_gcs import coverage as cov
 from bee_gcs import metrics, report
 from bee_gcs.drops import drop_fields
+from bee_gcs.errors import present
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import Role
 from bee_gcs.flight.vehicle_params import ParamChange
@@ -296,8 +297,7 @@ def write_outputs(f: Flight) -> FlightOutcome:
 
 def _drop_fields(f: Flight) -> dict[str, Any]:
     """runs[].sensors_placed, sorties, drops[], the times to place all (drops.py)."""
-    s = f.sorties
-    assert s is not None
+    s = present(f.sorties, "the flight's sorties")
     search = f.coverage.search
     if search is None:
         rows, to_place, truth_xy = f.coverage.hotspots_xy, f.coverage.n_hotspots, None

@@ -18,7 +18,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from bee_gcs.errors import InputError, MissionFailedError
+from bee_gcs.errors import InputError, MissionFailedError, present
 from bee_gcs.flight import actions, journal
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import Role, authority
@@ -102,8 +102,11 @@ def adopt(f: Flight) -> None:
         s = m.link.state
         if s.on_ground and not s.armed:
             m.role = Role.DOWN
-        elif s.mode == PLAN_MODE.get(m.link.autopilot) and s.lat_deg is not None:
-            assert s.lon_deg is not None
+        elif (
+            s.mode == PLAN_MODE.get(m.link.autopilot)
+            and s.lat_deg is not None
+            and s.lon_deg is not None
+        ):
             m.link.setpoint = GlobalSetpoint(s.lat_deg, s.lon_deg, f.mission.survey_altitude_m)
             m.armed_by_us, m.commanded_mode = True, s.mode
             m.role = Role.PLAN
@@ -124,8 +127,7 @@ def _where(s: VehicleState) -> str:
 async def take_back(f: Flight) -> str:
     """With --take-back, each vehicle on its own failsafe back into the plan; then the
     survey needs one vehicle in it."""
-    resumed = f.options.resume
-    assert resumed is not None
+    resumed = present(f.options.resume, "the --resume folder")
     for m in f.members:
         if m.role is Role.PLAN:
             await actions.change_speed(m, f.mission.cruise_speed_mps)

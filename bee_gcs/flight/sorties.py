@@ -24,7 +24,7 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs.drops import Drop
-from bee_gcs.errors import CommandError, LinkError, ReleaseFailedError
+from bee_gcs.errors import CommandError, LinkError, ReleaseFailedError, present
 from bee_gcs.flight import actions, phases
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import Role, commanded
@@ -166,8 +166,8 @@ def _battery_short(f: Flight, s: SortieState, m: Member, xy: np.ndarray) -> bool
 
 async def _drop(f: Flight, s: SortieState, m: Member, row: int) -> None:
     """Down over hotspot `row`, hold, release, back up; never raises a command's failure."""
-    mission, payload = f.mission, f.mission.vehicles.payload
-    assert payload is not None  # a DROP is only ordered with a payload
+    mission = f.mission
+    payload = present(mission.vehicles.payload, "the payload a DROP is ordered with")
     target = f.coverage.hotspots_xy[row]
     lat, lon = (float(v[0]) for v in cell_to_wgs84(mission, target.reshape(1, 2)))
     m.link.setpoint = GlobalSetpoint(lat, lon, payload.drop_altitude_m)

@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from pathlib import Path
 
+from bee_gcs.errors import present
 from bee_gcs.link import codec
 from bee_gcs.link.codec.dataflash import (
     DataflashError,
@@ -129,6 +130,6 @@ class OnboardReader:
         )  # fmt: skip
 
     def _frame(self, t_unix_s: float, msgid: int, name: str, **fields: object) -> TlogFrame:
-        assert self.sysid is not None
-        raw = codec.frame_bytes(self.sysid, codec.MAV_COMP_ID_AUTOPILOT1, name, **fields)
-        return TlogFrame(t_unix_s, self.sysid, codec.MAV_COMP_ID_AUTOPILOT1, msgid, raw[10:-2], raw)
+        sysid = present(self.sysid, "the log's sysid")
+        raw = codec.frame_bytes(sysid, codec.MAV_COMP_ID_AUTOPILOT1, name, **fields)
+        return TlogFrame(t_unix_s, sysid, codec.MAV_COMP_ID_AUTOPILOT1, msgid, raw[10:-2], raw)

@@ -7,6 +7,7 @@ from dataclasses import fields, replace
 
 import pytest
 
+from bee_gcs.errors import InternalError
 from bee_gcs.model import Autopilot, LandedState, VehicleState
 
 
@@ -24,5 +25,5 @@ def test_updated_is_replace() -> None:
 
 
 def test_updated_refuses_a_field_that_is_not_there() -> None:
-    with pytest.raises(TypeError, match="lattitude"):
+    with pytest.raises(InternalError, match="lattitude"):
         VehicleState(1).updated({"lattitude": 1.0})
