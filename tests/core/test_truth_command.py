@@ -32,11 +32,10 @@ def test_the_file_holds_the_truth_simulate_draws_for_the_seed(
     assert read.estimate.tolist() == drawn.estimate.tolist()
     # So simulate given the file is simulate drawing it, byte for byte.
     given, own = tmp_path / "given.json", tmp_path / "own.json"
-    assert (
-        main(["simulate", str(SEARCH), "--seed", "3", "--truth", str(out), "--json", str(given)])
-        == 0
-    )
-    assert main(["simulate", str(SEARCH), "--seed", "3", "--json", str(own)]) == 0
+    # Whatever the run achieves (at confidence 0.95 a search may stop with a hotspot
+    # left): the same run, the same exit.
+    code = main(["simulate", str(SEARCH), "--seed", "3", "--truth", str(out), "--json", str(given)])
+    assert main(["simulate", str(SEARCH), "--seed", "3", "--json", str(own)]) == code
     assert given.read_bytes() == own.read_bytes()
 
 
