@@ -24,11 +24,11 @@ def test_the_readme_closing_lines_are_what_fly_prints() -> None:
         reason="all hotspots covered",
         covered=20,
         n_hotspots=20,
-        duration_s=327.0,
+        duration_s=368.0,
         vehicles=(down,) * 5,
         out_dir=Path("flights/paper-20-hotspots-20261222T091500Z"),
-        survey_time_to_cover_all_s=150.9,
-        mission_time_to_cover_all_s=185.7,
+        survey_time_to_cover_all_s=157.4,
+        mission_time_to_cover_all_s=192.0,
     )
     # As cli._fly prints them.
     assert readme[at : at + 2] == [f"flight complete: {outcome}", f"outputs in {outcome.out_dir}"]
