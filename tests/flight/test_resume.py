@@ -58,6 +58,9 @@ _SLOW = {
 
 
 @pytest.mark.slow
+# Its own deadlines add up to 8 minutes; alone on a quiet machine it takes 83-150 s, past
+# the suite's 120 s default (it failed there once in the full suite).
+@pytest.mark.timeout(480)
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 async def test_resume_after_kill_9_places_every_hotspot_once(
     autopilot: str, tmp_path: Path
