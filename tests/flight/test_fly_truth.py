@@ -15,7 +15,8 @@ from bee_gcs.truth import draw_truth, truth_rng
 from sitl_stub.process import free_udp_port, open_stub
 from tests.flight.helpers import mission_for_tests, read_metrics
 
-pytestmark = pytest.mark.slow
+# Whole flights whose own deadlines pass the suite's 120 s default on a loaded machine.
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(480)]
 
 
 async def test_the_paper_mission_with_sigma_30_m_places_every_true_hotspot(tmp_path: Path) -> None:

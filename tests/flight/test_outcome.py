@@ -20,7 +20,8 @@ from tests.flight.helpers import read_metrics
 from tests.flight.test_fly import home_of
 from tests.flight.test_operator import start_gcs, wait_for_line
 
-pytestmark = pytest.mark.slow
+# Whole flights whose own deadlines pass the suite's 120 s default on a loaded machine.
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(480)]
 
 # The small mission with rough estimates: a search, cut short by its flight time limit.
 _SEARCH = """\

@@ -18,7 +18,8 @@ from bee_gcs.mission_file import load_mission
 from bee_gcs.replay import ReplayOptions, replay
 from sitl_stub.process import free_udp_port, open_stub
 
-pytestmark = pytest.mark.slow
+# Whole flights whose own deadlines pass the suite's 120 s default on a loaded machine.
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(480)]
 
 SPEEDUP = 5.0
 ROOT = Path(__file__).resolve().parents[2]
