@@ -104,6 +104,7 @@ class Member:
     telemetry_lag: lag.LagState = field(default_factory=lag.initial)
     lag_warned_s: float = 0.0
     idle_steps: int = 0  # planning steps spent at an unchanged setpoint without new coverage
+    closest_m: float = math.inf  # nearest it came to that setpoint since it was set
     flight_time_s: float = 0.0  # mission seconds armed
     covered_xy: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
     action: asyncio.Task[None] | None = None

@@ -9,6 +9,7 @@ step, and watches that the plan still advances.
 from __future__ import annotations
 
 import asyncio
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -32,6 +33,11 @@ _STILL_CELLS = 0.5
 # every vehicle in the plan stalled: the plan has stopped advancing and the survey ends.
 # Once all have reached their setpoints a step is planned every tick: seconds, not minutes.
 STALL_STEPS = 8
+# A vehicle that came this much (metres) closer to its setpoint than ever before since it
+# was set is still closing in, not stalled: the last metre to a drop point takes a
+# multirotor several ticks. A new minimum, not any decrease: a hover's GPS jitter is no
+# progress.
+_CLOSING_M = 0.25
 # The survey plans its vehicles this much (metres) further apart than the mission's
 # safe separation: a vehicle re-planned while it flies swings off the straight line to
 # its new setpoint while it turns (measured on the stub: up to about 4 m at 8 m/s), and
@@ -128,7 +134,9 @@ async def _survey(f: Flight, planner: Planner, tg: asyncio.TaskGroup) -> SurveyE
             next_plan_s = now_s + mission.step_period_s
             progressed = f.coverage.n_covered > covered_at_plan
             covered_at_plan = f.coverage.n_covered
-            stalled = _watch_progress(f, before, setpoints, reached, active, now_s, progressed)
+            stalled = _watch_progress(
+                f, positions, before, setpoints, reached, active, now_s, progressed
+            )
             # In a job of sorties the ones hovering may be waiting while others drop, fly
             # home or swap: the plan stopped only when none of that is under way.
             if stalled and not (f.sorties is not None and f.sorties.busy):
@@ -216,6 +224,7 @@ def _deconflict(f: Flight, rows: np.ndarray, planned: np.ndarray, active: np.nda
 
 def _watch_progress(
     f: Flight,
+    positions: np.ndarray,
     before: np.ndarray,
     after: np.ndarray,
     reached: np.ndarray,
@@ -225,9 +234,13 @@ def _watch_progress(
 ) -> str:
     """Count steps without progress per vehicle; the reason to end the survey, or ''."""
     still = np.linalg.norm(after - before, axis=1) < _STILL_CELLS
+    off_m = np.linalg.norm(positions - after, axis=1) * f.mission.grid.cell_m
     floor_m = cov.survey_floor_m(f.mission.survey_altitude_m)
     for m in f.members:
-        if progressed or not (active[m.index] and reached[m.index] and still[m.index]):
+        off = float(off_m[m.index]) if np.isfinite(off_m[m.index]) else math.inf
+        closing = still[m.index] and math.isfinite(m.closest_m) and off < m.closest_m - _CLOSING_M
+        m.closest_m = min(m.closest_m, off) if still[m.index] else off
+        if progressed or closing or not (active[m.index] and reached[m.index] and still[m.index]):
             m.idle_steps = 0
             continue
         m.idle_steps += 1

@@ -20,8 +20,9 @@ from bee_gcs.flight.survey import STALL_STEPS, _watch_progress
 from tests.flight.helpers import a_flight
 
 
-def steps(f: Flight, count: int, *, moving: int | None = None) -> str:
-    """`count` planning steps at unchanged setpoints (vehicle index `moving` moves)."""
+def steps(f: Flight, count: int, *, moving: int | None = None, closing_m: float = 0.0) -> str:
+    """`count` planning steps at unchanged setpoints (vehicle index `moving` moves); the
+    vehicles `closing_m` nearer their setpoints at each step."""
     n = len(f.members)
     here = np.zeros((n, 2))
     reason = ""
@@ -29,8 +30,10 @@ def steps(f: Flight, count: int, *, moving: int | None = None) -> str:
         there = here.copy()
         if moving is not None:
             there[moving] += 2.0 * (k + 1)
+        off_cells = max(0.0, 0.9 - k * closing_m / f.mission.grid.cell_m)
+        at = there + np.array([off_cells, 0.0])
         reason = _watch_progress(
-            f, here, there, np.ones(n, bool), np.ones(n, bool), float(k), progressed=False
+            f, at, here, there, np.ones(n, bool), np.ones(n, bool), float(k), progressed=False
         )
         here = there
     return reason
@@ -62,6 +65,15 @@ def test_new_coverage_resets_the_count(tmp_path: Path) -> None:
     n = len(f.members)
     still = np.zeros((n, 2))
     ones = np.ones(n, bool)
-    assert _watch_progress(f, still, still, ones, ones, 0.0, progressed=True) == ""
+    assert _watch_progress(f, still, still, still, ones, ones, 0.0, progressed=True) == ""
     assert all(m.idle_steps == 0 for m in f.members)
     assert steps(f, STALL_STEPS - 1) == ""
+
+
+def test_a_vehicle_closing_in_on_its_setpoint_is_not_stalled(tmp_path: Path) -> None:
+    # Within a cell of a drop point a multirotor creeps the last metres over several
+    # ticks: no new coverage, the same setpoint, yet no stall.
+    f = a_flight(tmp_path)
+    assert steps(f, 3 * STALL_STEPS, closing_m=0.3) == ""
+    # Once it is there and stays, it counts again.
+    assert steps(f, STALL_STEPS).startswith("the plan stopped advancing")

@@ -167,9 +167,15 @@ def test_operator_map_follows_the_flight_and_commands_it(tmp_path: Path) -> None
             start = {v["key"]: (v["lat"], v["lon"]) for v in vehicle_points()}
             page.find_element(By.ID, "cmd-resume").click()
             ack_of(page, "resume")
+            # The resumed ones fly on. Vehicle 2 may be sent home from its own launch point
+            # (the pause came as the survey began): its RTL climbs and lands in place.
             wait_until(
-                lambda: all((v["lat"], v["lon"]) != start[v["key"]] for v in vehicle_points()),
-                what="every vehicle to move",
+                lambda: all(
+                    (v["lat"], v["lon"]) != start[v["key"]]
+                    for v in vehicle_points()
+                    if v["key"] != "2"
+                ),
+                what="every vehicle still in the plan to move",
             )
             screenshot(page, "fly-commanded")
             wait_until(
