@@ -61,6 +61,7 @@ class SortieState:
     drops: list[Drop] = field(default_factory=list)
     failed_releases: int = 0
     reloaded: dict[int, asyncio.Event] = field(default_factory=dict)  # sysid -> the operator's
+    awaiting: set[int] = field(default_factory=set)  # sysids swapped, waiting for `reloaded`
 
     @classmethod
     def start(cls, f: Flight, planner: SortiePlanner) -> SortieState:
@@ -294,7 +295,11 @@ async def _turnaround(f: Flight, s: SortieState, m: Member) -> None:
                 "swapped: waiting for the operator's `reloaded`",
                 kind="sortie_changed",
             )
-            await event.wait()
+            s.awaiting.add(m.sysid)
+            try:
+                await event.wait()
+            finally:
+                s.awaiting.discard(m.sysid)
             event.clear()
         if m.role not in _DOWN_AS_ASKED:
             return

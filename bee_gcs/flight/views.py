@@ -78,6 +78,7 @@ def snapshot(f: Flight) -> SwarmSnapshot:
                 sortie=None
                 if f.sorties is None
                 else (int(f.sorties.sensors_left[m.index]), int(f.sorties.sortie[m.index])),
+                awaiting_reload=f.sorties is not None and m.sysid in f.sorties.awaiting,
             )
             for m in f.members
         ),

@@ -18,7 +18,7 @@ from bee_gcs.found import FoundState
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.metrics import search_tally
 from bee_gcs.mission import Mission
-from bee_gcs.mqtt.payloads import SwarmSnapshot, VehicleSnapshot
+from bee_gcs.mqtt.payloads import SwarmSnapshot, VehicleSnapshot, sortie_fields
 
 Json = dict[str, Any]
 _MAX_HEAT_SIDE = 128  # heat layers are downsampled to at most this many cells a side
@@ -58,6 +58,8 @@ def mission_doc(mission: Mission) -> Json:
         ],
         "search_area": _search_area(mission),
     }
+    if mission.vehicles.payload is not None:
+        doc["payload"] = {"sensors": mission.vehicles.payload.sensors}
     return doc
 
 
@@ -162,7 +164,7 @@ def _vehicle(v: VehicleSnapshot) -> Json:
         "link_pct": _round(v.link_pct, 0),
         "link_age_s": _round(v.age_s, 1),
         "setpoint": None if sp is None else [_round(sp.lat_deg, 7), _round(sp.lon_deg, 7)],
-        **({} if v.sortie is None else {"sensors_left": v.sensors_left, "sortie": v.sortie}),
+        **sortie_fields(v),
     }
 
 

@@ -91,6 +91,7 @@ class VehicleSnapshot:
     # A job of sorties (issue 20): sensors it still carries, and its sortie from 1.
     sensors_left: int | None = None
     sortie: int | None = None
+    awaiting_reload: bool = False  # swapped on the ground, waiting for the operator's `reloaded`
 
     @classmethod
     def of(
@@ -102,6 +103,7 @@ class VehicleSnapshot:
         now_s: float | None = None,
         setpoint: GlobalSetpoint | None = None,
         sortie: tuple[int, int] | None = None,
+        awaiting_reload: bool = False,
     ) -> VehicleSnapshot:
         """From a link's telemetry and the vehicle's grid position (nan or None: unknown)."""
         x: float | None = None
@@ -127,6 +129,7 @@ class VehicleSnapshot:
             setpoint=setpoint,
             sensors_left=None if sortie is None else sortie[0],
             sortie=None if sortie is None else sortie[1],
+            awaiting_reload=awaiting_reload,
         )
 
 
@@ -220,16 +223,20 @@ def state_payload(v: VehicleSnapshot, *, t_s: float, phase: str, wall_s: float) 
             "mode": v.mode,
             "armed": v.armed,
             "link_pct": _round(v.link_pct, 1),
-            **_sortie_fields(v),
+            **sortie_fields(v),
         }
     )
 
 
-def _sortie_fields(v: VehicleSnapshot) -> dict[str, int]:
-    """`sensors_left` and `sortie`, in a job of sorties only (otherwise absent)."""
+def sortie_fields(v: VehicleSnapshot) -> dict[str, int | bool]:
+    """`sensors_left`, `sortie` and `awaiting_reload`, in a job of sorties only (else absent)."""
     if v.sensors_left is None or v.sortie is None:
         return {}
-    return {"sensors_left": v.sensors_left, "sortie": v.sortie}
+    return {
+        "sensors_left": v.sensors_left,
+        "sortie": v.sortie,
+        "awaiting_reload": v.awaiting_reload,
+    }
 
 
 def coverage_payload(c: CoverageSnapshot, *, t_s: float, wall_s: float) -> bytes:

@@ -30,7 +30,7 @@ pytestmark = pytest.mark.slow
 
 @contextmanager
 def flying_with_map(
-    out_dir: Path, *, speedup: float
+    out_dir: Path, *, speedup: float, mission: Path = MISSION
 ) -> Iterator[tuple[str, subprocess.Popen[str]]]:
     """A real `bee-gcs fly --sitl` bound beyond loopback; yields the map's URL (no token)."""
     out_dir.mkdir(parents=True)
@@ -43,7 +43,7 @@ def flying_with_map(
                 "-m",
                 "bee_gcs",
                 "fly",
-                str(MISSION),
+                str(mission),
                 "--sitl",
                 "--speedup",
                 str(speedup),

@@ -39,18 +39,21 @@
     grid: L.layerGroup().addTo(map),
     estimates: L.layerGroup().addTo(map),
     hotspots: L.layerGroup().addTo(map),
+    drops: L.layerGroup().addTo(map),
     detections: L.layerGroup().addTo(map),
     trails: L.layerGroup().addTo(map),
     setpoints: L.layerGroup().addTo(map),
     vehicles: L.layerGroup().addTo(map),
     ids: L.layerGroup().addTo(map),
   };
+  state.layers = layers; // what the map draws: tests read it back
   let heatOverlay = null;
   let posteriorOverlay = null;
   const overlaysControl = L.control.layers(null, {
     "grid & area": layers.grid,
     "estimates": layers.estimates,
     "hotspots & sensors": layers.hotspots,
+    "drops": layers.drops,
     "detections": layers.detections,
     "trails": layers.trails,
     "setpoints": layers.setpoints,
@@ -117,19 +120,20 @@
     drawLegend(doc.estimates.some((e) => e.sigma_m > 0 || e.p_exists < 1));
   }
 
-  // What every mark on the map is; the search's own marks only where there is a search.
+  // What every mark on the map is; a search's or a payload's own marks only where there is one.
   const SYMBOLS = [
-    ["vehicle", "vehicle, pointing along its heading (colour: its role)", false],
-    ["id", "its sysid, beside it", false],
-    ["trail", "its trail (last 60 positions)", false],
-    ["setpoint", "dashed line to its current setpoint", false],
-    ["launch", "launch point", false],
-    ["open", "hotspot, no sensor yet", false],
-    ["placed", "hotspot, sensor placed", false],
-    ["estimate", "estimate and its 1-sigma circle", true],
-    ["detection", "detection (ring)", true],
-    ["coverage", "heat: coverage, entries per cell", false],
-    ["posterior", "heat: posterior, a listed hotspot still unfound here", true],
+    ["vehicle", "vehicle, pointing along its heading (colour: its role)", null],
+    ["id", "its sysid, beside it", null],
+    ["trail", "its trail (last 60 positions)", null],
+    ["setpoint", "dashed line to its current setpoint", null],
+    ["launch", "launch point", null],
+    ["open", "hotspot, no sensor yet", null],
+    ["placed", "hotspot, sensor placed", null],
+    ["drop", "sensor released here (the drop point)", "payload"],
+    ["estimate", "estimate and its 1-sigma circle", "search"],
+    ["detection", "detection (ring)", "search"],
+    ["coverage", "heat: coverage, entries per cell", null],
+    ["posterior", "heat: posterior, a listed hotspot still unfound here", "search"],
   ];
 
   function legendEntry(name, symbol, text) {
@@ -150,8 +154,9 @@
       legend.append(h);
     };
     heading("on the map");
-    for (const [name, text, searchOnly] of SYMBOLS) {
-      if (searchOnly && !searching) continue;
+    for (const [name, text, only] of SYMBOLS) {
+      if (only === "search" && !searching) continue;
+      if (only === "payload" && !(state.mission && state.mission.payload)) continue;
       const sym = document.createElement("span");
       sym.className = "sym sym-" + name;
       if (name === "id") sym.textContent = "3";
@@ -184,6 +189,7 @@
     }
     if (frame.hotspots) drawHotspots(frame.hotspots);
     if (frame.detections) drawDetections(frame.detections);
+    if (frame.drops) drawDrops(frame.drops);
     drawLayers(frame);
     state.frames += 1;
     const dt = performance.now() - t0;
@@ -347,6 +353,15 @@
     c[0].replaceChildren(sw, document.createTextNode(v.key));
     c[1].textContent = v.role;
     c[1].title = v.role;
+    if (v.sortie !== undefined) {
+      // A job of sorties: under the role, as "disarmed" goes under the mode.
+      const note = document.createElement("span");
+      note.className = "sortie";
+      note.textContent = `sortie ${v.sortie}, ${v.sensors_left} left`;
+      note.title = "this sortie (from 1) and the sensors the vehicle still carries";
+      c[1].append(note);
+    }
+    showReloaded(tr, v);
     // Disarmed goes on a line of its own: a long mode string grows the row, never the table.
     c[2].textContent = v.mode;
     c[2].title = v.mode + (v.armed ? ", armed" : ", disarmed");
@@ -360,6 +375,27 @@
     c[4].textContent = fmt(v.battery_pct, 0);
     c[5].textContent = fmt(v.link_pct, 0);
     c[6].textContent = fmt(v.link_age_s, 1);
+  }
+
+  // Only on a vehicle swapped and waiting for the crew (confirm_swap): the MQTT `reloaded`.
+  function showReloaded(tr, v) {
+    const actions = tr.querySelector("td.actions");
+    let b = actions.querySelector('button[data-command="reloaded"]');
+    if (!v.awaiting_reload) {
+      if (b) b.remove();
+      return;
+    }
+    if (b) return;
+    b = document.createElement("button");
+    b.textContent = "Reloaded";
+    b.dataset.command = "reloaded";
+    b.className = "reloaded";
+    b.title = "the crew has swapped its battery and reloaded its sensors: fly the next sortie";
+    b.addEventListener("click", (ev) => {
+      ev.stopPropagation();
+      sendCommand({ command: "reloaded", sysid: v.sysid, vehicle: v.key });
+    });
+    actions.append(b);
   }
 
   function selectVehicle(key) {
@@ -401,6 +437,20 @@
       }
       marker.addTo(layers.hotspots);
     });
+  }
+
+  // A drop is where the vehicle was at the release's ACK: beside its hotspot, not on it.
+  function drawDrops(drops) {
+    if (!changed("drops", drops)) return;
+    layers.drops.clearLayers();
+    for (const d of drops) {
+      // Leaflet positions the icon by its transform: the diamond is turned inside it.
+      const shape = document.createElement("span");
+      shape.className = "sym-drop";
+      L.marker([d.lat, d.lon], {
+        icon: L.divIcon({ className: "drop-marker", html: shape, iconSize: [11, 11] }), keyboard: false,
+      }).bindTooltip(`sensor released (hotspot ${d.row})`).addTo(layers.drops);
+    }
   }
 
   function drawDetections(detections) {
