@@ -74,6 +74,10 @@ class SeparationRecord:
     breaches: int = 0  # times a pair came inside the limit
     holds: int = 0  # times a vehicle of ours was held apart
     inside: set[tuple[int, int]] = field(default_factory=set)  # pairs inside it now
+    # Pairs whose launch points were closer than the limit (take-off, phases.py): inside it
+    # without a breach until first measured apart (spread.py spreads them), then as any.
+    crowded: set[tuple[int, int]] = field(default_factory=set)
+    launched_crowded: int = 0  # how many pairs that was at take-off
 
 
 @dataclass

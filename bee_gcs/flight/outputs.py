@@ -96,6 +96,8 @@ class FlightOutcome:
     separation_breaches: int = 0
     min_separation_m: float | None = None
     closest_pair: tuple[int, int] | None = None
+    # Pairs launched closer than the limit (inside it until spread apart: no breach).
+    crowded_launch_pairs: int = 0
 
     @property
     def goal_met(self) -> bool:
@@ -123,15 +125,26 @@ class FlightOutcome:
         )
 
     def _separation(self) -> str:
-        """Said only when it was broken: the line of a flight that kept apart is unchanged."""
-        if not self.separation_breaches or self.min_separation_m is None:
+        """Said only when it was broken or pads stood inside it: else the line is unchanged."""
+        if self.min_separation_m is None:
             return ""
+        n = self.crowded_launch_pairs
+        crowded = (
+            f"; {n} {'pair' if n == 1 else 'pairs'} launched inside the "
+            f"{self.separation_limit_m:g} m limit"
+            if n
+            else ""
+        )
+        if not self.separation_breaches:
+            if not crowded:
+                return ""
+            return f"{crowded} (closest {self.min_separation_m:.1f} m), none inside it once apart"
         times = "once" if self.separation_breaches == 1 else f"{self.separation_breaches} times"
         who = (
             "" if self.closest_pair is None else " (vehicles {} and {})".format(*self.closest_pair)
         )
         return (
-            f"; SEPARATION BROKEN {times}: closest {self.min_separation_m:.1f} m{who}, "
+            f"{crowded}; SEPARATION BROKEN {times}: closest {self.min_separation_m:.1f} m{who}, "
             f"limit {self.separation_limit_m:g} m"
         )
 
@@ -215,6 +228,7 @@ def outcome(f: Flight) -> FlightOutcome:
         separation_breaches=f.separation.breaches,
         min_separation_m=f.separation.min_m if math.isfinite(f.separation.min_m) else None,
         closest_pair=f.separation.pair,
+        crowded_launch_pairs=f.separation.launched_crowded,
     )
 
 
@@ -231,6 +245,7 @@ def write_outputs(f: Flight) -> FlightOutcome:
         "early_planning_steps": f.early_steps,
         "separation_breaches": f.separation.breaches,
         "separation_holds": f.separation.holds,
+        "crowded_launch_pairs": f.separation.launched_crowded,
         "vehicles": [v.to_json() for v in result.vehicles],
         "ignored_sysids": {str(k): v for k, v in f.router.ignored_sysids.items()},
         "signing_rejected": f.router.signing_rejected.counts(),

@@ -24,7 +24,7 @@ from bee_gcs.errors import (
     CommandTimeoutError,
     MissionFailedError,
 )
-from bee_gcs.flight import actions, audit, plans
+from bee_gcs.flight import actions, audit, plans, spread
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import OffboardLoss, Role, commanded, px4_offboard_loss
 from bee_gcs.flight.watch import tick_s, until
@@ -36,6 +36,7 @@ from bee_gcs.link.vehicle import (
     VehicleLink,
 )
 from bee_gcs.model import Autopilot, GlobalSetpoint, VehicleState
+from bee_gcs.optimiser.spatial import close_pairs
 
 log = logging.getLogger(__name__)
 
@@ -157,27 +158,39 @@ def not_ready(f: Flight, s: VehicleState) -> list[str]:
 
 
 async def takeoff(f: Flight) -> str:
-    """Every vehicle still ours climbs to the survey altitude, all at once."""
+    """Every vehicle still ours climbs to the survey altitude, all at once; vehicles
+    launched closer than the separation then spread apart (spread.py)."""
     _check_launch_spacing(f)
     async with asyncio.TaskGroup() as tg:
         for m in f.members:
             if m.role is Role.GROUND:
                 m.own(tg.create_task(launch(f, m), name=f"vehicle[{m.sysid}].takeoff"))
+    await spread.spread(f)
     return "airborne"
 
 
 def _check_launch_spacing(f: Flight) -> None:
-    xy = f.positions()
-    d_m = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=2) * f.mission.grid.cell_m
-    np.fill_diagonal(d_m, np.inf)
-    if d_m.size and d_m.min() < f.mission.safety.min_separation_m:
-        i, j = np.unravel_index(int(np.argmin(d_m)), d_m.shape)
+    """The pairs standing closer than the separation: the watchdog's `crowded` pairs."""
+    limit_m = f.mission.safety.min_separation_m
+    xy_m = f.positions() * f.mission.grid.cell_m
+    seen = np.flatnonzero(np.all(np.isfinite(xy_m), axis=1))
+    pairs, gaps_m = close_pairs(xy_m[seen], limit_m)
+    crowded = {
+        (min(a, b), max(a, b))
+        for a, b in ((f.members[seen[i]].sysid, f.members[seen[j]].sysid) for i, j in pairs)
+    }
+    f.separation.crowded = crowded
+    f.separation.launched_crowded = len(crowded)
+    if crowded:
+        k = int(np.argmin(gaps_m))
         log.warning(
-            "vehicles %d and %d stand %.1f m apart (< %g m): they climb straight up",
-            f.members[i].sysid,
-            f.members[j].sysid,
-            d_m[i, j],
-            f.mission.safety.min_separation_m,
+            "%d pair(s) stand closer than %g m (vehicles %d and %d: %.1f m): they climb "
+            "straight up and spread apart at the survey altitude before the survey",
+            len(crowded),
+            limit_m,
+            f.members[seen[pairs[k, 0]]].sysid,
+            f.members[seen[pairs[k, 1]]].sysid,
+            gaps_m[k],
         )
 
 

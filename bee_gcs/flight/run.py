@@ -44,8 +44,9 @@ from bee_gcs.flight.context import Flight, FlyOptions
 from bee_gcs.flight.failsafes import Authority
 from bee_gcs.flight.operator import MapInbox, serve
 from bee_gcs.flight.outputs import FlightOutcome
+from bee_gcs.flight.separation import planning_mission
 from bee_gcs.flight.sitl import SITL_URL, open_sitl
-from bee_gcs.flight.survey import planning_mission, survey
+from bee_gcs.flight.survey import survey
 from bee_gcs.flight.watch import watch
 from bee_gcs.link import codec as mav
 from bee_gcs.link.router import Router, RouterParams

@@ -17,17 +17,26 @@ their telemetry, in every phase from the first take-off to the last landing:
   Vehicles taking off or going home are watched and reported, not acted on:
   they climb straight up from launch points checked before take-off, and come
   home in the autopilot's own RTL.
+- a pair whose launch points stood inside the limit (`crowded`, found at take-off)
+  is no breach until it is first measured the limit apart, and is held only when it
+  closes in: held where it is it would never get apart (spread.py spreads it). From
+  its first moment apart it is any pair.
+
+`planning_mission` is the separation the survey and the spread plan with: the limit
+plus `TRACKING_ALLOWANCE_M`.
 """
 
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 
 import numpy as np
 
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import Role
 from bee_gcs.geo import cell_to_wgs84, wgs84_to_cell
+from bee_gcs.mission import Mission
 from bee_gcs.model import GlobalSetpoint
 from bee_gcs.optimiser.deconflict import closing_pairs, escape_points
 from bee_gcs.optimiser.spatial import close_pairs, closest_pair
@@ -43,18 +52,36 @@ _APART = 1.25
 _RESUME = 1.1
 # Positions are carried forward on their velocities by at most this (mission seconds).
 _CARRY_S = 1.0
+# A crowded pair is closing in when it is on course to come this much (metres) closer
+# within HORIZON_S: a hover's drift is not.
+_CLOSING_M = 0.5
+
+
+# The survey plans its vehicles this much (metres) further apart than the mission's
+# safe separation: a vehicle re-planned while it flies swings off the straight line to
+# its new setpoint while it turns (measured on the stub: up to about 4 m at 8 m/s), and
+# the position the plan starts from is a telemetry period old.
+TRACKING_ALLOWANCE_M = 5.0
+
+
+def planning_mission(mission: Mission) -> Mission:
+    """The mission as the survey's planner sees it: the separation with the allowance."""
+    safety = replace(
+        mission.safety, min_separation_m=mission.safety.min_separation_m + TRACKING_ALLOWANCE_M
+    )
+    return replace(mission, safety=safety)
 
 
 def check(f: Flight, now_s: float) -> None:
     """One tick of the watchdog (watch.py calls it on every clock tick)."""
     limit_m = f.mission.safety.min_separation_m
-    up = [m for m in f.members if _airborne(m)]
+    up = [m for m in f.members if airborne(m)]
     rec = f.separation
     if len(up) < 2:
         _resume(f, up, np.zeros((0, 2), dtype=np.int64), now_s)
         rec.inside.clear()
         return
-    xyz, velocity = _local(f, up, now_s)
+    xyz, velocity = local(f, up, now_s)
     # Only the pairs near enough to matter, from a spatial index: a distance matrix of
     # every pair cost 43 ms a tick at 1,000 vehicles (issue 24).
     a, b, nearest_m = closest_pair(xyz)
@@ -62,15 +89,21 @@ def check(f: Flight, now_s: float) -> None:
         rec.min_m = nearest_m
         rec.pair = (min(up[a].sysid, up[b].sysid), max(up[a].sysid, up[b].sysid))
     near, near_m = close_pairs(xyz, _RESUME * limit_m)
-    pairs, _, _ = closing_pairs(xyz, velocity, limit_m, HORIZON_S)
+    pairs, now_m, closest_m = closing_pairs(xyz, velocity, limit_m, HORIZON_S)
     inside = near_m < limit_m
-    _report(f, up, near[inside], near_m[inside], limit_m, now_s)
+    _spread_apart(f, up, near[inside])
+    # A crowded pair (launched inside the limit) is no breach, and is held only when it
+    # closes in: held, it would stay too close; spread.py moves it apart.
+    crowded = _crowded(f, up, near)
+    _report(f, up, near[inside & ~crowded], near_m[inside & ~crowded], limit_m, now_s)
+    pairs = pairs[~_crowded(f, up, pairs) | (closest_m < now_m - _CLOSING_M)]
+    near = near[~crowded]
     _hold(f, up, xyz, pairs, limit_m, now_s)
     # A held vehicle stays held while closing on anyone or closer than _RESUME limits.
     _resume(f, up, np.concatenate([pairs, near]), now_s)
 
 
-def _airborne(m: Member) -> bool:
+def airborne(m: Member) -> bool:
     s = m.link.state
     return (
         not s.on_ground
@@ -80,7 +113,7 @@ def _airborne(m: Member) -> bool:
     )
 
 
-def _local(f: Flight, up: list[Member], now_s: float) -> tuple[np.ndarray, np.ndarray]:
+def local(f: Flight, up: list[Member], now_s: float) -> tuple[np.ndarray, np.ndarray]:
     """East, north, up metres (the mission's grid, heights above home) and velocities.
 
     Each position is carried forward on its velocity to `now_s` (up to `_CARRY_S`): the
@@ -97,6 +130,34 @@ def _local(f: Flight, up: list[Member], now_s: float) -> tuple[np.ndarray, np.nd
     age_s = np.array([0.0 if s.position_t_s is None else now_s - s.position_t_s for s in states])
     carried = velocity * np.clip(age_s, 0.0, _CARRY_S)[:, None]
     return np.column_stack([xy, z]) + carried, velocity
+
+
+def _crowded(f: Flight, up: list[Member], pairs: np.ndarray) -> np.ndarray:
+    """Which rows of `pairs` (indices into `up`) are crowded pairs."""
+    crowded = f.separation.crowded
+    if not crowded:
+        return np.zeros(pairs.shape[0], dtype=np.bool_)
+    return np.array(
+        [_pair(up, i, j) in crowded for i, j in pairs.tolist()], dtype=np.bool_
+    ).reshape(pairs.shape[0])
+
+
+def _pair(up: list[Member], i: int, j: int) -> tuple[int, int]:
+    a, b = up[i].sysid, up[j].sysid
+    return (a, b) if a < b else (b, a)
+
+
+def _spread_apart(f: Flight, up: list[Member], inside: np.ndarray) -> None:
+    """Crowded pairs both airborne and not `inside` the limit are apart: any pair from now."""
+    crowded = f.separation.crowded
+    if not crowded:
+        return
+    airborne_ids = {m.sysid for m in up}
+    still = {_pair(up, i, j) for i, j in inside.tolist()}
+    apart = {p for p in crowded if p[0] in airborne_ids and p[1] in airborne_ids} - still
+    for pair in sorted(apart):
+        log.info("vehicles %d and %d apart, launched inside the limit", *pair)
+    crowded -= apart
 
 
 def _report(

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -19,8 +19,8 @@ from bee_gcs import found, metrics
 from bee_gcs.flight import detections, sorties
 from bee_gcs.flight.context import Flight
 from bee_gcs.flight.failsafes import BATTERY_NOTE, Role
+from bee_gcs.flight.separation import planning_mission
 from bee_gcs.geo import cell_to_wgs84
-from bee_gcs.mission import Mission
 from bee_gcs.model import GlobalSetpoint
 from bee_gcs.optimiser import Planner, SortiePlanner
 from bee_gcs.optimiser.deconflict import deconflict
@@ -38,19 +38,6 @@ STALL_STEPS = 8
 # multirotor several ticks. A new minimum, not any decrease: a hover's GPS jitter is no
 # progress.
 _CLOSING_M = 0.25
-# The survey plans its vehicles this much (metres) further apart than the mission's
-# safe separation: a vehicle re-planned while it flies swings off the straight line to
-# its new setpoint while it turns (measured on the stub: up to about 4 m at 8 m/s), and
-# the position the plan starts from is a telemetry period old.
-TRACKING_ALLOWANCE_M = 5.0
-
-
-def planning_mission(mission: Mission) -> Mission:
-    """The mission as the survey's planner sees it: the separation with the allowance."""
-    safety = replace(
-        mission.safety, min_separation_m=mission.safety.min_separation_m + TRACKING_ALLOWANCE_M
-    )
-    return replace(mission, safety=safety)
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,9 @@ False) are fixed points at their positions.
 Pure numpy on points of any dimension (cells, metres, with or without height):
 the same functions serve the survey's moves and any other set of straight
 moves (a return to separate landing spots).
+
+`spread_points` is where vehicles launched closer than the separation go first:
+each pair pushed apart until none is closer (its moves are deconflicted as any).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from bee_gcs.optimiser.spatial import pairs_within
+from bee_gcs.optimiser.spatial import close_pairs, pairs_within
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -41,6 +44,10 @@ _GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
 # pass within a few per cent less of each other's *starting* points, which the
 # timing-free distance counts although they never are there at the same time.
 SLACK = 0.05
+# spread_points pushes a pair this much further apart than asked, so that pushes shared
+# along a row (each vehicle between two others) end beyond the distance, not just short.
+_OVERSHOOT = 1.02
+_SPREAD_ROUNDS = 200
 
 
 def segment_distances(a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: FloatArray) -> FloatArray:
@@ -217,4 +224,20 @@ def escape_points(
             out[a] += away * short * share
         if movable[b]:
             out[b] -= away * short * share
+    return out
+
+
+def spread_points(xy: FloatArray, movable: BoolArray, distance: float) -> FloatArray:
+    """Points near `xy` with every pair at least `distance` apart: each pair closer is
+    pushed apart (`escape_points`), round after round, until none is; rows not `movable`
+    stay. Where that cannot be (two fixed points too close) the movable ones still leave.
+    """
+    out = np.asarray(xy, dtype=np.float64).copy()
+    movable = np.asarray(movable, dtype=np.bool_)
+    for _ in range(_SPREAD_ROUNDS):
+        pairs, _ = close_pairs(out, distance)
+        pairs = pairs[movable[pairs].any(axis=1)]
+        if pairs.shape[0] == 0:
+            break
+        out = escape_points(out, pairs, movable, _OVERSHOOT * distance)
     return out

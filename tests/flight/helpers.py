@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 from collections.abc import Awaitable, Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, TypeVar
+
+import numpy as np
 
 from bee_gcs.flight.context import Flight, FlyOptions, Member
 from bee_gcs.flight.failsafes import Role
@@ -117,9 +120,29 @@ def closest_approach_m(
     the other, so two vehicles passing between their samples are not missed.
     `until_home`: only until the first vehicle says it is going home (take-off and survey).
     """
-    import math
+    best, pair = math.inf, (0, 0)
+    for ab, _, d in pair_distances(path, airborne_m=airborne_m, until_home=until_home):
+        if d.size and float(d.min()) < best:
+            best, pair = float(d.min()), ab
+    return best, pair
 
-    import numpy as np
+
+def closest_once_apart_m(
+    path: Path, limit_m: float, *, airborne_m: float = 1.0
+) -> dict[tuple[int, int], float]:
+    """Each pair's smallest 3D distance from the first moment it was `limit_m` apart, both
+    airborne, until the first vehicle goes home (nan: never that far apart), from a tlog."""
+    closest = {}
+    for ab, _, d in pair_distances(path, airborne_m=airborne_m, until_home=True):
+        apart = np.flatnonzero(d >= limit_m)
+        closest[ab] = float(d[apart[0] :].min()) if apart.size else math.nan
+    return closest
+
+
+def pair_distances(
+    path: Path, *, airborne_m: float = 1.0, until_home: bool = False
+) -> list[tuple[tuple[int, int], np.ndarray, np.ndarray]]:
+    """Every pair's (sysids, times, 3D distances) while both are airborne, in time order."""
     from pymavlink import mavutil
 
     raw: dict[int, list[tuple[float, float, float, float]]] = {}
@@ -154,20 +177,15 @@ def closest_approach_m(
         )
         for sysid, t in tracks.items()
     }
-    best, pair = math.inf, (0, 0)
+    out = []
     ids = sorted(local)
     for k, a in enumerate(ids):
         for b in ids[k + 1 :]:
             (ta, pa), (tb, pb) = local[a], local[b]
             lo, hi = max(ta[0], tb[0]), min(ta[-1], tb[-1])
             t = np.union1d(ta[(ta >= lo) & (ta <= hi)], tb[(tb >= lo) & (tb <= hi)])
-            if t.size == 0:
-                continue
             xa = np.column_stack([np.interp(t, ta, pa[:, c]) for c in range(3)])
             xb = np.column_stack([np.interp(t, tb, pb[:, c]) for c in range(3)])
             up = (xa[:, 2] > airborne_m) & (xb[:, 2] > airborne_m)
-            if up.any():
-                d = float(np.linalg.norm(xa[up] - xb[up], axis=1).min())
-                if d < best:
-                    best, pair = d, (a, b)
-    return best, pair
+            out.append(((a, b), t[up], np.linalg.norm(xa[up] - xb[up], axis=1)))
+    return out

@@ -4,6 +4,7 @@ of our hands is never commanded, ours holds away from it; clear again, back in t
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -115,3 +116,33 @@ def test_a_vehicle_out_of_our_hands_is_never_commanded_ours_moves_away(tmp_path:
     ours.role = "pilot"
     separation.check(f, 10.1)
     assert ours.separation_hold is None
+
+
+def test_a_pair_launched_inside_the_limit_is_no_breach_until_it_was_apart(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # Launch pads 2 m apart (phases.takeoff found them): not a breach, and not held where
+    # it is (held, it would never get apart): spread.py moves it apart.
+    f, events = watched(tmp_path, 2)
+    a, b = f.members
+    f.separation.crowded = {(1, 2)}
+    fly_at(f, a, 100.0, 100.0)
+    fly_at(f, b, 102.0, 100.0)
+    separation.check(f, 10.0)
+    assert f.separation.breaches == 0 and f.separation.holds == 0
+    assert a.separation_hold is None and b.separation_hold is None
+    assert f.separation.min_m == pytest.approx(2.0, abs=0.01)  # measured all the same
+    # Closing in on each other: held apart as any pair.
+    fly_at(f, b, 102.0, 100.0, v_east=-1.0)
+    separation.check(f, 10.1)
+    assert f.separation.breaches == 0 and f.separation.holds == 2
+    # Apart once: from then on any pair, and coming inside again is a breach.
+    fly_at(f, a, 90.0, 100.0)
+    fly_at(f, b, 110.0, 100.0)
+    with caplog.at_level(logging.INFO):
+        separation.check(f, 12.0)
+    assert f.separation.crowded == set()
+    assert "vehicles 1 and 2 apart, launched inside the limit" in caplog.text
+    fly_at(f, b, 93.0, 100.0)
+    separation.check(f, 13.0)
+    assert f.separation.breaches == 1 and "separation_breach" in events.kinds(1)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -15,7 +17,9 @@ from bee_gcs.optimiser.deconflict import (
     deconflict,
     escape_points,
     segment_distances,
+    spread_points,
 )
+from bee_gcs.optimiser.spatial import close_pairs
 
 coordinate = st.floats(-20.0, 20.0, allow_nan=False)
 
@@ -153,3 +157,59 @@ def test_escape_points_push_a_pair_apart_and_a_fixed_vehicle_stays() -> None:
     assert out[0].tolist() == [-2.0, 0.0] and out[1].tolist() == [4.0, 0.0]
     assert np.array_equal(out[3], xy[3])  # not ours: never moved
     assert np.linalg.norm(out[2] - out[3]) == pytest.approx(6.0)
+
+
+def spread_in_waves(
+    pads: np.ndarray, movable: np.ndarray, sep: float, waves: int = 20
+) -> list[np.ndarray]:
+    """Every wave of moves the spread before the survey flies (flight/spread.py): from
+    where the vehicles are to their spread points, deconflicted; the positions after each."""
+    at = [pads]
+    for _ in range(waves):
+        here = at[-1]
+        if close_pairs(here, sep)[0].shape[0] == 0:
+            break
+        moves = deconflict(here, spread_points(here, movable, 1.25 * sep), movable, sep)
+        # Each wave is clear as any move is: a pair already too close only moves apart.
+        assert conflicts(here, moves, sep)[0].shape[0] == 0
+        at.append(moves)
+    return at
+
+
+@pytest.mark.parametrize("n", [2, 3, 5, 8])
+def test_pads_closer_than_the_separation_spread_apart_in_clear_waves(n: int) -> None:
+    # A team's launch pads 2 m apart in a row, the separation 5 m: held, every pair would
+    # stay too close (the survey stalled); spread, each pair only moves apart.
+    pads = np.column_stack([np.arange(n) * 2.0, np.zeros(n)])
+    movable = np.ones(n, dtype=np.bool_)
+    at = spread_in_waves(pads, movable, 5.0)
+    assert close_pairs(at[-1], 5.0)[0].shape[0] == 0, f"still too close after {len(at) - 1} waves"
+    assert len(at) - 1 <= n  # the outer ones first, then the next ones in
+    start = np.linalg.norm(pads[:, None] - pads[None], axis=2)
+    for before, after in itertools.pairwise(at):
+        i, j = np.triu_indices(n, 1)
+        gap = segment_distances(before[i], after[i], before[j], after[j])
+        assert (gap >= start[i, j] - SLACK * 5.0 - 1e-9).all()
+
+
+def test_a_vehicle_not_ours_beside_the_pads_stays_and_ours_spread_away_from_it() -> None:
+    pads = np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0]])
+    movable = np.array([True, False, True])  # the middle one is a pilot's
+    at = spread_in_waves(pads, movable, 5.0)
+    assert np.array_equal(at[-1][1], pads[1])
+    assert close_pairs(at[-1], 5.0)[0].shape[0] == 0
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(2, 12), st.integers(0, 2**32 - 1))
+def test_spread_points_leave_every_pair_apart_and_fixed_points_where_they_are(
+    n: int, seed: int
+) -> None:
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(0.0, 6.0, (n, 2))
+    movable = rng.random(n) < 0.8
+    movable[0] = True
+    out = spread_points(xy, movable, 5.0)
+    assert np.array_equal(out[~movable], xy[~movable])
+    pairs, _ = close_pairs(out, 5.0)
+    assert not movable[pairs].any(axis=1).any()  # only two fixed points may stay close
