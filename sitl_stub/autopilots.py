@@ -6,6 +6,7 @@ behaviour in vehicle.py reads them and never branches on the autopilot's name.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 
@@ -117,7 +118,7 @@ _PX4_PARAMS = (
     ParamSpec("BAT_CRIT_THR", 0.07, _REAL32),
     ParamSpec("BAT_EMERGEN_THR", 0.05, _REAL32),
     ParamSpec("BAT1_CAPACITY", 5000, _REAL32),
-    ParamSpec("RTL_RETURN_ALT", 60, _REAL32),
+    ParamSpec("RTL_RETURN_ALT", 30, _REAL32),  # rc.mc_defaults' for multicopters (param: 60)
     ParamSpec("RTL_DESCEND_ALT", 30, _REAL32),
     ParamSpec("MPC_XY_CRUISE", 5, _REAL32),
     ParamSpec("MPC_XY_VEL_MAX", 12, _REAL32),
@@ -315,6 +316,9 @@ ARDUPILOT = Dialect(
     fence_enable_param="FENCE_ENABLE",
     sends_ekf_status=True,
     gcs_sysid_param="SYSID_MYGCS",
+    # ArduCopter's Mode::set_speed_xy_cms: only AUTO, GUIDED and RTL have one (measured:
+    # FAILED in LAND on the real SITL).
+    speed_modes=("GUIDED", "RTL"),
     flight_sw_version=_version(4, 5, 7),
     capabilities=_COMMON_CAPS | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
     prearm_prefix="PreArm: ",
@@ -367,6 +371,7 @@ PX4 = Dialect(
     fence_enable_param=None,
     sends_ekf_status=False,
     gcs_sysid_param=None,
+    speed_modes=None,
     flight_sw_version=_version(1, 14, 3),
     capabilities=_COMMON_CAPS | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
     prearm_prefix="PreArm: ",
@@ -393,4 +398,19 @@ PX4 = Dialect(
     },
 )
 
-DIALECTS = {d.name: d for d in (ARDUPILOT, PX4)}
+# ArduPilot master since 2025 (4.7-dev, measured on the real SITL: docs/FLY.md): the
+# MAVLink ids moved into the MAV_ group (GCS_MAVLink/GCS.cpp), SYSID_THISMAV to
+# MAV_SYSID and SYSID_MYGCS to MAV_GCS_SYSID, same types; the old names answer nothing.
+_RENAMED_47 = {"SYSID_THISMAV": "MAV_SYSID", "SYSID_MYGCS": "MAV_GCS_SYSID"}
+ARDUPILOT_47 = dataclasses.replace(
+    ARDUPILOT,
+    name="ardupilot-4.7",
+    params=tuple(
+        dataclasses.replace(p, name=_RENAMED_47.get(p.name, p.name)) for p in _ARDU_PARAMS
+    ),
+    sysid_param="MAV_SYSID",
+    gcs_sysid_param="MAV_GCS_SYSID",
+    flight_sw_version=_version(4, 7, 0),
+)
+
+DIALECTS = {d.name: d for d in (ARDUPILOT, ARDUPILOT_47, PX4)}

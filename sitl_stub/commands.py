@@ -223,6 +223,11 @@ def _reposition(v: VehicleState, _link: Link, cmd: Command) -> int:
 
 
 def _change_speed(v: VehicleState, _link: Link, cmd: Command) -> int:
+    taken_in = v.dialect.speed_modes
+    if taken_in is not None and cmd.params[1] <= 0:
+        return DENIED
+    if taken_in is not None and v.mode.name not in taken_in:
+        return FAILED
     if cmd.params[1] > 0:
         v.target_speed_m_s = cmd.params[1]
         modes.apply_behaviour(v)

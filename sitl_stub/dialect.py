@@ -113,6 +113,9 @@ class Dialect:
     fence_enable_param: str | None  # what MAV_CMD_DO_FENCE_ENABLE switches
     sends_ekf_status: bool
     gcs_sysid_param: str | None  # ArduPilot: only this sysid's heartbeats hold off FS_GCS
+    # The modes that take a MAV_CMD_DO_CHANGE_SPEED (others: FAILED, a speed <= 0:
+    # DENIED); None: PX4 acknowledges it in any mode.
+    speed_modes: tuple[str, ...] | None
     flight_sw_version: int
     capabilities: int
     prearm_prefix: str

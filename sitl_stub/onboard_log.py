@@ -48,7 +48,7 @@ _STRUCT_OF = {"Q": "Q", "B": "B", "I": "I", "H": "H", "L": "i", "f": "f", "M": "
 class DataflashWriter:
     """One vehicle's DataFlash log."""
 
-    def __init__(self, path: Path, sysid: int, start_unix_s: float) -> None:
+    def __init__(self, path: Path, sysid: int, start_unix_s: float, *, sysid_param: str) -> None:
         self._file: BinaryIO = path.open("wb")
         self._start_unix_s = start_unix_s
         self._structs: dict[str, struct.Struct] = {}
@@ -60,7 +60,7 @@ class DataflashWriter:
                 + b"\x80"
                 + _FMT.pack(mtype, 3 + body.size, name.encode(), fmt.encode(), columns.encode())
             )
-        self._record("PARM", 0, b"SYSID_THISMAV", float(sysid))
+        self._record("PARM", 0, sysid_param.encode(), float(sysid))
         self._state = _Sampled()
 
     def _record(self, name: str, *fields: object) -> None:
@@ -143,7 +143,10 @@ class OnboardLogs:
                 self._writers.append(UlogPx4Writer(path, v.sysid, start_unix_s))
             else:
                 path = directory / f"sysid{v.sysid}.bin"
-                self._writers.append(DataflashWriter(path, v.sysid, start_unix_s))
+                writer = DataflashWriter(
+                    path, v.sysid, start_unix_s, sysid_param=v.dialect.sysid_param
+                )
+                self._writers.append(writer)
             v.onboard_log = self._writers[-1]
 
     def close(self) -> None:

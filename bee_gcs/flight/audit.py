@@ -45,22 +45,28 @@ async def audit(f: Flight, m: Member) -> None:
 
 async def _audit(m: Member, rows: tuple[Need, ...], *, ensure: bool) -> str | None:
     """Why the vehicle may not fly (None: it may)."""
-    held = await _each({n.name: functools.partial(m.link.read_param, n.name) for n in rows})
+    held = await _each({n.name: functools.partial(_read_any, m, n.names) for n in rows})
     values = {name: v for name, v in held.items() if isinstance(v, ParamValue)}
-    unread = [f"{name} not read ({_said(m, v)})" for name, v in held.items() if name not in values]
+    unread = [
+        f"{' or '.join(n.names)} not read ({_said(m, held[n.name])})"
+        for n in rows
+        if n.name not in values
+    ]
     if unread:
         return "; ".join(unread)
+    # From here on each parameter goes by the name the vehicle answered to.
     wrong = [n for n in rows if not n.accepts(values[n.name].value)]
     if not wrong:
         return None
     if not ensure:
         return "; ".join(
-            f"{n.name} is {values[n.name].value:g}, needs {n.needed} ({n.why})" for n in wrong
+            f"{values[n.name].name} is {values[n.name].value:g}, needs {n.needed} ({n.why})"
+            for n in wrong
         )
     set_ = await _each(
         {
             n.name: functools.partial(
-                m.link.set_param, n.name, n.set_to, mav_type=values[n.name].mav_type
+                m.link.set_param, values[n.name].name, n.set_to, mav_type=values[n.name].mav_type
             )
             for n in wrong
         }
@@ -68,13 +74,13 @@ async def _audit(m: Member, rows: tuple[Need, ...], *, ensure: bool) -> str | No
     refused = []
     for n in wrong:
         result = set_[n.name]
-        old = values[n.name].value
+        name, old = values[n.name].name, values[n.name].value
         if isinstance(result, ParamValue):
-            m.params_changed.append(ParamChange(n.name, old, result.value))
+            m.params_changed.append(ParamChange(name, old, result.value))
             log.warning(
                 "vehicle %d: %s %g -> %g (%s)",
                 m.sysid,
-                n.name,
+                name,
                 old,
                 result.value,
                 n.why,
@@ -82,9 +88,35 @@ async def _audit(m: Member, rows: tuple[Need, ...], *, ensure: bool) -> str | No
             )
         else:
             refused.append(
-                f"{n.name} is {old:g} and could not be set to {n.set_to:g} ({_said(m, result)})"
+                f"{name} is {old:g} and could not be set to {n.set_to:g} ({_said(m, result)})"
             )
     return "; ".join(refused) or None
+
+
+async def _read_any(m: Member, names: tuple[str, ...]) -> ParamValue:
+    """The parameter under whichever of its `names` the vehicle answers to, all asked at
+    once: the first answer ends the others (a firmware has one of them, and the name it
+    lacks goes unanswered until its retries run out). The first name's error if none is."""
+    if len(names) == 1:
+        return await m.link.read_param(names[0])
+
+    async def one(name: str) -> tuple[str, ParamValue | CommandError]:
+        try:
+            return name, await m.link.read_param(name)
+        except CommandError as exc:
+            return name, exc
+
+    errors: dict[str, CommandError] = {}
+    async with asyncio.TaskGroup() as tg:
+        tasks = [tg.create_task(one(name), name=f"param[{name}]") for name in names]
+        for next_done in asyncio.as_completed(tasks):
+            name, got = await next_done
+            if isinstance(got, ParamValue):
+                for task in tasks:
+                    task.cancel()
+                return got
+            errors[name] = got
+    raise errors[names[0]]
 
 
 def _said(m: Member, result: object) -> str:

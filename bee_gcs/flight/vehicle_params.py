@@ -31,6 +31,13 @@ class Need:
     needed: str  # what will do, for the operator: "1, 3 or 6", "at most 5"
     why: str
     accepts: Callable[[float], bool]
+    # The same parameter's name in other firmware versions (ArduPilot 4.7 renamed
+    # SYSID_MYGCS to MAV_GCS_SYSID): the vehicle answers to exactly one of them.
+    renamed: tuple[str, ...] = ()
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return (self.name, *self.renamed)
 
 
 @dataclass(frozen=True)
@@ -61,10 +68,15 @@ def one_of(name: str, choices: dict[int, str], *, set_to: int, why: str) -> Need
     return Need(name, float(set_to), said, why, lambda held: round(held) in choices)
 
 
-def exactly(name: str, value: float, *, why: str) -> Need:
+def exactly(name: str, value: float, *, why: str, renamed: tuple[str, ...] = ()) -> Need:
     # To a thousandth: a float parameter comes back at float32 precision.
     return Need(
-        name, value, f"{value:g}", why, lambda held: math.isclose(held, value, abs_tol=1e-3)
+        name,
+        value,
+        f"{value:g}",
+        why,
+        lambda held: math.isclose(held, value, abs_tol=1e-3),
+        renamed,
     )
 
 
@@ -107,6 +119,7 @@ def _ardupilot(mission: Mission, slot: Slot) -> list[Need]:
             "SYSID_MYGCS",
             mission.link.gcs_sysid,
             why="only this sysid's heartbeats hold off the GCS failsafe: ours",
+            renamed=("MAV_GCS_SYSID",),  # ArduPilot 4.7 on (GCS_MAVLink/GCS.cpp)
         ),
         one_of(
             "FENCE_ACTION",

@@ -267,6 +267,11 @@ class Router:
             self._renumber()
         self.vehicles[link.vehicle_id] = link
         log.info("vehicle %d heard on %s", link.vehicle_id, peer.label)
+        # Our first heartbeat at once, not up to a period later: a real ArduCopter that
+        # heard our sysid before (fly restarted) still counts from that last heartbeat,
+        # and preflight sets FS_GCS_ENABLE and arms within a second, so its GCS
+        # failsafe disarmed it on arming ("GCS Failsafe - Disarming").
+        peer.send(peer.codec.heartbeat())
         self.new_vehicle.set()
         return link
 

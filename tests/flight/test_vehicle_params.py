@@ -45,6 +45,22 @@ async def test_a_vehicle_whose_parameters_cannot_be_set_is_not_armed(tmp_path: P
     assert all(t["params"]["FS_GCS_ENABLE"] == 1.0 for t in (truth[0], truth[2]))
 
 
+async def test_an_ardupilot_4_7_is_audited_under_the_names_it_has(tmp_path: Path) -> None:
+    # The real ArduCopter SITL (master, 4.7-dev) has MAV_GCS_SYSID where 4.6 has
+    # SYSID_MYGCS, and answers nothing for the old name: preflight refused it.
+    mission = small_mission(vehicles=2)
+    mission = replace(mission, link=replace(mission.link, gcs_sysid=200))
+    outcome, truth = await fly_with_stub(mission, tmp_path, autopilot="ardupilot-4.7")
+    assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots
+    assert_all_down(truth)
+    (run,) = read_metrics(tmp_path)["runs"]
+    for v, t in zip(run["vehicles"], truth, strict=True):
+        changed = {c["name"]: c for c in v["params_changed"]}
+        assert changed["MAV_GCS_SYSID"]["old"] == 255.0, changed
+        assert changed["MAV_GCS_SYSID"]["new"] == 200.0, changed
+        assert t["params"]["MAV_GCS_SYSID"] == 200.0 and "SYSID_MYGCS" not in t["params"]
+
+
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 async def test_check_refuses_every_vehicle_at_the_defaults_with_its_line(
     autopilot: str, tmp_path: Path

@@ -191,6 +191,18 @@ async def test_ardupilot_land_disarms_on_touchdown() -> None:
         await gcs.wait_text(1, "Land complete")
 
 
+async def test_change_speed_is_taken_in_guided_and_rtl_failed_in_land_denied_at_zero() -> None:
+    # As the real ArduCopter SITL answered bee-gcs (docs/FLY.md): only modes with a
+    # set_speed_xy_cms (AUTO, GUIDED, RTL) take it.
+    async with ardupilot() as (gcs, stub):
+        await take_off(gcs, stub, alt_m=3.0)
+        speed = M.MAV_CMD_DO_CHANGE_SPEED
+        assert await gcs.command(1, speed, 1, 4.0, -1) == M.MAV_RESULT_ACCEPTED
+        assert await gcs.command(1, speed, 1, 0.0, -1) == M.MAV_RESULT_DENIED
+        assert await gcs.command(1, M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
+        assert await gcs.command(1, speed, 1, 4.0, -1) == M.MAV_RESULT_FAILED
+
+
 async def test_gcs_heartbeat_lost_triggers_rtl() -> None:
     async with ardupilot(extra_args=("--param", "FS_GCS_ENABLE=1")) as (gcs, stub):
 

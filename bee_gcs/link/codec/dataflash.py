@@ -3,10 +3,11 @@
 pymavlink's `DFReader_binary` parses the file (FMT records define the others) and
 puts every record on the log's GPS clock (GPS.GWk/GMS against TimeUS, leap
 seconds included), so `_timestamp` is Unix time like a tlog's. Read here: PARM
-SYSID_THISMAV (who the vehicle is), POS (positions; GPS while no POS has come),
-MODE (ModeNum is the HEARTBEAT custom_mode), EV 10/11 and ARM (arming) and BAT
-(RemPct). DFReader skips damaged bytes and stops at a truncated record; what it
-skipped and what was left unread are counted here, never raised.
+SYSID_THISMAV (MAV_SYSID from ArduPilot 4.7: who the vehicle is), POS (positions;
+GPS while no POS has come), MODE (ModeNum is the HEARTBEAT custom_mode), EV 10/11
+and ARM (arming) and BAT (RemPct). DFReader skips damaged bytes and stops at a
+truncated record; what it skipped and what was left unread are counted here, never
+raised.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pymavlink import DFReader
 _TYPES = ["PARM", "GPS", "POS", "MODE", "EV", "ARM", "BAT"]
 _EV_ARMED, _EV_DISARMED = 10, 11  # AP_Logger LogEvent ARMED, DISARMED
 _GPS_3D_FIX = 3
+_SYSID_PARAMS = ("SYSID_THISMAV", "MAV_SYSID")  # ArduPilot 4.7 renamed the first
 _DAMAGE_WORDS = ("Skipped", "Failed to parse", "bad msg")
 
 
@@ -81,7 +83,7 @@ def read_dataflash(path: Path, stats: OnboardStats) -> Iterator[OnboardFact]:
             kind = m.get_type()
             t = float(m._timestamp)
             if kind == "PARM":
-                if m.Name == "SYSID_THISMAV":
+                if m.Name in _SYSID_PARAMS:
                     yield OnboardFact(t, "sysid", (int(m.Value),))
             elif kind == "POS":
                 have_pos = True
