@@ -6,7 +6,9 @@ parameter (who the vehicle is), vehicle_global_position (positions; the GPS's
 while the estimator has none), vehicle_status (nav_state as the HEARTBEAT's
 custom_mode, arming_state), battery_status (remaining) and home_position (the
 altitude above home). The clock: vehicle_gps_position's (or sensor_gps's)
-time_utc_usec against its boot timestamp gives Unix time for every record.
+time_utc_usec against its boot timestamp gives Unix time for every record; a log
+whose GPS never gave UTC (PX4 SITL's SIH GPS sends 0) is placed by the file's
+modification time, which is when the logger wrote its last message.
 """
 
 from __future__ import annotations
@@ -70,8 +72,7 @@ def read_ulog(path: Path, stats: OnboardStats) -> Iterator[OnboardFact]:
     stats.records = sum(len(d["timestamp"]) for d in topics.values())
     offset_s = _utc_offset_s(topics)
     if offset_s is None:
-        stats.bad_records += 1  # no GPS time: the log cannot be placed on the others' clock
-        return
+        offset_s = path.stat().st_mtime - ulog.last_timestamp * 1e-6
     sysid = ulog.initial_parameters.get("MAV_SYS_ID")
     facts: list[OnboardFact] = []
     first_t = min(
@@ -99,6 +100,14 @@ def _count_damage(path: Path, stats: OnboardStats, *, resynced: bool) -> None:
         stats.bad_bytes += end - at
     elif resynced:
         stats.bad_records += 1
+
+
+def _gps_degrees(gps: dict[str, Any]) -> tuple[Any, Any, Any]:
+    """Latitude, longitude (degrees) and altitude (m AMSL): PX4 1.14 on logs them so
+    (latitude_deg, longitude_deg, altitude_msl_m), older PX4 as 1e-7 degrees and mm."""
+    if "latitude_deg" in gps:
+        return gps["latitude_deg"], gps["longitude_deg"], gps["altitude_msl_m"]
+    return gps["lat"] * 1e-7, gps["lon"] * 1e-7, gps["alt"] * 1e-3
 
 
 def _utc_offset_s(topics: dict[str, Any]) -> float | None:
@@ -145,18 +154,15 @@ def _facts(topics: dict[str, Any], offset_s: float) -> Iterator[OnboardFact]:
         gps = topics.get("vehicle_gps_position")
         if gps is not None:
             base = None
-            for t, lat, lon, alt, fix in zip(
-                gps["timestamp"], gps["lat"], gps["lon"], gps["alt"], gps["fix_type"], strict=True
+            for t, lat, lon, amsl, fix in zip(
+                gps["timestamp"], *_gps_degrees(gps), gps["fix_type"], strict=True
             ):
                 if fix < _GPS_3D_FIX:
                     continue
-                amsl = float(alt) * 1e-3
                 base = amsl if base is None else base
                 ref = home_alt if home_alt is not None else base
                 yield OnboardFact(
-                    float(t) * 1e-6 + offset_s,
-                    "position",
-                    (lat * 1e-7, lon * 1e-7, amsl - ref, None),
+                    float(t) * 1e-6 + offset_s, "position", (lat, lon, amsl - ref, None)
                 )
     battery = topics.get("battery_status")
     if battery is not None:

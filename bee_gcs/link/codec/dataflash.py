@@ -54,7 +54,29 @@ class OnboardStats:
 
 
 def read_dataflash(path: Path, stats: OnboardStats) -> Iterator[OnboardFact]:
-    """The facts of a DataFlash log in file order; damage counted in `stats`."""
+    """The facts of a DataFlash log in file order; damage counted in `stats`.
+
+    A log whose first word on arming is a disarming began armed: ArduPilot (at its
+    default LOG_DISARMED 0) opens the file on arming, after the arming's own EV and ARM
+    records have gone nowhere (the real SITL's logs do so). Armed, then, from its first
+    record.
+    """
+    before: list[OnboardFact] | None = []
+    for fact in _records(path, stats):
+        if before is None:
+            yield fact
+        elif fact.kind != "armed":
+            before.append(fact)
+        else:
+            if not fact.values[0] and before:
+                yield OnboardFact(before[0].t_unix_s, "armed", (True,))
+            yield from before
+            yield fact
+            before = None
+    yield from before or ()
+
+
+def _records(path: Path, stats: OnboardStats) -> Iterator[OnboardFact]:
     if path.stat().st_size == 0:  # DFReader cannot map it (and leaves the file open)
         stats.bad_records += 1
         raise DataflashError("empty file")
