@@ -23,7 +23,8 @@ the same functions serve the survey's moves and any other set of straight
 moves (a return to separate landing spots).
 
 `spread_points` is where vehicles launched closer than the separation go first:
-each pair pushed apart until none is closer (its moves are deconflicted as any).
+each pair pushed apart until none is closer; `deconflict_outward` lets them go
+there one at a time, the outer ones first, each move clear of the others.
 """
 
 from __future__ import annotations
@@ -47,7 +48,8 @@ SLACK = 0.05
 # spread_points pushes a pair this much further apart than asked, so that pushes shared
 # along a row (each vehicle between two others) end beyond the distance, not just short.
 _OVERSHOOT = 1.02
-_SPREAD_ROUNDS = 200
+_SPREAD_RATE = 0.5
+_SPREAD_ROUNDS = 2000  # a row of 20 needs about 600
 
 
 def segment_distances(a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: FloatArray) -> FloatArray:
@@ -229,8 +231,9 @@ def escape_points(
 
 def spread_points(xy: FloatArray, movable: BoolArray, distance: float) -> FloatArray:
     """Points near `xy` with every pair at least `distance` apart: each pair closer is
-    pushed apart (`escape_points`), round after round, until none is; rows not `movable`
-    stay. Where that cannot be (two fixed points too close) the movable ones still leave.
+    pushed apart (`escape_points`), half of the way a round, until none is; rows not
+    `movable` stay. Half-way rounds keep a row in its order (full pushes summed over many
+    neighbours throw one past the next). Two fixed points too close stay so.
     """
     out = np.asarray(xy, dtype=np.float64).copy()
     movable = np.asarray(movable, dtype=np.bool_)
@@ -239,5 +242,34 @@ def spread_points(xy: FloatArray, movable: BoolArray, distance: float) -> FloatA
         pairs = pairs[movable[pairs].any(axis=1)]
         if pairs.shape[0] == 0:
             break
-        out = escape_points(out, pairs, movable, _OVERSHOOT * distance)
+        out += _SPREAD_RATE * (escape_points(out, pairs, movable, _OVERSHOOT * distance) - out)
+    return out
+
+
+def deconflict_outward(
+    start: FloatArray, end: FloatArray, movable: BoolArray, separation: float
+) -> FloatArray:
+    """Setpoints whose moves from `start` are pairwise clear, taken one vehicle at a time.
+
+    Each movable vehicle in turn, the farthest from the movers' centroid first, takes its
+    move if it is clear of every move taken so far and of everyone else where they are;
+    else it holds. For a crowd spreading out (`spread_points`): the outer ones go first,
+    the inner ones follow as room opens. `deconflict` fixes one pair at a time and, in a
+    row of vehicles each too close to the next, holds them all.
+    """
+    start = np.asarray(start, dtype=np.float64)
+    movable = np.asarray(movable, dtype=np.bool_)
+    out = start.copy()
+    if not movable.any():
+        return out
+    centre = start[movable].mean(axis=0)
+    order = np.argsort(-np.linalg.norm(start - centre, axis=1), kind="stable")
+    for k in order.tolist():
+        if not movable[k]:
+            continue
+        candidate = out.copy()
+        candidate[k] = end[k]
+        pairs, _ = conflicts(start, candidate, separation)
+        if not (pairs == k).any():
+            out = candidate
     return out

@@ -128,15 +128,25 @@ def closest_approach_m(
 
 
 def closest_once_apart_m(
-    path: Path, limit_m: float, *, airborne_m: float = 1.0
+    path: Path, limit_m: float, *, airborne_m: float = 1.0, until_unix_s: float = math.inf
 ) -> dict[tuple[int, int], float]:
     """Each pair's smallest 3D distance from the first moment it was `limit_m` apart, both
-    airborne, until the first vehicle goes home (nan: never that far apart), from a tlog."""
+    airborne (nan: never that far apart), from a tlog; only samples before `until_unix_s`."""
     closest = {}
-    for ab, _, d in pair_distances(path, airborne_m=airborne_m, until_home=True):
-        apart = np.flatnonzero(d >= limit_m)
-        closest[ab] = float(d[apart[0] :].min()) if apart.size else math.nan
+    for ab, t, d in pair_distances(path, airborne_m=airborne_m):
+        before = d[t < until_unix_s]
+        apart = np.flatnonzero(before >= limit_m)
+        closest[ab] = float(before[apart[0] :].min()) if apart.size else math.nan
     return closest
+
+
+def phase_start_unix_s(out_dir: Path, phase: str) -> float:
+    """When the flight's `phase` began (wall clock, as tlog stamps), from its journal."""
+    lines = (out_dir / "journal.jsonl").read_text().splitlines()
+    events = [json.loads(line) for line in lines]
+    zero_unix_s, speedup = events[0]["zero_unix_s"], events[0]["speedup"]
+    (t_s,) = [e["t_s"] for e in events if e["event"] == "phase" and e["phase"] == phase][:1]
+    return float(zero_unix_s + t_s / speedup)
 
 
 def pair_distances(

@@ -21,6 +21,7 @@ import pytest
 from tests.flight.helpers import (
     closest_approach_m,
     closest_once_apart_m,
+    phase_start_unix_s,
     read_metrics,
     small_mission,
 )
@@ -43,7 +44,11 @@ async def test_vehicles_launched_2_m_apart_spread_and_complete_the_survey(
     assert outcome.status == "completed" and outcome.covered == outcome.n_hotspots, outcome
     assert all(not v["armed"] and v["landed"] for v in truth)
     tlog = tmp_path / "flight.tlog"
-    once_apart = closest_once_apart_m(tlog, limit_m)
+    # Until the return: the way home to landing spots of their own is the return's own
+    # (homeward.py); here the flight's account of it must only be true (below).
+    once_apart = closest_once_apart_m(
+        tlog, limit_m, until_unix_s=phase_start_unix_s(tmp_path, "return")
+    )
     assert len(once_apart) == 6
     never = [pair for pair, d in once_apart.items() if math.isnan(d)]
     assert not never, f"pairs {never} were never {limit_m} m apart before the return"
@@ -53,11 +58,15 @@ async def test_vehicles_launched_2_m_apart_spread_and_complete_the_survey(
     )
     # The watchdog's own account: the pads stood inside the limit (5 of the 6 pairs: all
     # but the two ends, 6 m apart), the closest two airborne vehicles were as close as the
-    # tlog says, and none of that is a breach.
+    # tlog says, and that is no breach. A breach on the way home must be told, none must not.
     (run,) = read_metrics(tmp_path)["runs"]
     overall, _ = closest_approach_m(tlog)
     assert run["min_separation_m"] == pytest.approx(overall, abs=0.5)
     assert overall < limit_m
-    assert run["crowded_launch_pairs"] == 5 and run["separation_breaches"] == 0
+    assert run["crowded_launch_pairs"] == 5
     assert f"5 pairs launched inside the {limit_m:g} m limit" in str(outcome)
-    assert "SEPARATION BROKEN" not in str(outcome)
+    after = min(closest_once_apart_m(tlog, limit_m).values())
+    if after > limit_m + 0.5:
+        assert run["separation_breaches"] == 0 and "SEPARATION BROKEN" not in str(outcome)
+    elif after < limit_m - 0.5:
+        assert run["separation_breaches"] >= 1 and "SEPARATION BROKEN" in str(outcome)

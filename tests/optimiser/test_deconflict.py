@@ -15,6 +15,7 @@ from bee_gcs.optimiser.deconflict import (
     closing_pairs,
     conflicts,
     deconflict,
+    deconflict_outward,
     escape_points,
     segment_distances,
     spread_points,
@@ -160,36 +161,57 @@ def test_escape_points_push_a_pair_apart_and_a_fixed_vehicle_stays() -> None:
 
 
 def spread_in_waves(
-    pads: np.ndarray, movable: np.ndarray, sep: float, waves: int = 20
+    pads: np.ndarray, movable: np.ndarray, sep: float, waves: int = 30
 ) -> list[np.ndarray]:
     """Every wave of moves the spread before the survey flies (flight/spread.py): from
-    where the vehicles are to their spread points, deconflicted; the positions after each."""
+    where the vehicles are to their spread points, one at a time, the outer ones first;
+    the positions after each wave."""
+    goals = spread_points(pads, movable, 2.0 * sep)
     at = [pads]
     for _ in range(waves):
         here = at[-1]
-        if close_pairs(here, sep)[0].shape[0] == 0:
+        if np.array_equal(here, goals):
             break
-        moves = deconflict(here, spread_points(here, movable, 1.25 * sep), movable, sep)
+        moves = deconflict_outward(here, goals, movable, sep)
         # Each wave is clear as any move is: a pair already too close only moves apart.
         assert conflicts(here, moves, sep)[0].shape[0] == 0
+        assert not np.array_equal(moves, here), "nobody could move"
         at.append(moves)
     return at
 
 
-@pytest.mark.parametrize("n", [2, 3, 5, 8])
-def test_pads_closer_than_the_separation_spread_apart_in_clear_waves(n: int) -> None:
-    # A team's launch pads 2 m apart in a row, the separation 5 m: held, every pair would
-    # stay too close (the survey stalled); spread, each pair only moves apart.
-    pads = np.column_stack([np.arange(n) * 2.0, np.zeros(n)])
+ROW = [np.column_stack([np.arange(n) * 2.0, np.zeros(n)]) for n in (2, 3, 5, 8, 12)]
+GRID = np.array([[x, y] for x in range(4) for y in range(3)], dtype=np.float64) * 2.5
+
+
+@pytest.mark.parametrize(
+    "pads", [*ROW, GRID], ids=["row2", "row3", "row5", "row8", "row12", "grid"]
+)
+def test_pads_closer_than_the_separation_spread_apart_in_clear_waves(pads: np.ndarray) -> None:
+    # A team's launch pads 2 m apart in a row (or a 2.5 m grid), the separation 5 m:
+    # held, every pair would stay too close (the survey stalled); spread, the outer ones
+    # first, each pair only moves apart.
+    n = pads.shape[0]
     movable = np.ones(n, dtype=np.bool_)
     at = spread_in_waves(pads, movable, 5.0)
-    assert close_pairs(at[-1], 5.0)[0].shape[0] == 0, f"still too close after {len(at) - 1} waves"
+    assert close_pairs(at[-1], 10.0)[0].shape[0] == 0, f"still too close after {len(at) - 1} waves"
     assert len(at) - 1 <= n  # the outer ones first, then the next ones in
     start = np.linalg.norm(pads[:, None] - pads[None], axis=2)
+    i, j = np.triu_indices(n, 1)
     for before, after in itertools.pairwise(at):
-        i, j = np.triu_indices(n, 1)
         gap = segment_distances(before[i], after[i], before[j], after[j])
-        assert (gap >= start[i, j] - SLACK * 5.0 - 1e-9).all()
+        assert (gap >= np.minimum(start[i, j], 5.0) - SLACK * 5.0 - 1e-9).all()
+
+
+def test_one_pair_at_a_time_holds_a_row_that_moving_out_in_turn_spreads() -> None:
+    # Why the spread has its own order: `deconflict` fixes the closest pair first and,
+    # with every vehicle of a row too close to the next, ends holding them all.
+    pads = ROW[3]
+    goals = spread_points(pads, np.ones(8, dtype=np.bool_), 10.0)
+    assert np.all(np.diff(goals[:, 0]) > 0)  # still in their order along the row
+    held = deconflict(pads, goals, np.ones(8, dtype=np.bool_), 5.0)
+    moved = deconflict_outward(pads, goals, np.ones(8, dtype=np.bool_), 5.0)
+    assert (held != pads).any(axis=1).sum() < (moved != pads).any(axis=1).sum()
 
 
 def test_a_vehicle_not_ours_beside_the_pads_stays_and_ours_spread_away_from_it() -> None:
@@ -197,7 +219,7 @@ def test_a_vehicle_not_ours_beside_the_pads_stays_and_ours_spread_away_from_it()
     movable = np.array([True, False, True])  # the middle one is a pilot's
     at = spread_in_waves(pads, movable, 5.0)
     assert np.array_equal(at[-1][1], pads[1])
-    assert close_pairs(at[-1], 5.0)[0].shape[0] == 0
+    assert close_pairs(at[-1], 10.0)[0].shape[0] == 0
 
 
 @settings(max_examples=100, deadline=None)
