@@ -253,6 +253,7 @@ ARDUPILOT = Dialect(
     # ArduCopter's Mode::set_speed_xy_cms: only AUTO, GUIDED and RTL have one (measured:
     # FAILED in LAND on the real SITL).
     speed_modes=("GUIDED", "RTL"),
+    motor_channels=(1, 2, 3, 4),
     flight_sw_version=_version(4, 5, 7),
     capabilities=_COMMON_CAPS | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
     prearm_prefix="PreArm: ",
@@ -306,6 +307,7 @@ PX4 = Dialect(
     sends_ekf_status=False,
     gcs_sysid_param=None,
     speed_modes=None,
+    motor_channels=(),
     flight_sw_version=_version(1, 14, 3),
     capabilities=_COMMON_CAPS | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
     prearm_prefix="PreArm: ",

@@ -277,6 +277,10 @@ def _gripper(v: VehicleState, link: Link, cmd: Command) -> int:
 
 
 def _set_servo(v: VehicleState, link: Link, cmd: Command) -> int:
+    channel = _as_int(cmd.params[0])
+    if channel in v.dialect.motor_channels:
+        v.statustext(M.MAV_SEVERITY_INFO, f"ServoRelayEvent: Channel {channel} is already in use")
+        return FAILED
     if v.payload is None:
         return ACCEPTED  # a servo output with nothing on it
     return _release(v, link, cmd, gripper=False)

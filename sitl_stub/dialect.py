@@ -116,6 +116,9 @@ class Dialect:
     # The modes that take a MAV_CMD_DO_CHANGE_SPEED (others: FAILED, a speed <= 0:
     # DENIED); None: PX4 acknowledges it in any mode.
     speed_modes: tuple[str, ...] | None
+    # Servo outputs a DO_SET_SERVO may not move (ArduCopter: a quad's motors, FAILED
+    # with "ServoRelayEvent: Channel N is already in use").
+    motor_channels: tuple[int, ...]
     flight_sw_version: int
     capabilities: int
     prearm_prefix: str

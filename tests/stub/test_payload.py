@@ -66,6 +66,10 @@ async def test_ardupilot_accepts_every_release_as_ap_gripper_does() -> None:
         assert servo == M.MAV_RESULT_ACCEPTED
         payload = (await stub.query(1))["payload"]
         assert (payload["released"], payload["empty_releases"]) == (1, 2)
+        # A motor's output is not a release's (the real SITL: FAILED, with its text).
+        motor = await gcs.command(1, M.MAV_CMD_DO_SET_SERVO, 1, 1100)
+        assert motor == M.MAV_RESULT_FAILED
+        await gcs.wait_text(1, "ServoRelayEvent: Channel 1 is already in use")
 
 
 async def test_no_gripper_fitted_fails_a_release() -> None:
