@@ -254,6 +254,7 @@ ARDUPILOT = Dialect(
     # FAILED in LAND on the real SITL).
     speed_modes=("GUIDED", "RTL"),
     motor_channels=(1, 2, 3, 4),
+    set_servo=True,
     flight_sw_version=_version(4, 5, 7),
     capabilities=_COMMON_CAPS | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
     prearm_prefix="PreArm: ",
@@ -308,6 +309,7 @@ PX4 = Dialect(
     gcs_sysid_param=None,
     speed_modes=None,
     motor_channels=(),
+    set_servo=False,
     flight_sw_version=_version(1, 14, 3),
     capabilities=_COMMON_CAPS | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
     prearm_prefix="PreArm: ",

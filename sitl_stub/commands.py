@@ -277,6 +277,8 @@ def _gripper(v: VehicleState, link: Link, cmd: Command) -> int:
 
 
 def _set_servo(v: VehicleState, link: Link, cmd: Command) -> int:
+    if not v.dialect.set_servo:
+        return UNSUPPORTED
     channel = _as_int(cmd.params[0])
     if channel in v.dialect.motor_channels:
         v.statustext(M.MAV_SEVERITY_INFO, f"ServoRelayEvent: Channel {channel} is already in use")

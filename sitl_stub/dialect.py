@@ -119,6 +119,9 @@ class Dialect:
     # Servo outputs a DO_SET_SERVO may not move (ArduCopter: a quad's motors, FAILED
     # with "ServoRelayEvent: Channel N is already in use").
     motor_channels: tuple[int, ...]
+    # PX4 (measured, v1.16-dev) answers MAV_CMD_DO_SET_SERVO UNSUPPORTED: its outputs
+    # take DO_SET_ACTUATOR; ArduPilot sets the servo.
+    set_servo: bool
     flight_sw_version: int
     capabilities: int
     prearm_prefix: str

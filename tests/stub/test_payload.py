@@ -49,6 +49,9 @@ async def test_px4_release_is_in_progress_then_accepted_and_denied_when_empty() 
         assert in_progress.progress == 255
         payload = (await stub.query(1))["payload"]
         assert (payload["sensors_left"], payload["released"], payload["denied"]) == (0, 2, 1)
+        # PX4 has no DO_SET_SERVO (the real v1.16-dev SITL: UNSUPPORTED).
+        servo = await gcs.command(1, M.MAV_CMD_DO_SET_SERVO, 9, 1100)
+        assert servo == M.MAV_RESULT_UNSUPPORTED
 
 
 async def test_ardupilot_accepts_every_release_as_ap_gripper_does() -> None:
