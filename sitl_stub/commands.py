@@ -27,6 +27,7 @@ FAILED: int = M.MAV_RESULT_FAILED
 UNSUPPORTED: int = M.MAV_RESULT_UNSUPPORTED
 IN_PROGRESS: int = M.MAV_RESULT_IN_PROGRESS
 TEMPORARILY_REJECTED: int = M.MAV_RESULT_TEMPORARILY_REJECTED
+NO_ACK = -1  # a handler's word that no ACK is sent (--release-ack-loss): none is a MAV_RESULT
 PROGRESS_UNKNOWN = 255  # COMMAND_ACK.progress of an IN_PROGRESS without a percentage
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2 that skips the checks
 
@@ -82,12 +83,14 @@ def on_command_int(v: VehicleState, link: Link, msg: mavlink2.MAVLink_message) -
 
 
 def run(v: VehicleState, link: Link, cmd: Command) -> None:
-    """Carry out one command and answer it with exactly one COMMAND_ACK."""
+    """Carry out one command and answer it with exactly one COMMAND_ACK (none, and none to
+    its retransmissions, for a release whose ACK `--release-ack-loss` lost)."""
     if cmd.confirmation > 0 and v.last_command is not None:
         last_cmd, last_params, last_result = v.last_command
         if (last_cmd, last_params) == (cmd.command, cmd.params):
             # A retry of what we just did: same answer, no second effect.
-            _ack(link, cmd.command, last_result, cmd.source)
+            if last_result != NO_ACK:
+                _ack(link, cmd.command, last_result, cmd.source)
             return
     handler = COMMANDS.get(cmd.command)
     log.debug("vehicle %d: command %d %s", v.sysid, cmd.command, cmd.params)
@@ -98,6 +101,8 @@ def run(v: VehicleState, link: Link, cmd: Command) -> None:
         log.warning("vehicle %d: bad parameters for command %d", v.sysid, cmd.command)
         result = DENIED
     v.last_command = (cmd.command, cmd.params, result)
+    if result == NO_ACK:
+        return
     _ack(link, cmd.command, result, cmd.source)
     for msg_id in v.after_ack:
         built = telemetry.build(v, msg_id)
@@ -262,6 +267,8 @@ def _release(v: VehicleState, link: Link, cmd: Command, *, gripper: bool) -> int
         return TEMPORARILY_REJECTED  # PX4: the same action is under way
     n, e, _ = v.world.pos[v.i]
     result = payload.release(v.payload, counts=px4, now_s=v.now_s, where=v.world.to_wgs84(n, e))
+    if result == ACCEPTED and v.payload is not None and payload.ack_lost(v.payload):
+        return NO_ACK
     if not (px4 and gripper and result == ACCEPTED and v.payload is not None):
         return result
     v.payload.pending = payload.PendingRelease(

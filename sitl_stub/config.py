@@ -30,6 +30,7 @@ class FleetConfig:
     camera: CameraParams | None = None  # --truth: every vehicle carries a camera
     payload: int | None = None  # --payload: sensors per vehicle
     gripper_fail_p: float = 0.0
+    release_ack_loss_p: float = 0.0
     endurance_s: float | None = None
     swap_s: float | None = None
     onboard_log: Path | None = None  # each vehicle's own log in this directory

@@ -252,6 +252,13 @@ def parser() -> argparse.ArgumentParser:
         help="a release fails (FAILED, the sensor kept) with probability P (with --payload)",
     )
     p.add_argument(
+        "--release-ack-loss",
+        type=functools.partial(_number, high=1.0),
+        default=0.0,
+        metavar="P",
+        help="a sensor falls but its release is never acknowledged, with probability P",
+    )
+    p.add_argument(
         "--endurance-s",
         type=functools.partial(_number, high=86_400.0, low_open=True),
         default=None,
@@ -327,6 +334,8 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
         raise UsageError("argument --detect-radius-m/--p-detect: only with --truth FILE")
     if args.gripper_fail and args.payload is None:
         raise UsageError("argument --gripper-fail: only with --payload N")
+    if args.release_ack_loss and args.payload is None:
+        raise UsageError("argument --release-ack-loss: only with --payload N")
     return FleetConfig(
         vehicles=args.vehicles,
         autopilot=args.autopilot,
@@ -345,6 +354,7 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
         camera=camera,
         payload=args.payload,
         gripper_fail_p=args.gripper_fail,
+        release_ack_loss_p=args.release_ack_loss,
         endurance_s=args.endurance_s,
         swap_s=args.swap_s,
         onboard_log=args.onboard_log,

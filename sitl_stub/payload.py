@@ -12,8 +12,10 @@ the dialect's real autopilot where that one is known (docs/STUB.md):
 
 Without `--payload` DO_GRIPPER is FAILED, as both answer with no gripper enabled
 (GRIP_ENABLE 0, PD_GRIPPER_EN 0). `--gripper-fail P` makes a release FAILED with
-probability P (seeded), the sensor kept. `--swap-s S`: S seconds disarmed on the
-ground reload the battery and the payload (the crew swapped them).
+probability P (seeded), the sensor kept. `--release-ack-loss P`: with probability P
+a sensor falls but no ACK of its release ever arrives, nor of any retransmission (a
+downlink fade over the drop). `--swap-s S`: S seconds disarmed on the ground reload
+the battery and the payload (the crew swapped them).
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ HOVER_A = 14.0
 class PayloadParams:
     sensors: int
     fail_p: float = 0.0
+    ack_loss_p: float = 0.0
 
 
 @dataclass
@@ -63,6 +66,7 @@ class Payload:
     failed: int = 0
     denied: int = 0
     empty_releases: int = 0
+    acks_lost: int = 0
     pending: PendingRelease | None = None
     reloads: int = 0
     drops: list[tuple[float, float, float]] = field(default_factory=list)  # (t_s, lat, lon)
@@ -94,6 +98,14 @@ def release(
     payload.released += 1
     payload.drops.append((now_s, where[0], where[1]))
     return ACCEPTED
+
+
+def ack_lost(payload: Payload) -> bool:
+    """`--release-ack-loss`: this release's ACK never arrives (drawn after it fell)."""
+    if payload.params.ack_loss_p <= 0.0 or payload.rng.random() >= payload.params.ack_loss_p:
+        return False
+    payload.acks_lost += 1
+    return True
 
 
 def due_ack(payload: Payload | None, now_s: float) -> PendingRelease | None:
@@ -136,6 +148,7 @@ def fitted(
     load = None
     if cfg.payload is not None:
         seed = np.random.SeedSequence([cfg.seed, 0x6A, count, i])
-        load = Payload(PayloadParams(cfg.payload, cfg.gripper_fail_p), np.random.default_rng(seed))
+        params = PayloadParams(cfg.payload, cfg.gripper_fail_p, cfg.release_ack_loss_p)
+        load = Payload(params, np.random.default_rng(seed))
     pack = None if cfg.endurance_s is None else capacity_mah(cfg.endurance_s)
     return load, pack, None if cfg.swap_s is None else Swap(cfg.swap_s)

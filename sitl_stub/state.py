@@ -216,6 +216,7 @@ class VehicleState:
             "failed": p.failed,
             "denied": p.denied,
             "empty_releases": p.empty_releases,
+            "acks_lost": p.acks_lost,
             "reloads": p.reloads,
             "drops": [list(d) for d in p.drops],
         }

@@ -327,7 +327,7 @@ def _drop_fields(f: Flight) -> dict[str, Any]:
         to_place=to_place,
         survey_start_s=f.first_survey_sample_s,
         truth_xy=truth_xy,
-    ) | {"failed_releases": s.failed_releases}
+    ) | {"failed_releases": s.failed_releases, "unanswered_releases": s.unanswered_releases}
 
 
 def _gcs_stats(f: Flight) -> dict[str, float | None]:

@@ -4,11 +4,12 @@ the battery watch; the planner's Orders (optimiser/sorties.py) drive them.
 A DROP order starts a drop: down to `drop_altitude_m` over the hotspot, held within
 `drop_tolerance_m` for `dwell_s` (judged from telemetry), the release (link.release:
 one retry), back up to the survey altitude. The drop point is the telemetry position
-at the accepted ACK; a failed release keeps the sensor and the hotspot stays in the
-plan. A HOME order, or a battery that would not cover the way home plus the reserve,
-starts a turnaround: home (RTL, to its own landing spot), landed and disarmed,
-`swap_s` on the ground and, with `confirm_swap`, the operator's `reloaded`, then the
-pre-flight checks, arm and take off: the next sortie. A vehicle a pilot or failsafe
+at the accepted ACK; a refused release keeps the sensor, an unanswered one counts it
+as gone, and either way the hotspot stays in the plan. A HOME order, or a battery
+that would not cover the way home plus the reserve, starts a turnaround: home (RTL,
+to its own landing spot), landed and disarmed, `swap_s` on the ground and, with
+`confirm_swap`, the operator's `reloaded`, then the pre-flight checks, arm and take
+off: the next sortie. A vehicle a pilot or failsafe
 took is out of the plan (its sensors with it); its drop or turnaround stops there.
 """
 
@@ -24,7 +25,13 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs.drops import Drop
-from bee_gcs.errors import CommandError, LinkError, ReleaseFailedError, present
+from bee_gcs.errors import (
+    CommandError,
+    CommandTimeoutError,
+    LinkError,
+    ReleaseFailedError,
+    present,
+)
 from bee_gcs.flight import actions, phases
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import Role, commanded
@@ -60,6 +67,7 @@ class SortieState:
     turning: set[int] = field(default_factory=set)  # on the way home, down, or taking off
     drops: list[Drop] = field(default_factory=list)
     failed_releases: int = 0
+    unanswered_releases: int = 0  # no ACK to any try: each sensor counted as gone
     reloaded: dict[int, asyncio.Event] = field(default_factory=dict)  # sysid -> the operator's
     awaiting: set[int] = field(default_factory=set)  # sysids swapped, waiting for `reloaded`
 
@@ -181,6 +189,9 @@ async def _drop(f: Flight, s: SortieState, m: Member, row: int) -> None:
             return  # placed by another meanwhile: keep the sensor
         try:
             tries = await m.link.release(s.how)
+        except CommandTimeoutError as exc:
+            _unanswered(f, s, m, row, exc)
+            return
         except CommandError as exc:
             s.failed_releases += 1
             if isinstance(exc, ReleaseFailedError) and "DENIED" in exc.results:
@@ -197,6 +208,25 @@ async def _drop(f: Flight, s: SortieState, m: Member, row: int) -> None:
             st = m.link.state
             if st.lat_deg is not None and st.lon_deg is not None:
                 m.link.setpoint = GlobalSetpoint(st.lat_deg, st.lon_deg, mission.survey_altitude_m)
+
+
+def _unanswered(f: Flight, s: SortieState, m: Member, row: int, exc: CommandTimeoutError) -> None:
+    """No ACK to any try: the gripper may have opened and only the answers were lost.
+
+    Neither autopilot reports a gripper's state over MAVLink, so nothing can be asked
+    again: the hotspot is not placed (re-planned) and the sensor is counted as gone, so
+    the plan never sends the vehicle to a hotspot with a sensor that may not be there
+    (ArduPilot ACCEPTs a release from an empty gripper: a hotspot counted as placed and
+    left empty). At worst the vehicle comes home with one sensor unused.
+    """
+    s.failed_releases += 1
+    s.unanswered_releases += 1
+    s.sensors_left[m.index] = max(int(s.sensors_left[m.index]) - 1, 0)
+    m.tell(
+        f.clock.now_s(),
+        f"release over hotspot {row} unanswered ({exc}): the sensor may be gone, so "
+        f"counted as gone ({s.sensors_left[m.index]} left), the hotspot re-planned",
+    )
 
 
 async def _hold(

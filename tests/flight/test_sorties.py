@@ -142,6 +142,35 @@ async def test_a_failing_gripper_keeps_its_sensor_and_the_job_is_still_done(
 
 
 @pytest.mark.timeout(360)
+async def test_an_unanswered_release_counts_its_sensor_as_gone_and_re_plans_its_hotspot(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # One vehicle, three sensors, four hotspots. Seed 10: the stub lets the first sensor
+    # fall but loses every ACK of that release (and of its retransmissions), so the GCS
+    # cannot know it fell. Counted as gone, the sortie ends with the gripper empty.
+    # Counted as kept (main before this), the vehicle went on to a fourth release from
+    # an empty gripper, which ArduPilot ACCEPTs: a hotspot counted as placed, no sensor.
+    mission = small_mission(vehicles=1)
+    mission = with_sorties(mission, sensors=3, endurance_s=900, swap_s=10)
+    extra = stub_args(mission, "--release-ack-loss", "0.5", "--seed", "10")
+    with caplog.at_level(logging.WARNING):
+        outcome, truth = await fly_with_stub(mission, tmp_path, extra_args=extra)
+    assert outcome.status == "completed"
+    assert_all_down(truth)
+    (run,) = read_metrics(tmp_path)["runs"]
+    (payload,) = (v["payload"] for v in truth)
+    lost = payload["acks_lost"]
+    assert lost >= 1 and run["unanswered_releases"] == lost
+    assert run["sensors_placed"] == 4 and sorted(d["hotspot"] for d in run["drops"]) == [0, 1, 2, 3]
+    # Every sensor that fell is a placement or an unanswered release; none was asked of
+    # an empty gripper, so every hotspot counted as placed has its sensor.
+    assert payload["released"] == 4 + lost
+    assert payload["empty_releases"] == 0
+    lines = [r.getMessage() for r in caplog.records]
+    assert any("unanswered" in line and "counted as gone (2 left)" in line for line in lines), lines
+
+
+@pytest.mark.timeout(360)
 async def test_the_battery_watch_sends_a_vehicle_home_early(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:

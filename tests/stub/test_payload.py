@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_stub.process import open_stub
@@ -102,6 +103,33 @@ async def test_gripper_fail_fault_is_seeded_and_keeps_the_sensor() -> None:
     first = await run(3)
     assert M.MAV_RESULT_FAILED in first and M.MAV_RESULT_ACCEPTED in first
     assert await run(3) == first
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+async def test_release_ack_loss_lets_the_sensor_fall_and_answers_no_try(autopilot: str) -> None:
+    async with (
+        open_udp_gcs() as gcs,
+        open_stub(
+            autopilot=autopilot, gcs=f"udpout:127.0.0.1:{gcs.port}", speedup=5.0,
+            fast_boot=True, home=HOME, extra_args=("--payload", "2", "--release-ack-loss", "1"),
+        ) as stub,
+    ):  # fmt: skip
+        await gcs.wait_msg(1, "HEARTBEAT")
+        for confirmation in range(3):  # the release, then two retransmissions of it
+            gcs.send(
+                1,
+                M.MAVLink_command_long_message(
+                    1, 1, M.MAV_CMD_DO_GRIPPER, confirmation, *RELEASE, 0, 0, 0, 0, 0
+                ),
+            )
+        # The stub answers in order: a later command's ACK says the release's never comes.
+        assert await gcs.command(1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 1e6) in (
+            M.MAV_RESULT_ACCEPTED,
+            M.MAV_RESULT_UNSUPPORTED,
+        )
+        assert _results(gcs, 1, M.MAV_CMD_DO_GRIPPER) == []
+        payload = (await stub.query(1))["payload"]
+        assert (payload["released"], payload["sensors_left"], payload["acks_lost"]) == (1, 1, 1)
 
 
 async def test_endurance_battery_drains_in_flight_and_a_swap_reloads_it() -> None:
