@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import logging
 from collections.abc import Awaitable, Callable
 
@@ -100,14 +101,18 @@ async def _prepare(f: Flight, m: Member) -> None:
     wanted = [(name, hz or rates.telemetry_hz) for name, hz in TELEMETRY_MESSAGES.items()]
     if link.autopilot in ESTIMATOR_MESSAGE:
         wanted.append((ESTIMATOR_MESSAGE[link.autopilot], 1.0))
-    requests = [link.request_interval(name, hz) for name, hz in wanted]
-    requests += [link.stop_stream(name) for name in UNUSED_MESSAGES.get(link.autopilot, ())]
+    # Made one at a time, as each is sent: a preflight cancelled half-way (a duplicate
+    # sysid, a lost vehicle) leaves no coroutine behind that was never awaited.
+    requests = [functools.partial(link.request_interval, name, hz) for name, hz in wanted]
+    requests += [
+        functools.partial(link.stop_stream, name)
+        for name in UNUSED_MESSAGES.get(link.autopilot, ())
+    ]
     for request in requests:
         if not commanded(m.role):
-            request.close()  # lost meanwhile: no point asking
-            continue
+            continue  # lost meanwhile: no point asking
         try:
-            await request
+            await request()
         except CommandError as exc:
             # PX4 streams most of these anyway; a refusal is not fatal, silence below is.
             log.info("%s", exc)
