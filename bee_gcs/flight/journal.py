@@ -1,16 +1,23 @@
 """The flight's journal (journal.jsonl): what `fly --resume` needs after fly itself died.
 
 Append-only JSON lines, one event a line, each with its sequence number (`seq`,
-from 1, across sessions), the mission clock (`t_s`) and its kind (`event`);
-every line is fsynced before the next, so a kill -9 loses at most the line
-being written. Reading tolerates that torn last line (counted, skipped); any
-other line that is not an event is one clear error naming the file and line.
+from 1, across sessions), the mission clock (`t_s`) and its kind (`event`).
+Each line is handed to the kernel as it is written, so a kill -9 loses at most
+the line being written; the fsync that also survives the machine's own crash
+runs in a worker thread, never on the event loop. Reading tolerates that torn
+last line (counted, skipped); any other line that is not an event is one clear
+error naming the file and line.
 
 Events: `flight` (the mission's path and SHA-256, seed, speedup, when the
 mission clock read 0, the session), `vehicles` (ids in the flight's order),
-`phase`, `role`, `covered` (a hotspot: its row, cell, vehicle, time, step),
-`end` (the flight's status and reason). `follow` writes them from the flight's
-state every 0.1 mission seconds; `rebuild` puts the coverage back from them.
+`phase`, `role`, `hotspot` (a row the flight added: a detection or the
+operator's), `removed` (a row the operator took away), `covered` (a hotspot:
+its row, cell, vehicle, time, step, closest point), `drop` (a sensor
+released), `sortie` (a vehicle's sortie and sensors left), `end` (the flight's
+status and reason). Rows are named by their cell, not their number, since the
+operator's removals renumber them. `follow` writes them from the flight's state
+every 0.1 mission seconds; `rebuild` puts the coverage back from them,
+`sorties_of` and `drops_of` the sorties.
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ from typing import IO, Any
 import numpy as np
 
 from bee_gcs import coverage as cov
+from bee_gcs.drops import Drop
 from bee_gcs.errors import InputError
 from bee_gcs.flight.context import Flight
 from bee_gcs.flight.failsafes import label
@@ -87,22 +95,35 @@ def end(journal: JournalWriter, f: Flight) -> None:
 
 
 class JournalWriter:
-    """Appends events, fsynced one by one; numbering goes on from an earlier session's."""
+    """Appends events, each flushed to the kernel as written; `sync` makes them durable.
+    Numbering goes on from an earlier session's."""
 
     def __init__(self, path: Path, *, next_seq: int = 1) -> None:
         self.path = path
         self._file: IO[str] = path.open("a", encoding="utf-8")
         self._seq = next_seq - 1
+        self._synced = self._seq
 
     def write(self, event: str, t_s: float, **data: Any) -> None:
         self._seq += 1
         line = json.dumps({"seq": self._seq, "t_s": round(t_s, 3), "event": event, **data})
         self._file.write(line + "\n")
         self._file.flush()
+
+    @property
+    def unsynced(self) -> bool:
+        return self._seq != self._synced
+
+    def sync(self) -> None:
+        """fsync what was written (it blocks: from a worker thread during a flight)."""
+        seq = self._seq
         os.fsync(self._file.fileno())
+        self._synced = seq
 
     def close(self) -> None:
-        self._file.close()
+        if not self._file.closed:
+            self.sync()
+            self._file.close()
 
     def __enter__(self) -> JournalWriter:
         return self
@@ -150,22 +171,86 @@ def _event(line: str) -> Event | None:
     return Event(seq, float(t_s), kind, doc)
 
 
+def _key(x: float, y: float) -> tuple[float, float]:
+    """A row's name in the journal: its cell, as written."""
+    return round(float(x), 3), round(float(y), 3)
+
+
+def _row_of(state: cov.CoverageState, x: float, y: float) -> int:
+    """The row at cell (x, y), or -1."""
+    if state.n_hotspots == 0:
+        return -1
+    keys = np.round(state.hotspots_xy, 3)
+    hits = np.flatnonzero(np.all(keys == np.asarray(_key(x, y)), axis=1))
+    return int(hits[0]) if hits.size else -1
+
+
 def rebuild(state: cov.CoverageState, events: Iterable[Event]) -> cov.CoverageState:
-    """`state` with the hotspots the journal has covered (each once): what resuming plans on."""
+    """`state` with the rows the journal added or removed and the hotspots it has covered
+    (each once): what resuming plans on. A detection is attributed again as it was found;
+    the misses a search had counted are not journalled, so a resumed search looks again."""
+    for e in events:
+        d = e.data
+        if e.event == "hotspot" and _row_of(state, d["x"], d["y"]) < 0:
+            state = (
+                cov.with_detection(state, d["x"], d["y"])
+                if d.get("detected")
+                else cov.with_hotspot(state, d["x"], d["y"], float(d.get("weight", 1.0)))
+            )
+        elif e.event == "removed" and (row := _row_of(state, d["x"], d["y"])) >= 0:
+            state = cov.without_hotspot(state, row)
+        elif e.event == "covered":
+            row = _row_of(state, d["x"], d["y"]) if "x" in d else int(d["row"])
+            if 0 <= row < state.n_hotspots and not state.covered[row]:
+                state = _covered(state, row, e)
+    return state
+
+
+def _covered(state: cov.CoverageState, row: int, e: Event) -> cov.CoverageState:
     covered, by = state.covered.copy(), state.covered_by.copy()
     step, t_s = state.covered_step.copy(), state.covered_t_s.copy()
-    for e in events:
-        if e.event != "covered":
-            continue
-        row = int(e.data["row"])
-        if 0 <= row < state.n_hotspots and not covered[row]:
-            covered[row], by[row], step[row], t_s[row] = (
-                True,
-                int(e.data["index"]),
-                int(e.data["step"]),
-                e.t_s,
-            )
-    return replace(state, covered=covered, covered_by=by, covered_step=step, covered_t_s=t_s)
+    closest = state.closest_xy.copy()
+    covered[row], by[row], step[row], t_s[row] = (
+        True,
+        int(e.data["index"]),
+        int(e.data["step"]),
+        e.t_s,
+    )
+    if "cx" in e.data:
+        closest[row] = (float(e.data["cx"]), float(e.data["cy"]))
+    return replace(
+        state,
+        covered=covered,
+        covered_by=by,
+        covered_step=step,
+        covered_t_s=t_s,
+        closest_xy=closest,
+    )
+
+
+def sorties_of(events: Iterable[Event]) -> dict[int, tuple[int, int]]:
+    """Each vehicle's last journalled (sortie, sensors left), by sysid."""
+    return {
+        int(e.data["sysid"]): (int(e.data["sortie"]), int(e.data["sensors_left"]))
+        for e in events
+        if e.event == "sortie"
+    }
+
+
+def drops_of(events: Iterable[Event], index_of: dict[int, int]) -> list[Drop]:
+    """The releases journalled, their vehicles by this flight's index (`index_of[sysid]`)."""
+    return [
+        Drop(
+            index_of[int(e.data["sysid"])],
+            int(e.data["sortie"]),
+            int(e.data["hotspot"]),
+            float(e.data["x"]),
+            float(e.data["y"]),
+            e.t_s,
+        )
+        for e in events
+        if e.event == "drop" and int(e.data["sysid"]) in index_of
+    ]
 
 
 @dataclass
@@ -175,15 +260,29 @@ class _Seen:
     phase: str = ""
     vehicles: tuple[int, ...] = ()
     roles: dict[int, str] = field(default_factory=dict)
-    covered: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.bool_))
+    rows: set[tuple[float, float]] = field(default_factory=set)
+    covered: set[tuple[float, float]] = field(default_factory=set)
+    drops: int | None = None  # None until the sorties start (a resumed one's: restored)
+    sorties: dict[int, tuple[int, int]] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, f: Flight) -> _Seen:
+        """The flight as it starts (a resumed one: as the journal left it)."""
+        c = f.coverage
+        keys = [_key(x, y) for x, y in c.hotspots_xy.tolist()]
+        return cls(
+            rows=set(keys), covered={k for k, done in zip(keys, c.covered, strict=True) if done}
+        )
 
 
 async def follow(f: Flight, journal: JournalWriter) -> None:
     """Journal what changed in the flight, once every 0.1 mission seconds, until cancelled."""
-    seen = _Seen(covered=f.coverage.covered.copy())
+    seen = _Seen.of(f)
     try:
         while True:
             note(f, journal, seen)
+            if journal.unsynced:
+                await asyncio.to_thread(journal.sync)
             await asyncio.sleep(f.clock.wall_s(_FOLLOW_S))
     finally:
         note(f, journal, seen)  # the last changes, before the flight's end is written
@@ -204,21 +303,71 @@ def note(f: Flight, journal: JournalWriter, seen: _Seen) -> None:
         if seen.roles.get(m.sysid) != role:
             journal.write("role", now_s, sysid=m.sysid, role=role)
             seen.roles[m.sysid] = role
+    _note_rows(f, journal, seen, now_s)
+    _note_sorties(f, journal, seen, now_s)
+
+
+def _note_rows(f: Flight, journal: JournalWriter, seen: _Seen, now_s: float) -> None:
     c = f.coverage
-    before = np.zeros(c.n_hotspots, dtype=np.bool_)  # a search adds rows as it detects
-    n = min(c.n_hotspots, seen.covered.shape[0])
-    before[:n] = seen.covered[:n]
-    for row in np.flatnonzero(c.covered & ~before).tolist():
-        x, y = (float(v) for v in c.hotspots_xy[row])
+    keys = [_key(x, y) for x, y in c.hotspots_xy.tolist()]
+    detected = (
+        np.zeros(c.n_hotspots, dtype=np.bool_) if c.search is None else c.search.row_detection
+    )
+    for row, key in enumerate(keys):
+        if key not in seen.rows:
+            journal.write(
+                "hotspot",
+                now_s,
+                x=key[0],
+                y=key[1],
+                weight=float(c.weights[row]),
+                detected=bool(detected[row]),
+            )
+    for key in sorted(seen.rows - set(keys)):
+        journal.write("removed", now_s, x=key[0], y=key[1])
+    seen.rows = set(keys)
+    for row in np.flatnonzero(c.covered).tolist():
+        if keys[row] in seen.covered:
+            continue
         index = int(c.covered_by[row])
+        cx, cy = (float(v) for v in c.closest_xy[row])
+        closest = {"cx": round(cx, 3), "cy": round(cy, 3)} if np.isfinite([cx, cy]).all() else {}
         journal.write(
             "covered",
             float(c.covered_t_s[row]),
             row=row,
-            x=round(x, 3),
-            y=round(y, 3),
+            x=keys[row][0],
+            y=keys[row][1],
             index=index,
             sysid=f.members[index].sysid if 0 <= index < len(f.members) else None,
             step=int(c.covered_step[row]),
+            **closest,
         )
-    seen.covered = c.covered.copy()
+        seen.covered.add(keys[row])
+
+
+def _note_sorties(f: Flight, journal: JournalWriter, seen: _Seen, now_s: float) -> None:
+    s = f.sorties
+    if s is None:
+        return
+    if seen.drops is None:
+        seen.drops = s.restored_drops
+    for drop in s.drops[seen.drops :]:
+        sysid = f.members[drop.vehicle].sysid
+        journal.write(
+            "drop",
+            drop.t_s,
+            sysid=sysid,
+            sortie=drop.sortie,
+            hotspot=drop.hotspot,
+            x=round(drop.x, 3),
+            y=round(drop.y, 3),
+        )
+    seen.drops = len(s.drops)
+    for m in f.members:
+        if m.index >= s.sortie.shape[0]:
+            continue
+        now = (int(s.sortie[m.index]), int(s.sensors_left[m.index]))
+        if seen.sorties.get(m.sysid) != now:
+            journal.write("sortie", now_s, sysid=m.sysid, sortie=now[0], sensors_left=now[1])
+            seen.sorties[m.sysid] = now

@@ -199,6 +199,14 @@ def _check_launch_spacing(f: Flight) -> None:
         )
 
 
+async def relaunch(f: Flight, m: Member) -> None:
+    """A vehicle down as we asked, or one the operator said to take back from the ground,
+    flies again: ours from the ground up (the watch let its link go on landing)."""
+    m.link.take_back()
+    m.role, m.home_commanded, m.armed_by_us = Role.GROUND, False, False
+    await launch(f, m)
+
+
 async def launch(f: Flight, m: Member) -> None:
     """Climb straight up from where the vehicle stands, in the plan's mode."""
     link, alt_m = m.link, f.mission.survey_altitude_m

@@ -13,13 +13,14 @@ again); one a pilot flies is the pilot's. A vehicle on the ground stays there.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from bee_gcs.errors import InputError, MissionFailedError, present
-from bee_gcs.flight import actions, journal
+from bee_gcs.errors import InputError, LinkTimeoutError, MissionFailedError, present
+from bee_gcs.flight import actions, journal, phases
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import Role, authority
 from bee_gcs.link.vehicle import PLAN_MODE
@@ -125,9 +126,14 @@ def _where(s: VehicleState) -> str:
 
 
 async def take_back(f: Flight) -> str:
-    """With --take-back, each vehicle on its own failsafe back into the plan; then the
-    survey needs one vehicle in it."""
+    """With --take-back, each vehicle on its own failsafe back into the plan, and each on
+    the ground flown again (in a job of sorties, after its swap: sorties.resume_grounded);
+    then the survey needs one vehicle in it."""
     resumed = present(f.options.resume, "the --resume folder")
+    vehicles = f.mission.vehicles
+    sorties_job = vehicles.payload is not None or vehicles.battery is not None
+    waiting = 0  # on the ground, for their swap
+    grounded: list[Member] = []
     for m in f.members:
         if m.role is Role.PLAN:
             await actions.change_speed(m, f.mission.cruise_speed_mps)
@@ -137,7 +143,18 @@ async def take_back(f: Flight) -> str:
             if _in_plan(m):  # not if the vehicle refused
                 log.warning("vehicle %d: taken back into the plan (was %s)", m.sysid, was)
                 await actions.change_speed(m, f.mission.cruise_speed_mps)
-    if not any(_in_plan(m) for m in f.members):
+        elif m.role is Role.DOWN and resumed.take_back:
+            if sorties_job:
+                waiting += 1
+                log.warning(
+                    "vehicle %d: taken back on the ground: its swap, then a sortie", m.sysid
+                )
+                continue
+            grounded.append(m)
+    async with asyncio.TaskGroup() as tg:  # side by side: one take-off timeout for all
+        for m in grounded:
+            tg.create_task(_relaunch(f, m), name=f"vehicle[{m.sysid}].relaunch")
+    if not waiting and not any(_in_plan(m) for m in f.members):
         homeward = [m for m in f.members if m.role is Role.FAILSAFE]
         if homeward and not resumed.take_back:
             # The operator may still say so: this session ends as refused, not finished.
@@ -148,3 +165,20 @@ async def take_back(f: Flight) -> str:
             )
         raise MissionFailedError("resume", "no vehicle to take back into the plan")
     return "taken back"
+
+
+async def _relaunch(f: Flight, m: Member) -> None:
+    """Once its pre-flight checks pass (just connected, its state is still coming in):
+    half the take-off timeout for them, half for the climb."""
+    try:
+        await m.link.wait_for(
+            lambda st: not phases.not_ready(f, st), timeout_s=f.mission.timeouts.takeoff_s / 2
+        )
+    except LinkTimeoutError:
+        why = "; ".join(phases.not_ready(f, m.link.state))
+        log.warning("vehicle %d: stays on the ground: %s", m.sysid, why)
+        return
+    await phases.relaunch(f, m)
+    if _in_plan(m):
+        log.warning("vehicle %d: taken back into the plan (was on the ground)", m.sysid)
+        await actions.change_speed(m, f.mission.cruise_speed_mps)

@@ -32,7 +32,7 @@ from bee_gcs.errors import (
     ReleaseFailedError,
     present,
 )
-from bee_gcs.flight import actions, phases
+from bee_gcs.flight import actions, journal, phases
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import Role, commanded
 from bee_gcs.flight.watch import until
@@ -70,6 +70,7 @@ class SortieState:
     unanswered_releases: int = 0  # no ACK to any try: each sensor counted as gone
     reloaded: dict[int, asyncio.Event] = field(default_factory=dict)  # sysid -> the operator's
     awaiting: set[int] = field(default_factory=set)  # sysids swapped, waiting for `reloaded`
+    restored_drops: int = 0  # the first `drops`, an earlier session's (fly --resume)
 
     @classmethod
     def start(cls, f: Flight, planner: SortiePlanner) -> SortieState:
@@ -82,16 +83,31 @@ class SortieState:
             how = Release(gripper=None, servo_channel=servo.channel, servo_pwm=servo.pwm)
         home = f.landing_xy if f.landing_xy is not None else f.positions()
         now_s = f.clock.now_s()
+        sensors_left = np.full(n, planner.model.capacity, dtype=np.int64)
+        sortie = np.ones(n, dtype=np.int64)
+        drops: list[Drop] = []
+        if f.options.resume is not None:
+            # The sorties as the journal left them: no sensor counted twice, none released
+            # twice, and the drops of the first session in this one's metrics.
+            events = f.options.resume.journal.events
+            left = journal.sorties_of(events)
+            for m in f.members:
+                sortie[m.index], sensors_left[m.index] = left.get(
+                    m.sysid, (1, planner.model.capacity)
+                )
+            drops = journal.drops_of(events, {m.sysid: m.index for m in f.members})
         return cls(
             planner=planner,
             how=how,
             capacity=planner.model.capacity,
-            sensors_left=np.full(n, planner.model.capacity, dtype=np.int64),
-            sortie=np.ones(n, dtype=np.int64),
+            sensors_left=sensors_left,
+            sortie=sortie,
             takeoff_s=np.full(n, now_s if f.airborne_t_s is None else f.airborne_t_s),
             home_xy=np.where(
                 np.isfinite(home), home, np.asarray(f.mission.start, dtype=np.float64)
             ),
+            drops=drops,
+            restored_drops=len(drops),
         )
 
     def supply(self, now_s: float) -> Supply:
@@ -302,20 +318,22 @@ def _record(f: Flight, s: SortieState, m: Member, row: int, tries: int) -> None:
         )  # fmt: skip
 
 
-async def _turnaround(f: Flight, s: SortieState, m: Member) -> None:
-    """Home, down, swapped (and confirmed), checked, armed, airborne: the next sortie."""
+async def _turnaround(f: Flight, s: SortieState, m: Member, *, landed: bool = False) -> None:
+    """Home, down, swapped (and confirmed), checked, armed, airborne: the next sortie.
+    `landed`: it is down already (a resumed flight found it on the ground)."""
     i, battery = m.index, f.mission.vehicles.battery
     s.turning.add(i)
     try:
-        m.role = Role.RETURNING
-        await actions.send_home(m)
-        if not await _down(f, m):
-            return  # taken by its pilot or autopilot on the way: out of the plan
-        landed_s = f.clock.now_s()
-        log.info(
-            "vehicle %d: sortie %d over, down after %.0f s airborne",
-            m.sysid, s.sortie[i], landed_s - s.takeoff_s[i], extra={"vehicle_id": m.sysid},
-        )  # fmt: skip
+        if not landed:
+            m.role = Role.RETURNING
+            await actions.send_home(m)
+            if not await _down(f, m):
+                return  # taken by its pilot or autopilot on the way: out of the plan
+            log.info(
+                "vehicle %d: sortie %d over, down after %.0f s airborne",
+                m.sysid, s.sortie[i], f.clock.now_s() - s.takeoff_s[i],
+                extra={"vehicle_id": m.sysid},
+            )  # fmt: skip
         swap_s = 0.0 if battery is None else battery.swap_s
         await asyncio.sleep(f.clock.wall_s(swap_s))
         if battery is not None and battery.confirm_swap:
@@ -336,10 +354,7 @@ async def _turnaround(f: Flight, s: SortieState, m: Member) -> None:
         await _ready(f, m)
         s.sensors_left[i] = s.capacity
         s.sortie[i] += 1
-        # Down as we asked, so ours to fly again: the watch let its link go on landing.
-        m.link.take_back()
-        m.role, m.home_commanded, m.armed_by_us = Role.GROUND, False, False
-        await phases.launch(f, m)
+        await phases.relaunch(f, m)
         s.takeoff_s[i] = f.clock.now_s()
         if m.role is Role.PLAN:
             log.info(
@@ -352,6 +367,17 @@ async def _turnaround(f: Flight, s: SortieState, m: Member) -> None:
         m.tell(f.clock.now_s(), f"turnaround given up ({exc})")
     finally:
         s.turning.discard(i)
+
+
+def resume_grounded(f: Flight, s: SortieState, tg: asyncio.TaskGroup) -> None:
+    """fly --resume --take-back: each vehicle found on the ground is between sorties; it
+    gets its swap (and the operator's `reloaded`) before it flies its next one."""
+    resumed = f.options.resume
+    if resumed is None or not resumed.take_back:
+        return
+    for m in f.members:
+        if m.role is Role.DOWN and m.index not in s.busy:
+            _start(s, m, tg, _turnaround(f, s, m, landed=True), "turnaround")
 
 
 async def _down(f: Flight, m: Member) -> bool:

@@ -58,6 +58,8 @@ async def survey(f: Flight, planner: Planner) -> SurveyEnd:
     if isinstance(planner, SortiePlanner):
         f.sorties = sorties.SortieState.start(f, planner)
     async with asyncio.TaskGroup() as tg:
+        if f.sorties is not None:
+            sorties.resume_grounded(f, f.sorties, tg)
         try:
             return await _survey(f, planner, tg)
         finally:

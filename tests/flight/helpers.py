@@ -14,6 +14,7 @@ import numpy as np
 
 from bee_gcs.flight.context import Flight, FlyOptions, Member
 from bee_gcs.flight.failsafes import Role
+from bee_gcs.flight.resume import Resumed
 from bee_gcs.link.router import Router, RouterParams
 from bee_gcs.link.vehicle import VehicleLink
 from bee_gcs.mission import Hotspot, Mission
@@ -89,13 +90,23 @@ def tlog_types(path: Path) -> set[str]:
     return types
 
 
-def a_flight(out_dir: Path, *, vehicles: int = 2, speedup: float = 1.0) -> Flight:
-    """A `Flight` over the small mission with real links, no network: its members in the plan."""
-    mission = small_mission(vehicles=vehicles)
+def a_flight(
+    out_dir: Path,
+    *,
+    vehicles: int = 2,
+    speedup: float = 1.0,
+    mission: Mission | None = None,
+    resume: Resumed | None = None,
+) -> Flight:
+    """A `Flight` (over the small mission unless told) with real links, no network: its
+    members in the plan."""
+    if mission is None:
+        mission = small_mission(vehicles=vehicles)
+    vehicles = mission.vehicles.count
     clock = MissionClock(speedup=speedup)
     f = Flight(
         mission,
-        FlyOptions(out_dir=out_dir, speedup=speedup),
+        FlyOptions(out_dir=out_dir, speedup=speedup, resume=resume),
         router=Router(RouterParams(max_vehicles=vehicles), clock=clock),
         clock=clock,
     )

@@ -7,10 +7,12 @@ own, which keeps running while fly is killed with SIGKILL and started again.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import subprocess
 import sys
 from collections import Counter
+from collections.abc import AsyncIterator
 from pathlib import Path
 
 import pytest
@@ -18,7 +20,7 @@ import pytest
 from bee_gcs import coverage as cov
 from bee_gcs.flight import journal
 from bee_gcs.mission_file import load_mission
-from sitl_stub.process import free_udp_port, open_stub
+from sitl_stub.process import Stub, free_udp_port, open_stub
 from tests.flight.helpers import ROOT, read_metrics, until
 from tests.flight.test_fly import home_of
 from tests.flight.test_operator import SMALL, start_gcs
@@ -57,6 +59,36 @@ _SLOW = {
 }
 
 
+@contextlib.asynccontextmanager
+async def killed_mid_survey(
+    folder: Path, *, autopilot: str = "ardupilot", extra_args: tuple[str, ...] = ()
+) -> AsyncIterator[tuple[Stub, tuple[str, ...]]]:
+    """The small mission flown by `fly` into `folder` against a stub of its own, and fly
+    killed with SIGKILL once some hotspots are placed, not all; yields the stub (still
+    running) and the --connect arguments for the next session."""
+    mission = load_mission(SMALL)
+    n = len(mission.hotspots)
+    port = free_udp_port()
+    connect = ("--connect", f"udpin:127.0.0.1:{port}", "--speedup", _SPEEDUP, "--quiet")
+    async with open_stub(
+        vehicles=mission.vehicles.count, gcs=f"udpout:127.0.0.1:{port}",
+        autopilot=autopilot, speedup=float(_SPEEDUP), fast_boot=True, home=home_of(mission),
+        extra_args=extra_args,
+    ) as stub:  # fmt: skip
+        first = await start_gcs(str(SMALL), *connect, "--out", str(folder))
+        try:
+            await until(
+                lambda: covered_now(folder),
+                lambda rows: 1 <= len(rows) < n - 1,
+                timeout_s=120,
+                every_s=0.1,
+            )
+        finally:
+            first.kill()
+            await first.wait()
+        yield stub, connect
+
+
 @pytest.mark.slow
 # Its own deadlines add up to 8 minutes; alone on a quiet machine it takes 83-150 s, past
 # the suite's 120 s default (it failed there once in the full suite).
@@ -65,28 +97,12 @@ _SLOW = {
 async def test_resume_after_kill_9_places_every_hotspot_once(
     autopilot: str, tmp_path: Path
 ) -> None:
-    mission = load_mission(SMALL)
-    n = len(mission.hotspots)
-    port = free_udp_port()
-    connect = ("--connect", f"udpin:127.0.0.1:{port}", "--speedup", _SPEEDUP, "--quiet")
+    n = len(load_mission(SMALL).hotspots)
     rtl, slow = _SLOW[autopilot]
-    async with open_stub(
-        vehicles=mission.vehicles.count, gcs=f"udpout:127.0.0.1:{port}",
-        autopilot=autopilot, speedup=float(_SPEEDUP), fast_boot=True, home=home_of(mission),
-        extra_args=slow,
-    ) as stub:  # fmt: skip
-        first = await start_gcs(str(SMALL), *connect, "--out", str(tmp_path))
-        try:
-            # Mid-survey: some hotspots placed, not all.
-            await until(
-                lambda: covered_now(tmp_path),
-                lambda rows: 1 <= len(rows) < n - 1,
-                timeout_s=120,
-                every_s=0.1,
-            )
-        finally:
-            first.kill()
-            await first.wait()
+    async with killed_mid_survey(tmp_path, autopilot=autopilot, extra_args=slow) as (
+        stub,
+        connect,
+    ):
         before = covered_rows(tmp_path)
         await until(
             lambda: asyncio.gather(*(stub.query(s) for s in stub.sysids)),
@@ -131,6 +147,35 @@ async def test_resume_after_kill_9_places_every_hotspot_once(
     again = bee_gcs("fly", "--resume", str(tmp_path))
     assert again.returncode == 2
     assert "that flight ended (completed: all hotspots covered): nothing to resume" in again.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(480)
+async def test_resume_take_back_flies_the_vehicles_their_failsafe_landed(tmp_path: Path) -> None:
+    mission = load_mission(SMALL)
+    n = len(mission.hotspots)
+    async with killed_mid_survey(tmp_path) as (stub, connect):
+        before = covered_rows(tmp_path)
+        # Their GCS-loss failsafe brings every one home and lands it.
+        await until(
+            lambda: asyncio.gather(*(stub.query(s) for s in stub.sysids)),
+            lambda truths: all(t["landed"] and not t["armed"] for t in truths),
+            timeout_s=180,
+            every_s=0.2,
+        )
+        second = await start_gcs("--resume", str(tmp_path), "--take-back", *connect)
+        async with asyncio.timeout(240):
+            out, err = await second.communicate()
+        assert second.returncode == 0, err.decode()[-3000:]
+        truth = [await stub.query(s) for s in stub.sysids]
+    said = err.decode()
+    relaunched = said.count("taken back into the plan (was on the ground)")
+    assert relaunched == mission.vehicles.count, said[-3000:]
+    assert "flight complete" in out.decode()
+    assert all(t["landed"] and not t["armed"] for t in truth), truth
+    rows = covered_rows(tmp_path)
+    assert set(rows) == set(range(n)) and set(rows.values()) == {1}, rows
+    assert set(before) <= set(rows)
 
 
 def _journal(folder: Path, *lines: str) -> Path:
