@@ -345,6 +345,8 @@ async def _turnaround(f: Flight, s: SortieState, m: Member, *, landed: bool = Fa
             )
             s.awaiting.add(m.sysid)
             try:
+                # No deadline of its own: the crew may take as long as the flight allows,
+                # and the survey's end (its time limit, an abort) cancels this wait.
                 await event.wait()
             finally:
                 s.awaiting.discard(m.sysid)
