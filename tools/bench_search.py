@@ -54,7 +54,7 @@ from bee_gcs import coverage as cov
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Grid, Hotspot, Mission, SearchGoal, Sensing, Vehicles
 from bee_gcs.optimiser import make_planner
-from bee_gcs.optimiser.assign import AssignParams, AssignPlanner
+from bee_gcs.optimiser.abc_levy_assign import AssignParams, AssignPlanner
 from bee_gcs.simulate import run_once
 from bee_gcs.truth import Truth, draw_truth, truth_rng
 

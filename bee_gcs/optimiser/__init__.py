@@ -1,9 +1,11 @@
 """The planners, one interface: `make_planner(name, mission, rng) -> Planner`.
 
-Every algorithm module exposes `NAME` and a factory
+Every algorithm has its own module, named for it (`abc-levy-assign` is
+`abc_levy_assign`), which exposes `NAME` and a factory
 `make(mission, rng, *, levy_weight: float, params: Mapping[str, float]) -> Planner`
-(`pso.make_levy` for `pso-levy`), imported only when asked for, so one
-module's import error cannot take the others down. With `vehicles.payload` or
+and is imported only when asked for, so one module's import error cannot take
+the others down. The pieces planners share live in modules named for what
+they hold (`claims`, `routes`, `colony`, `avoidance`, ...). With `vehicles.payload` or
 `vehicles.battery` set, the planner is wrapped in `sortie_planner` and is a
 `SortiePlanner` (knobs `colony` and `sortie_*` are its own; `colony` goes to the
 wrapped planner too when that has one).
@@ -21,21 +23,25 @@ from bee_gcs.errors import ParamsError
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.planner import Planner, SortiePlanner
 
-# Name -> (module, factory); the first is the default.
-_FACTORIES = {
-    "abc-search": ("bee_gcs.optimiser.search", "make"),
-    "abc-levy-assign": ("bee_gcs.optimiser.assign", "make"),
-    "abc-levy": ("bee_gcs.optimiser.abc_levy", "make"),
-    "abc": ("bee_gcs.optimiser.abc", "make"),
-    "pso": ("bee_gcs.optimiser.pso", "make"),
-    "pso-levy": ("bee_gcs.optimiser.pso", "make_levy"),
-    "lawnmower": ("bee_gcs.optimiser.lawnmower", "make"),
-    "greedy": ("bee_gcs.optimiser.spiral", "make"),
-}
-ALGORITHMS: tuple[str, ...] = tuple(_FACTORIES)
+# The first is the default.
+ALGORITHMS: tuple[str, ...] = (
+    "abc-search",
+    "abc-levy-assign",
+    "abc-levy",
+    "abc",
+    "pso",
+    "pso-levy",
+    "lawnmower",
+    "greedy",
+)
 DEFAULT_ALGORITHM = ALGORITHMS[0]
 
 __all__ = ["ALGORITHMS", "DEFAULT_ALGORITHM", "Planner", "SortiePlanner", "make_planner"]
+
+
+def _module_of(name: str) -> str:
+    """The module of algorithm `name`: `bee_gcs.optimiser.` and the name, `-` as `_`."""
+    return f"{__name__}.{name.replace('-', '_')}"
 
 
 def make_planner(
@@ -52,8 +58,7 @@ def make_planner(
     `levy_weight` overrides `mission.algorithm.levy_weight`. Raises ParamsError
     for an unknown algorithm or knob, or a knob out of range.
     """
-    factory = _FACTORIES.get(name)
-    if factory is None:
+    if name not in ALGORITHMS:
         raise ParamsError(
             "algorithm.name",
             f"unknown algorithm, expected one of {', '.join(ALGORITHMS)} (got {name})",
@@ -73,7 +78,7 @@ def make_planner(
             "algorithm.params.levy_weight",
             f"set it as algorithm.levy_weight (got {knobs['levy_weight']!r})",
         )
-    make = getattr(importlib.import_module(factory[0]), factory[1])
+    make = importlib.import_module(_module_of(name)).make
     if mission.vehicles.payload is None and mission.vehicles.battery is None:
         planner: Planner = make(mission, rng, levy_weight=float(weight), params=knobs)
         return planner

@@ -8,7 +8,7 @@ not improved for `abandon_limit` trials is abandoned and a *scout* replaces it
 by a Levy-sized ruin-and-recreate of the best plan. Acceptance is greedy.
 
 The Levy steps' scale is the paper's LevyWeight adapted to the open hotspots
-(`adapt`, `adaptive_factor`): see `bee_gcs.optimiser.assign`.
+(`adapt`, `adaptive_factor`): see `bee_gcs.optimiser.abc_levy_assign`.
 """
 
 from __future__ import annotations

@@ -1,34 +1,42 @@
-"""`greedy`: every vehicle flies to the nearest unvisited hotspot no other vehicle has claimed.
+"""`greedy`: the nearest hotspot nobody claimed; searching, the nearest estimate, then a spiral.
 
-The baseline the default planner must beat. A claim is kept until its hotspot
-is covered or removed (or the vehicle leaves the plan), so a vehicle never
-dithers between two hotspots at equal distance. Vehicles left without an
-unclaimed hotspot fly to the nearest unvisited one. The helpers here (stable
-hotspot ids, nearest-claim matching) are shared with `abc-levy-assign`.
+The baseline the default planner must beat. With exact estimates
+(`coverage.search` is None) every vehicle flies to the nearest unvisited
+hotspot no other vehicle has claimed and keeps the claim until it is covered
+(`claims.NearestClaims`); vehicles left without an unclaimed hotspot fly to
+the nearest unvisited one. Searching, every vehicle claims the nearest live
+estimate no other vehicle has claimed (live: not resolved by a detection,
+posterior of being real and unfound at least `ABANDON_BELOW`) or detection
+still without a sensor; with every one claimed it shares the nearest. It
+flies to the estimate and then out along an Archimedean spiral about it, arms
+`SPACING` footprint diameters apart, at `max_step` per step, until the
+estimate is resolved or abandoned, then claims the next. With nothing left it
+holds: the baseline does not search for hotspots nobody listed.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.avoidance import FinalStage
-from bee_gcs.optimiser.spatial import nearest
+from bee_gcs.optimiser.claims import HotspotTable, NearestClaims
+from bee_gcs.optimiser.params import build_params
+from bee_gcs.optimiser.spatial import limit_step
+from bee_gcs.search_state import ABANDON_BELOW
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
 NAME = "greedy"
-
-# Neighbours asked of the KD-tree per vehicle in the first claiming round; later
-# rounds widen it for the vehicles whose nearest hotspots were all taken.
-_CLAIM_NEIGHBOURS = 8
+# Spiral arms this many footprint diameters apart: a little overlap, no gaps.
+SPACING = 0.9
 
 
 @dataclass(frozen=True)
@@ -36,138 +44,94 @@ class GreedyParams:
     """`greedy` has no knobs; any given is rejected like every planner's unknown knob."""
 
 
-class HotspotTable:
-    """Stable ids for hotspots, keyed by position, so indices survive additions and removals."""
-
-    def __init__(self) -> None:
-        self._ids: dict[tuple[float, float], int] = {}
-        self._xy: list[tuple[float, float]] = []
-        self._xy_array: FloatArray = np.zeros((0, 2))
-        self._last: FloatArray | None = None
-        self._last_ids: IntArray = np.zeros(0, dtype=np.int64)
-        self.version = 0  # bumped whenever a hotspot is first seen
-
-    def ids(self, hotspots_xy: FloatArray) -> IntArray:
-        """The stable id of every row of `hotspots_xy`."""
-        # CoverageState arrays are never mutated in place: the same object means the same rows.
-        if hotspots_xy is self._last:
-            return self._last_ids
-        out = np.empty(hotspots_xy.shape[0], dtype=np.int64)
-        for row, (x, y) in enumerate(hotspots_xy.tolist()):
-            key = (round(x, 6), round(y, 6))
-            found = self._ids.get(key)
-            if found is None:
-                found = len(self._xy)
-                self._ids[key] = found
-                self._xy.append((x, y))
-                self.version += 1
-            out[row] = found
-        self._last, self._last_ids = hotspots_xy, out
-        return out
-
-    @property
-    def size(self) -> int:
-        return len(self._xy)
-
-    @property
-    def xy(self) -> FloatArray:
-        """Positions of every hotspot ever seen, indexed by id."""
-        if self._xy_array.shape[0] != len(self._xy):
-            self._xy_array = np.asarray(self._xy, dtype=np.float64).reshape(-1, 2)
-        return self._xy_array
-
-
-def member(ids: IntArray, of: IntArray, size: int) -> BoolArray:
-    """`np.isin(ids, of)` for ids in [-1, size) (-1: none, never a member), by a lookup table."""
-    table = np.zeros(size + 1, dtype=np.bool_)  # the last slot stands for -1
-    table[of] = True
-    table[-1] = False
-    result: BoolArray = table[ids]
-    return result
-
-
-def claim_nearest(vehicle_xy: FloatArray, hotspot_xy: FloatArray) -> IntArray:
-    """Match vehicles to distinct hotspots, closest pairs first; -1 for a vehicle left without one.
-
-    Pairs come from a KD-tree's nearest neighbours (widened for the vehicles that
-    lose every candidate), so this is the greedy matching up to ties beyond the
-    neighbours asked for, without the full distance matrix. Vehicles at one
-    point (the whole swarm at launch) share one preference list and are matched
-    as a group, lowest index first.
-    """
-    m, k = vehicle_xy.shape[0], hotspot_xy.shape[0]
-    claim = np.full(m, -1, dtype=np.int64)
-    if m == 0 or k == 0:
-        return claim
-    # Complex numbers sort by real then imaginary part: the order of np.unique(axis=0) on
-    # (x, y) rows, at a fraction of its cost.
-    keys, group = np.unique(vehicle_xy[:, 0] + 1j * vehicle_xy[:, 1], return_inverse=True)
-    points = np.column_stack((keys.real, keys.imag))
-    by_group = np.argsort(group.reshape(-1), kind="stable")
-    bounds = np.searchsorted(group.reshape(-1)[by_group], np.arange(1, keys.size))
-    members = [part.tolist() for part in np.split(by_group, bounds)]
-    tree = cKDTree(hotspot_xy)
-    taken = np.zeros(k, dtype=np.bool_)
-    pending = np.arange(points.shape[0])
-    extra = _CLAIM_NEIGHBOURS
-    while pending.size and not taken.all():
-        want = max(len(members[g]) for g in pending.tolist())
-        n_neigh = min(k, want + extra)
-        dist, idx = tree.query(points[pending], k=n_neigh)
-        dist = np.asarray(dist).reshape(pending.size, n_neigh)
-        idx = np.asarray(idx).reshape(pending.size, n_neigh)
-        grp = np.repeat(pending, n_neigh)
-        order = np.lexsort((idx.ravel(), grp, dist.ravel()))
-        for g, h in zip(grp[order].tolist(), idx.ravel()[order].tolist(), strict=True):
-            if members[g] and not taken[h]:
-                claim[members[g].pop(0)] = h
-                taken[h] = True
-        pending = np.array([g for g in pending.tolist() if members[g]], dtype=np.int64)
-        if n_neigh == k:
-            break
-        extra *= 4
-    return claim
-
-
 class GreedyPlanner:
-    """Fly to the nearest unclaimed unvisited hotspot; keep the claim until it is covered."""
+    """Nearest claims with exact estimates; the estimate-then-spiral search when searching."""
 
     name = NAME
 
     def __init__(self, mission: Mission) -> None:
         self._final = FinalStage.for_mission(mission)
         self._table = HotspotTable()
-        self._claims = np.full(mission.vehicles.count, -1, dtype=np.int64)  # stable ids
+        self._claims = NearestClaims(self._table, mission.vehicles.count)
+        self._estimate = np.zeros(0, dtype=np.int64)  # coverage row searched about, -1: none
+        self._theta = np.zeros(0)  # spiral angle about the claimed estimate, -1: approaching
 
     def step(self, positions: FloatArray, coverage: CoverageState, active: BoolArray) -> FloatArray:
         positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
         active = np.asarray(active, dtype=np.bool_).reshape(-1)
+        search = coverage.search
+        if search is None:
+            return self._claims_step(positions, coverage, active)
         n = positions.shape[0]
-        if self._claims.size != n:
-            grown = np.full(n, -1, dtype=np.int64)
-            grown[: min(n, self._claims.size)] = self._claims[:n]
-            self._claims = grown
+        if self._estimate.size != n:
+            self._estimate = np.full(n, -1, dtype=np.int64)
+            self._theta = np.full(n, -1.0)
+        k = search.est_xy.shape[0]
+        estimates = np.flatnonzero(~search.row_detection)[:k]
+        open_rows = np.zeros(coverage.n_hotspots, dtype=np.bool_)
+        live = (search.unfound >= ABANDON_BELOW) & ~search.est_resolved
+        open_rows[estimates] = live[: estimates.size]
+        open_rows[search.row_detection] = ~coverage.covered[search.row_detection]
+        claimed = self._estimate >= 0
+        still_open = np.zeros(n, dtype=np.bool_)
+        still_open[claimed] = open_rows[self._estimate[claimed]]
+        self._estimate[~active | ~still_open] = -1
+        desired = positions.copy()
+        step = self._final.max_step
+        arm = SPACING * 2.0 * search.detect_radius / (2.0 * np.pi)
+        for i in np.flatnonzero(active).tolist():
+            if self._estimate[i] < 0:
+                self._estimate[i] = self._nearest(positions[i], coverage.hotspots_xy, open_rows)
+                self._theta[i] = -1.0
+            row = int(self._estimate[i])
+            if row < 0:
+                continue
+            centre = coverage.hotspots_xy[row]
+            if self._theta[i] < 0.0 or search.row_detection[row]:
+                if np.linalg.norm(centre - positions[i]) <= step:
+                    self._theta[i] = 0.0
+                desired[i] = centre
+                continue
+            # The angle advances so that the arc flown per step is about one max step.
+            radius = max(arm * self._theta[i], step / (2.0 * np.pi))
+            self._theta[i] += step / radius
+            t = self._theta[i]
+            desired[i] = centre + arm * t * np.array([np.cos(t), np.sin(t)])
+        return self._final(limit_step(desired, positions, step), positions, active)
+
+    def _claims_step(
+        self, positions: FloatArray, coverage: CoverageState, active: BoolArray
+    ) -> FloatArray:
         ids = self._table.ids(coverage.hotspots_xy)
         open_rows = np.flatnonzero(~coverage.covered)
-        open_ids = ids[open_rows]
         if open_rows.size == 0:
-            self._claims[:] = -1
+            self._claims.clear()
             return positions.copy()
-        # A claim lapses when its hotspot is covered or removed, or its vehicle leaves the plan.
-        self._claims[~active | ~member(self._claims, open_ids, self._table.size)] = -1
-        free_vehicles = np.flatnonzero(active & (self._claims < 0))
-        if free_vehicles.size:
-            unclaimed = ~member(open_ids, self._claims, self._table.size)
-            if unclaimed.any():
-                rows = np.flatnonzero(unclaimed)
-                got = claim_nearest(positions[free_vehicles], coverage.hotspots_xy[open_rows[rows]])
-                ok = got >= 0
-                self._claims[free_vehicles[ok]] = open_ids[rows[got[ok]]]
+        open_ids = ids[open_rows]
+        targets = self._claims.targets(positions, open_ids, coverage.hotspots_xy[open_rows], active)
         goals = positions.copy()
-        claimed = active & (self._claims >= 0)
-        goals[claimed] = self._table.xy[self._claims[claimed]]
-        spare = np.flatnonzero(active & (self._claims < 0))
-        if spare.size:
-            _, idx = nearest(positions[spare], coverage.hotspots_xy[open_rows])
-            goals[spare] = coverage.hotspots_xy[open_rows[idx]]
+        going = targets >= 0
+        goals[going] = self._table.xy[targets[going]]
         return self._final(goals, positions, active)
+
+    def _nearest(self, here: FloatArray, xy: FloatArray, open_rows: BoolArray) -> int:
+        """The nearest open row nobody claimed, else the nearest open row; -1 if none."""
+        rows = np.flatnonzero(open_rows)
+        if rows.size == 0:
+            return -1
+        free = rows[~np.isin(rows, self._estimate)]
+        pick = free if free.size else rows
+        return int(pick[np.argmin(np.linalg.norm(xy[pick] - here, axis=1))])
+
+
+def make(
+    mission: Mission,
+    rng: np.random.Generator,
+    *,
+    levy_weight: float,
+    params: Mapping[str, float],
+) -> GreedyPlanner:
+    """The `greedy` planner; deterministic, so `rng` and `levy_weight` are unused."""
+    del rng, levy_weight
+    build_params(GreedyParams, params)
+    return GreedyPlanner(mission)

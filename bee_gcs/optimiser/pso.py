@@ -1,4 +1,4 @@
-"""`pso` and `pso-levy`: the paper's particle swarm baselines.
+"""`pso`: the paper's particle swarm baseline (and the swarm `pso-levy` adds its Levy step to).
 
 Every vehicle follows a particle: by default a virtual one, initialised
 uniformly at random over the grid as in standard PSO, which the vehicle flies
@@ -8,9 +8,8 @@ paper's update,
 v <- omega v + c1 r1 (p_i - x_i) + c2 r2 (g - x_i) and x <- x + v, with the
 velocity limited to `max_step` (the classic v_max), over the paper's fitness
 (the weight of the open hotspots within r). Personal bests are re-scored every
-step, as covered hotspots stop counting. `pso-levy` adds the Levy step
-lambda u |v|^(-1/beta) to the position update, the hybrid the paper reports
-as performing poorly.
+step, as covered hotspots stop counting. `pso-levy` (`pso_levy`) is this
+swarm with the Levy term in the position update.
 """
 
 from __future__ import annotations
@@ -33,7 +32,6 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 NAME = "pso"
-LEVY_NAME = "pso-levy"
 
 
 @dataclass(frozen=True)
@@ -85,15 +83,23 @@ class PsoPlanner:
     """PSO (optionally with the Levy term) over the paper's coverage fitness."""
 
     def __init__(
-        self, mission: Mission, rng: np.random.Generator, params: PsoParams, *, levy: bool
+        self,
+        mission: Mission,
+        rng: np.random.Generator,
+        *,
+        levy_weight: float,
+        params: Mapping[str, float],
+        name: str,
+        levy: bool,
     ) -> None:
-        self.name = LEVY_NAME if levy else NAME
+        """`params` are `PsoParams` knobs; `levy` adds the Levy term (`pso-levy`)."""
+        self.name = name
         self._levy = levy
         self._rng = rng
-        self._p = params
+        self._p = p = build_params(PsoParams, {"levy_weight": levy_weight, **params})
         self._final = FinalStage.for_mission(mission)
-        self._radius = params.fitness_radius or float(mission.cover_radius)
-        self._virtual = int(params.particles) == 1
+        self._radius = p.fitness_radius or float(mission.cover_radius)
+        self._virtual = int(p.particles) == 1
         self._v = np.zeros((0, 2))
         self._x = np.zeros((0, 2))
         self._pbest = np.zeros((0, 2))
@@ -158,19 +164,4 @@ def make(
     params: Mapping[str, float],
 ) -> PsoPlanner:
     """The `pso` planner."""
-    return PsoPlanner(
-        mission, rng, build_params(PsoParams, {"levy_weight": levy_weight, **params}), levy=False
-    )
-
-
-def make_levy(
-    mission: Mission,
-    rng: np.random.Generator,
-    *,
-    levy_weight: float,
-    params: Mapping[str, float],
-) -> PsoPlanner:
-    """The `pso-levy` planner: PSO plus the Levy step lambda u |v|^(-1/beta)."""
-    return PsoPlanner(
-        mission, rng, build_params(PsoParams, {"levy_weight": levy_weight, **params}), levy=True
-    )
+    return PsoPlanner(mission, rng, levy_weight=levy_weight, params=params, name=NAME, levy=False)

@@ -18,7 +18,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from bee_gcs.optimiser.greedy import HotspotTable
+from bee_gcs.optimiser.claims import HotspotTable
 
 FloatArray = NDArray[np.float64]
 

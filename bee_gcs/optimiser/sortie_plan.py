@@ -20,7 +20,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from bee_gcs.optimiser.greedy import HotspotTable
+from bee_gcs.optimiser.claims import HotspotTable
 from bee_gcs.optimiser.initial_plan import two_opt_tour
 from bee_gcs.optimiser.routes import Plan
 from bee_gcs.optimiser.sorties import SortieModel, Start, Supply

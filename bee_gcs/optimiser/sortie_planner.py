@@ -33,8 +33,8 @@ from numpy.typing import NDArray
 from bee_gcs.coverage import CoverageState
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.avoidance import FinalStage
+from bee_gcs.optimiser.claims import HotspotTable
 from bee_gcs.optimiser.colony import Colony
-from bee_gcs.optimiser.greedy import HotspotTable
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN
 from bee_gcs.optimiser.params import build_params, knob
 from bee_gcs.optimiser.planner import Planner

@@ -12,7 +12,7 @@ from bee_gcs.coverage import for_mission
 from bee_gcs.errors import ParamsError
 from bee_gcs.mission_file import load_mission
 from bee_gcs.optimiser import make_planner
-from bee_gcs.optimiser.greedy import HotspotTable, claim_nearest
+from bee_gcs.optimiser.claims import HotspotTable, claim_nearest
 from bee_gcs.simulate import run_once
 
 ROOT = Path(__file__).resolve().parents[2]

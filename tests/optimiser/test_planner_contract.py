@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import bee_gcs.optimiser
 from bee_gcs import coverage as cov
 from bee_gcs.errors import ParamsError
 from bee_gcs.mission import Algorithm, Grid, Hotspot, Mission, Safety, Vehicles
@@ -144,6 +147,17 @@ def test_the_registry_lists_every_algorithm_with_the_default_first() -> None:
     for name in ALGORITHMS:
         planner = make_planner(name, paper_mission(), np.random.default_rng(0))
         assert planner.name == name
+
+
+def test_every_planner_has_one_module_named_for_it() -> None:
+    root = Path(bee_gcs.optimiser.__file__).parent
+    named = {}
+    for path in sorted(root.glob("*.py")):
+        module = importlib.import_module(f"bee_gcs.optimiser.{path.stem}")
+        if hasattr(module, "NAME"):
+            named[path.stem] = module.NAME
+            assert module.make.__module__ == module.__name__
+    assert named == {name.replace("-", "_"): name for name in ALGORITHMS}
 
 
 def test_an_unknown_algorithm_is_a_params_error_naming_the_field() -> None:

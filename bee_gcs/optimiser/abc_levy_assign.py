@@ -1,4 +1,4 @@
-"""`abc-levy-assign`, the default planner: an artificial bee colony over visiting orders.
+"""`abc-levy-assign`: an artificial bee colony over visiting orders (exact estimates).
 
 With the hotspots known, the problem is min-max multi-vehicle open-path routing:
 cover every hotspot (pass within `cover_radius`) as early as possible, i.e.
@@ -11,8 +11,9 @@ source not improved for `abandon_limit` trials is abandoned: a *scout*
 replaces it by a Levy-sized ruin-and-recreate of the best plan. Acceptance is
 greedy, as in ABC. The rooms: `routes` (a plan, its cost, cheapest insertion),
 `initial_plan` (route first, split second), `colony` (the cycles, the moves,
-the adaptive LevyWeight), `approach` (`fly_plan`); this module re-plans on
-events and holds the knobs.
+the adaptive LevyWeight), `approach` (`fly_plan`), `claims` (stable hotspot
+ids, the cheap mode's nearest claims); this module re-plans on events and
+holds the knobs. `abc-search`, the default, routes with it.
 
 The paper's future work, a LevyWeight adapted to the hotspot configuration:
 the mission's `levy_weight` (the paper's best is 3) is scaled by how clustered
@@ -39,7 +40,7 @@ next as far as still covering it allows.
 Above `large_size` (active vehicles x open hotspots), or with more hotspots
 than its dense distance table allows, the colony would not keep 20 steps/s and
 the planner runs a cheaper mode: persistent nearest claims through a KD-tree
-(as `greedy`) with the same disk-aware flight.
+(`claims.NearestClaims`, as `greedy`) with the same disk-aware flight.
 """
 
 from __future__ import annotations
@@ -55,13 +56,12 @@ from bee_gcs.errors import present
 from bee_gcs.mission import Mission
 from bee_gcs.optimiser.approach import fly_plan
 from bee_gcs.optimiser.avoidance import FinalStage
+from bee_gcs.optimiser.claims import HotspotTable, NearestClaims
 from bee_gcs.optimiser.colony import Colony
-from bee_gcs.optimiser.greedy import HotspotTable, claim_nearest, member
 from bee_gcs.optimiser.initial_plan import build_plan
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN
 from bee_gcs.optimiser.params import build_params, knob
 from bee_gcs.optimiser.routes import Plan, RouteCosts, repair
-from bee_gcs.optimiser.spatial import nearest
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -123,7 +123,7 @@ class AssignParams:
 
 
 class AssignPlanner:
-    """The default planner (see the module docstring)."""
+    """The colony over visiting orders; nearest claims when too big (see the module docstring)."""
 
     name = NAME
 
@@ -147,7 +147,7 @@ class AssignPlanner:
         self._quiet_steps = 0  # steps since the colony last ran
         self._setpoints: FloatArray | None = None  # the last commands, to spot an off-track vehicle
         self._plan: Plan | None = None
-        self._claims = np.full(mission.vehicles.count, -1, dtype=np.int64)  # cheap mode
+        self._claims = NearestClaims(self._table, mission.vehicles.count)  # the cheap mode
         self._xy_nan: FloatArray = np.zeros((0, 2))
 
     # -- the step ---------------------------------------------------------------------------
@@ -163,7 +163,8 @@ class AssignPlanner:
         if n_active * open_ids.size > self._p.large_size or self._table.size > _COLONY_MAX_HOTSPOTS:
             self._plan = None
             self._colony.pop = []
-            firsts, seconds = self._claim_step(positions, open_ids, active)
+            firsts = self._claims.targets(positions, open_ids, self._table.xy[open_ids], active)
+            seconds = np.full(positions.shape[0], -1, dtype=np.int64)
         else:
             firsts, seconds = self._colony_step(positions, open_ids, active)
         self._setpoints = self._final(self._fly(positions, firsts, seconds), positions, active)
@@ -250,32 +251,6 @@ class AssignPlanner:
             plan = best.copy()
         self._plan = plan
         return plan
-
-    # -- the cheap mode ---------------------------------------------------------------------
-
-    def _claim_step(
-        self, positions: FloatArray, open_ids: IntArray, active: BoolArray
-    ) -> tuple[IntArray, IntArray]:
-        n = positions.shape[0]
-        if self._claims.size != n:
-            grown = np.full(n, -1, dtype=np.int64)
-            grown[: min(n, self._claims.size)] = self._claims[:n]
-            self._claims = grown
-        self._claims[~active | ~member(self._claims, open_ids, self._table.size)] = -1
-        xy = self._table.xy
-        free = np.flatnonzero(active & (self._claims < 0))
-        if free.size:
-            unclaimed = open_ids[~member(open_ids, self._claims, self._table.size)]
-            got = claim_nearest(positions[free], xy[unclaimed])
-            ok = got >= 0
-            self._claims[free[ok]] = unclaimed[got[ok]]
-        spare = np.flatnonzero(active & (self._claims < 0))
-        firsts = self._claims.copy()
-        if spare.size:
-            _, idx = nearest(positions[spare], xy[open_ids])
-            firsts[spare] = open_ids[idx]
-        firsts[~active] = -1
-        return firsts, np.full(n, -1, dtype=np.int64)
 
     # -- flying the plan --------------------------------------------------------------------
 

@@ -49,7 +49,7 @@ from scipy.spatial import cKDTree
 from bee_gcs.coverage import CoverageState
 from bee_gcs.errors import present
 from bee_gcs.mission import Mission
-from bee_gcs.optimiser.assign import AssignParams, AssignPlanner
+from bee_gcs.optimiser.abc_levy_assign import AssignParams, AssignPlanner
 from bee_gcs.optimiser.avoidance import FinalStage
 from bee_gcs.optimiser.lawnmower import LawnmowerParams, LawnmowerPlanner
 from bee_gcs.optimiser.levy import BETA_MAX, BETA_MIN, levy_steps
