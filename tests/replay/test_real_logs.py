@@ -90,3 +90,26 @@ async def test_a_real_px4_log_replays_as_its_flight(tmp_path: Path) -> None:
     assert vehicle["first_armed_s"] == pytest.approx(99.7, abs=0.5), vehicle
     assert vehicle["flight_time_s"] == pytest.approx(SPEEDUP * 34.0, abs=3.0), vehicle
     assert run["survey_time_to_cover_all_s"] == pytest.approx(SPEEDUP * 9.8, abs=1.0)
+
+
+@pytest.mark.parametrize("name", ["arducopter-4.7-dev.bin", "px4-1.16-dev.ulg"])
+async def test_a_damaged_real_log_is_read_up_to_the_damage(tmp_path: Path, name: str) -> None:
+    # An SD card pulled mid-write cuts the log inside a record; a bad sector overwrites
+    # a run of bytes in the middle. What lies before the damage still counts.
+    whole = FIXTURES / name
+    data = whole.read_bytes()
+    half = len(data) // 2
+    cut = tmp_path / f"cut{whole.suffix}"
+    cut.write_bytes(data[: half + 7])
+    broken = tmp_path / f"broken{whole.suffix}"
+    broken.write_bytes(data[:half] + bytes(range(256)) * 3 + data[half + 768 :])
+    intact = await _replayed(whole, tmp_path)
+    for damaged_path in (cut, broken):
+        damaged = await _replayed(damaged_path, tmp_path)
+        source = damaged["source"]
+        assert source["bad_records"] >= 1 and source["bad_bytes"] > 0, source
+        # About half of the records were read, not none: the flight up to the damage.
+        assert 0.3 * intact["source"]["records"] < source["records"] < intact["source"]["records"]
+        (vehicle,) = damaged["vehicles"]
+        assert vehicle["sysid"] == 1
+        assert damaged["path_length_m"][0] <= intact["path_length_m"][0] + 1.0
