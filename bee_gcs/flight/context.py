@@ -15,7 +15,6 @@ from collections import deque
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +22,8 @@ from bee_gcs import coverage as cov
 from bee_gcs import found, metrics
 from bee_gcs.flight import lag
 from bee_gcs.flight.failsafes import OffboardLoss, Orders, Role, label
+from bee_gcs.flight.journal import Resumed
+from bee_gcs.flight.sortie_state import SortieState
 from bee_gcs.flight.vehicle_params import ParamChange
 from bee_gcs.geo import wgs84_to_cell
 from bee_gcs.link.router import Router
@@ -34,10 +35,6 @@ from bee_gcs.model import Autopilot, EventKind, GlobalSetpoint, MissionClock, Ve
 from bee_gcs.mqtt import MqttBridge
 from bee_gcs.mqtt.payloads import JsonScalar
 from bee_gcs.truth import Truth
-
-if TYPE_CHECKING:
-    from bee_gcs.flight.resume import Resumed
-    from bee_gcs.flight.sorties import SortieState
 
 log = logging.getLogger(__name__)
 

@@ -15,19 +15,20 @@ operator's), `removed` (a row the operator took away), `covered` (a hotspot:
 its row, cell, vehicle, time, step, closest point), `drop` (a sensor
 released), `sortie` (a vehicle's sortie and sensors left), `end` (the flight's
 status and reason). Rows are named by their cell, not their number, since the
-operator's removals renumber them. `follow` writes them from the flight's state
-every 0.1 mission seconds; `rebuild` puts the coverage back from them,
-`sorties_of` and `drops_of` the sorties.
+operator's removals renumber them (`row_key`). `journaling.follow` writes them
+from the flight's state every 0.1 mission seconds; `rebuild` puts the coverage
+back from them, `sorties_of` and `drops_of` the sorties, and `Resumed` is what
+`fly --resume` reads of them. Knows no other flight module.
 """
 
 from __future__ import annotations
 
-import asyncio
 import hashlib
 import json
 import os
+import time
 from collections.abc import Iterable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import IO, Any
 
@@ -36,11 +37,9 @@ import numpy as np
 from bee_gcs import coverage as cov
 from bee_gcs.drops import Drop
 from bee_gcs.errors import InputError
-from bee_gcs.flight.context import Flight
-from bee_gcs.flight.failsafes import label
+from bee_gcs.model import MissionClock
 
 JOURNAL_FILE = "journal.jsonl"
-_FOLLOW_S = 0.1  # mission seconds between looks at the flight's state
 
 
 class JournalError(InputError):
@@ -72,26 +71,6 @@ class JournalRead:
 def mission_sha256(path: Path) -> str | None:
     """The mission file's content hash: --resume refuses another mission."""
     return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
-
-
-def begin(journal: JournalWriter, f: Flight, *, zero_unix_s: float, session: int) -> None:
-    """The first event of a session: which mission, how its clock runs."""
-    path = Path(f.mission.path)
-    journal.write(
-        "flight",
-        f.clock.now_s(),
-        mission=str(path.resolve()),
-        mission_sha256=mission_sha256(path),
-        seed=f.mission.seed,
-        speedup=f.clock.speedup,
-        zero_unix_s=round(zero_unix_s, 6),
-        session=session,
-    )
-
-
-def end(journal: JournalWriter, f: Flight) -> None:
-    """The flight ended by itself (whatever its status): nothing is left to resume."""
-    journal.write("end", f.clock.now_s(), status=f.status, reason=f.reason)
 
 
 class JournalWriter:
@@ -171,7 +150,7 @@ def _event(line: str) -> Event | None:
     return Event(seq, float(t_s), kind, doc)
 
 
-def _key(x: float, y: float) -> tuple[float, float]:
+def row_key(x: float, y: float) -> tuple[float, float]:
     """A row's name in the journal: its cell, as written."""
     return round(float(x), 3), round(float(y), 3)
 
@@ -181,7 +160,7 @@ def _row_of(state: cov.CoverageState, x: float, y: float) -> int:
     if state.n_hotspots == 0:
         return -1
     keys = np.round(state.hotspots_xy, 3)
-    hits = np.flatnonzero(np.all(keys == np.asarray(_key(x, y)), axis=1))
+    hits = np.flatnonzero(np.all(keys == np.asarray(row_key(x, y)), axis=1))
     return int(hits[0]) if hits.size else -1
 
 
@@ -253,121 +232,22 @@ def drops_of(events: Iterable[Event], index_of: dict[int, int]) -> list[Drop]:
     ]
 
 
-@dataclass
-class _Seen:
-    """What the journal holds already."""
+@dataclass(frozen=True)
+class Resumed:
+    """What the journal of the flight being resumed holds."""
 
-    phase: str = ""
-    vehicles: tuple[int, ...] = ()
-    roles: dict[int, str] = field(default_factory=dict)
-    rows: set[tuple[float, float]] = field(default_factory=set)
-    covered: set[tuple[float, float]] = field(default_factory=set)
-    drops: int | None = None  # None until the sorties start (a resumed one's: restored)
-    sorties: dict[int, tuple[int, int]] = field(default_factory=dict)
+    folder: Path
+    journal: JournalRead
+    take_back: bool
+    zero_unix_s: float  # when the first session's mission clock read 0
+    speedup: float
+    session: int  # this one's number
 
-    @classmethod
-    def of(cls, f: Flight) -> _Seen:
-        """The flight as it starts (a resumed one: as the journal left it)."""
-        c = f.coverage
-        keys = [_key(x, y) for x, y in c.hotspots_xy.tolist()]
-        return cls(
-            rows=set(keys), covered={k for k, done in zip(keys, c.covered, strict=True) if done}
-        )
+    @property
+    def next_seq(self) -> int:
+        return self.journal.events[-1].seq + 1
 
-
-async def follow(f: Flight, journal: JournalWriter) -> None:
-    """Journal what changed in the flight, once every 0.1 mission seconds, until cancelled."""
-    seen = _Seen.of(f)
-    try:
-        while True:
-            note(f, journal, seen)
-            if journal.unsynced:
-                await asyncio.to_thread(journal.sync)
-            await asyncio.sleep(f.clock.wall_s(_FOLLOW_S))
-    finally:
-        note(f, journal, seen)  # the last changes, before the flight's end is written
-
-
-def note(f: Flight, journal: JournalWriter, seen: _Seen) -> None:
-    """Journal the differences between the flight and `seen`, and update `seen`."""
-    now_s = f.clock.now_s()
-    if f.phase != seen.phase:
-        journal.write("phase", now_s, phase=f.phase)
-        seen.phase = f.phase
-    vehicles = tuple(m.sysid for m in f.members)
-    if vehicles != seen.vehicles:
-        journal.write("vehicles", now_s, ids=list(vehicles))
-        seen.vehicles = vehicles
-    for m in f.members:
-        role = label(m.role, m.role_mode)
-        if seen.roles.get(m.sysid) != role:
-            journal.write("role", now_s, sysid=m.sysid, role=role)
-            seen.roles[m.sysid] = role
-    _note_rows(f, journal, seen, now_s)
-    _note_sorties(f, journal, seen, now_s)
-
-
-def _note_rows(f: Flight, journal: JournalWriter, seen: _Seen, now_s: float) -> None:
-    c = f.coverage
-    keys = [_key(x, y) for x, y in c.hotspots_xy.tolist()]
-    detected = (
-        np.zeros(c.n_hotspots, dtype=np.bool_) if c.search is None else c.search.row_detection
-    )
-    for row, key in enumerate(keys):
-        if key not in seen.rows:
-            journal.write(
-                "hotspot",
-                now_s,
-                x=key[0],
-                y=key[1],
-                weight=float(c.weights[row]),
-                detected=bool(detected[row]),
-            )
-    for key in sorted(seen.rows - set(keys)):
-        journal.write("removed", now_s, x=key[0], y=key[1])
-    seen.rows = set(keys)
-    for row in np.flatnonzero(c.covered).tolist():
-        if keys[row] in seen.covered:
-            continue
-        index = int(c.covered_by[row])
-        cx, cy = (float(v) for v in c.closest_xy[row])
-        closest = {"cx": round(cx, 3), "cy": round(cy, 3)} if np.isfinite([cx, cy]).all() else {}
-        journal.write(
-            "covered",
-            float(c.covered_t_s[row]),
-            row=row,
-            x=keys[row][0],
-            y=keys[row][1],
-            index=index,
-            sysid=f.members[index].sysid if 0 <= index < len(f.members) else None,
-            step=int(c.covered_step[row]),
-            **closest,
-        )
-        seen.covered.add(keys[row])
-
-
-def _note_sorties(f: Flight, journal: JournalWriter, seen: _Seen, now_s: float) -> None:
-    s = f.sorties
-    if s is None:
-        return
-    if seen.drops is None:
-        seen.drops = s.restored_drops
-    for drop in s.drops[seen.drops :]:
-        sysid = f.members[drop.vehicle].sysid
-        journal.write(
-            "drop",
-            drop.t_s,
-            sysid=sysid,
-            sortie=drop.sortie,
-            hotspot=drop.hotspot,
-            x=round(drop.x, 3),
-            y=round(drop.y, 3),
-        )
-    seen.drops = len(s.drops)
-    for m in f.members:
-        if m.index >= s.sortie.shape[0]:
-            continue
-        now = (int(s.sortie[m.index]), int(s.sensors_left[m.index]))
-        if seen.sorties.get(m.sysid) != now:
-            journal.write("sortie", now_s, sysid=m.sysid, sortie=now[0], sensors_left=now[1])
-            seen.sorties[m.sysid] = now
+    def clock(self) -> MissionClock:
+        """The first session's mission clock, going on (the time fly was dead included)."""
+        since_zero_s = time.time() - self.zero_unix_s
+        return MissionClock(speedup=self.speedup, start_monotonic_s=time.monotonic() - since_zero_s)

@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import time
-from dataclasses import dataclass
 from pathlib import Path
 
 from bee_gcs.errors import InputError, LinkTimeoutError, MissionFailedError, present
@@ -25,30 +23,9 @@ from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import Role, authority
 from bee_gcs.link.vehicle import PLAN_MODE
 from bee_gcs.mission import Mission
-from bee_gcs.model import GlobalSetpoint, MissionClock, VehicleState
+from bee_gcs.model import GlobalSetpoint, VehicleState
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class Resumed:
-    """What the journal of the flight being resumed holds."""
-
-    folder: Path
-    journal: journal.JournalRead
-    take_back: bool
-    zero_unix_s: float  # when the first session's mission clock read 0
-    speedup: float
-    session: int  # this one's number
-
-    @property
-    def next_seq(self) -> int:
-        return self.journal.events[-1].seq + 1
-
-    def clock(self) -> MissionClock:
-        """The first session's mission clock, going on (the time fly was dead included)."""
-        since_zero_s = time.time() - self.zero_unix_s
-        return MissionClock(speedup=self.speedup, start_monotonic_s=time.monotonic() - since_zero_s)
 
 
 def mission_of(folder: Path) -> Path:
@@ -62,7 +39,7 @@ def mission_of(folder: Path) -> Path:
     return Path(str(firsts[0].data.get("mission")))
 
 
-def resumable(folder: Path, mission: Mission, *, take_back: bool) -> Resumed:
+def resumable(folder: Path, mission: Mission, *, take_back: bool) -> journal.Resumed:
     """The flight in `folder`, if it may be resumed with `mission`; InputError if not."""
     where = f"--resume {folder}"
     mission_of(folder)  # a folder with a journal of a flight
@@ -85,7 +62,7 @@ def resumable(folder: Path, mission: Mission, *, take_back: bool) -> Resumed:
         )
     if read.torn:
         log.warning("%s: the last line was cut short when fly died: skipped", path)
-    return Resumed(
+    return journal.Resumed(
         folder=folder,
         journal=read,
         take_back=take_back,

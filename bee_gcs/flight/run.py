@@ -35,6 +35,7 @@ from bee_gcs.flight import (
     homeward,
     identity,
     journal,
+    journaling,
     outputs,
     phases,
     resume,
@@ -120,7 +121,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
                 f.coverage.n_covered,
                 f.coverage.n_hotspots,
             )
-        journal.begin(
+        journaling.begin(
             events, f, zero_unix_s=zero_unix_s, session=1 if resumed is None else resumed.session
         )
         try:
@@ -149,7 +150,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlightOutcome:
             tlog.flush()
             outcome = outputs.write_outputs(f)
             if resumed is None or f.status != "refused":  # refused: it may be resumed again
-                journal.end(events, f)
+                journaling.end(events, f)
     if not f.router.vehicles and resumed is None:
         # Nothing but our own clock marker: no log worth keeping.
         (options.out_dir / "flight.tlog").unlink(missing_ok=True)
@@ -262,7 +263,7 @@ async def _run(
                         tg.create_task(outputs.time_flights(f), name="flight.times"),
                         tg.create_task(watch(f), name="flight.watch"),
                         tg.create_task(homeward.measure(f), name="flight.return_separation"),
-                        tg.create_task(journal.follow(f, events), name="flight.journal"),
+                        tg.create_task(journaling.follow(f, events), name="flight.journal"),
                     ]
                     if map_server is not None and map_inbox is not None:
                         background += [

@@ -19,7 +19,6 @@ import asyncio
 import logging
 import math
 from collections.abc import Coroutine
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -35,12 +34,13 @@ from bee_gcs.errors import (
 from bee_gcs.flight import actions, journal, phases
 from bee_gcs.flight.context import Flight, Member
 from bee_gcs.flight.failsafes import Role, commanded
+from bee_gcs.flight.sortie_state import SortieState
 from bee_gcs.flight.watch import until
 from bee_gcs.geo import cell_to_wgs84, wgs84_to_cell
 from bee_gcs.link.commands import Release
 from bee_gcs.model import GlobalSetpoint
 from bee_gcs.optimiser import SortiePlanner
-from bee_gcs.optimiser.sorties import Intent, Orders, Supply
+from bee_gcs.optimiser.sorties import Intent, Orders
 
 log = logging.getLogger(__name__)
 
@@ -52,73 +52,40 @@ _DOWN_AS_ASKED = frozenset({Role.RETURNING, Role.DOWN})
 _VERTICAL_M_S = 1.0
 
 
-@dataclass
-class SortieState:
-    """Each vehicle's sortie in this flight (mutable, owned by the survey)."""
-
-    planner: SortiePlanner
-    how: Release
-    capacity: int
-    sensors_left: np.ndarray  # (n,)
-    sortie: np.ndarray  # (n,) from 1
-    takeoff_s: np.ndarray  # (n,) mission seconds of this sortie's take-off
-    home_xy: np.ndarray  # (n, 2) cells: where each lands
-    busy: dict[int, asyncio.Task[None]] = field(default_factory=dict)  # index -> drop/turnaround
-    turning: set[int] = field(default_factory=set)  # on the way home, down, or taking off
-    drops: list[Drop] = field(default_factory=list)
-    failed_releases: int = 0
-    unanswered_releases: int = 0  # no ACK to any try: each sensor counted as gone
-    reloaded: dict[int, asyncio.Event] = field(default_factory=dict)  # sysid -> the operator's
-    awaiting: set[int] = field(default_factory=set)  # sysids swapped, waiting for `reloaded`
-    restored_drops: int = 0  # the first `drops`, an earlier session's (fly --resume)
-
-    @classmethod
-    def start(cls, f: Flight, planner: SortiePlanner) -> SortieState:
-        n = len(f.members)
-        payload = f.mission.vehicles.payload
-        servo = None if payload is None else payload.servo
-        if servo is None or payload is None or payload.release == "gripper":
-            how = Release(gripper=1)
-        else:
-            how = Release(gripper=None, servo_channel=servo.channel, servo_pwm=servo.pwm)
-        home = f.landing_xy if f.landing_xy is not None else f.positions()
-        now_s = f.clock.now_s()
-        sensors_left = np.full(n, planner.model.capacity, dtype=np.int64)
-        sortie = np.ones(n, dtype=np.int64)
-        drops: list[Drop] = []
-        if f.options.resume is not None:
-            # The sorties as the journal left them: no sensor counted twice, none released
-            # twice, and the drops of the first session in this one's metrics.
-            events = f.options.resume.journal.events
-            left = journal.sorties_of(events)
-            for m in f.members:
-                sortie[m.index], sensors_left[m.index] = left.get(
-                    m.sysid, (1, planner.model.capacity)
-                )
-            drops = journal.drops_of(events, {m.sysid: m.index for m in f.members})
-        return cls(
-            planner=planner,
-            how=how,
-            capacity=planner.model.capacity,
-            sensors_left=sensors_left,
-            sortie=sortie,
-            takeoff_s=np.full(n, now_s if f.airborne_t_s is None else f.airborne_t_s),
-            home_xy=np.where(
-                np.isfinite(home), home, np.asarray(f.mission.start, dtype=np.float64)
-            ),
-            drops=drops,
-            restored_drops=len(drops),
-        )
-
-    def supply(self, now_s: float) -> Supply:
-        on_ground = np.zeros(self.sensors_left.shape[0], dtype=np.bool_)
-        on_ground[list(self.turning)] = True
-        return Supply(
-            sensors_left=self.sensors_left.copy(),
-            airborne_s=np.maximum(now_s - self.takeoff_s, 0.0),
-            home=self.home_xy.copy(),
-            on_ground=on_ground,
-        )
+def start(f: Flight, planner: SortiePlanner) -> SortieState:
+    """Every vehicle's first sortie (a resumed flight's: as the journal left them); home is
+    its landing spot, else the start."""
+    n = len(f.members)
+    payload = f.mission.vehicles.payload
+    servo = None if payload is None else payload.servo
+    if servo is None or payload is None or payload.release == "gripper":
+        how = Release(gripper=1)
+    else:
+        how = Release(gripper=None, servo_channel=servo.channel, servo_pwm=servo.pwm)
+    home = f.landing_xy if f.landing_xy is not None else f.positions()
+    now_s = f.clock.now_s()
+    sensors_left = np.full(n, planner.model.capacity, dtype=np.int64)
+    sortie = np.ones(n, dtype=np.int64)
+    drops: list[Drop] = []
+    if f.options.resume is not None:
+        # The sorties as the journal left them: no sensor counted twice, none released
+        # twice, and the drops of the first session in this one's metrics.
+        events = f.options.resume.journal.events
+        left = journal.sorties_of(events)
+        for m in f.members:
+            sortie[m.index], sensors_left[m.index] = left.get(m.sysid, (1, planner.model.capacity))
+        drops = journal.drops_of(events, {m.sysid: m.index for m in f.members})
+    return SortieState(
+        planner=planner,
+        how=how,
+        capacity=planner.model.capacity,
+        sensors_left=sensors_left,
+        sortie=sortie,
+        takeoff_s=np.full(n, now_s if f.airborne_t_s is None else f.airborne_t_s),
+        home_xy=np.where(np.isfinite(home), home, np.asarray(f.mission.start, dtype=np.float64)),
+        drops=drops,
+        restored_drops=len(drops),
+    )
 
 
 def apply(

@@ -56,7 +56,7 @@ async def survey(f: Flight, planner: Planner) -> SurveyEnd:
     the survey's own task group, cancelled when it ends.
     """
     if isinstance(planner, SortiePlanner):
-        f.sorties = sorties.SortieState.start(f, planner)
+        f.sorties = sorties.start(f, planner)
     async with asyncio.TaskGroup() as tg:
         if f.sorties is not None:
             sorties.resume_grounded(f, f.sorties, tg)

@@ -14,7 +14,7 @@ import numpy as np
 
 from bee_gcs.flight.context import Flight, FlyOptions, Member
 from bee_gcs.flight.failsafes import Role
-from bee_gcs.flight.resume import Resumed
+from bee_gcs.flight.journal import Resumed
 from bee_gcs.link.router import Router, RouterParams
 from bee_gcs.link.vehicle import VehicleLink
 from bee_gcs.mission import Hotspot, Mission

@@ -12,9 +12,9 @@ import numpy as np
 
 from bee_gcs import coverage as cov
 from bee_gcs.drops import Drop
-from bee_gcs.flight import journal, sorties
+from bee_gcs.flight import journal, journaling, sorties
 from bee_gcs.flight.context import Flight
-from bee_gcs.flight.resume import Resumed
+from bee_gcs.flight.journal import Resumed
 from bee_gcs.optimiser import SortiePlanner, make_planner
 from tests.flight.helpers import ROOT, a_flight, mission_for_tests, until
 
@@ -26,7 +26,7 @@ async def journalled(f: Flight, path: Path, change: object, *, expect: str, coun
     """Run the journal's follower while `change(f)` changes the flight, until `count`
     `expect` events are in the file."""
     with journal.JournalWriter(path) as writer:
-        task = asyncio.create_task(journal.follow(f, writer))
+        task = asyncio.create_task(journaling.follow(f, writer))
         try:
             await asyncio.sleep(0)
             change(f)  # type: ignore[operator]
@@ -105,7 +105,7 @@ async def test_sorties_resume_with_their_sensors_left_and_their_drops(tmp_path: 
     planner = make_planner(mission.algorithm.name, mission, np.random.default_rng(0))
     assert isinstance(planner, SortiePlanner)
     f = a_flight(tmp_path / "out", mission=mission)
-    f.sorties = sorties.SortieState.start(f, planner)
+    f.sorties = sorties.start(f, planner)
     path = tmp_path / "journal.jsonl"
 
     def change(f: Flight) -> None:
@@ -117,7 +117,7 @@ async def test_sorties_resume_with_their_sensors_left_and_their_drops(tmp_path: 
 
     await journalled(f, path, change, expect="drop", count=1)
     again = a_flight(tmp_path / "again", mission=mission, resume=resumed_from(path))
-    s = sorties.SortieState.start(again, planner)
+    s = sorties.start(again, planner)
     assert s.sensors_left.tolist() == f.sorties.sensors_left.tolist() == [2, 2, 1, 2, 1]
     assert s.sortie.tolist() == [1, 1, 1, 1, 2]
     assert s.drops == [Drop(2, 1, 5, 57.2, 33.1, 61.0)] and s.restored_drops == 1
