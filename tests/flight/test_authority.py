@@ -152,6 +152,7 @@ async def test_px4_return_on_losing_our_setpoints_is_not_fought(tmp_path: Path) 
     assert truth[0]["mode"] in ("AUTO.RTL", "AUTO.LAND"), truth[0]
 
 
+@pytest.mark.timeout(480)  # its own deadlines pass the suite's 120 s default
 async def test_silent_during_return_ends_within_link_lost(tmp_path: Path) -> None:
     # One vehicle: a whole swarm falling silent at once is given a grace at a speedup.
     mission = small_mission(vehicles=1, hotspots=[(12, 12), (20, 14)])

@@ -33,6 +33,7 @@ def write_truth(mission: Mission, path: Path, cells: list[tuple[float, float]]) 
     }))  # fmt: skip
 
 
+@pytest.mark.timeout(480)  # its own deadlines pass the suite's 120 s default
 async def test_stub_camera_detections_arrive_and_count_once_per_hotspot(tmp_path: Path) -> None:
     mission = small_mission()
     spots = [(float(h.x), float(h.y)) for h in mission.hotspots]  # the truth: as listed
@@ -61,6 +62,7 @@ async def test_stub_camera_detections_arrive_and_count_once_per_hotspot(tmp_path
     assert run["n_hotspots"] == run["covered"] == 8
 
 
+@pytest.mark.timeout(480)  # its own deadlines pass the suite's 120 s default
 async def test_the_paper_mission_with_sigma_30_m_by_the_stubs_cameras(tmp_path: Path) -> None:
     """Issue 10's flight: `fly --sitl --truth`, the finds from the vehicles' cameras over
     MAVLink; every true hotspot placed, and `replay --truth` of the log agrees."""

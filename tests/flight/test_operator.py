@@ -78,6 +78,7 @@ async def test_sigint_brings_everyone_down_and_exits_130(signals: int, tmp_path:
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+@pytest.mark.timeout(480)  # its own deadlines pass the suite's 120 s default
 async def test_gcs_killed_vehicles_fail_safe_home(autopilot: str, tmp_path: Path) -> None:
     """kill -9 mid-survey, the stub at the autopilots' own defaults (ArduCopter
     FS_GCS_ENABLE 0, PX4 NAV_DLL_ACT 0, which would leave them hovering): every vehicle

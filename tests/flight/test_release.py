@@ -58,6 +58,7 @@ async def fly_recorded(
 
 
 @pytest.mark.parametrize("telemetry_hz", [5.0, 0.5], ids=["ticks", "a-tick-late"])
+@pytest.mark.timeout(480)  # its own deadlines pass the suite's 120 s default
 async def test_a_vehicle_a_pilot_takes_during_take_off_is_sent_only_heartbeats(
     telemetry_hz: float, tmp_path: Path
 ) -> None:
@@ -94,6 +95,7 @@ async def test_a_vehicle_a_pilot_takes_during_take_off_is_sent_only_heartbeats(
     assert outcome.covered == outcome.n_hotspots  # vehicle 1 covered its share
 
 
+@pytest.mark.timeout(480)  # its own deadlines pass the suite's 120 s default
 async def test_the_operators_rtl_for_one_vehicle_keeps_it_ours(
     broker: Broker, tmp_path: Path
 ) -> None:

@@ -103,6 +103,7 @@ def refused(url: str) -> int:
         return int(error.code)
 
 
+@pytest.mark.timeout(480)  # its own deadlines pass the suite's 120 s default
 def test_operator_map_follows_the_flight_and_commands_it(tmp_path: Path) -> None:
     with flying_with_map(tmp_path / "out", speedup=4.0) as (url, process):
         # Bound to every interface: without the token, nothing at all.

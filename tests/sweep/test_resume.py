@@ -46,6 +46,7 @@ def _wait_for(condition: Callable[[], bool], timeout_s: float) -> None:
         time.sleep(0.05)
 
 
+@pytest.mark.timeout(480)  # its own deadlines pass the suite's 120 s default
 def test_a_killed_sweep_resumes_with_no_run_lost_or_repeated(
     tmp_path: Path, write_study: Callable[[str], Path], capsys: pytest.CaptureFixture[str]
 ) -> None:
