@@ -145,18 +145,19 @@ async def test_silent_vehicle_leaves_the_plan_and_the_others_finish(tmp_path: Pa
 
 
 async def test_silent_vehicle_rejoins_when_back(tmp_path: Path) -> None:
-    # Its own GCS-loss failsafe (which preflight turns on) waits 10 s, not 5: a silence of
-    # 4.5 s and the next 1 Hz heartbeat would come close to 5.
+    # Its own GCS-loss failsafe (which preflight turns on) waits 20 s, not 5, so that the
+    # silence can be well past link_lost_s (3) even when the loaded GCS's own stalls, which
+    # are not counted as the vehicle's silence, take seconds of it at 10x.
     mission = small_mission(vehicles=2)
-    mission = replace(mission, safety=replace(mission.safety, gcs_loss_s=10))
+    mission = replace(mission, safety=replace(mission.safety, gcs_loss_s=20))
 
     async def blip(stub: Stub) -> None:
         await wait_surveying(stub, 1)
-        # Sim seconds: > link_lost_s (3), < FS_GCS_TIMEOUT (10): back before its own failsafe.
-        await stub.fault(1, "silence", duration_s=4.5)
+        # Sim seconds: > link_lost_s (3), < FS_GCS_TIMEOUT (20): back before its own failsafe.
+        await stub.fault(1, "silence", duration_s=9.0)
 
     outcome, truth = await fly_with_stub(
-        mission, tmp_path, during=blip, extra_args=("--param", "FS_GCS_TIMEOUT=10")
+        mission, tmp_path, during=blip, extra_args=("--param", "FS_GCS_TIMEOUT=20")
     )
     assert outcome.status == "completed"
     (v1,) = [v for v in outcome.vehicles if v.sysid == 1]
