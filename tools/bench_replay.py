@@ -1,6 +1,7 @@
 """Benchmark `bee-gcs replay` against pymavlink's own readers on one long generated log.
 
     python tools/bench_replay.py [--messages 1000000] [--out docs/BENCHMARKS_REPLAY.md]
+        [--onboard-copies 50] [--only tlog|onboard] [--before TREE]
 
 Generates a .tlog of a 5-vehicle lawnmower survey of missions/paper-20-hotspots.yaml
 with pymavlink's encoders (an ArduCopter-like telemetry mix), then, in one run and on
@@ -8,7 +9,12 @@ the same file, measures messages per second of
   1. our replay into the metrics JSON (bee_gcs.replay.replay),
   2. pymavlink's mavlogdump.py (a subprocess, output to /dev/null),
   3. a plain mavutil `recv_match()` loop,
-and writes the table, the machine and the exact command into the Markdown file.
+and, on long .ulg and .bin logs made from the real fixtures (tools/bench_onboard.py),
+records per second and peak memory of our onboard reader against pyulog's and
+pymavlink's DFReader (and mavlogdump.py), with `--before TREE` also the reader of
+another checkout (the code before a change) in the same run; and writes the tables,
+the machine and the exact command into the Markdown file (`--only` one half: the
+other half of the file is kept).
 """
 
 from __future__ import annotations
@@ -19,9 +25,7 @@ import json
 import math
 import os
 import platform
-import shutil
 import struct
-import subprocess
 import sys
 import tempfile
 import time
@@ -39,6 +43,7 @@ sys.path.insert(0, str(ROOT))
 from bee_gcs.geo import cell_to_wgs84  # noqa: E402
 from bee_gcs.mission_file import load_mission  # noqa: E402
 from bee_gcs.replay import ReplayOptions, replay  # noqa: E402
+from tools.bench_onboard import bench_mavlogdump, bench_onboard  # noqa: E402
 
 MISSION = ROOT / "missions" / "paper-20-hotspots.yaml"
 VEHICLES = 5
@@ -215,14 +220,6 @@ def _write_listed_truth(path: Path, mission: Any) -> Path:
     return path
 
 
-def bench_mavlogdump(path: Path) -> float:
-    tool = shutil.which("mavlogdump.py") or str(Path(sys.executable).parent / "mavlogdump.py")
-    start = time.perf_counter()
-    with open(os.devnull, "wb") as null:
-        subprocess.run([sys.executable, tool, str(path)], stdout=null, check=True)
-    return time.perf_counter() - start
-
-
 def bench_mavutil(path: Path) -> tuple[float, int]:
     start = time.perf_counter()
     conn = mavutil.mavlink_connection(str(path))
@@ -238,7 +235,45 @@ def main() -> int:
     parser.add_argument("--messages", type=int, default=1_000_000)
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "BENCHMARKS_REPLAY.md")
     parser.add_argument("--log", type=Path, help="keep the generated log here")
+    parser.add_argument("--onboard-copies", type=int, default=50)
+    parser.add_argument("--only", choices=("tlog", "onboard"))
+    parser.add_argument("--before", type=Path, help="also time the onboard reader of this tree")
     args = parser.parse_args()
+    command = "python tools/bench_replay.py " + " ".join(sys.argv[1:])
+    t_start = time.perf_counter()
+    old = args.out.read_text(encoding="utf-8") if args.out.exists() else ""
+    kept_tlog, _, kept_onboard = old.partition(_ONBOARD_HEADING)
+    tlog = kept_tlog.rstrip("\n").splitlines() if args.only == "onboard" else _bench_tlog(args)
+    onboard = (
+        (_ONBOARD_HEADING + kept_onboard).rstrip("\n").splitlines()
+        if args.only == "tlog"
+        else _onboard_section(args, command, t_start)
+    )
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join([*tlog, "", *onboard, ""]), encoding="utf-8")
+    print(f"wrote {args.out}")
+    return 0
+
+
+_ONBOARD_HEADING = "## Onboard logs"
+
+
+def _machine(t_start: float) -> str:
+    return (
+        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores "
+        f"(shared; load average {os.getloadavg()[0]:.1f} at the end), "
+        f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}; "
+        f"the whole run took {time.perf_counter() - t_start:.0f} s."
+    )
+
+
+def _onboard_section(args: argparse.Namespace, command: str, t_start: float) -> list[str]:
+    with tempfile.TemporaryDirectory() as folder:
+        lines = bench_onboard(Path(folder), args.onboard_copies, args.before)
+    return [*lines[:2], f"Command: `{command.strip()}`.", "", _machine(t_start), "", *lines[2:]]
+
+
+def _bench_tlog(args: argparse.Namespace) -> list[str]:
     command = "python tools/bench_replay.py " + " ".join(sys.argv[1:])
     t_start = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder:
@@ -268,7 +303,7 @@ def main() -> int:
         ("mavlogdump.py > /dev/null", dump_s),
         ("mavutil recv_match() loop", loop_s),
     ]
-    lines = [
+    lines: list[str] = [
         "# Replay benchmark",
         "",
         f"Command: `{command.strip()}` (from the repository root, project venv).",
@@ -279,10 +314,7 @@ def main() -> int:
         + ", ".join(f"{k} {v} Hz" for k, v in RATES_HZ.items())
         + ").",
         "",
-        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores "
-        f"(shared; load average {os.getloadavg()[0]:.1f} at the end), "
-        f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}; "
-        f"the whole run took {time.perf_counter() - t_start:.0f} s.",
+        _machine(t_start),
         "",
         "| reader | seconds | messages/s | vs mavlogdump |",
         "|---|---:|---:|---:|",
@@ -310,10 +342,7 @@ def main() -> int:
         f"({loop_s / worst_s:.1f}x: {'met' if loop_s > worst_s else 'NOT met'}).",
         "",
     ]
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines), encoding="utf-8")
-    print(f"wrote {args.out}")
-    return 0
+    return lines
 
 
 if __name__ == "__main__":

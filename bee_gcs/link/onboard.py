@@ -13,6 +13,9 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from bee_gcs.errors import present
 from bee_gcs.link import codec
@@ -29,6 +32,8 @@ ONBOARD_SUFFIXES = (".bin", ".ulg")
 _MAV_TYPE_QUADROTOR = 2
 _MAV_STATE_ACTIVE = 4
 _UNKNOWN_HEADING = 65535
+_PACKED = frozenset({"position", "battery"})  # facts whose frames are packed in blocks
+_BATCH = 4096
 _PENDING_KEPT = 100_000  # facts waiting for the vehicle's sysid; a log without one stays bounded
 _HEARTBEAT = codec.message_id("HEARTBEAT")
 _POSITION = codec.message_id("GLOBAL_POSITION_INT")
@@ -78,6 +83,9 @@ class OnboardReader:
 
     def _frames(self, facts: Iterator[OnboardFact]) -> Iterator[TlogFrame]:
         pending: list[OnboardFact] = []
+        # In order: the frames of positions and batteries to pack, a block at a time, and
+        # each mode or arming change's HEARTBEAT, made as it comes (it shows the state then).
+        batch: list[OnboardFact | TlogFrame] = []
         latest = float("-inf")
         for said in facts:
             fact = said
@@ -88,35 +96,57 @@ class OnboardReader:
             if fact.kind == "sysid":
                 if self.sysid is None:
                     self.sysid = int(fact.values[0])
-                    yield self._heartbeat(fact.t_unix_s)
+                    batch.append(self._heartbeat(fact.t_unix_s))
                     for held in pending:
-                        yield from self._fact_frames(held._replace(t_unix_s=fact.t_unix_s))
+                        self._take(held._replace(t_unix_s=fact.t_unix_s), batch)
                     pending.clear()
             elif self.sysid is None:
                 if len(pending) < _PENDING_KEPT:
                     pending.append(fact)
             else:
-                yield from self._fact_frames(fact)
+                self._take(fact, batch)
+            if len(batch) >= _BATCH:
+                yield from self._packed(batch)
+        yield from self._packed(batch)
 
-    def _fact_frames(self, fact: OnboardFact) -> Iterator[TlogFrame]:
-        t, kind, values = fact
-        if kind == "position":
-            lat, lon, rel_alt_m, heading = values
-            yield self._frame(
-                t, _POSITION, "GLOBAL_POSITION_INT",
-                lat=round(lat * 1e7), lon=round(lon * 1e7),
-                relative_alt=round(rel_alt_m * 1000.0),
-                hdg=_UNKNOWN_HEADING if heading is None else int(heading * 100) % 36000,
-            )  # fmt: skip
-        elif kind == "mode":
-            self._mode = int(values[0])
-            yield self._heartbeat(t)
-        elif kind == "armed":
-            self._armed = bool(values[0])
-            yield self._heartbeat(t)
-        elif kind == "battery":
-            pct = max(0, min(100, round(values[0])))
-            yield self._frame(t, _BATTERY, "BATTERY_STATUS", battery_remaining=pct)
+    def _take(self, fact: OnboardFact, batch: list[OnboardFact | TlogFrame]) -> None:
+        if fact.kind in _PACKED:
+            batch.append(fact)
+        elif fact.kind == "mode":
+            self._mode = int(fact.values[0])
+            batch.append(self._heartbeat(fact.t_unix_s))
+        elif fact.kind == "armed":
+            self._armed = bool(fact.values[0])
+            batch.append(self._heartbeat(fact.t_unix_s))
+
+    def _packed(self, batch: list[OnboardFact | TlogFrame]) -> Iterator[TlogFrame]:
+        if not batch:
+            return
+        sysid = present(self.sysid, "the log's sysid")
+        compid = codec.MAV_COMP_ID_AUTOPILOT1
+        facts = [f for f in batch if isinstance(f, OnboardFact)]
+        positions = [f.values for f in facts if f.kind == "position"]
+        batteries = [f.values[0] for f in facts if f.kind == "battery"]
+        raws = iter(
+            codec.frames_bytes(sysid, compid, "GLOBAL_POSITION_INT", _position_columns(positions))
+            if positions
+            else ()
+        )
+        battery_raws = iter(
+            codec.frames_bytes(sysid, compid, "BATTERY_STATUS", _battery_columns(batteries))
+            if batteries
+            else ()
+        )
+        for item in batch:
+            if isinstance(item, TlogFrame):
+                yield item
+            elif item.kind == "position":
+                raw = next(raws)
+                yield TlogFrame(item.t_unix_s, sysid, compid, _POSITION, raw[10:-2], raw)
+            else:
+                raw = next(battery_raws)
+                yield TlogFrame(item.t_unix_s, sysid, compid, _BATTERY, raw[10:-2], raw)
+        batch.clear()
 
     def _heartbeat(self, t_unix_s: float) -> TlogFrame:
         base = codec.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -133,3 +163,19 @@ class OnboardReader:
         sysid = present(self.sysid, "the log's sysid")
         raw = codec.frame_bytes(sysid, codec.MAV_COMP_ID_AUTOPILOT1, name, **fields)
         return TlogFrame(t_unix_s, sysid, codec.MAV_COMP_ID_AUTOPILOT1, msgid, raw[10:-2], raw)
+
+
+def _position_columns(values: list[tuple[Any, ...]]) -> dict[str, list[int]]:
+    """GLOBAL_POSITION_INT's fields of (lat_deg, lon_deg, rel_alt_m, heading_deg or None)
+    facts, each rounded by round() on the value's own type (a float32 altitude too)."""
+    lat, lon, rel, heading = zip(*values, strict=True)
+    return {
+        "lat": [round(x * 1e7) for x in lat],
+        "lon": [round(x * 1e7) for x in lon],
+        "relative_alt": [round(x * 1000.0) for x in rel],
+        "hdg": [_UNKNOWN_HEADING if h is None else int(h * 100) % 36000 for h in heading],
+    }
+
+
+def _battery_columns(pct: list[float]) -> dict[str, np.ndarray]:
+    return {"battery_remaining": np.clip(np.rint(np.asarray(pct, np.float64)), 0, 100)}

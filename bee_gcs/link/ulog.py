@@ -16,22 +16,29 @@ from __future__ import annotations
 import contextlib
 import io
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
+
+import numpy as np
 
 from bee_gcs.link.codec.dataflash import OnboardFact, OnboardStats
 from bee_gcs.link.modes import custom_mode_of
+from bee_gcs.link.ulog_blocks import UlogColumns, read_columns
 from bee_gcs.model import Autopilot
 
-_TOPICS = [
-    "vehicle_global_position",
-    "vehicle_gps_position",
-    "sensor_gps",
-    "vehicle_status",
-    "battery_status",
-    "home_position",
-]
+_GPS_FIELDS = (
+    "time_utc_usec", "fix_type", "latitude_deg", "longitude_deg", "altitude_msl_m",
+    "lat", "lon", "alt",
+)  # fmt: skip
+_FIELDS = {  # topic: the fields read (and its timestamp)
+    "vehicle_global_position": ("lat", "lon", "alt"),
+    "vehicle_gps_position": _GPS_FIELDS,
+    "sensor_gps": _GPS_FIELDS,
+    "vehicle_status": ("nav_state", "arming_state"),
+    "battery_status": ("remaining",),
+    "home_position": ("alt",),
+}
 # vehicle_status.nav_state (PX4 vehicle_status.msg) as the mode names of link.modes.
 _NAV_STATE_MODES = {
     0: "MANUAL", 1: "ALTCTL", 2: "POSCTL", 3: "AUTO.MISSION", 4: "AUTO.LOITER",
@@ -40,6 +47,7 @@ _NAV_STATE_MODES = {
 }  # fmt: skip
 _ARMING_STATE_ARMED = 2
 _GPS_3D_FIX = 3
+_BLOCK = 4096  # facts made at a time
 
 
 _ULOG_HEADER_BYTES = 16
@@ -53,6 +61,57 @@ class UlogError(Exception):
 
 def read_ulog(path: Path, stats: OnboardStats) -> Iterator[OnboardFact]:
     """The facts of a ULog in time order; damage counted in `stats`."""
+    read = read_columns(path, _FIELDS)
+    if read is None:
+        read = _read_by_pyulog(path, stats)
+    topics = read.topics
+    stats.bytes_read = path.stat().st_size
+    stats.records = sum(len(d["timestamp"]) for d in topics.values())
+    offset_s = _utc_offset_s(topics)
+    if offset_s is None:
+        offset_s = path.stat().st_mtime - read.last_timestamp_us * 1e-6
+    sysid = read.parameters.get("MAV_SYS_ID")
+    first_t = min(
+        (float(d["timestamp"][0]) for d in topics.values() if len(d["timestamp"])), default=0.0
+    )
+    said = OnboardFact(first_t * 1e-6 + offset_s, "sysid", (int(sysid or 1),))
+    yield from _in_time_order([_listed([said]), *_streams(topics, offset_s)])
+
+
+class _Stream(NamedTuple):
+    """Facts of one kind in the log's order: their times, and the facts at some indices."""
+
+    t: np.ndarray
+    facts: Callable[[np.ndarray], list[OnboardFact]]
+
+
+def _listed(facts: list[OnboardFact]) -> _Stream:
+    t = np.array([f.t_unix_s for f in facts], dtype=np.float64)
+    return _Stream(t, lambda at: [facts[k] for k in at.tolist()])
+
+
+def _in_time_order(streams: list[_Stream]) -> Iterator[OnboardFact]:
+    """The facts of every stream by time, ties in stream order (a stable sort of them all,
+    as one list sorted by time would give), made a block at a time: only the times of all
+    are held, not a fact object of each."""
+    starts = np.cumsum([0] + [len(s.t) for s in streams])
+    order = np.argsort(np.concatenate([s.t for s in streams]), kind="stable")
+    for lo in range(0, len(order), _BLOCK):
+        block = order[lo : lo + _BLOCK]
+        which = np.searchsorted(starts, block, side="right") - 1
+        out: list[OnboardFact | None] = [None] * len(block)
+        for k, stream in enumerate(streams):
+            (where,) = np.nonzero(which == k)
+            if len(where):
+                for at, fact in zip(
+                    where.tolist(), stream.facts(block[where] - starts[k]), strict=True
+                ):
+                    out[at] = fact
+        yield from (f for f in out if f is not None)
+
+
+def _read_by_pyulog(path: Path, stats: OnboardStats) -> UlogColumns:
+    """What link.ulog_blocks does not vouch for (damage above all): pyulog reads it whole."""
     from pyulog import ULog
 
     noise = io.StringIO()  # pyulog prints what it skipped: counted instead
@@ -62,26 +121,13 @@ def read_ulog(path: Path, stats: OnboardStats) -> Iterator[OnboardFact]:
         contextlib.redirect_stderr(noise),
     ):
         try:
-            ulog = ULog(file, _TOPICS, disable_str_exceptions=True)
+            ulog = ULog(file, list(_FIELDS), disable_str_exceptions=True)
         except Exception as exc:  # pyulog raises a bare Exception for a bad header
             stats.bad_records += 1
             raise UlogError(str(exc) or type(exc).__name__) from exc
-    stats.bytes_read = path.stat().st_size
     _count_damage(path, stats, resynced=bool(ulog.file_corruption))
     topics = {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
-    stats.records = sum(len(d["timestamp"]) for d in topics.values())
-    offset_s = _utc_offset_s(topics)
-    if offset_s is None:
-        offset_s = path.stat().st_mtime - ulog.last_timestamp * 1e-6
-    sysid = ulog.initial_parameters.get("MAV_SYS_ID")
-    facts: list[OnboardFact] = []
-    first_t = min(
-        (float(d["timestamp"][0]) for d in topics.values() if len(d["timestamp"])), default=0.0
-    )
-    facts.append(OnboardFact(first_t * 1e-6 + offset_s, "sysid", (int(sysid or 1),)))
-    facts.extend(_facts(topics, offset_s))
-    facts.sort(key=lambda f: f.t_unix_s)
-    yield from facts
+    return UlogColumns(topics, ulog.initial_parameters, ulog.last_timestamp)
 
 
 def _count_damage(path: Path, stats: OnboardStats, *, resynced: bool) -> None:
@@ -102,7 +148,7 @@ def _count_damage(path: Path, stats: OnboardStats, *, resynced: bool) -> None:
         stats.bad_records += 1
 
 
-def _gps_degrees(gps: dict[str, Any]) -> tuple[Any, Any, Any]:
+def _gps_degrees(gps: Mapping[str, Any]) -> tuple[Any, Any, Any]:
     """Latitude, longitude (degrees) and altitude (m AMSL): PX4 1.14 on logs them so
     (latitude_deg, longitude_deg, altitude_msl_m), older PX4 as 1e-7 degrees and mm."""
     if "latitude_deg" in gps:
@@ -110,7 +156,7 @@ def _gps_degrees(gps: dict[str, Any]) -> tuple[Any, Any, Any]:
     return gps["lat"] * 1e-7, gps["lon"] * 1e-7, gps["alt"] * 1e-3
 
 
-def _utc_offset_s(topics: dict[str, Any]) -> float | None:
+def _utc_offset_s(topics: Mapping[str, Any]) -> float | None:
     for name in ("vehicle_gps_position", "sensor_gps"):
         gps = topics.get(name)
         if gps is None:
@@ -121,53 +167,82 @@ def _utc_offset_s(topics: dict[str, Any]) -> float | None:
     return None
 
 
-def _facts(topics: dict[str, Any], offset_s: float) -> Iterator[OnboardFact]:
+def _streams(topics: Mapping[str, Any], offset_s: float) -> list[_Stream]:
     home = topics.get("home_position")
     home_alt = float(home["alt"][0]) if home is not None and len(home["alt"]) else None
+    streams = []
     status = topics.get("vehicle_status")
     if status is not None:
-        mode, armed = -1, None
-        for t, nav, arming in zip(
-            status["timestamp"], status["nav_state"], status["arming_state"], strict=True
-        ):
-            t_s = float(t) * 1e-6 + offset_s
-            name = _NAV_STATE_MODES.get(int(nav))
-            if name is not None and int(nav) != mode:
-                mode = int(nav)
-                yield OnboardFact(t_s, "mode", (custom_mode_of(Autopilot.PX4, name),))
-            now_armed = int(arming) == _ARMING_STATE_ARMED
-            if now_armed != armed:
-                armed = now_armed
-                yield OnboardFact(t_s, "armed", (now_armed,))
+        streams.append(_listed(list(_status_facts(status, offset_s))))
     pos = topics.get("vehicle_global_position")
     if pos is not None:
         if home_alt is None and len(pos["alt"]):
             home_alt = float(pos["alt"][0])
-        for t, lat, lon, alt in zip(
-            pos["timestamp"], pos["lat"], pos["lon"], pos["alt"], strict=True
-        ):
-            rel = float(alt) - (home_alt or 0.0)
-            yield OnboardFact(
-                float(t) * 1e-6 + offset_s, "position", (float(lat), float(lon), rel, None)
-            )
+        streams.append(_positions(pos, offset_s, home_alt or 0.0))
     else:
         gps = topics.get("vehicle_gps_position")
         if gps is not None:
-            base = None
-            for t, lat, lon, amsl, fix in zip(
-                gps["timestamp"], *_gps_degrees(gps), gps["fix_type"], strict=True
-            ):
-                if fix < _GPS_3D_FIX:
-                    continue
-                base = amsl if base is None else base
-                ref = home_alt if home_alt is not None else base
-                yield OnboardFact(
-                    float(t) * 1e-6 + offset_s, "position", (lat, lon, amsl - ref, None)
-                )
+            streams.append(_listed(list(_gps_facts(gps, offset_s, home_alt))))
     battery = topics.get("battery_status")
     if battery is not None:
-        for t, remaining in zip(battery["timestamp"], battery["remaining"], strict=True):
-            if remaining >= 0:
-                yield OnboardFact(
-                    float(t) * 1e-6 + offset_s, "battery", (float(remaining) * 100.0,)
-                )
+        kept = battery["remaining"] >= 0
+        t = battery["timestamp"][kept].astype(np.float64) * 1e-6 + offset_s
+        pct = battery["remaining"][kept].astype(np.float64) * 100.0
+        streams.append(
+            _Stream(
+                t,
+                lambda at: [
+                    OnboardFact(t_s, "battery", (p,))
+                    for t_s, p in zip(t[at].tolist(), pct[at].tolist(), strict=True)
+                ],
+            )
+        )
+    return streams
+
+
+def _positions(pos: Mapping[str, Any], offset_s: float, home_alt: float) -> _Stream:
+    """Whole columns at once, each value the same float the per-record sums gave."""
+    t = pos["timestamp"].astype(np.float64) * 1e-6 + offset_s
+    lat, lon = pos["lat"].astype(np.float64), pos["lon"].astype(np.float64)
+    rel = pos["alt"].astype(np.float64) - home_alt
+
+    def facts(at: np.ndarray) -> list[OnboardFact]:
+        return [
+            OnboardFact(t_s, "position", (la, lo, r, None))
+            for t_s, la, lo, r in zip(
+                t[at].tolist(), lat[at].tolist(), lon[at].tolist(), rel[at].tolist(), strict=True
+            )
+        ]
+
+    return _Stream(t, facts)
+
+
+def _status_facts(status: Mapping[str, Any], offset_s: float) -> Iterator[OnboardFact]:
+    mode, armed = -1, None
+    for t, nav, arming in zip(
+        status["timestamp"], status["nav_state"], status["arming_state"], strict=True
+    ):
+        t_s = float(t) * 1e-6 + offset_s
+        name = _NAV_STATE_MODES.get(int(nav))
+        if name is not None and int(nav) != mode:
+            mode = int(nav)
+            yield OnboardFact(t_s, "mode", (custom_mode_of(Autopilot.PX4, name),))
+        now_armed = int(arming) == _ARMING_STATE_ARMED
+        if now_armed != armed:
+            armed = now_armed
+            yield OnboardFact(t_s, "armed", (now_armed,))
+
+
+def _gps_facts(
+    gps: Mapping[str, Any], offset_s: float, home_alt: float | None
+) -> Iterator[OnboardFact]:
+    """Positions from the GPS while the estimator logs none (their own float32 sums)."""
+    base = None
+    for t, lat, lon, amsl, fix in zip(
+        gps["timestamp"], *_gps_degrees(gps), gps["fix_type"], strict=True
+    ):
+        if fix < _GPS_3D_FIX:
+            continue
+        base = amsl if base is None else base
+        ref = home_alt if home_alt is not None else base
+        yield OnboardFact(float(t) * 1e-6 + offset_s, "position", (lat, lon, amsl - ref, None))

@@ -51,7 +51,6 @@ from bee_gcs.link.codec.frames import (
     boot_clock_s,
     command_name,
     crc_extras,
-    frame_bytes,
     mav_type,
     mav_type_name,
     message_id,
@@ -64,6 +63,7 @@ from bee_gcs.link.codec.frames import (
     result_name,
     tracking_geo,
 )
+from bee_gcs.link.codec.packing import frame_bytes, frames_bytes
 from bee_gcs.link.codec.peer import Codec
 from bee_gcs.link.codec.plans import (
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
@@ -122,6 +122,7 @@ __all__ = [
     "command_name",
     "crc_extras",
     "frame_bytes",
+    "frames_bytes",
     "mav_type",
     "mav_type_name",
     "message_id",

@@ -29,6 +29,7 @@ _EV_ARMED, _EV_DISARMED = 10, 11  # AP_Logger LogEvent ARMED, DISARMED
 _GPS_3D_FIX = 3
 _SYSID_PARAMS = ("SYSID_THISMAV", "MAV_SYSID")  # ArduPilot 4.7 renamed the first
 _DAMAGE_WORDS = ("Skipped", "Failed to parse", "bad msg")
+_BLOCK = 4096  # records read between two yields
 
 
 class OnboardFact(NamedTuple):
@@ -92,15 +93,7 @@ def _records(path: Path, stats: OnboardStats) -> Iterator[OnboardFact]:
         stats.bytes_read = log.data_len
         home_alt_m: float | None = None
         have_pos = False
-        while True:
-            with contextlib.redirect_stderr(noise), contextlib.redirect_stdout(noise):
-                try:
-                    m = log.recv_match(type=_TYPES)
-                except Exception:
-                    stats.bad_records += 1
-                    break
-            if m is None:
-                break
+        for m in _messages(log, noise, stats):
             stats.records += 1
             kind = m.get_type()
             t = float(m._timestamp)
@@ -132,6 +125,26 @@ def _records(path: Path, stats: OnboardStats) -> Iterator[OnboardFact]:
     said = noise.getvalue().splitlines()
     stats.bad_records += sum(any(w in line for w in _DAMAGE_WORDS) for line in said)
     _count_cut_end(log, stats)
+
+
+def _messages(log: Any, noise: io.StringIO, stats: OnboardStats) -> Iterator[Any]:
+    """The records of `_TYPES`, read a block at a time with DFReader's chatter captured: not
+    around a yield, where the consumer's own output would be captured too."""
+    while True:
+        block: list[Any] = []
+        with contextlib.redirect_stderr(noise), contextlib.redirect_stdout(noise):
+            while len(block) < _BLOCK:
+                try:
+                    m = log.recv_match(type=_TYPES)
+                except Exception:
+                    stats.bad_records += 1
+                    m = None
+                if m is None:
+                    break
+                block.append(m)
+        yield from block
+        if len(block) < _BLOCK:
+            return
 
 
 @contextlib.contextmanager

@@ -245,28 +245,3 @@ def frame_of(m: Any) -> Frame:
     if kind is not FrameKind.GARBAGE and len(raw) >= 6 and raw[0] == V1_MAGIC:
         return Frame(kind, raw, raw[3], raw[4], raw[2])  # magic, len, seq, sysid, compid
     return Frame(kind, raw, 0, 0, 0)
-
-
-_PACKER = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
-_PACKER.robust_parsing = True
-
-
-def frame_bytes(sysid: int, compid: int, name: str, **fields: Any) -> bytes:
-    """A whole unsigned MAVLink 2 frame of message `name` from (sysid, compid).
-
-    For facts that did not come over a link (an onboard log's records, as replay
-    reads them) but must travel the same way as logged frames. Unnamed fields are 0.
-    """
-    cls = mavlink.mavlink_map[message_id(name)]
-    values: dict[str, Any] = {
-        f: b"" if t == "char" else ([0] * n if n else 0)
-        for f, t, n in zip(cls.fieldnames, cls.fieldtypes, _lengths(cls), strict=True)
-    }
-    values.update(fields)
-    _PACKER.srcSystem, _PACKER.srcComponent = sysid, compid
-    return bytes(cls(**values).pack(_PACKER))
-
-
-def _lengths(cls: Any) -> list[int]:
-    by_wire = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
-    return [by_wire[f] for f in cls.fieldnames]
