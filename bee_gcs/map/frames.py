@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -23,6 +24,12 @@ from bee_gcs.mqtt.payloads import SwarmSnapshot, VehicleSnapshot, sortie_fields
 Json = dict[str, Any]
 _MAX_HEAT_SIDE = 128  # heat layers are downsampled to at most this many cells a side
 _MAX_GRID_LINES = 50  # per axis; a 1,000-cell grid draws every 20th line
+_POSITION_DEG = 1e-7  # a vehicle's position unit: what MAVLink carries (1.1 cm)
+_SETPOINT_DEG = 1e-6  # a setpoint's, from its vehicle: 11 cm, under a pixel at any zoom
+# Parts of a frame that change far less often than the vehicles: the live server sends each
+# to a page only when it differs from what that page last got (bee_gcs.map.feed).
+LAYERS = ("hotspots", "detections", "drops", "heat", "posterior")
+HEAT_LAYERS = ("heat", "posterior")  # of those, the ones that change a little every frame
 
 
 def mission_doc(mission: Mission) -> Json:
@@ -79,7 +86,7 @@ def frame(
     doc: Json = {
         "t_s": round(swarm.t_s, 2),
         "phase": swarm.phase,
-        "vehicles": [_vehicle(v) for v in swarm.vehicles],
+        "vehicles": vehicle_columns(swarm.vehicles),
     }
     if coverage is None:
         return doc
@@ -148,24 +155,77 @@ def heat_layer(grid: NDArray[Any], *, scale_max: float | None = None) -> Json:
     }
 
 
-def _vehicle(v: VehicleSnapshot) -> Json:
-    sp = v.setpoint
-    return {
-        "key": str(v.sysid),
-        "sysid": v.sysid,
-        "lat": _round(v.lat_deg, 7),
-        "lon": _round(v.lon_deg, 7),
-        "heading_deg": _round(v.heading_deg, 1),
-        "rel_alt_m": _round(v.rel_alt_m, 1),
-        "battery_pct": _round(v.battery_pct, 0),
-        "mode": v.mode,
-        "armed": v.armed,
-        "role": v.role,
-        "link_pct": _round(v.link_pct, 0),
-        "link_age_s": _round(v.age_s, 1),
-        "setpoint": None if sp is None else [_round(sp.lat_deg, 7), _round(sp.lon_deg, 7)],
-        **sortie_fields(v),
-    }
+def vehicle_columns(vehicles: Sequence[VehicleSnapshot]) -> Json:
+    """The vehicles as columns, one entry per vehicle, each rounded to what the page shows.
+
+    Positions are integers of 1e-7 degree from `origin` (the frame's south-west-most
+    vehicle), setpoints of 1e-6 degree from their vehicle; `state` indexes `states`, the
+    few distinct [mode, armed, role]; the link's age is in tenths of a second; a missing
+    value is null. About 55 bytes a vehicle
+    (250 as objects).
+    """
+    at = [_point(v.lat_deg, v.lon_deg) for v in vehicles]
+    placed = [p for p in at if p is not None]
+    origin = [round(min(p[k] for p in placed), 7) if placed else 0.0 for k in (0, 1)]
+    states: dict[tuple[str, bool, str], int] = {}
+    columns: dict[str, list[Any]] = {name: [] for name in _COLUMNS}
+    for v, here in zip(vehicles, at, strict=True):
+        aim = None if v.setpoint is None else _point(v.setpoint.lat_deg, v.setpoint.lon_deg)
+        ahead = None if here is None or aim is None else (aim[0] - here[0], aim[1] - here[1])
+        row = (
+            v.sysid,
+            None if here is None else _units(here[0] - origin[0], _POSITION_DEG),
+            None if here is None else _units(here[1] - origin[1], _POSITION_DEG),
+            _int(v.heading_deg),
+            _round(v.rel_alt_m, 1),
+            _int(v.battery_pct),
+            states.setdefault((v.mode, v.armed, v.role), len(states)),
+            _int(v.link_pct),
+            _int(None if v.age_s is None else v.age_s * 10.0),
+            None if ahead is None else _units(ahead[0], _SETPOINT_DEG),
+            None if ahead is None else _units(ahead[1], _SETPOINT_DEG),
+        )
+        for name, value in zip(_COLUMNS, row, strict=True):
+            columns[name].append(value)
+    doc: Json = {"origin": origin, "states": [list(k) for k in states], **columns}
+    if any(sortie_fields(v) for v in vehicles):
+        # A job of sorties: its three fields, as on MQTT; null for a vehicle without them.
+        for key in ("sensors_left", "sortie", "awaiting_reload"):
+            doc[key] = [_json_int(sortie_fields(v).get(key)) for v in vehicles]
+    return doc
+
+
+_COLUMNS = (
+    "sysid",
+    "lat",
+    "lon",
+    "heading_deg",
+    "rel_alt_m",
+    "battery_pct",
+    "state",
+    "link_pct",
+    "link_age_ds",
+    "setpoint_dlat",
+    "setpoint_dlon",
+)
+
+
+def _units(value_deg: float, unit_deg: float) -> int:
+    return round(value_deg / unit_deg)
+
+
+def _point(lat_deg: float | None, lon_deg: float | None) -> tuple[float, float] | None:
+    if lat_deg is None or lon_deg is None or not math.isfinite(lat_deg + lon_deg):
+        return None
+    return (lat_deg, lon_deg)
+
+
+def _int(value: float | None) -> int | None:
+    return round(value) if value is not None and math.isfinite(value) else None
+
+
+def _json_int(value: int | bool | None) -> int | None:
+    return None if value is None else int(value)
 
 
 def _latlon(mission: Mission, xy: Any) -> list[list[float]]:

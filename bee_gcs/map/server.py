@@ -11,6 +11,7 @@ import asyncio
 import contextlib
 import json
 import logging
+import time
 from collections.abc import AsyncIterator, Awaitable, Callable, Mapping
 from contextlib import asynccontextmanager
 from dataclasses import replace
@@ -21,6 +22,7 @@ from typing import Any, Protocol
 from aiohttp import WSMsgType, web
 
 from bee_gcs.map.feed import MapFeed
+from bee_gcs.map.frames import HEAT_LAYERS, LAYERS
 from bee_gcs.map.guard import MapGuard, content_security_policy, secure_headers
 from bee_gcs.map.settings import MapSettings, page_urls
 from bee_gcs.map.tiles import MbTiles
@@ -31,6 +33,7 @@ _ROLE = web.RequestKey("role", str)
 Json = dict[str, Any]
 # Validates and carries out one command; returns its ack (id, command, accepted, reason).
 CommandSink = Callable[[Mapping[str, Any]], Awaitable[Json]]
+HEAT_PERIOD_S = 10.0  # wall seconds between two looks at the heat layers (sent if changed)
 
 
 class MapSource(Protocol):
@@ -121,15 +124,31 @@ class MapServer:
     async def run(self) -> None:
         """Publish the latest frame to every page at the map rate, until cancelled."""
         period_s = 1.0 / self.settings.rate_hz
+        heat_due_s = 0.0
         while True:
             try:
                 frame = self.source.frame()
                 if frame is not None:
-                    self.feed.publish(json.dumps({"type": "frame", **frame}, allow_nan=False))
+                    now_s = time.monotonic()
+                    # The heat layers change a little every frame, and weigh more than all
+                    # the vehicles: each page gets them at most every HEAT_PERIOD_S.
+                    heat = now_s >= heat_due_s
+                    if heat:
+                        heat_due_s = now_s + HEAT_PERIOD_S
+                    self._publish(frame, heat=heat)
             except Exception:
                 # The map is observability: a bad frame is logged, the flight flies on.
                 log.exception("map: could not build a frame")
             await asyncio.sleep(period_s)
+
+    def _publish(self, frame: Json, *, heat: bool) -> None:
+        body = {k: v for k, v in frame.items() if k not in LAYERS}
+        layers = {
+            name: _compact(frame[name])
+            for name in LAYERS
+            if name in frame and (heat or name not in HEAT_LAYERS)
+        }
+        self.feed.publish(_compact({"type": "frame", **body}), layers)
 
     # -- authorisation ------------------------------------------------------------------------
 
@@ -252,6 +271,11 @@ class MapServer:
         elif self.settings.tiles_url is not None:
             doc["tiles"] = {"url": self.settings.tiles_url, "min_zoom": 0, "max_zoom": 22}
         return doc
+
+
+def _compact(doc: Any) -> str:
+    # No spaces after separators: with 250 vehicles of 12 columns, 12 bytes a vehicle.
+    return json.dumps(doc, allow_nan=False, separators=(",", ":"))
 
 
 def _ack(command_id: Any, command: Any, *, accepted: bool, reason: str) -> Json:

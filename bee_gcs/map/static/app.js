@@ -180,7 +180,7 @@
     el("clock").textContent = "t " + fmtClock(frame.t_s);
     if (frame.coverage) showCount(frame.coverage);
     const seen = new Set();
-    for (const v of frame.vehicles) {
+    for (const v of vehicleViews(frame.vehicles)) {
       seen.add(v.key);
       updateVehicle(v);
     }
@@ -196,6 +196,31 @@
     state.frameTimesMs.push(dt);
     if (state.frameTimesMs.length > 1000) state.frameTimesMs.shift();
     performance.measure("bee-frame", { start: t0, duration: dt });
+  }
+
+  // The frame's vehicles come as columns (docs/MAP.md): one view object per vehicle, as the
+  // table and the map read it.
+  function vehicleViews(c) {
+    const lat0 = Math.round(c.origin[0] * 1e7), lon0 = Math.round(c.origin[1] * 1e7);
+    const tenth = (x) => (x === null ? null : x / 10);
+    return c.sysid.map((sysid, i) => {
+      const [mode, armed, role] = c.states[c.state[i]];
+      const placed = c.lat[i] !== null && c.lon[i] !== null;
+      const lat = placed ? (lat0 + c.lat[i]) / 1e7 : null, lon = placed ? (lon0 + c.lon[i]) / 1e7 : null;
+      const aimed = placed && c.setpoint_dlat[i] !== null;
+      const v = {
+        key: String(sysid), sysid, lat, lon, heading_deg: c.heading_deg[i], rel_alt_m: c.rel_alt_m[i],
+        battery_pct: c.battery_pct[i], mode, armed, role, link_pct: c.link_pct[i],
+        link_age_s: tenth(c.link_age_ds[i]),
+        setpoint: aimed ? [lat + c.setpoint_dlat[i] / 1e6, lon + c.setpoint_dlon[i] / 1e6] : null,
+      };
+      if (c.sortie && c.sortie[i] !== null) {
+        v.sortie = c.sortie[i];
+        v.sensors_left = c.sensors_left[i];
+        v.awaiting_reload = c.awaiting_reload[i] === 1;
+      }
+      return v;
+    });
   }
 
   function showCount(coverage) {
