@@ -224,11 +224,28 @@ def bench_onboard(folder: Path, copies: int, before: Path | None) -> list[str]:
         base = mine[-2] if suffix == ".bin" else mine[-1]
         for _, name, m in mine:
             records = mine[0][2]["records"]
+            peak = f"{m['peak_mb']:.1f}" if m["peak_mb"] == m["peak_mb"] else "n/a"
             lines.append(
                 f"| {suffix} | {name} | {m['seconds']:.3f} | {records / m['seconds']:,.0f} | "
-                f"{m['peak_mb']:.1f} | {base[2]['seconds'] / m['seconds']:.2f}x |"
+                f"{peak} | {base[2]['seconds'] / m['seconds']:.2f}x |"
             )
+    seconds = {(r[0], r[1]): r[2]["seconds"] for r in rows}
+    ours = seconds[(".ulg", rows[0][1])]
+    ulg = seconds[(".ulg", "pyulog `ULog(path, topics)`")] / ours
+    ours = seconds[(".bin", rows[0][1])]
+    dump = seconds[(".bin", "mavlogdump.py > /dev/null (a process)")] / ours
+    loop = seconds[(".bin", "DFReader `recv_match(type)` loop")] / ours
+    lines += [
+        "",
+        f"Targets (issue 23), ours >= the format's own reader: .ulg vs pyulog {ulg:.2f}x "
+        f"({_met(ulg)}); .bin vs mavlogdump.py {dump:.2f}x ({_met(dump)}), vs the DFReader "
+        f"loop ours runs on {loop:.2f}x ({_met(loop)}).",
+    ]
     return lines
+
+
+def _met(ratio: float) -> str:
+    return "met" if ratio >= 1.0 else "**missed**"
 
 
 def _commit(tree: Path) -> str:
