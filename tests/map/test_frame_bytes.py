@@ -4,73 +4,18 @@ from __future__ import annotations
 
 import asyncio
 import json
-from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 import aiohttp
-import numpy as np
 
-from bee_gcs import coverage
-from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.map.feed import MapFeed
 from bee_gcs.map.frames import LAYERS as LAYER_NAMES
-from bee_gcs.map.frames import Json, frame, mission_doc
 from bee_gcs.map.server import open_map_server
 from bee_gcs.map.settings import MapSettings
-from bee_gcs.mission import Grid
-from bee_gcs.mission_file import load_mission
-from bee_gcs.mqtt.payloads import GlobalSetpoint, SwarmSnapshot, VehicleSnapshot
+from tests.map.survey import SurveySource
 
-ROOT = Path(__file__).resolve().parents[2]
 N = 250
 LAYERS = set(LAYER_NAMES)
-
-
-class SurveySource:
-    """The paper mission widened for 250 vehicles, all of them moving and covering cells
-    every frame, anywhere on the grid: the heat layer changes in every frame."""
-
-    def __init__(self) -> None:
-        paper = load_mission(ROOT / "missions" / "paper-20-hotspots.yaml")
-        self.m = replace(paper, grid=Grid(170, paper.grid.size_y, paper.grid.cell_m))
-        self.cov = coverage.for_mission(self.m)
-        rng = np.random.default_rng(7)
-        self.xy = rng.uniform((0.0, 0.0), (self.m.grid.size_x, self.m.grid.size_y), (N, 2))
-        self.step = 0
-
-    def mission(self) -> Json:
-        return mission_doc(self.m)
-
-    def frame(self) -> Json:
-        self.step += 1
-        moved = np.clip(self.xy + np.array([0.3, 0.2]), 0.0, self.m.grid.size_x - 1.0)
-        self.cov = coverage.advance(self.cov, self.xy, moved, t_s=self.step / 2, step=self.step)
-        self.xy = moved
-        lat, lon = cell_to_wgs84(self.m, self.xy)
-        ahead_lat, ahead_lon = cell_to_wgs84(self.m, self.xy + np.array([3.0, 2.0]))
-        vehicles = tuple(
-            VehicleSnapshot(
-                sysid=i + 1,
-                lat_deg=round(float(lat[i]), 7),
-                lon_deg=round(float(lon[i]), 7),
-                rel_alt_m=15.2,
-                battery_pct=87.4,
-                mode="GUIDED",
-                armed=True,
-                link_pct=99.6,
-                role="plan",
-                heading_deg=123.4,
-                age_s=0.23,
-                setpoint=GlobalSetpoint(float(ahead_lat[i]), float(ahead_lon[i]), 15.0),
-            )
-            for i in range(N)
-        )
-        swarm = SwarmSnapshot(t_s=self.step / 2, phase="survey", vehicles=vehicles)
-        return frame(self.m, swarm, coverage=self.cov)
-
-    def timeline(self) -> list[Json] | None:
-        return None
 
 
 async def frames_of(ws: aiohttp.ClientWebSocketResponse, count: int) -> list[str]:
@@ -84,7 +29,7 @@ async def frames_of(ws: aiohttp.ClientWebSocketResponse, count: int) -> list[str
 
 
 async def test_a_page_gets_250_vehicles_in_under_60_bytes_each_and_the_layers_once() -> None:
-    source = SurveySource()
+    source = SurveySource(N)
     async with (
         open_map_server(MapSettings(port=0, rate_hz=20), source) as server,
         aiohttp.ClientSession() as http,
