@@ -175,12 +175,9 @@ async def test_the_battery_watch_sends_a_vehicle_home_early(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
     mission = with_sorties(small_mission(vehicles=3), sensors=2, endurance_s=900, swap_s=10)
-    # Vehicle 2's battery drains 12 times faster from the start: its reported charge runs
-    # short of the way home plus the reserve long before its sensors are placed, and a
-    # few seconds before the autopilot's own low-battery failsafe (BATT_LOW_MAH) would
-    # take it. At 20 times the take-off and the spread before the survey could use up
-    # that margin, and the failsafe came first.
-    extra = stub_args(mission, "--battery-drain", "2:0:12")
+    # Vehicle 2's battery drains 20 times faster from the start: its reported charge runs
+    # short of the way home plus the reserve long before its sensors are placed.
+    extra = stub_args(mission, "--battery-drain", "2:0:20")
     with caplog.at_level(logging.WARNING, logger="bee_gcs.flight.context"):
         outcome, truth = await fly_with_stub(mission, tmp_path, extra_args=extra)
     assert outcome.status == "completed"
