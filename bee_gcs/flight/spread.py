@@ -1,4 +1,4 @@
-"""Vehicles launched closer than the survey's separation spread apart before it.
+"""Vehicles launched closer than the separation spread apart before the survey.
 
 A team lays its launch pads 2-3 m apart; the separation may be 5 m. Such a pair
 (the watchdog's `crowded` pairs, found at take-off) climbs straight up side by
@@ -15,10 +15,7 @@ survey would stall. The watchdog drops a pair from `crowded` the first time it
 measures it the limit apart (from then on it is any pair); the spread ends when
 every pair it spreads is `_DONE` of the planning separation apart or out of our
 hands, or every vehicle spread is at its spread point. Vehicles out of our hands
-are never commanded: ours spread away from them. Pairs outside the limit but
-closer than the planning separation at the survey altitude are spread the same way
-(they are no breach, so not `crowded`): the survey's first moves out of such a row
-cross, each is held for another, and the row would stay where it climbed.
+are never commanded: ours spread away from them.
 """
 
 from __future__ import annotations
@@ -35,7 +32,6 @@ from bee_gcs.flight.watch import tick_s
 from bee_gcs.geo import cell_to_wgs84
 from bee_gcs.model import GlobalSetpoint
 from bee_gcs.optimiser.deconflict import deconflict_outward, spread_points
-from bee_gcs.optimiser.spatial import close_pairs
 
 log = logging.getLogger(__name__)
 
@@ -48,34 +44,18 @@ _THERE_M = 1.0
 
 async def spread(f: Flight) -> None:
     """Until every crowded pair of ours is spread (the take-off phase's timeout bounds it)."""
+    pairs = set(f.separation.crowded)
     apart_m = planning_mission(f.mission).safety.min_separation_m
-    # Pads outside the limit but inside the planning separation too: the survey's first
-    # moves out of such a row cross each other's paths, each is held for the other, and
-    # the row stays where it climbed (three of the paper-sorties' five vehicles, 7.5 m
-    # apart, held for 90 s of their first sortie).
-    pairs = set(f.separation.crowded) | _close(f, _DONE * apart_m)
     if not _to_spread(f, pairs, _DONE * apart_m):
         return
     started_s = f.clock.now_s()
     targets = await asyncio.to_thread(_spread_points, f, pairs, apart_m)  # 0.1 s for 20
-    log.info("spreading %d vehicle(s) launched closer than %g m", len(targets), apart_m)
+    log.info("spreading %d vehicle(s) launched inside the limit", len(targets))
     while _to_spread(f, pairs, _DONE * apart_m) and not _there(f, targets):
         if not f.paused:  # the operator's pause holds them where they are, as in the survey
             _step(f, targets)
         await asyncio.sleep(f.clock.wall_s(tick_s(f)))
     log.info("spread apart in %.1f s", f.clock.now_s() - started_s)
-
-
-def _close(f: Flight, within_m: float) -> set[tuple[int, int]]:
-    """The airborne pairs closer than `within_m` now, as (sysid, sysid), lower first."""
-    up = [m for m in f.members if airborne(m)]
-    if len(up) < 2:
-        return set()
-    xyz, _ = local(f, up, f.clock.now_s())
-    pairs, _gaps = close_pairs(xyz, within_m)
-    return {
-        (min(up[i].sysid, up[j].sysid), max(up[i].sysid, up[j].sysid)) for i, j in pairs.tolist()
-    }
 
 
 def _to_spread(f: Flight, pairs: set[tuple[int, int]], done_m: float) -> set[tuple[int, int]]:
