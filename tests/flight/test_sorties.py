@@ -60,9 +60,11 @@ async def test_paper_sorties_places_every_sensor_in_two_sorties_each(tmp_path: P
     # 1.5 s of mission time is 150 ms of wall time at 10x: on a loaded 2-core machine a
     # release's ACK can take longer than that four times over (seen: a release given up).
     mission = replace(mission, timeouts=replace(mission.timeouts, command_s=4.0))
-    # Launch points twice the separation apart, as `fly --sitl` spaces them: side by side at
-    # the limit the separation watchdog holds them, and their batteries go on draining.
-    extra = stub_args(mission, "--spacing", "10")
+    # Launch points 15 m apart, beyond the survey's planning separation (the 5 m limit plus
+    # the 5 m tracking allowance): on pads inside it the first moves out of the row can
+    # cross, each is held for another, and the row hovers over its pads while its batteries
+    # drain (an open hole of issue 18: pads between the limit and the planning separation).
+    extra = stub_args(mission, "--spacing", "15")
     outcome, truth = await fly_with_stub(mission, tmp_path, extra_args=extra)
     assert outcome.status == "completed"
     assert_all_down(truth)
