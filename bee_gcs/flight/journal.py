@@ -28,7 +28,7 @@ import json
 import os
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
@@ -186,24 +186,12 @@ def rebuild(state: cov.CoverageState, events: Iterable[Event]) -> cov.CoverageSt
 
 
 def _covered(state: cov.CoverageState, row: int, e: Event) -> cov.CoverageState:
-    covered, by = state.covered.copy(), state.covered_by.copy()
-    step, t_s = state.covered_step.copy(), state.covered_t_s.copy()
-    closest = state.closest_xy.copy()
-    covered[row], by[row], step[row], t_s[row] = (
-        True,
-        int(e.data["index"]),
-        int(e.data["step"]),
-        e.t_s,
-    )
-    if "cx" in e.data:
-        closest[row] = (float(e.data["cx"]), float(e.data["cy"]))
-    return replace(
-        state,
-        covered=covered,
-        covered_by=by,
-        covered_step=step,
-        covered_t_s=t_s,
-        closest_xy=closest,
+    """The row covered as the event says: coverage's own `with_release` (a drop point, or
+    the pass's closest point, when the event has it)."""
+    d = e.data
+    xy = np.array([d["cx"], d["cy"]], dtype=np.float64) if "cx" in d else state.closest_xy[row]
+    return cov.with_release(
+        state, row, vehicle=int(d["index"]), xy=xy, t_s=e.t_s, step=int(d["step"])
     )
 
 
